@@ -11,7 +11,9 @@ violations it found (an empty list when the robot keeps it):
    the command's sequence number, DONE and the expected cell, or BLOCKED and the same cell at
    an edge; a RobotState follows with that cell, ``last_sequence`` and a step count one higher;
 4. a repeated sequence number, a lower one, an unknown action and another robot's id are each
-   REFUSED with a reason, and nothing moves.
+   REFUSED with a reason, and nothing moves;
+5. ``.../state`` answers the RobotState now; ``.../place`` with a Cell puts the robot there and
+   answers the RobotState in that cell; a cell outside the grid is answered with an error.
 
 The expected cells come from the grid model of the environment the robot itself reports.
 """
@@ -186,6 +188,41 @@ class _Check:
         self.step = state.step
         return (state.cell.x, state.cell.y)
 
+    def ask(self, topic: str, payload: bytes, what: str) -> zenoh.Reply | None:
+        replies = list(
+            self.session.get(robot_key(self.robot_id, topic), payload=payload, timeout=self.timeout)
+        )
+        if len(replies) != 1:
+            self.problems.append(f"{what}: {len(replies)} replies, expected one")
+            return None
+        return replies[0]
+
+    def state_of(self, reply: zenoh.Reply | None, what: str) -> common_pb2.RobotState | None:
+        if reply is None:
+            return None
+        if reply.ok is None:
+            self.problems.append(f"{what}: answered with an error: {reply.err}")
+            return None
+        try:
+            return common_pb2.RobotState.FromString(reply.ok.payload.to_bytes())
+        except Exception as exc:
+            self.problems.append(f"{what}: no valid RobotState: {exc}")
+            return None
+
+    def queries(self, env: Environment, cell: Cell) -> None:
+        state = self.state_of(self.ask("state", b"", "state query"), "state query")
+        if state is not None:
+            self.check_state(env, state, cell, "state query")
+        corner = (env.width - 1, env.height - 1)
+        placing = common_pb2.Cell(x=corner[0], y=corner[1]).SerializeToString()
+        state = self.state_of(self.ask("place", placing, "place"), f"place at {corner}")
+        if state is not None:
+            self.check_state(env, state, corner, f"place at {corner}")
+        outside = common_pb2.Cell(x=env.width, y=0).SerializeToString()
+        reply = self.ask("place", outside, "place outside the grid")
+        if reply is not None and reply.err is None:
+            self.problems.append("place outside the grid: answered without an error")
+
     def refused(
         self,
         env: Environment,
@@ -242,6 +279,7 @@ def check_robot(session: zenoh.Session, robot_id: str, timeout: float = 10.0) ->
             s + 2,
             robot_id=f"not-{robot_id}",
         )
+        check.queries(env, cell)
         return check.problems
     finally:
         check.close()

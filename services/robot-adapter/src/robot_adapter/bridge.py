@@ -4,7 +4,11 @@
   order they arrive; commands that arrive while the robot moves wait in a bounded queue;
 * publishes an ActionResult on ``.../result`` for every command, refused ones included, and a
   RobotState on ``.../state`` after every action and every ``state_period`` seconds;
-* answers ``.../env`` with the Environment and ``.../camera`` with a PNG of the head camera;
+* answers ``.../env`` with the Environment, ``.../state`` with the RobotState now, and
+  ``.../camera`` with a PNG of the head camera;
+* ``.../place`` takes a Cell: the robot is picked up and put there (a trainer's hands in the
+  simulation, sec. 4.3.7's restarts), answered with the RobotState after it, in order with the
+  queued commands;
 * declares the liveliness token ``ling/v1/alive/robot-adapter/<id>``.
 
 Refused with a reason (status REFUSED, nothing moves): a payload that is not an ActionCommand,
@@ -35,7 +39,7 @@ from ling.bus import (
     robot_key,
     serve_channel,
 )
-from ling.env import Action
+from ling.env import Action, Cell
 from ling.v1 import common_pb2
 from robot_adapter.body import Body, NoCamera, Outcome, Status
 
@@ -53,6 +57,7 @@ class _Work:
     command: common_pb2.ActionCommand | None = None
     action: Action | None = None
     camera: zenoh.Query | None = None
+    place: tuple[zenoh.Query, Cell] | None = None
 
 
 class RobotBridge:
@@ -91,16 +96,22 @@ class RobotBridge:
         actions = s.declare_subscriber(self.key("action"))
         env_queries = s.declare_queryable(self.key("env"))
         camera_queries = s.declare_queryable(self.key("camera"))
+        state_queries = s.declare_queryable(self.key("state"))
+        place_queries = s.declare_queryable(self.key("place"))
         self._undeclare: list[Callable[[], None]] = [
             actions.undeclare,
             env_queries.undeclare,
             camera_queries.undeclare,
+            state_queries.undeclare,
+            place_queries.undeclare,
         ]
         self._token = s.liveliness().declare_token(alive_key("robot-adapter", self.robot_id))
         self._threads = [
             serve_channel(actions.handler, self._on_command, self.key("action"), log),
             serve_channel(env_queries.handler, self._on_env_query, self.key("env"), log),
             serve_channel(camera_queries.handler, self._on_camera_query, self.key("camera"), log),
+            serve_channel(state_queries.handler, self._on_state_query, self.key("state"), log),
+            serve_channel(place_queries.handler, self._on_place_query, self.key("place"), log),
         ]
         for name, target in (("worker", self._worker), ("heartbeat", self._heartbeat)):
             thread = threading.Thread(target=target, name=f"robot-adapter-{name}", daemon=True)
@@ -166,12 +177,31 @@ class RobotBridge:
     def _on_camera_query(self, query: zenoh.Query) -> None:
         self._work.put(_Work(camera=query))  # the worker owns the body
 
+    def _on_state_query(self, query: zenoh.Query) -> None:
+        with query, self._lock:
+            query.reply(self.key("state"), self._state.SerializeToString(), encoding=PROTOBUF)
+
+    def _on_place_query(self, query: zenoh.Query) -> None:
+        try:
+            message = common_pb2.Cell.FromString(
+                query.payload.to_bytes() if query.payload is not None else b""
+            )
+            cell = (message.x, message.y)
+            self.body.env.check_cell(cell)
+        except (DecodeError, ValueError) as exc:
+            with query:
+                query.reply_err(f"cannot place the robot: {exc}")
+            return
+        self._work.put(_Work(place=(query, cell)))
+
     # --- the worker: the only thread that touches the body -------------------------------
 
     def _worker(self) -> None:
         while (work := self._work.get()) is not None:
             if work.camera is not None:
                 self._answer_camera(work.camera)
+            elif work.place is not None:
+                self._place(*work.place)
             elif work.command is not None and work.action is not None:
                 self._execute(work.command, work.action)
 
@@ -193,6 +223,14 @@ class RobotBridge:
             outcome.reason,
         )
         self._publish_result(command, outcome, state)
+        self._publish_state()
+
+    def _place(self, query: zenoh.Query, cell: Cell) -> None:
+        with query:
+            self.body.place(cell)
+            state = self._refresh_state()
+            log.info("robot %s placed at %s", self.robot_id, cell)
+            query.reply(self.key("place"), state.SerializeToString(), encoding=PROTOBUF)
         self._publish_state()
 
     def _answer_camera(self, query: zenoh.Query) -> None:

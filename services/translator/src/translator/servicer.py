@@ -40,7 +40,14 @@ def translate(
     )
     return translator_pb2.TranslateResponse(
         candidates=[candidate_to_proto(c) for c in candidates],
-        kind=_KIND[classify(request.text, request.propositions)],
+        kind=_KIND[
+            classify(
+                request.text,
+                request.propositions,
+                list(request.praise_examples),
+                list(request.blame_examples),
+            )
+        ],
         model_version=int(model.meta.get("version", 1)),
     )
 
