@@ -32,7 +32,6 @@ MAKERS: dict[str, Callable[[], Learner]] = {
         env=LIVING_ROOM,
         formulas=CANDIDATES,
         candidates=CANDIDATES,
-        translate=lambda text: [parse("F fridge")],
         seed=4,
     ),
     "coach": lambda: Coach(env=GRID5, traces=(0.0, 0.9), delay=1, landmarks=True, seed=4),
@@ -59,10 +58,9 @@ def test_checkpoint_mid_session_gives_identical_next_actions(name: str) -> None:
     learner.begin_episode((1, 1))
     drive(learner, 12, random.Random(1))
     if isinstance(learner, Language):
-        learner.instruct("the fridge")
+        learner.instruct([parse("F fridge")])
     data = learner.to_bytes()
-    injected = {"translate": lambda text: [parse("F fridge")]} if name == "language" else {}
-    resumed = type(learner).from_bytes(data, **injected)
+    resumed = type(learner).from_bytes(data)
     assert resumed.to_bytes() == data
     assert drive(resumed, 15, random.Random(2)) == drive(learner, 15, random.Random(2))
     assert resumed.finish() == learner.finish()

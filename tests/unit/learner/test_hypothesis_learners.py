@@ -209,18 +209,17 @@ def test_language_feedback_through_the_subtree_filter() -> None:
         env=LIVING_ROOM,
         formulas=candidates,
         candidates=candidates,
-        translate=lambda text: said[text],
         discount=0.5,
         seed=0,
     )
     learner.begin_episode((3, 4))
     learner.observe(Action.LEFT, (2, 4))
-    assert learner.instruct("the window") == []  # not a sub-formula of any candidate
-    assert learner.instruct("go to the fridge") == formulas("F fridge")
+    assert learner.instruct(said["the window"]) == []  # not a sub-formula of any candidate
+    assert learner.instruct(said["go to the fridge"]) == formulas("F fridge")
     assert learner.formulas[-1] == parse("F fridge")  # joined the hypotheses with reward theta
     assert learner.reward[-1] == 0.5
     # It joined mid-episode: its spec state replays the episode (window visited, fridge not).
     assert not learner.hypotheses.ended()[-1]
     before = learner.reward[-1]
-    learner.instruct("go to the fridge")  # now a leader: raised by theta |r|
+    learner.instruct(said["go to the fridge"])  # now a leader: raised by theta |r|
     assert learner.reward[-1] == pytest.approx(before * 1.5)

@@ -82,8 +82,8 @@ class Learner(ABC):
         self.rng.setstate((version, tuple(internal), gauss))
 
     @classmethod
-    def from_config(cls, env: Environment, config: dict[str, Any], **injected: Any) -> Self:
-        return cls(env=env, **config, **injected)
+    def from_config(cls, env: Environment, config: dict[str, Any]) -> Self:
+        return cls(env=env, **config)
 
     def to_bytes(self) -> bytes:
         data = {
@@ -95,12 +95,12 @@ class Learner(ABC):
         return json.dumps(data, separators=(",", ":")).encode()
 
     @classmethod
-    def from_bytes(cls, data: bytes, **injected: Any) -> Self:
-        """Rebuild a learner; ``injected`` supplies what is not data (a translate function)."""
+    def from_bytes(cls, data: bytes) -> Self:
+        """Rebuild a learner from ``to_bytes()``."""
         decoded = json.loads(data)
         if decoded.get("kind") != cls.__name__:
             raise ValueError(f"checkpoint of a {decoded.get('kind')!r}, not of a {cls.__name__}")
-        learner = cls.from_config(from_dict(decoded["env"]), decoded["config"], **injected)
+        learner = cls.from_config(from_dict(decoded["env"]), decoded["config"])
         learner.load_state(decoded["state"])
         return learner
 

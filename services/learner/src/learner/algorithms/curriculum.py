@@ -89,9 +89,9 @@ class Curriculum(Learner):
         }
 
     @classmethod
-    def from_config(cls, env: Environment, config: dict[str, Any], **injected: Any) -> Self:
+    def from_config(cls, env: Environment, config: dict[str, Any]) -> Self:
         config = {**config, "known": [parse(t) for t in config["known"]]}
-        return cls(env=env, **config, **injected)
+        return cls(env=env, **config)
 
     def state(self) -> dict[str, Any]:
         return {

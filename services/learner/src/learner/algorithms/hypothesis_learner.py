@@ -173,9 +173,9 @@ class HypothesisLearner(Learner):
         }
 
     @classmethod
-    def from_config(cls, env: Environment, config: dict[str, Any], **injected: Any) -> Self:
+    def from_config(cls, env: Environment, config: dict[str, Any]) -> Self:
         config = {**config, "formulas": [parse(t) for t in config["formulas"]]}
-        return cls(env=env, **config, **injected)
+        return cls(env=env, **config)
 
     def state(self) -> dict[str, Any]:
         return {

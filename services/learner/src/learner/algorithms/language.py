@@ -1,7 +1,8 @@
 """LING with natural-language feedback (Alg. 7, sec. 5.4.3).
 
-Evaluative feedback works as in ``votes``. An instruction ("go back to the fridge") is translated
-by an injected function into its top q formulas; those that are sub-formulas of the session's
+Evaluative feedback works as in ``votes``. An instruction ("go back to the fridge") comes
+translated into its top q formulas (the caller asks the translator, which also says whether an
+utterance is an instruction at all); those that are sub-formulas of the session's
 candidate pool (the p + k formulas from translator and knowledge: the *sub-tree filter*) count.
 A counted formula among the believed set has its reward raised by the discount theta (the seed's
 (1 + theta) r, taken as r + theta |r| so that it is a raise for any sign of r); any other counted
@@ -11,7 +12,7 @@ formula gets reward theta and joins the hypotheses if it was not one.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,8 +22,6 @@ from learner.algorithms.hypotheses import HypothesisSet
 from learner.algorithms.votes import Votes
 from ling.gltl.formula import Formula, is_temporal, subformulas, to_infix
 from ling.gltl.parser import parse
-
-Translate = Callable[[str], Sequence[Formula]]
 
 
 def subtree_filter(candidates: Sequence[Formula]) -> frozenset[Formula]:
@@ -34,18 +33,15 @@ def subtree_filter(candidates: Sequence[Formula]) -> frozenset[Formula]:
 class Language(Votes):
     candidates: list[Formula] = field(default_factory=list)
     discount: float = 0.5  # theta of Alg. 7
-    translate: Translate | None = field(default=None, repr=False)
     filter: frozenset[Formula] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         super().__post_init__()
         self.filter = subtree_filter(self.candidates)
 
-    def instruct(self, text: str) -> list[Formula]:
-        """Take an instruction; returns the formulas it was understood to support."""
-        if self.translate is None:
-            raise RuntimeError("this learner was built without a translate function")
-        named = [f for f in dict.fromkeys(self.translate(text)) if f in self.filter]
+    def instruct(self, translations: Sequence[Formula]) -> list[Formula]:
+        """Take an instruction's top q translations; returns those that passed the filter."""
+        named = [f for f in dict.fromkeys(translations) if f in self.filter]
         leaders = set(self.leaders().tolist())
         index = {f: i for i, f in enumerate(self.formulas)}
         new = [f for f in named if f not in index]
@@ -87,6 +83,6 @@ class Language(Votes):
         }
 
     @classmethod
-    def from_config(cls, env: Any, config: dict[str, Any], **injected: Any) -> Language:
+    def from_config(cls, env: Any, config: dict[str, Any]) -> Language:
         config = {**config, "candidates": [parse(t) for t in config["candidates"]]}
-        return super().from_config(env, config, **injected)
+        return super().from_config(env, config)

@@ -1,0 +1,415 @@
+"""Teaching sessions at work: one thread per running session drives its robot.
+
+The thread is the only one that touches its session. It acts (choose, send, wait for the
+result, observe), checkpoints, tells the watchers, then waits ``step_seconds`` for the
+trainer's requests, which reach it through an inbox and are answered once applied and
+checkpointed: an acknowledged feedback signal is never lost, and a learner killed at any point
+resumes every active session from the store (``resume``), observing the action that was in
+flight if the robot executed it.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import threading
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future
+from dataclasses import dataclass, replace
+from typing import Any, TypeVar
+
+from learner.config import Teaching
+from learner.peers import Kind, KnowledgeClient, PeerRejected, PeerUnavailable, TranslatorClient
+from learner.robots import RobotRefused, Robots, RobotUnreachable
+from learner.session import SessionError, Status, StepRecord, Task, TeachingSession
+from learner.store import Store
+from ling.env import Cell
+from ling.gltl.formula import Formula, to_infix
+from ling.gltl.parser import parse
+from ling.gltl.templates import basic_knowledge
+
+log = logging.getLogger("learner")
+T = TypeVar("T")
+RETRY_SECONDS = 5.0  # after a robot failed to act
+
+
+class UnknownSession(KeyError):
+    pass
+
+
+class UnknownRobot(LookupError):
+    pass
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """A session as it was after its last change, safe to read from any thread."""
+
+    session: TeachingSession  # a copy: never mutated
+    hypotheses: list[tuple[str, float, str]]
+
+
+Event = Snapshot | StepRecord | None  # None: the stream ends
+
+
+class _Runner:
+    def __init__(self, manager: SessionManager, session: TeachingSession) -> None:
+        self.manager = manager
+        self.session = session
+        self.inbox: queue.Queue[tuple[Callable[[TeachingSession], Any], Future[Any]]] = (
+            queue.Queue()
+        )
+        self.watchers: list[queue.Queue[Event]] = []
+        self.lock = threading.Lock()  # guards snapshot and watchers
+        self.snapshot = self._snap()
+        self.stopping = threading.Event()
+        self.thread = threading.Thread(
+            target=self._run, name=f"session-{session.task.session_id}", daemon=True
+        )
+
+    def _snap(self) -> Snapshot:
+        copy = TeachingSession.from_bytes(self.session.to_bytes())
+        return Snapshot(copy, self.session.ranked(32))
+
+    def call(self, change: Callable[[TeachingSession], T], timeout: float) -> T:
+        """Apply ``change`` on the session's thread between two actions."""
+        if not self.thread.is_alive():
+            raise SessionError(f"session {self.session.task.session_id} is finished")
+        future: Future[T] = Future()
+        self.inbox.put((change, future))
+        return future.result(timeout=timeout)
+
+    def publish(self, event: StepRecord | None = None) -> None:
+        """Checkpoint, refresh the snapshot and tell the watchers."""
+        self.manager.checkpoint(self.session)
+        snapshot = self._snap()
+        with self.lock:
+            self.snapshot = snapshot
+            for watcher in self.watchers:
+                if event is not None:
+                    watcher.put(event)
+                watcher.put(snapshot)
+                if self.session.status == Status.FINISHED:
+                    watcher.put(None)
+
+    def _run(self) -> None:
+        session = self.session
+        self._recover()
+        while not self.stopping.is_set() and session.status != Status.FINISHED:
+            if not session.acting:
+                self._serve_inbox(None)
+            elif session.problem:  # the robot failed: try again a little later
+                self._serve_inbox(RETRY_SECONDS)
+                session.problem = ""
+            else:
+                self._act()
+                self._serve_inbox(session.task.step_seconds)
+
+    def _serve_inbox(self, wait: float | None) -> None:
+        """Take the trainer's requests for ``wait`` seconds, or until one arrives (None)."""
+        deadline = None if wait is None else time.monotonic() + wait
+        while not self.stopping.is_set():
+            left = 0.2 if deadline is None else min(0.2, deadline - time.monotonic())
+            if left <= 0:
+                return
+            try:
+                change, future = self.inbox.get(timeout=left)
+            except queue.Empty:
+                continue
+            try:
+                future.set_result(change(self.session))
+            except Exception as exc:
+                future.set_exception(exc)
+            self.publish()
+            if deadline is None:
+                return  # the state may have changed: the loop decides what comes next
+
+    def _act(self) -> None:
+        session = self.session
+        pending = session.next_action()
+        self.manager.checkpoint(session)  # the command is about to leave: remember it
+        try:
+            result = self.manager.robots.execute(
+                session.task.robot_id, pending.action, pending.sequence, session.task.session_id
+            )
+        except (RobotUnreachable, RobotRefused) as exc:
+            session.abandon()
+            session.problem = str(exc)
+            log.warning("session %s: %s", session.task.session_id, exc)
+            self.publish()
+            return
+        step = session.arrived(
+            (result.state.cell.x, result.state.cell.y), self.manager.teaching.episode_steps
+        )
+        log.debug("session %s step %d: %s", session.task.session_id, step.step, step.action)
+        self.publish(step)
+
+    def _recover(self) -> None:
+        """After a restart: the action in flight was executed if the robot counted it."""
+        session = self.session
+        if session.pending is None:
+            return
+        try:
+            state = self.manager.robots.state(session.task.robot_id)
+        except (RobotUnreachable, RobotRefused) as exc:
+            session.problem = str(exc)
+            return
+        if state.last_sequence >= session.pending.sequence:
+            step = session.arrived(
+                (state.cell.x, state.cell.y), self.manager.teaching.episode_steps
+            )
+            self.publish(step)
+        else:
+            session.abandon()
+            session.sequence = max(session.sequence, state.last_sequence)
+
+
+class SessionManager:
+    def __init__(
+        self,
+        store: Store,
+        robots: Robots,
+        translator: TranslatorClient,
+        knowledge: KnowledgeClient,
+        teaching: Teaching,
+    ) -> None:
+        self.store = store
+        self.robots = robots
+        self.translator = translator
+        self.knowledge = knowledge
+        self.teaching = teaching
+        self._runners: dict[str, _Runner] = {}
+        self._by_robot: dict[str, str] = {}
+        self._lock = threading.Lock()
+
+    # --- lifecycle -------------------------------------------------------------------------
+
+    def resume(self) -> int:
+        """Resume every session the store marks active; returns how many."""
+        sessions = [TeachingSession.from_bytes(raw) for raw in self.store.active("session")]
+        for session in sessions:
+            session.problem = ""
+            self._run(session)
+            log.info(
+                "resumed session %s of robot %s at step %d",
+                session.task.session_id,
+                session.task.robot_id,
+                session.step,
+            )
+        return len(sessions)
+
+    def stop(self) -> None:
+        with self._lock:
+            runners = list(self._runners.values())
+        for runner in runners:
+            runner.stopping.set()
+        for runner in runners:
+            runner.thread.join(timeout=10)
+
+    def _run(self, session: TeachingSession) -> _Runner:
+        runner = _Runner(self, session)
+        with self._lock:
+            self._runners[session.task.session_id] = runner
+            self._by_robot[session.task.robot_id] = session.task.session_id
+        runner.thread.start()
+        return runner
+
+    def checkpoint(self, session: TeachingSession) -> None:
+        active = session.status != Status.FINISHED
+        self.store.put("session", session.task.session_id, session.to_bytes(), active=active)
+
+    # --- requests ------------------------------------------------------------------------
+
+    def start(self, task: Task) -> Snapshot:
+        with self._lock:
+            busy = self._by_robot.get(task.robot_id)
+            if busy and self._runners[busy].session.status != Status.FINISHED:
+                raise SessionError(
+                    f"robot {task.robot_id} is busy with session {busy}: finish it first"
+                )
+        try:
+            env = self.robots.environment(task.robot_id)
+        except RobotUnreachable as exc:
+            raise UnknownRobot(str(exc)) from None
+        state = self.robots.state(task.robot_id)
+        names = sorted(env.propositions)
+        translated: list[Formula] = []
+        if self.teaching.top_p:
+            try:
+                translated = self.translator.translate(
+                    task.command, names, self.teaching.top_p
+                ).formulas
+            except PeerUnavailable as exc:
+                log.warning("teaching without translations: %s", exc)
+        matches = []
+        if self.teaching.top_k:
+            try:
+                found = self.knowledge.lookup(
+                    task.command, task.trainer, task.fleet, env.name, self.teaching.top_k
+                )
+                matches = [(m.formula, m.score) for m in found]
+            except PeerUnavailable as exc:
+                log.warning("teaching without knowledge: %s", exc)
+        known, rounds = self.curriculum(task.robot_id, env.propositions)
+        session = TeachingSession.create(
+            replace(task, round=rounds),
+            env,
+            (state.cell.x, state.cell.y),
+            state.last_sequence,
+            known,
+            translated,
+            matches,
+        )
+        log.info(
+            "session %s: robot %s learns %r from %d hypotheses (%d translated, %d known)",
+            task.session_id,
+            task.robot_id,
+            task.command,
+            len(session.learner.formulas),
+            len(translated),
+            len(matches),
+        )
+        self.checkpoint(session)
+        return self._run(session).snapshot
+
+    def curriculum(self, robot_id: str, propositions: Any) -> tuple[list[Formula], int]:
+        """K_i of the robot's curriculum (the propositions, then what it learned, sec. 4.2),
+        and i: how many tasks it learned."""
+        raw = self.store.get("robot", robot_id)
+        if raw is None:
+            return basic_knowledge(propositions), 0
+        record = json.loads(raw)
+        return [parse(t) for t in record["known"]], int(record["rounds"])
+
+    def _runner(self, session_id: str) -> _Runner:
+        with self._lock:
+            runner = self._runners.get(session_id)
+        if runner is None:
+            raise UnknownSession(f"no session {session_id!r} on this learner")
+        return runner
+
+    def get(self, session_id: str) -> Snapshot:
+        with self._lock:
+            runner = self._runners.get(session_id)
+        if runner is not None:
+            return runner.snapshot
+        raw = self.store.get("session", session_id)
+        if raw is None:
+            raise UnknownSession(f"no session {session_id!r}")
+        session = TeachingSession.from_bytes(raw)
+        return Snapshot(session, session.ranked(32))
+
+    def feedback(
+        self, session_id: str, value: float | None, text: str | None, step: int
+    ) -> Snapshot:
+        runner = self._runner(session_id)
+        if text is not None:
+            task = runner.session.task
+            names = sorted(runner.session.env.propositions)
+            understood = self.translator.translate(
+                text, names, self.teaching.top_q, task.praise, task.blame
+            )
+            if understood.kind == Kind.PRAISE:
+                value = 1.0
+            elif understood.kind == Kind.BLAME:
+                value = -1.0
+            else:
+                formulas = understood.formulas
+                runner.call(lambda s: s.instruct(formulas, step), self.teaching.robot_timeout)
+                return runner.snapshot
+        assert value is not None
+        signal = value
+        runner.call(lambda s: s.feedback(signal, step), self.teaching.robot_timeout)
+        return runner.snapshot
+
+    def finish(self, session_id: str) -> Snapshot:
+        runner = self._runner(session_id)
+        runner.call(self._finish, self.teaching.robot_timeout * 2)
+        return runner.snapshot
+
+    def _finish(self, session: TeachingSession) -> None:
+        restart = session.finish()
+        if restart is not None:
+            self._place(session, restart)
+            return
+        self._remember(session)
+
+    def replace(self, session_id: str, cell: Cell) -> Snapshot:
+        runner = self._runner(session_id)
+        runner.session.env.check_cell(cell)
+        runner.call(lambda s: self._place(s, cell), self.teaching.robot_timeout * 2)
+        return runner.snapshot
+
+    def _place(self, session: TeachingSession, cell: Cell) -> None:
+        try:
+            arrived = self.robots.place(session.task.robot_id, cell)
+        except (RobotUnreachable, RobotRefused) as exc:
+            session.problem = str(exc)
+            raise
+        session.problem = ""
+        session.begin_episode(arrived)
+
+    def _remember(self, session: TeachingSession) -> None:
+        """The learned pair goes to knowledge, and joins the robot's curriculum (K_{i+1})."""
+        task = session.task
+        known, rounds = self.curriculum(task.robot_id, session.env.propositions)
+        for text in session.learned:
+            formula = parse(text)
+            if formula not in known:
+                known.append(formula)
+            try:
+                self.knowledge.put(
+                    task.command,
+                    formula,
+                    session.env.name,
+                    task.trainer,
+                    task.robot_id,
+                    task.fleet,
+                    task.share,
+                )
+            except (PeerUnavailable, PeerRejected) as exc:
+                session.problem = f"the learned pair was not stored: {exc}"
+                log.error("session %s: %s", task.session_id, session.problem)
+        record = {"known": [to_infix(f) for f in known], "rounds": rounds + 1}
+        self.store.put("robot", task.robot_id, json.dumps(record).encode())
+        log.info(
+            "session %s: robot %s learned %r -> %s",
+            task.session_id,
+            task.robot_id,
+            task.command,
+            " | ".join(session.learned),
+        )
+
+    def watch(self, session_id: str, cancelled: threading.Event) -> Iterator[Snapshot | StepRecord]:
+        """The session now, then every step and change until it finishes or ``cancelled``."""
+        with self._lock:
+            runner = self._runners.get(session_id)
+        if runner is None:
+            yield self.get(session_id)
+            return
+        events: queue.Queue[Event] = queue.Queue()
+        with runner.lock:
+            runner.watchers.append(events)
+            first = runner.snapshot
+        try:
+            yield first
+            if first.session.status == Status.FINISHED:
+                return
+            while not cancelled.is_set():
+                try:
+                    event = events.get(timeout=0.5)
+                except queue.Empty:
+                    continue
+                if event is None:
+                    return
+                yield event
+        finally:
+            with runner.lock:
+                runner.watchers.remove(events)
+
+
+def new_session_id(robot_id: str) -> str:
+    return f"{robot_id}-{uuid.uuid4().hex[:8]}"

@@ -1,0 +1,138 @@
+"""The services a session talks to over gRPC: the translator and the knowledge store.
+
+Their failures become two errors the servicer maps to status codes: ``PeerRejected`` (the peer
+said the request is invalid, with its reason) and ``PeerUnavailable`` (down, slow, or broken).
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import grpc
+
+from ling.gltl.formula import Formula, to_infix
+from ling.gltl.parser import parse
+from ling.v1 import knowledge_pb2, knowledge_pb2_grpc, translator_pb2, translator_pb2_grpc
+
+
+class PeerUnavailable(RuntimeError):
+    pass
+
+
+class PeerRejected(ValueError):
+    pass
+
+
+class Kind(enum.Enum):
+    PRAISE = "praise"
+    BLAME = "blame"
+    INSTRUCTION = "instruction"
+
+
+_KINDS = {
+    translator_pb2.UTTERANCE_KIND_PRAISE: Kind.PRAISE,
+    translator_pb2.UTTERANCE_KIND_BLAME: Kind.BLAME,
+    translator_pb2.UTTERANCE_KIND_INSTRUCTION: Kind.INSTRUCTION,
+}
+
+
+@dataclass(frozen=True)
+class Understood:
+    """What the translator made of an utterance."""
+
+    kind: Kind
+    formulas: list[Formula]  # best first
+
+
+@dataclass(frozen=True)
+class Match:
+    formula: Formula
+    score: float  # similarity of the commands, [0, 1]
+
+
+@contextmanager
+def _calling(peer: str) -> Iterator[None]:
+    try:
+        yield
+    except grpc.RpcError as exc:
+        code, details = exc.code(), exc.details()
+        if code == grpc.StatusCode.INVALID_ARGUMENT:
+            raise PeerRejected(f"{peer}: {details}") from None
+        raise PeerUnavailable(f"{peer} failed ({code.name}): {details}") from None
+
+
+class TranslatorClient:
+    def __init__(self, address: str, timeout: float = 10.0) -> None:
+        self._channel = grpc.insecure_channel(address)
+        self._stub = translator_pb2_grpc.TranslatorStub(self._channel)
+        self.timeout = timeout
+
+    def close(self) -> None:
+        self._channel.close()
+
+    def translate(
+        self,
+        text: str,
+        propositions: Sequence[str],
+        k: int,
+        praise: Sequence[str] = (),
+        blame: Sequence[str] = (),
+    ) -> Understood:
+        request = translator_pb2.TranslateRequest(
+            text=text,
+            propositions=list(propositions),
+            top_k=k,
+            praise_examples=list(praise),
+            blame_examples=list(blame),
+        )
+        with _calling("translator"):
+            response = self._stub.Translate(request, timeout=self.timeout)
+        kind = _KINDS.get(response.kind, Kind.INSTRUCTION)
+        return Understood(kind, [parse(c.formula) for c in response.candidates])
+
+
+class KnowledgeClient:
+    def __init__(self, address: str, timeout: float = 10.0) -> None:
+        self._channel = grpc.insecure_channel(address)
+        self._stub = knowledge_pb2_grpc.KnowledgeStub(self._channel)
+        self.timeout = timeout
+
+    def close(self) -> None:
+        self._channel.close()
+
+    def lookup(
+        self, command: str, trainer: str, fleet: str, environment: str, k: int
+    ) -> list[Match]:
+        request = knowledge_pb2.LookupRequest(
+            command=command, trainer=trainer, fleet=fleet, environment=environment, k=k
+        )
+        with _calling("knowledge"):
+            response = self._stub.Lookup(request, timeout=self.timeout)
+        return [Match(parse(m.entry.formula), m.score) for m in response.matches]
+
+    def put(
+        self,
+        command: str,
+        formula: Formula,
+        environment: str,
+        trainer: str,
+        robot: str,
+        fleet: str,
+        share: bool,
+    ) -> str:
+        """Store a learned pair (shared with the fleet only by consent); returns its id."""
+        entry = knowledge_pb2.KnowledgeEntry(
+            command=command,
+            formula=to_infix(formula),
+            environment=environment,
+            trainer=trainer,
+            robot=robot,
+            fleet=fleet,
+            scope=knowledge_pb2.SCOPE_FLEET if share else knowledge_pb2.SCOPE_PRIVATE,
+        )
+        with _calling("knowledge"):
+            response = self._stub.Put(knowledge_pb2.PutRequest(entry=entry), timeout=self.timeout)
+        return str(response.entry.id)

@@ -1,0 +1,297 @@
+"""One teaching session (DESIGN.md, A teaching session; sec. 5.4.3) as plain state and steps.
+
+The hypotheses are the command's top p translations, the formulas of the top k similar known
+commands (both also the candidate pool of the sub-tree filter, Alg. 7) and the templates over
+what the robot knows, tau(K_i) (Fig. 4.1). LING (``algorithms.language``) learns from numeric
+feedback, praise and blame, and translated instructions.
+
+One departure from the seed, which starts every hypothesis at reward 0: a formula proposed by
+knowledge starts at ``KNOWLEDGE_PRIOR`` times the similarity of the commands, so that a robot
+told a command the fleet already taught it executes the known task without feedback (the
+point of sharing, sec. 5.4.3), while feedback still overturns a wrong match within a few
+signals.
+
+No I/O here: ``manager`` drives the robot and the peers and calls these methods from one thread
+per session. Everything round-trips through ``to_bytes`` so that a session survives a restart.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import time
+import zlib
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from learner.algorithms.base import cell_of
+from learner.algorithms.language import Language
+from ling.env import Action, Cell, Environment
+from ling.gltl.formula import Formula, to_infix
+from ling.gltl.parser import parse
+from ling.gltl.templates import hypotheses
+
+KNOWLEDGE_PRIOR = 5.0  # one more than the leaders' margin: an exact match leads alone
+
+
+class Status(enum.Enum):
+    RUNNING = "running"
+    RESTARTING = "restarting"  # acting in an episode the learner asked for (sec. 4.3.7)
+    WAITING = "waiting"  # every plausible task ended, or the episode hit its step limit
+    FINISHED = "finished"
+
+
+class SessionError(ValueError):
+    """A request this session cannot take in its state (FAILED_PRECONDITION)."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """What StartTask asked for."""
+
+    session_id: str
+    robot_id: str
+    command: str
+    trainer: str
+    fleet: str
+    share: bool
+    training: bool
+    step_seconds: float
+    praise: tuple[str, ...] = ()
+    blame: tuple[str, ...] = ()
+    round: int = 0  # of the robot's curriculum: tasks it learned before this one
+    started: float = field(default_factory=time.time)
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    step: int
+    cell: Cell
+    action: Action
+    vote_share: float
+    arrived: Cell
+    episode: int
+
+
+@dataclass(frozen=True)
+class Pending:
+    """An action sent to the robot and not yet observed: resolved on resume after a crash."""
+
+    sequence: int
+    action: Action
+    cell: Cell
+    vote_share: float
+
+
+@dataclass
+class TeachingSession:
+    task: Task
+    learner: Language
+    sources: dict[str, str]  # canonical formula -> where it came from
+    status: Status = Status.RUNNING
+    step: int = 0
+    episode: int = 1
+    episode_steps: int = 0
+    feedback_count: int = 0
+    learned: list[str] = field(default_factory=list)
+    sequence: int = 0  # of the last command sent
+    pending: Pending | None = None
+    problem: str = ""
+
+    @classmethod
+    def create(
+        cls,
+        task: Task,
+        env: Environment,
+        start: Cell,
+        last_sequence: int,
+        known: Sequence[Formula],
+        translated: Sequence[Formula],
+        matches: Sequence[tuple[Formula, float]],
+    ) -> TeachingSession:
+        sources: dict[str, str] = {}
+        for formulas, source in (
+            ([f for f, _ in matches], "knowledge"),
+            (translated, "translator"),
+            (hypotheses(known), "template"),
+        ):
+            for formula in formulas:
+                sources.setdefault(to_infix(formula), source)
+        formulas = [parse(text) for text in sources]
+        candidates = list(dict.fromkeys([*(f for f, _ in matches), *translated]))
+        learner = Language(
+            env=env,
+            formulas=formulas,
+            candidates=candidates,
+            training=task.training,
+            seed=zlib.crc32(task.session_id.encode()),
+        )
+        index = {f: i for i, f in enumerate(formulas)}
+        for formula, score in matches:
+            i = index[formula]
+            learner.reward[i] = max(learner.reward[i], KNOWLEDGE_PRIOR * score)
+        learner.begin_episode(start)
+        return cls(task, learner, sources, sequence=last_sequence)
+
+    @property
+    def env(self) -> Environment:
+        return self.learner.env
+
+    @property
+    def cell(self) -> Cell:
+        return self.learner.cell
+
+    @property
+    def acting(self) -> bool:
+        return self.status in (Status.RUNNING, Status.RESTARTING)
+
+    # --- steps -------------------------------------------------------------------------
+
+    def next_action(self) -> Pending:
+        """Choose the next action and remember it as sent (the caller sends it)."""
+        if not self.acting or self.pending is not None:
+            raise SessionError(f"session {self.task.session_id} is not ready to act")
+        action = self.learner.choose()
+        self.sequence += 1
+        self.pending = Pending(self.sequence, action, self.cell, self._vote_share(action))
+        return self.pending
+
+    def arrived(self, cell: Cell, episode_steps: int) -> StepRecord:
+        """The pending action was executed and the robot is in ``cell``."""
+        if self.pending is None:
+            raise SessionError("no action is pending")
+        sent, self.pending = self.pending, None
+        self.learner.observe(sent.action, cell)
+        self.step += 1
+        self.episode_steps += 1
+        if self._all_ended() or self.episode_steps >= episode_steps:
+            self.status = Status.WAITING
+        return StepRecord(self.step, sent.cell, sent.action, sent.vote_share, cell, self.episode)
+
+    def abandon(self) -> None:
+        """The pending action never reached the robot."""
+        self.pending = None
+
+    def _vote_share(self, action: Action) -> float:
+        weights = self.learner.weights()
+        if self.learner.focus:
+            weights = np.zeros_like(weights)
+            weights[self.learner.focus] = 1.0
+        optimal = self.learner.hypotheses.optimal()[action]
+        return float(weights[optimal].sum() / weights.sum())
+
+    def _all_ended(self) -> bool:
+        plausible = self.learner.focus or self.learner.leaders().tolist()
+        return bool(self.learner.hypotheses.ended()[plausible].all())
+
+    # --- the trainer ---------------------------------------------------------------------
+
+    def _check_feedback(self, about_step: int) -> None:
+        if self.status == Status.FINISHED:
+            raise SessionError(f"session {self.task.session_id} is finished")
+        if about_step and about_step != self.step:
+            raise SessionError(
+                f"feedback about step {about_step} arrived when step {self.step} was the "
+                "latest: it is not credited to another action"
+            )
+
+    def feedback(self, value: float, about_step: int = 0) -> None:
+        self._check_feedback(about_step)
+        self.learner.feedback(value)
+        self.feedback_count += 1
+
+    def instruct(self, translations: Sequence[Formula], about_step: int = 0) -> list[Formula]:
+        """An instruction's translations; those that passed the sub-tree filter are returned."""
+        self._check_feedback(about_step)
+        named = self.learner.instruct(translations)
+        for formula in named:
+            self.sources.setdefault(to_infix(formula), "instruction")
+        self.feedback_count += 1
+        return named
+
+    def finish(self) -> Cell | None:
+        """The finish signal: None when learned, else the cell to restart from."""
+        if self.status == Status.FINISHED:
+            raise SessionError(f"session {self.task.session_id} is finished")
+        self.learner.end_episode()
+        result = self.learner.finish()
+        if result.done or result.restart is None:
+            self.status = Status.FINISHED
+            self.learned = [to_infix(f) for f in result.learned]
+            return None
+        self.status = Status.RESTARTING
+        return result.restart
+
+    def begin_episode(self, cell: Cell) -> None:
+        """The robot was put in ``cell`` (Replace, or the restart a finish asked for)."""
+        if self.status == Status.FINISHED:
+            raise SessionError(f"session {self.task.session_id} is finished")
+        if self.episode_steps:
+            self.learner.end_episode()
+        self.learner.begin_episode(cell)
+        self.episode += 1
+        self.episode_steps = 0
+        if self.status == Status.WAITING:
+            self.status = Status.RUNNING
+
+    def ranked(self, limit: int) -> list[tuple[str, float, str]]:
+        """(formula, vote weight, source) of the ``limit`` best hypotheses, best first."""
+        weights = self.learner.weights()
+        order = np.argsort(-weights, kind="stable")[:limit]
+        texts = [to_infix(self.learner.formulas[i]) for i in order]
+        return [
+            (t, float(weights[i]), self.sources.get(t, "template"))
+            for t, i in zip(texts, order, strict=True)
+        ]
+
+    # --- checkpoints -----------------------------------------------------------------------
+
+    def to_bytes(self) -> bytes:
+        data: dict[str, Any] = {
+            "task": asdict(self.task),
+            "learner": json.loads(self.learner.to_bytes()),
+            "sources": self.sources,
+            "status": self.status.value,
+            "step": self.step,
+            "episode": self.episode,
+            "episode_steps": self.episode_steps,
+            "feedback_count": self.feedback_count,
+            "learned": self.learned,
+            "sequence": self.sequence,
+            "pending": None
+            if self.pending is None
+            else [
+                self.pending.sequence,
+                self.pending.action.value,
+                list(self.pending.cell),
+                self.pending.vote_share,
+            ],
+            "problem": self.problem,
+        }
+        return json.dumps(data, separators=(",", ":")).encode()
+
+    @classmethod
+    def from_bytes(cls, raw: bytes) -> TeachingSession:
+        data = json.loads(raw)
+        task = data["task"]
+        task = Task(**{**task, "praise": tuple(task["praise"]), "blame": tuple(task["blame"])})
+        pending = data["pending"]
+        return cls(
+            task=task,
+            learner=Language.from_bytes(json.dumps(data["learner"]).encode()),
+            sources=data["sources"],
+            status=Status(data["status"]),
+            step=data["step"],
+            episode=data["episode"],
+            episode_steps=data["episode_steps"],
+            feedback_count=data["feedback_count"],
+            learned=data["learned"],
+            sequence=data["sequence"],
+            pending=None
+            if pending is None
+            else Pending(pending[0], Action(pending[1]), cell_of(pending[2]), pending[3]),
+            problem=data["problem"],
+        )

@@ -1,0 +1,109 @@
+"""Where sessions are checkpointed: Redis in production, SQLite (WAL) on one machine.
+
+A learner writes a session's checkpoint after every step and every feedback signal, and marks
+the sessions that still run as active, so that a restarted learner (or another replica) resumes
+them (DESIGN.md, Services). A robot's curriculum, the formulas it knows (K_i), is kept here too.
+Records are opaque bytes under a kind ("session", "robot") and an id.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+from pathlib import Path
+from typing import Protocol
+
+import redis
+
+
+class Store(Protocol):
+    def put(self, kind: str, key: str, data: bytes, active: bool = False) -> None:
+        """Write a record; ``active`` records are those ``active()`` lists."""
+
+    def get(self, kind: str, key: str) -> bytes | None: ...
+
+    def active(self, kind: str) -> list[bytes]:
+        """Every active record of ``kind``."""
+
+    def close(self) -> None: ...
+
+
+class SqliteStore:
+    """One file; safe for the threads of one process (a lock around one connection)."""
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._db = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute("PRAGMA synchronous=NORMAL")  # durable across process crashes
+        self._db.execute(
+            "CREATE TABLE IF NOT EXISTS records (kind TEXT NOT NULL, key TEXT NOT NULL,"
+            " active INTEGER NOT NULL, data BLOB NOT NULL, PRIMARY KEY (kind, key))"
+        )
+        self._lock = threading.Lock()
+
+    def put(self, kind: str, key: str, data: bytes, active: bool = False) -> None:
+        with self._lock:
+            self._db.execute(
+                "INSERT INTO records VALUES (?, ?, ?, ?) ON CONFLICT (kind, key)"
+                " DO UPDATE SET active = excluded.active, data = excluded.data",
+                (kind, key, int(active), data),
+            )
+
+    def get(self, kind: str, key: str) -> bytes | None:
+        with self._lock:
+            row = self._db.execute(
+                "SELECT data FROM records WHERE kind = ? AND key = ?", (kind, key)
+            ).fetchone()
+        return None if row is None else bytes(row[0])
+
+    def active(self, kind: str) -> list[bytes]:
+        with self._lock:
+            rows = self._db.execute(
+                "SELECT data FROM records WHERE kind = ? AND active = 1 ORDER BY key", (kind,)
+            ).fetchall()
+        return [bytes(r[0]) for r in rows]
+
+    def close(self) -> None:
+        with self._lock:
+            self._db.close()
+
+
+class RedisStore:
+    """A string per record and a set of the active ones per kind, written together (MULTI)."""
+
+    def __init__(self, url: str, prefix: str = "ling:learner") -> None:
+        self._redis = redis.Redis.from_url(url)
+        self._prefix = prefix
+        self._redis.ping()  # fail at start, not at the first checkpoint
+
+    def _key(self, kind: str, key: str) -> str:
+        return f"{self._prefix}:{kind}:{key}"
+
+    def _active(self, kind: str) -> str:
+        return f"{self._prefix}:active:{kind}"
+
+    def put(self, kind: str, key: str, data: bytes, active: bool = False) -> None:
+        with self._redis.pipeline(transaction=True) as pipe:
+            pipe.set(self._key(kind, key), data)
+            if active:
+                pipe.sadd(self._active(kind), key)
+            else:
+                pipe.srem(self._active(kind), key)
+            pipe.execute()
+
+    def get(self, kind: str, key: str) -> bytes | None:
+        data = self._redis.get(self._key(kind, key))
+        return None if data is None else bytes(data)  # type: ignore[arg-type]
+
+    def active(self, kind: str) -> list[bytes]:
+        keys = sorted(k.decode() for k in self._redis.smembers(self._active(kind)))  # type: ignore[union-attr]
+        values = self._redis.mget([self._key(kind, k) for k in keys]) if keys else []
+        return [bytes(v) for v in values if v is not None]  # type: ignore[union-attr]
+
+    def close(self) -> None:
+        self._redis.close()
+
+
+def open_store(redis_url: str | None, prefix: str, database: Path) -> Store:
+    return RedisStore(redis_url, prefix) if redis_url else SqliteStore(database)

@@ -1,0 +1,143 @@
+"""A teaching session as plain state: hypotheses from three sources, steps, feedback, finish."""
+
+from __future__ import annotations
+
+
+import pytest
+
+from learner.session import KNOWLEDGE_PRIOR, SessionError, Status, Task, TeachingSession
+from ling.env import LIVING_ROOM
+from ling.gltl.parser import parse
+from ling.gltl.solve import solve
+from ling.gltl.templates import basic_knowledge
+from ling.trainers import SimulatedTrainer
+
+KNOWN = basic_knowledge(LIVING_ROOM.propositions)
+
+
+def task(training: bool = True, session_id: str = "kuri-1-test") -> Task:
+    return Task(
+        session_id,
+        "kuri-1",
+        "go to the window then the fridge",
+        "ann",
+        "home",
+        share=True,
+        training=training,
+        step_seconds=0.0,
+    )
+
+
+def make(training: bool = True, matches: tuple[tuple[str, float], ...] = ()) -> TeachingSession:
+    return TeachingSession.create(
+        task(training),
+        LIVING_ROOM,
+        (3, 0),
+        last_sequence=7,
+        known=KNOWN,
+        translated=[parse("F window"), parse("F (window & F fridge)")],
+        matches=[(parse(f), s) for f, s in matches],
+    )
+
+
+def walk(session: TeachingSession, steps: int) -> list[str]:
+    actions = []
+    for _ in range(steps):
+        if not session.acting:
+            break
+        pending = session.next_action()
+        actions.append(pending.action.name)
+        session.arrived(LIVING_ROOM.move(session.cell, pending.action), episode_steps=40)
+    return actions
+
+
+def test_sources_sequence_and_the_knowledge_prior() -> None:
+    session = make(matches=(("G F (window & F fridge)", 1.0),))
+    assert session.sources["G F (window & F fridge)"] == "knowledge"
+    assert session.sources["F window"] == "translator"  # also a template: the first source wins
+    assert session.sources["F charger"] == "template"
+    best, weight, source = session.ranked(3)[0]
+    assert (best, source) == ("G F (window & F fridge)", "knowledge")
+    i = session.learner.formulas.index(parse(best))
+    assert session.learner.reward[i] == KNOWLEDGE_PRIOR
+    assert session.next_action().sequence == 8  # above the robot's last sequence
+
+
+def test_execution_mode_follows_a_known_task_without_feedback() -> None:
+    session = make(training=False, matches=(("F (window & F fridge)", 1.0),))
+    walk(session, 40)
+    target = solve(parse("F (window & F fridge)"), LIVING_ROOM)
+    state = target.start((3, 0))
+    for cell in session.learner.trajectory[1:]:
+        state = target.progress(state, cell)
+    assert target.ended(state), session.learner.trajectory
+    assert session.status == Status.WAITING  # the known task ended: the robot waits
+    assert session.feedback_count == 0
+
+
+def test_late_feedback_is_refused_not_credited_to_another_action() -> None:
+    session = make()
+    walk(session, 2)
+    session.feedback(1.0, about_step=2)
+    with pytest.raises(SessionError, match="step 1"):
+        session.feedback(-1.0, about_step=1)
+    assert session.feedback_count == 1
+
+
+def test_a_simulated_trainer_teaches_the_command() -> None:
+    session = make()
+    target = solve(parse("F (window & F fridge)"), LIVING_ROOM)
+    trainer = SimulatedTrainer(target, seed=3)
+    starts = [(3, 0), (2, 1), (3, 2), (1, 0), (3, 3), (2, 2), (3, 1), (2, 0)] * 5
+    for start in starts:
+        session.begin_episode(start)
+        trainer.start_episode(start)
+        while session.acting and not trainer.episode_ended:
+            pending = session.next_action()
+            cell = LIVING_ROOM.move(session.cell, pending.action)
+            session.arrived(cell, episode_steps=30)
+            said = trainer.react(pending.action, cell)
+            if said is not None:
+                session.feedback(said.value, about_step=session.step)
+        trainer.end_episode()
+        if trainer.wants_finish:
+            break
+    restart = session.finish()
+    while restart is not None:  # ambiguous: restart where the leaders disagree
+        assert session.status == Status.RESTARTING
+        session.begin_episode(restart)
+        trainer.start_episode(restart)
+        while session.acting and not trainer.episode_ended:
+            pending = session.next_action()
+            cell = LIVING_ROOM.move(session.cell, pending.action)
+            session.arrived(cell, episode_steps=30)
+            said = trainer.react(pending.action, cell)
+            if said is not None:
+                session.feedback(said.value)
+        restart = session.finish()
+    assert session.status == Status.FINISHED
+    assert session.learned and session.learned[0] == "F (window & F fridge)"
+    with pytest.raises(SessionError, match="finished"):
+        session.feedback(1.0)
+
+
+def test_an_instruction_through_the_subtree_filter_names_its_source() -> None:
+    session = make()
+    walk(session, 1)
+    named = session.instruct([parse("F fridge"), parse("F oven")])
+    assert named == [parse("F fridge")]  # a sub-formula of a candidate; F oven is not
+    assert session.sources["F fridge"] in ("template", "instruction")
+
+
+def test_a_checkpoint_resumes_to_identical_next_actions() -> None:
+    session = make()
+    walk(session, 3)
+    session.feedback(-1.0)
+    session.next_action()  # in flight when the checkpoint is written
+    raw = session.to_bytes()
+    resumed = TeachingSession.from_bytes(raw)
+    assert resumed.to_bytes() == raw and resumed.pending == session.pending
+    for s in (session, resumed):
+        assert s.pending is not None
+        s.arrived(LIVING_ROOM.move(s.cell, s.pending.action), episode_steps=40)
+    assert walk(resumed, 8) == walk(session, 8)
