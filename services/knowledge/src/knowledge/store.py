@@ -1,0 +1,169 @@
+"""The store interface: the source of truth, with its change feed, behind one class.
+
+What a put, a scope change or a delete does to an entry is decided here, once, for every
+backend; a backend only provides the atomic read-decide-write-append (``_write``) and reads.
+Every write appends a ``Change`` to the feed; its revision increases (``revision_order``).
+The feed keeps about the last ``FEED_LENGTH`` changes: a replica further behind must restart.
+"""
+
+from __future__ import annotations
+
+import abc
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import replace
+
+from knowledge.entries import (
+    Change,
+    ChangeKind,
+    Draft,
+    Entry,
+    FailedPrecondition,
+    NotFound,
+    PermissionDenied,
+    Scope,
+)
+
+FEED_LENGTH = 1_000_000
+DEFAULT_PAGE = 100
+MAX_PAGE = 1_000
+
+#: Given the entry as stored (None if absent), what to write, or None to write nothing.
+Decision = Callable[[Entry | None], tuple[ChangeKind, Entry] | None]
+
+
+def now_us() -> int:
+    return time.time_ns() // 1_000
+
+
+def taught(existing: Entry | None, draft: Draft, now: int) -> Entry:
+    """The entry after a put: new, or counted once more.
+
+    ``created`` and the first robot and fleet stay (a fleet is adopted if there was none); a put
+    shared with the fleet is the trainer's consent and shares the entry, a private put never
+    revokes (that takes ``Revoke``).
+    """
+    if existing is None:
+        return Entry(
+            id=draft.id,
+            command=draft.command,
+            formula=draft.formula,
+            environment=draft.environment,
+            trainer=draft.trainer,
+            robot=draft.robot,
+            fleet=draft.fleet,
+            scope=draft.scope,
+            taught_count=1,
+            used_count=0,
+            created=now,
+            updated=now,
+        )
+    return replace(
+        existing,
+        robot=existing.robot or draft.robot,
+        fleet=existing.fleet or draft.fleet,
+        scope=Scope.FLEET if draft.scope is Scope.FLEET else existing.scope,
+        taught_count=existing.taught_count + 1,
+        updated=max(now, existing.updated),
+    )
+
+
+def owned(existing: Entry | None, entry_id: str, trainer: str) -> Entry:
+    """The entry if ``trainer`` taught it; only they may share, revoke or delete it."""
+    if existing is None:
+        raise NotFound(f"no entry {entry_id}")
+    if existing.trainer != trainer:
+        raise PermissionDenied(f"entry {entry_id} belongs to another trainer")
+    return existing
+
+
+def rescoped(existing: Entry | None, entry_id: str, trainer: str, scope: Scope) -> Entry | None:
+    """The entry with its new scope, or None when it has that scope already."""
+    entry = owned(existing, entry_id, trainer)
+    if entry.scope is scope:
+        return None
+    if scope is Scope.FLEET and not entry.fleet:
+        raise FailedPrecondition(f"entry {entry_id} has no fleet to share with")
+    return replace(entry, scope=scope, updated=max(now_us(), entry.updated))
+
+
+class Store(abc.ABC):
+    """Entries and their change feed. Thread-safe; several processes may share one backend."""
+
+    def put(self, draft: Draft) -> tuple[Change, bool]:
+        """Store or count a teaching; True when the entry is new."""
+        before, change = self._write(
+            draft.id, lambda old: (ChangeKind.PUT, taught(old, draft, now_us()))
+        )
+        assert change is not None  # a put always writes
+        return change, before is None
+
+    def set_scope(self, entry_id: str, trainer: str, scope: Scope) -> tuple[Entry, Change | None]:
+        """Share or revoke; no change (None) when the entry has that scope already."""
+
+        def decide(old: Entry | None) -> tuple[ChangeKind, Entry] | None:
+            new = rescoped(old, entry_id, trainer, scope)
+            return None if new is None else (ChangeKind.SCOPE, new)
+
+        before, change = self._write(entry_id, decide)
+        if change is not None:
+            return change.entry, change
+        assert before is not None  # rescoped() raised otherwise
+        return before, None
+
+    def delete(self, entry_id: str, trainer: str) -> Change:
+        """Delete; the change carries the entry as it was."""
+        _, change = self._write(
+            entry_id, lambda old: (ChangeKind.DELETE, owned(old, entry_id, trainer))
+        )
+        assert change is not None
+        return change
+
+    def list_entries(
+        self, trainer: str, fleet: str, page_size: int, page_token: str
+    ) -> tuple[list[Entry], str]:
+        """A page of the entries ``trainer`` may see, by id, and the next page's token.
+
+        The token is the last id of the page, '' after the last page; page_size 0 means
+        DEFAULT_PAGE, at most MAX_PAGE.
+        """
+        size = min(page_size or DEFAULT_PAGE, MAX_PAGE)
+        entries = self._visible(trainer, fleet, page_token, size + 1)
+        if len(entries) > size:
+            return entries[:size], entries[size - 1].id
+        return entries, ""
+
+    @abc.abstractmethod
+    def _write(self, entry_id: str, decide: Decision) -> tuple[Entry | None, Change | None]:
+        """Atomically: read the entry, decide, write it (or delete it), append the change.
+
+        ``decide`` may raise to refuse, and may run more than once (optimistic retries).
+        Returns the entry as it was and the change appended (None when nothing was written).
+        """
+
+    @abc.abstractmethod
+    def _visible(self, trainer: str, fleet: str, after: str, limit: int) -> list[Entry]:
+        """Up to ``limit`` entries with id > ``after``, by id: the trainer's own and those
+        shared with ``fleet``."""
+
+    @abc.abstractmethod
+    def get(self, entry_id: str) -> Entry | None: ...
+
+    @abc.abstractmethod
+    def entries(self) -> Iterator[Entry]:
+        """Every entry, for loading an index (not a snapshot: follow the feed from ``head``)."""
+
+    @abc.abstractmethod
+    def mark_used(self, entry_ids: Sequence[str]) -> dict[str, int]:
+        """Count one use of each entry; the new counts of those still there. Not a change."""
+
+    @abc.abstractmethod
+    def head(self) -> str:
+        """The revision of the last change (a revision before any when there is none)."""
+
+    @abc.abstractmethod
+    def changes(self, after: str, timeout: float) -> list[Change]:
+        """The changes after revision ``after``, in order; waits up to ``timeout`` s for one."""
+
+    @abc.abstractmethod
+    def close(self) -> None: ...

@@ -1,0 +1,121 @@
+"""Knowledge entries: normalization, ids, validation, the put and scope rules of every store."""
+
+from __future__ import annotations
+
+import pytest
+
+from knowledge.entries import (
+    MAX_COMMAND,
+    Entry,
+    FailedPrecondition,
+    InvalidRequest,
+    NotFound,
+    PermissionDenied,
+    Scope,
+    check_id,
+    draft,
+    normalize,
+    query,
+    revision_order,
+)
+from knowledge.store import rescoped, taught
+
+
+def teach(
+    command: str = "go to the kitchen",
+    formula: str = "F table",
+    trainer: str = "alice",
+    fleet: str = "home",
+    scope: Scope = Scope.PRIVATE,
+    environment: str = "living_room",
+) -> Entry:
+    return taught(None, draft(command, formula, environment, trainer, "kuri-1", fleet, scope), 7)
+
+
+def test_normalization_ignores_case_punctuation_and_spacing() -> None:
+    assert normalize("  Go to the KITCHEN!!  then,   rest.") == "go to the kitchen then rest"
+    assert normalize("Don’t touch the oven") == "don't touch the oven"
+    assert normalize("visit_the_fridge") == "visit the fridge"
+    assert normalize("?!") == ""
+
+
+def test_the_id_is_the_teaching_normalized() -> None:
+    one = draft(
+        "Go to the kitchen!", "F(table)", "living_room", "alice", "r1", "home", Scope.PRIVATE
+    )
+    two = draft("go to the  kitchen", "F table", "living_room", "alice", "r2", "f2", Scope.FLEET)
+    assert one.id == two.id and len(one.id) == 32 and "/" not in one.id
+    assert one.formula == "F table"  # the canonical printing is stored
+    for other in (
+        draft("go to the kitchen", "F fridge", "living_room", "alice", "", "", Scope.PRIVATE),
+        draft("go to the kitchen", "F table", "grid5", "alice", "", "", Scope.PRIVATE),
+        draft("go to the kitchen", "F table", "living_room", "bob", "", "", Scope.PRIVATE),
+        draft("go to the fridge", "F table", "living_room", "alice", "", "", Scope.PRIVATE),
+    ):
+        assert other.id != one.id
+
+
+@pytest.mark.parametrize(
+    ("command", "formula", "trainer", "fleet", "scope", "reason"),
+    [
+        ("", "F table", "alice", "", Scope.PRIVATE, "1 to 1,000"),
+        ("   ", "F table", "alice", "", Scope.PRIVATE, "1 to 1,000"),
+        ("x" * (MAX_COMMAND + 1), "F table", "alice", "", Scope.PRIVATE, "1 to 1,000"),
+        ("...", "F table", "alice", "", Scope.PRIVATE, "no words"),
+        ("go", "F (", "alice", "", Scope.PRIVATE, "does not parse"),
+        ("go", "F table", "", "", Scope.PRIVATE, "trainer"),
+        ("go", "F table", "alice", "", Scope.FLEET, "needs a fleet"),
+    ],
+)
+def test_bad_teachings_are_refused_with_the_reason(
+    command: str, formula: str, trainer: str, fleet: str, scope: Scope, reason: str
+) -> None:
+    with pytest.raises(InvalidRequest, match=reason):
+        draft(command, formula, "living_room", trainer, "kuri-1", fleet, scope)
+
+
+def test_query_and_id_validation() -> None:
+    assert query("go home", "alice", "", "", 50).k == 50
+    for k in (0, 51):
+        with pytest.raises(InvalidRequest, match="k must be"):
+            query("go home", "alice", "", "", k)
+    with pytest.raises(InvalidRequest, match="trainer"):
+        query("go home", " ", "", "", 5)
+    with pytest.raises(InvalidRequest, match="'/'"):
+        check_id("a/b")
+    with pytest.raises(InvalidRequest, match="empty"):
+        check_id("")
+
+
+def test_a_put_again_counts_keeps_created_and_only_widens_the_scope() -> None:
+    first = teach(fleet="")
+    again = draft(
+        "Go to the kitchen", "F table", "living_room", "alice", "kuri-2", "home", Scope.FLEET
+    )
+    shared = taught(first, again, 9)
+    assert (shared.id, shared.taught_count, shared.created, shared.updated) == (first.id, 2, 7, 9)
+    assert shared.scope is Scope.FLEET and shared.fleet == "home"  # adopted: there was none
+    assert shared.robot == "kuri-1" and shared.command == "go to the kitchen"
+    private = draft("go to the kitchen", "F table", "living_room", "alice", "", "", Scope.PRIVATE)
+    assert taught(shared, private, 8).scope is Scope.FLEET  # a private put never revokes
+    assert taught(shared, private, 8).updated == 9  # and time does not run backwards
+
+
+def test_only_the_trainer_changes_the_scope_and_only_with_a_fleet() -> None:
+    entry = teach()
+    assert rescoped(entry, entry.id, "alice", Scope.PRIVATE) is None  # nothing to change
+    shared = rescoped(entry, entry.id, "alice", Scope.FLEET)
+    assert shared is not None and shared.scope is Scope.FLEET
+    with pytest.raises(PermissionDenied):
+        rescoped(entry, entry.id, "bob", Scope.FLEET)
+    with pytest.raises(NotFound):
+        rescoped(None, entry.id, "alice", Scope.FLEET)
+    with pytest.raises(FailedPrecondition):
+        rescoped(teach(fleet=""), entry.id, "alice", Scope.FLEET)
+
+
+def test_fields_round_trip_and_revisions_compare_as_numbers() -> None:
+    entry = teach(scope=Scope.FLEET)
+    assert Entry.from_fields({k: str(v) for k, v in entry.fields().items()}) == entry
+    assert revision_order("10") > revision_order("9")
+    assert revision_order("1734-10") > revision_order("1734-9") > revision_order("999-0")
