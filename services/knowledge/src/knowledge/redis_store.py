@@ -1,0 +1,152 @@
+"""The production store: Redis hashes and sorted sets, a stream as the change feed.
+
+Plain Redis (7.0 and later), no module. Keys, all under one hash tag ``{prefix}`` so that they
+land in one Cluster slot:
+
+| key | type | holds |
+|---|---|---|
+| ``{prefix}:entry:<id>`` | hash | the entry's fields (``Entry.fields``) |
+| ``{prefix}:ids`` | sorted set, score 0 | every id, for loading in pages (by lex order) |
+| ``{prefix}:trainer:<trainer>`` | sorted set, score 0 | the ids a trainer taught |
+| ``{prefix}:fleet:<fleet>`` | sorted set, score 0 | the ids shared with a fleet |
+| ``{prefix}:changes`` | stream | the change feed: ``kind`` and the entry's fields |
+
+A write is an optimistic transaction: WATCH the entry, read it, decide, then MULTI: write, index,
+XADD (trimmed to about ``FEED_LENGTH``); EXEC, and again from the read if the entry changed in
+between. The revision is the stream id.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from typing import Any, cast
+
+import redis
+from redis.typing import EncodableT, FieldT
+
+from knowledge.entries import Change, ChangeKind, Entry, Scope
+from knowledge.store import FEED_LENGTH, Decision, Store
+
+_BATCH = 1_000
+_RETRIES = 20
+# HINCRBY would create a hash for an entry deleted in the meantime; -1 marks one that is gone.
+_MARK_USED = """
+local counts = {}
+for i, key in ipairs(KEYS) do
+  if redis.call('EXISTS', key) == 1 then
+    counts[i] = redis.call('HINCRBY', key, 'used_count', 1)
+  else
+    counts[i] = -1
+  end
+end
+return counts
+"""
+
+
+class RedisStore(Store):
+    def __init__(self, url: str, prefix: str) -> None:
+        self._redis = redis.Redis.from_url(url, decode_responses=True)
+        self._prefix = prefix
+        self._stream = self._key("changes")
+        self._mark_used = self._redis.register_script(_MARK_USED)
+
+    def _key(self, *parts: str) -> str:
+        return ":".join((f"{{{self._prefix}}}", *parts))
+
+    def _write(self, entry_id: str, decide: Decision) -> tuple[Entry | None, Change | None]:
+        key = self._key("entry", entry_id)
+        for _ in range(_RETRIES):
+            with self._redis.pipeline() as pipe:
+                try:
+                    pipe.watch(key)  # type: ignore[no-untyped-call]  # redis-py leaves it untyped
+                    fields = cast(dict[str, str], pipe.hgetall(key))
+                    before = Entry.from_fields(fields) if fields else None
+                    decision = decide(before)
+                    if decision is None:
+                        return before, None
+                    kind, entry = decision
+                    pipe.multi()
+                    self._index(pipe, kind, entry)
+                    pipe.xadd(
+                        self._stream,
+                        cast("dict[FieldT, EncodableT]", {"kind": kind.value, **entry.fields()}),
+                        maxlen=FEED_LENGTH,
+                        approximate=True,
+                    )
+                    revision = pipe.execute()[-1]
+                    return before, Change(kind, entry, str(revision))
+                except redis.WatchError:
+                    continue
+        raise RuntimeError(f"entry {entry_id} changed {_RETRIES} times while being written")
+
+    def _index(self, pipe: redis.client.Pipeline, kind: ChangeKind, entry: Entry) -> None:
+        """Queue the writes of one change: the hash and the sorted sets that find it."""
+        key = self._key("entry", entry.id)
+        own = (self._key("ids"), self._key("trainer", entry.trainer))
+        shared = self._key("fleet", entry.fleet)
+        if kind is ChangeKind.DELETE:
+            pipe.delete(key)
+            for index in (*own, shared):
+                pipe.zrem(index, entry.id)
+            return
+        pipe.hset(key, mapping=entry.fields())
+        for index in own:
+            pipe.zadd(index, {entry.id: 0})
+        if entry.scope is Scope.FLEET:
+            pipe.zadd(shared, {entry.id: 0})
+        else:
+            pipe.zrem(shared, entry.id)
+
+    def _visible(self, trainer: str, fleet: str, after: str, limit: int) -> list[Entry]:
+        low = f"({after}" if after else "-"
+        ids = set(self._range(self._key("trainer", trainer), low, limit))
+        if fleet:
+            ids.update(self._range(self._key("fleet", fleet), low, limit))
+        return self._load(sorted(ids)[:limit])
+
+    def get(self, entry_id: str) -> Entry | None:
+        found = self._load([entry_id])
+        return found[0] if found else None
+
+    def entries(self) -> Iterator[Entry]:
+        low = "-"
+        while ids := self._range(self._key("ids"), low, _BATCH):
+            yield from self._load(ids)
+            low = f"({ids[-1]}"
+
+    def mark_used(self, entry_ids: Sequence[str]) -> dict[str, int]:
+        if not entry_ids:
+            return {}
+        keys = [self._key("entry", entry_id) for entry_id in entry_ids]
+        counts = cast(list[int], self._mark_used(keys=keys))
+        return {i: int(n) for i, n in zip(entry_ids, counts, strict=True) if int(n) >= 0}
+
+    def head(self) -> str:
+        last = cast(list[tuple[str, Any]], self._redis.xrevrange(self._stream, count=1))
+        return last[0][0] if last else "0-0"
+
+    def changes(self, after: str, timeout: float) -> list[Change]:
+        block = max(1, int(timeout * 1_000))  # 0 would block forever
+        read = cast(
+            list[tuple[str, list[tuple[str, dict[str, str]]]]],
+            self._redis.xread({self._stream: after}, count=_BATCH, block=block),
+        )
+        return [
+            Change(ChangeKind(fields.pop("kind")), Entry.from_fields(fields), revision)
+            for _, messages in read
+            for revision, fields in messages
+        ]
+
+    def close(self) -> None:
+        self._redis.close()
+
+    def _range(self, key: str, low: str, limit: int) -> list[str]:
+        return cast(list[str], self._redis.zrangebylex(key, low, "+", start=0, num=limit))
+
+    def _load(self, ids: Sequence[str]) -> list[Entry]:
+        """The entries of ``ids`` in order, skipping any deleted meanwhile."""
+        with self._redis.pipeline(transaction=False) as pipe:
+            for entry_id in ids:
+                pipe.hgetall(self._key("entry", entry_id))
+            found = cast(list[dict[str, str]], pipe.execute())
+        return [Entry.from_fields(fields) for fields in found if fields]

@@ -1,0 +1,253 @@
+"""The knowledge stores, one suite over both backends: SQLite in tmp_path and the real Redis.
+
+Redis must be running on 127.0.0.1:6379 (CI starts it); nothing is skipped when it is not.
+Every test uses keys under a prefix of its own and deletes them afterwards.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+import redis
+
+from knowledge.entries import (
+    ChangeKind,
+    Draft,
+    FailedPrecondition,
+    NotFound,
+    PermissionDenied,
+    Scope,
+    draft,
+    query,
+    revision_order,
+)
+from knowledge.redis_store import RedisStore
+from knowledge.replica import Replica
+from knowledge.sqlite_store import SqliteStore
+from knowledge.store import Store
+
+REDIS_URL = "redis://127.0.0.1:6379/0"
+OpenStore = Callable[[], Store]
+
+
+@contextmanager
+def redis_prefix() -> Iterator[str]:
+    """A fresh key prefix; its keys are deleted afterwards."""
+    prefix = f"test:knowledge:{uuid.uuid4().hex}"
+    try:
+        yield prefix
+    finally:
+        with redis.Redis.from_url(REDIS_URL) as client:
+            keys = list(client.scan_iter(match=f"{{{prefix}}}:*", count=1_000))
+            if keys:
+                client.delete(*keys)
+
+
+@pytest.fixture(params=["sqlite", "redis"])
+def open_store(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[OpenStore]:
+    """Opens stores on one fresh backend; two of them are two replicas' views of it."""
+    opened: list[Store] = []
+    with redis_prefix() as prefix:
+
+        def open_one() -> Store:
+            store: Store = (
+                SqliteStore(tmp_path / "knowledge.db")
+                if request.param == "sqlite"
+                else RedisStore(REDIS_URL, prefix)
+            )
+            opened.append(store)
+            return store
+
+        yield open_one
+        for store in opened:
+            store.close()
+
+
+def teaching(
+    command: str = "go to the kitchen",
+    formula: str = "F table",
+    trainer: str = "alice",
+    fleet: str = "home",
+    scope: Scope = Scope.PRIVATE,
+) -> Draft:
+    return draft(command, formula, "living_room", trainer, "kuri-1", fleet, scope)
+
+
+def test_a_put_again_counts_and_keeps_the_id_and_creation(open_store: OpenStore) -> None:
+    store = open_store()
+    first, created = store.put(teaching("Go to the kitchen!", "F(table)"))
+    assert created and first.kind is ChangeKind.PUT
+    assert (first.entry.taught_count, first.entry.used_count, first.entry.formula) == (
+        1,
+        0,
+        "F table",
+    )
+    again, created = store.put(teaching())
+    assert not created
+    assert again.entry.id == first.entry.id and again.entry.taught_count == 2
+    assert again.entry.created == first.entry.created <= again.entry.updated
+    assert again.entry.command == "Go to the kitchen!"  # as first said
+    other, created = store.put(teaching(trainer="bob"))
+    assert created and other.entry.id != first.entry.id
+    assert store.get(first.entry.id) == again.entry
+
+
+def test_concurrent_puts_of_one_entry_are_all_counted(open_store: OpenStore) -> None:
+    stores = [open_store(), open_store()]
+
+    def put_many(store: Store) -> None:
+        for _ in range(15):
+            store.put(teaching())
+
+    threads = [threading.Thread(target=put_many, args=(s,)) for s in stores for _ in range(2)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    entry = stores[0].get(teaching().id)
+    assert entry is not None and entry.taught_count == 60
+
+
+def test_sharing_takes_the_trainers_consent(open_store: OpenStore) -> None:
+    store = open_store()
+    entry = store.put(teaching())[0].entry
+    with pytest.raises(PermissionDenied):
+        store.set_scope(entry.id, "bob", Scope.FLEET)
+    with pytest.raises(NotFound):
+        store.set_scope("nope", "alice", Scope.FLEET)
+    shared, change = store.set_scope(entry.id, "alice", Scope.FLEET)
+    assert shared.scope is Scope.FLEET and change is not None
+    assert change.kind is ChangeKind.SCOPE and change.entry == shared
+    unchanged, change = store.set_scope(entry.id, "alice", Scope.FLEET)
+    assert unchanged == shared and change is None  # nothing written, nothing in the feed
+    assert store.put(teaching())[0].entry.scope is Scope.FLEET  # a private put never revokes
+    revoked, _ = store.set_scope(entry.id, "alice", Scope.PRIVATE)
+    assert revoked.scope is Scope.PRIVATE
+    assert store.put(teaching(scope=Scope.FLEET))[0].entry.scope is Scope.FLEET  # consent
+    lonely = store.put(teaching("rest", "F charger", fleet=""))[0].entry
+    with pytest.raises(FailedPrecondition):
+        store.set_scope(lonely.id, "alice", Scope.FLEET)
+
+
+def test_delete_only_by_the_trainer(open_store: OpenStore) -> None:
+    store = open_store()
+    entry = store.put(teaching())[0].entry
+    with pytest.raises(PermissionDenied):
+        store.delete(entry.id, "bob")
+    change = store.delete(entry.id, "alice")
+    assert change.kind is ChangeKind.DELETE and change.entry == entry  # as it was
+    assert store.get(entry.id) is None
+    with pytest.raises(NotFound):
+        store.delete(entry.id, "alice")
+    assert store.list_entries("alice", "home", 0, "") == ([], "")
+    assert store.put(teaching())[1]  # taught again: a new entry
+
+
+def test_used_counts_are_counted_but_are_no_change(open_store: OpenStore) -> None:
+    store = open_store()
+    entry = store.put(teaching())[0].entry
+    head = store.head()
+    assert store.mark_used([entry.id, entry.id[::-1]]) == {entry.id: 1}
+    assert store.mark_used([entry.id]) == {entry.id: 2}
+    assert store.head() == head
+    assert store.get(entry.id).used_count == 2  # type: ignore[union-attr]
+    assert store.get(entry.id[::-1]) is None  # counting a missing entry does not create it
+
+
+def test_list_pages_through_own_and_fleet_entries_only(open_store: OpenStore) -> None:
+    store = open_store()
+    visible = set()
+    for i in range(5):
+        visible.add(store.put(teaching(f"task {i}"))[0].entry.id)
+        visible.add(store.put(teaching(f"task {i}", trainer="bob", scope=Scope.FLEET))[0].entry.id)
+        store.put(teaching(f"task {i}", trainer="carol"))  # private to carol
+        store.put(teaching(f"task {i}", trainer="dave", fleet="lab", scope=Scope.FLEET))
+    pages, token = [], ""
+    while True:
+        page, token = store.list_entries("alice", "home", 3, token)
+        pages.append(page)
+        if not token:
+            break
+    assert [len(p) for p in pages] == [3, 3, 3, 1]
+    ids = [e.id for page in pages for e in page]
+    assert ids == sorted(visible)
+    assert [e.trainer for e in store.list_entries("alice", "", 100, "")[0]] == ["alice"] * 5
+    assert len(store.list_entries("erin", "home", 0, "")[0]) == 5  # bob's shared ones
+
+
+def test_the_change_feed_is_in_order_with_increasing_revisions(open_store: OpenStore) -> None:
+    store = open_store()
+    start = store.head()
+    entry = store.put(teaching())[0].entry
+    store.put(teaching())
+    store.set_scope(entry.id, "alice", Scope.FLEET)
+    store.delete(entry.id, "alice")
+    changes = store.changes(start, timeout=1.0)
+    assert [c.kind for c in changes] == [
+        ChangeKind.PUT,
+        ChangeKind.PUT,
+        ChangeKind.SCOPE,
+        ChangeKind.DELETE,
+    ]
+    assert [c.entry.taught_count for c in changes] == [1, 2, 2, 2]
+    orders = [revision_order(c.revision) for c in changes]
+    assert orders == sorted(orders) and len(set(orders)) == 4
+    assert revision_order(start) < orders[0] and store.head() == changes[-1].revision
+    assert store.changes(changes[1].revision, timeout=1.0) == changes[2:]
+    began = time.monotonic()
+    assert store.changes(store.head(), timeout=0.2) == []
+    assert 0.15 < time.monotonic() - began < 2.0  # it waited, and not forever
+
+
+def test_a_second_replica_sees_the_first_ones_changes(open_store: OpenStore) -> None:
+    first, second = Replica(open_store()), None
+    try:
+        early = first.put(teaching("patrol the window", "G F window", scope=Scope.FLEET))[0]
+        second = Replica(open_store())  # loads what is there, then follows the feed
+        watch = second.subscribe("home")
+        entry = first.put(teaching())[0]
+        first.share(entry.id, "alice")
+        asked = query("go to the kitchen", "bob", "home", "", 5)
+        deadline = time.monotonic() + 5
+        while (found := [m.entry.id for m in second.lookup(asked)])[:1] != [entry.id]:
+            assert time.monotonic() < deadline, f"the second replica sees only {found}"
+            time.sleep(0.02)
+        assert second.index.get(early.id) is not None
+        first.delete(entry.id, "alice")
+        while second.index.get(entry.id) is not None:
+            assert time.monotonic() < deadline, "the second replica never saw the delete"
+            time.sleep(0.02)
+        second.end_watches()
+        kinds = [change.kind for change in watch]
+        assert kinds == [ChangeKind.PUT, ChangeKind.SCOPE, ChangeKind.DELETE]
+    finally:
+        first.close()
+        if second is not None:
+            second.close()
+
+
+def test_a_replica_reads_its_writes_and_counts_uses(open_store: OpenStore) -> None:
+    replica = Replica(open_store())
+    try:
+        mine = replica.subscribe("home")
+        theirs = replica.subscribe("lab")
+        entry, created = replica.put(teaching())
+        assert created
+        matches = replica.lookup(query("go to the kitchen", "alice", "", "", 3))
+        assert [(m.entry.id, m.entry.used_count) for m in matches] == [(entry.id, 1)]
+        assert (
+            replica.lookup(query("go to the kitchen", "alice", "", "", 3))[0].entry.used_count == 2
+        )
+        assert replica.store.get(entry.id).used_count == 2  # type: ignore[union-attr]
+        replica.end_watches()
+        assert [c.entry.id for c in mine] == [entry.id]  # ends once the watches end
+        assert list(theirs) == []  # another fleet's
+        assert list(replica.subscribe("home")) == []  # after the end, closed at once
+    finally:
+        replica.close()
