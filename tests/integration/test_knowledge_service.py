@@ -1,0 +1,307 @@
+"""The knowledge service as its own process, over real gRPC and Zenoh, on SQLite and on Redis."""
+
+from __future__ import annotations
+
+import queue
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import grpc
+import pytest
+import zenoh
+from grpc_health.v1 import health_pb2, health_pb2_grpc
+from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
+
+from ling.bus import BusConfig, open_session
+from ling.v1 import knowledge_pb2, knowledge_pb2_grpc
+
+from .conftest import free_port, start_service, stop_service
+from .test_knowledge_store import REDIS_URL, redis_prefix
+
+pytestmark = pytest.mark.slow
+SERVICE = "ling.v1.Knowledge"
+CHANGES = "ling/v1/knowledge/changes"
+
+
+@dataclass
+class Service:
+    stub: knowledge_pb2_grpc.KnowledgeStub
+    channel: grpc.Channel
+    session: zenoh.Session
+    published: queue.Queue[bytes]
+    log: Path
+
+
+def wait_serving(channel: grpc.Channel, process: subprocess.Popen[bytes], log: Path) -> None:
+    """Follow the health of the Knowledge service until it serves (30 s at most)."""
+    request = health_pb2.HealthCheckRequest(service=SERVICE)
+    try:
+        for reply in health_pb2_grpc.HealthStub(channel).Watch(
+            request, timeout=30, wait_for_ready=True
+        ):
+            if reply.status == health_pb2.HealthCheckResponse.SERVING:
+                return
+    except grpc.RpcError as exc:
+        pytest.fail(f"not serving ({exc.code()}), exit {process.poll()}:\n{log.read_text()}")
+
+
+@pytest.fixture(scope="module", params=["sqlite", "redis"])
+def service(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[Service]:
+    """One service process per backend, joined to a Zenoh session of the test's own."""
+    folder = tmp_path_factory.mktemp(f"knowledge-{request.param}")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    address = f"127.0.0.1:{free_port()}"
+    published: queue.Queue[bytes] = queue.Queue()
+    with (
+        redis_prefix() as prefix,
+        open_session(BusConfig(listen=(endpoint,))) as session,
+    ):
+        subscriber = session.declare_subscriber(
+            CHANGES, lambda sample: published.put(sample.payload.to_bytes())
+        )
+        backend = (
+            {"LING_KNOWLEDGE_DB": str(folder / "knowledge.db")}
+            if request.param == "sqlite"
+            else {"REDIS_URL": REDIS_URL, "LING_KNOWLEDGE_REDIS_PREFIX": prefix}
+        )
+        log = folder / "knowledge.log"
+        process = start_service(
+            "knowledge",
+            {"LING_GRPC_ADDRESS": address, "LING_ZENOH_CONNECT": endpoint, **backend},
+            log,
+        )
+        channel = grpc.insecure_channel(address)
+        try:
+            wait_serving(channel, process, log)
+            yield Service(
+                knowledge_pb2_grpc.KnowledgeStub(channel), channel, session, published, log
+            )
+            watch = knowledge_pb2_grpc.KnowledgeStub(channel).Watch(knowledge_pb2.WatchRequest())
+            watch.initial_metadata()  # subscribed
+        finally:
+            code = stop_service(process)
+            channel.close()
+            subscriber.undeclare()
+        assert code == 0, log.read_text()
+        assert list(watch) == []  # the stream ended cleanly when the server stopped
+        assert "Traceback" not in log.read_text()
+
+
+def entry(
+    command: str, formula: str, trainer: str, fleet: str, shared: bool = False
+) -> knowledge_pb2.KnowledgeEntry:
+    return knowledge_pb2.KnowledgeEntry(
+        command=command,
+        formula=formula,
+        environment="living_room",
+        trainer=trainer,
+        robot="kuri-1",
+        fleet=fleet,
+        scope=knowledge_pb2.SCOPE_FLEET if shared else knowledge_pb2.SCOPE_PRIVATE,
+    )
+
+
+def names() -> tuple[str, str, str]:
+    """Trainers and a fleet of one test: the service is shared by the tests of a module."""
+    tag = uuid.uuid4().hex[:8]
+    return f"alice-{tag}", f"bob-{tag}", f"home-{tag}"
+
+
+def test_put_lookup_list_share_revoke_delete(service: Service) -> None:
+    stub = service.stub
+    alice, bob, fleet = names()
+    put = stub.Put(
+        knowledge_pb2.PutRequest(entry=entry("Go to the kitchen!", "F(table)", alice, fleet))
+    )
+    assert put.created and put.entry.formula == "F table" and put.entry.taught_count == 1
+    assert put.entry.created.ToMicroseconds() > 0 and put.entry.id
+    again = stub.Put(
+        knowledge_pb2.PutRequest(entry=entry("go to the kitchen", "F table", alice, fleet))
+    )
+    assert not again.created and again.entry.id == put.entry.id and again.entry.taught_count == 2
+    stub.Put(
+        knowledge_pb2.PutRequest(entry=entry("go to the kitchen", "F fridge", bob, fleet, True))
+    )
+
+    def lookup(trainer: str) -> list[tuple[str, float, int]]:
+        reply = stub.Lookup(
+            knowledge_pb2.LookupRequest(
+                command="go to the kitchen", trainer=trainer, fleet=fleet, k=5
+            )
+        )
+        return [(m.entry.formula, m.score, m.entry.used_count) for m in reply.matches]
+
+    assert [f for f, _, _ in lookup(alice)] == ["F table", "F fridge"]  # her own first
+    assert [(f, round(s, 6)) for f, s, _ in lookup(bob)] == [
+        ("F fridge", 1.0)
+    ]  # not her private one
+    assert lookup(alice)[0][2] == 2  # used twice now
+
+    def listed(trainer: str, page_size: int = 0) -> list[str]:
+        reply = stub.List(
+            knowledge_pb2.ListRequest(trainer=trainer, fleet=fleet, page_size=page_size)
+        )
+        return sorted(e.formula for e in reply.entries)
+
+    assert listed(alice) == ["F fridge", "F table"] and listed(bob) == ["F fridge"]
+    page = stub.List(knowledge_pb2.ListRequest(trainer=alice, fleet=fleet, page_size=1))
+    rest = stub.List(
+        knowledge_pb2.ListRequest(
+            trainer=alice, fleet=fleet, page_size=1, page_token=page.next_page_token
+        )
+    )
+    assert len(page.entries) == len(rest.entries) == 1 and rest.next_page_token == ""
+
+    ask = knowledge_pb2.EntryRequest(id=put.entry.id, trainer=alice)
+    assert stub.Share(ask).entry.scope == knowledge_pb2.SCOPE_FLEET
+    assert listed(bob) == ["F fridge", "F table"]
+    assert stub.Revoke(ask).entry.scope == knowledge_pb2.SCOPE_PRIVATE
+    assert listed(bob) == ["F fridge"]
+    assert stub.Delete(ask).entry.taught_count == 2  # as it was
+    assert listed(alice) == ["F fridge"]
+
+
+@pytest.mark.parametrize(
+    ("call", "message", "code"),
+    [
+        (
+            "Put",
+            knowledge_pb2.PutRequest(entry=entry("", "F table", "alice", "")),
+            "INVALID_ARGUMENT",
+        ),
+        (
+            "Put",
+            knowledge_pb2.PutRequest(entry=entry("x" * 1001, "F table", "alice", "")),
+            "INVALID_ARGUMENT",
+        ),
+        (
+            "Put",
+            knowledge_pb2.PutRequest(entry=entry("go", "F (", "alice", "")),
+            "INVALID_ARGUMENT",
+        ),
+        ("Put", knowledge_pb2.PutRequest(entry=entry("go", "F table", "", "")), "INVALID_ARGUMENT"),
+        (
+            "Put",
+            knowledge_pb2.PutRequest(entry=entry("go", "F table", "alice", "", True)),
+            "INVALID_ARGUMENT",
+        ),
+        (
+            "Lookup",
+            knowledge_pb2.LookupRequest(command="go", trainer="alice", k=0),
+            "INVALID_ARGUMENT",
+        ),
+        (
+            "Lookup",
+            knowledge_pb2.LookupRequest(command="go", trainer="alice", k=51),
+            "INVALID_ARGUMENT",
+        ),
+        ("Lookup", knowledge_pb2.LookupRequest(command="go", k=5), "INVALID_ARGUMENT"),
+        ("List", knowledge_pb2.ListRequest(trainer="alice", page_size=-1), "INVALID_ARGUMENT"),
+        ("Share", knowledge_pb2.EntryRequest(id="a/b", trainer="alice"), "INVALID_ARGUMENT"),
+        ("Share", knowledge_pb2.EntryRequest(id="nope", trainer=""), "INVALID_ARGUMENT"),
+        ("Share", knowledge_pb2.EntryRequest(id="nope", trainer="alice"), "NOT_FOUND"),
+        ("Delete", knowledge_pb2.EntryRequest(id="nope", trainer="alice"), "NOT_FOUND"),
+    ],
+)
+def test_bad_requests_get_the_right_code_and_a_reason(
+    service: Service, call: str, message: object, code: str
+) -> None:
+    with pytest.raises(grpc.RpcError) as error:
+        getattr(service.stub, call)(message)
+    assert error.value.code() == getattr(grpc.StatusCode, code)
+    assert error.value.details()
+
+
+def test_only_the_trainer_may_share_revoke_or_delete(service: Service) -> None:
+    alice, bob, fleet = names()
+    put = service.stub.Put(knowledge_pb2.PutRequest(entry=entry("rest", "F charger", alice, fleet)))
+    for call in (service.stub.Share, service.stub.Revoke, service.stub.Delete):
+        with pytest.raises(grpc.RpcError) as error:
+            call(knowledge_pb2.EntryRequest(id=put.entry.id, trainer=bob))
+        assert error.value.code() == grpc.StatusCode.PERMISSION_DENIED
+
+
+def test_watch_and_the_bus_see_every_change(service: Service) -> None:
+    alice, _, fleet = names()
+    watch = service.stub.Watch(knowledge_pb2.WatchRequest(fleet=fleet), timeout=20)
+    watch.initial_metadata()  # the subscription is in place
+    service.stub.Put(knowledge_pb2.PutRequest(entry=entry("nap", "F charger", alice, "other")))
+    put = service.stub.Put(
+        knowledge_pb2.PutRequest(entry=entry("patrol the window", "G F window", alice, fleet))
+    )
+    service.stub.Share(knowledge_pb2.EntryRequest(id=put.entry.id, trainer=alice))
+    changes = iter(watch)
+    first, second = next(changes), next(changes)  # the other fleet's put is not streamed
+    watch.cancel()  # type: ignore[no-untyped-call]  # grpc-stubs leave it untyped
+    assert (first.kind, first.entry.id) == (knowledge_pb2.CHANGE_KIND_PUT, put.entry.id)
+    assert (second.kind, second.entry.scope) == (
+        knowledge_pb2.CHANGE_KIND_SCOPE,
+        knowledge_pb2.SCOPE_FLEET,
+    )
+    assert int(second.revision.split("-")[0]) >= int(first.revision.split("-")[0])
+
+    deadline = time.monotonic() + 20
+    while True:  # a freshly started peer takes a moment to be routed: teach until it is heard
+        try:
+            change = knowledge_pb2.KnowledgeChange.FromString(service.published.get(timeout=1))
+        except queue.Empty:
+            assert time.monotonic() < deadline, "no KnowledgeChange on the bus"
+            service.stub.Put(
+                knowledge_pb2.PutRequest(
+                    entry=entry("patrol the window", "G F window", alice, fleet)
+                )
+            )
+            continue
+        if change.entry.id == put.entry.id:
+            break
+    assert change.kind in (knowledge_pb2.CHANGE_KIND_PUT, knowledge_pb2.CHANGE_KIND_SCOPE)
+    assert change.entry.command == "patrol the window" and change.revision
+    alive = [r for r in service.session.liveliness().get("ling/v1/alive/knowledge/*", timeout=5)]
+    assert alive and alive[0].ok is not None
+
+
+def test_health_and_reflection(service: Service) -> None:
+    health = health_pb2_grpc.HealthStub(service.channel)
+    assert (
+        health.Check(health_pb2.HealthCheckRequest(service=SERVICE)).status
+        == health_pb2.HealthCheckResponse.SERVING
+    )
+    reflection = reflection_pb2_grpc.ServerReflectionStub(service.channel)
+    replies = reflection.ServerReflectionInfo(
+        iter([reflection_pb2.ServerReflectionRequest(list_services="")])
+    )
+    listed = {s.name for s in next(replies).list_services_response.service}
+    assert SERVICE in listed and "grpc.health.v1.Health" in listed
+
+
+def test_help_and_bad_configuration(tmp_path: Path) -> None:
+    def run(*args: str, **environ: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [sys.executable, "-m", "knowledge", *args],
+            env={"PATH": "/usr/bin:/bin", **environ},
+            capture_output=True,
+            text=True,
+            timeout=60,
+            check=False,
+        )
+
+    helped = run("--help")
+    assert (
+        helped.returncode == 0
+        and "LING_KNOWLEDGE_DB" in helped.stdout
+        and "REDIS_URL" in helped.stdout
+    )
+    for bad in (
+        {"REDIS_URL": "http://127.0.0.1:6379"},
+        {"LING_KNOWLEDGE_REDIS_PREFIX": "a{b}"},
+        {"LING_ZENOH_MODE": "x"},
+    ):
+        done = run(**bad, LING_KNOWLEDGE_DB=str(tmp_path / "k.db"))
+        assert done.returncode == 2 and "bad configuration" in done.stderr, done.stderr
