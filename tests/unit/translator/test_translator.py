@@ -10,6 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ling.gltl.parser import parse_prefix
+from ling.v1 import knowledge_pb2
+from translator.bus import shared_with_the_fleet
 from translator.corpus import corpus
 from translator.decode import Grammar, beam_search
 from translator.engine import TranslationError, Translator
@@ -113,3 +115,23 @@ def test_feedback_kinds(text: str, kind: Kind) -> None:
 def test_the_trainers_own_examples_win() -> None:
     assert classify("whoo hoo!", praise=["whoo hoo"]) == Kind.PRAISE
     assert classify("meh", blame=["meh"]) == Kind.BLAME
+
+
+@pytest.mark.parametrize(
+    ("kind", "scope", "learned"),
+    [
+        (knowledge_pb2.CHANGE_KIND_PUT, knowledge_pb2.SCOPE_FLEET, True),
+        (knowledge_pb2.CHANGE_KIND_SCOPE, knowledge_pb2.SCOPE_FLEET, True),  # a later Share
+        (knowledge_pb2.CHANGE_KIND_PUT, knowledge_pb2.SCOPE_PRIVATE, False),
+        (knowledge_pb2.CHANGE_KIND_SCOPE, knowledge_pb2.SCOPE_PRIVATE, False),  # a Revoke
+        (knowledge_pb2.CHANGE_KIND_DELETE, knowledge_pb2.SCOPE_FLEET, False),
+    ],
+)
+def test_what_the_fleet_shares_is_learned(
+    kind: knowledge_pb2.ChangeKind, scope: knowledge_pb2.Scope, learned: bool
+) -> None:
+    change = knowledge_pb2.KnowledgeChange(
+        kind=kind,
+        entry=knowledge_pb2.KnowledgeEntry(command="patrol", formula="G F window", scope=scope),
+    )
+    assert shared_with_the_fleet(change) is learned

@@ -2,7 +2,8 @@
 
 ``ling/v1/translator/translate`` takes a TranslateRequest and answers a TranslateResponse (or
 an error reply with the reason). Every KnowledgeChange on ``ling/v1/knowledge/changes`` that
-puts an entry shared with the fleet is learned, so a pair taught on any robot is learned here.
+leaves an entry shared with the fleet (a put shared at once, or a later Share) is learned, so a
+pair taught on any robot is learned here.
 """
 
 from __future__ import annotations
@@ -23,6 +24,14 @@ from translator.servicer import translate
 log = logging.getLogger("translator")
 TRANSLATE_KEY = f"{PREFIX}/translator/translate"
 CHANGES_KEY = f"{PREFIX}/knowledge/changes"
+
+
+def shared_with_the_fleet(change: knowledge_pb2.KnowledgeChange) -> bool:
+    """A put or a scope change after which the fleet may use the entry: one to learn."""
+    return (
+        change.kind in (knowledge_pb2.CHANGE_KIND_PUT, knowledge_pb2.CHANGE_KIND_SCOPE)
+        and change.entry.scope == knowledge_pb2.SCOPE_FLEET
+    )
 
 
 def attach(
@@ -48,7 +57,7 @@ def attach(
     def on_change(sample: zenoh.Sample) -> None:
         change = knowledge_pb2.KnowledgeChange.FromString(sample.payload.to_bytes())
         entry = change.entry
-        if change.kind != knowledge_pb2.CHANGE_KIND_PUT or entry.scope != knowledge_pb2.SCOPE_FLEET:
+        if not shared_with_the_fleet(change):
             return
         try:
             formula = parse(entry.formula)
