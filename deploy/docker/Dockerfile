@@ -1,0 +1,91 @@
+# syntax=docker/dockerfile:1
+# One Dockerfile for the four LING services; the build argument SERVICE picks one:
+#
+#   docker build -f deploy/docker/Dockerfile --build-arg SERVICE=knowledge -t ling/knowledge:dev .
+#   docker build -f deploy/docker/Dockerfile --build-arg SERVICE=translator \
+#       --build-context lang2ltl=../shared/data/lang2ltl -t ling/translator:dev .
+#
+# The build context is the repository root. SERVICE is a folder of services/ (translator,
+# learner, knowledge, robot-adapter) and names the final stage: the last line of this file is
+# `FROM ${SERVICE}`, so a build runs the shared builder and runtime stages and that service's
+# few lines, nothing else. The translator alone needs the named context `lang2ltl`, the
+# Lang2LTL corpus with its LICENSE.txt (MIT). BuildKit (Docker 23 and later) or Buildah/Podman
+# is required (RUN --mount, --build-context). See deploy/README.md.
+
+ARG SERVICE
+ARG PYTHON_IMAGE=python:3.11-slim
+
+# --- builder: protobuf code, then wheels of ling, the service and everything they need -------
+FROM ${PYTHON_IMAGE} AS builder
+ARG SERVICE
+ENV PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_NO_CACHE_DIR=1
+# torch is the translator's only: the CPU build from PyTorch's index, pinned by a constraint so
+# that resolving the service cannot swap in PyPI's torch, which pulls several GB of CUDA.
+RUN if [ "${SERVICE}" = translator ]; then \
+        pip wheel --wheel-dir /wheels --index-url https://download.pytorch.org/whl/cpu \
+            torch==2.13.0 \
+        && echo "torch==2.13.0+cpu" > /constraints.txt; \
+    else \
+        mkdir -p /wheels && : > /constraints.txt; \
+    fi
+RUN pip install grpcio-tools==1.86.0
+WORKDIR /src
+COPY proto proto
+COPY libs/ling libs/ling
+RUN python -m grpc_tools.protoc -Iproto --python_out=libs/ling/src --pyi_out=libs/ling/src \
+        --grpc_python_out=libs/ling/src proto/ling/v1/*.proto
+COPY services/${SERVICE} services/${SERVICE}
+# grpcio-health-checking: ling.healthcheck's grpc command uses it in every image.
+RUN pip wheel --wheel-dir /wheels --find-links /wheels --constraint /constraints.txt \
+        ./libs/ling ./services/${SERVICE} "grpcio-health-checking>=1.85"
+
+# --- runtime: the wheels installed (not kept), a non-root user, a writable var/ --------------
+FROM ${PYTHON_IMAGE} AS runtime
+ARG SERVICE
+ENV PYTHONUNBUFFERED=1 PYTHONDONTWRITEBYTECODE=1 PIP_DISABLE_PIP_VERSION_CHECK=1
+# hadolint ignore=DL3013
+RUN --mount=type=bind,from=builder,source=/wheels,target=/wheels \
+    pip install --no-cache-dir --no-index --find-links /wheels \
+        "${SERVICE}" grpcio-health-checking
+RUN groupadd --system --gid 10001 ling \
+    && useradd --system --uid 10001 --gid 10001 --home-dir /srv/ling --no-create-home ling
+WORKDIR /srv/ling
+# Services keep their state under var/ (relative defaults: var/translator/model.pt, ...).
+RUN mkdir var && chown 10001:10001 var
+VOLUME /srv/ling/var
+USER 10001:10001
+
+# --- gRPC services: listen on every interface; the health check follows LING_GRPC_ADDRESS ----
+FROM runtime AS grpc
+# Shell form on purpose: the port is read from LING_GRPC_ADDRESS when the check runs. The start
+# period covers a translator that trains its model first (minutes); it only forgives failures,
+# a service that answers SERVING earlier is healthy at once.
+# hadolint ignore=DL3025
+HEALTHCHECK --interval=15s --timeout=10s --start-period=20m --retries=3 \
+    CMD python -m ling.healthcheck grpc "127.0.0.1:${LING_GRPC_ADDRESS##*:}" --timeout 5
+
+FROM grpc AS translator
+# hadolint ignore=DL3022
+COPY --from=lang2ltl . /opt/ling/data/lang2ltl/
+ENV LING_DATA_DIR=/opt/ling/data/lang2ltl LING_GRPC_ADDRESS=0.0.0.0:50051
+EXPOSE 50051
+ENTRYPOINT ["python", "-m", "translator"]
+
+FROM grpc AS knowledge
+ENV LING_GRPC_ADDRESS=0.0.0.0:50052
+EXPOSE 50052
+ENTRYPOINT ["python", "-m", "knowledge"]
+
+FROM grpc AS learner
+ENV LING_GRPC_ADDRESS=0.0.0.0:50053
+EXPOSE 50053
+ENTRYPOINT ["python", "-m", "learner"]
+
+# --- the robot: Zenoh only; healthy while its liveliness token is on the bus ------------------
+FROM runtime AS robot-adapter
+# hadolint ignore=DL3025
+HEALTHCHECK --interval=15s --timeout=15s --start-period=60s --retries=3 \
+    CMD python -m ling.healthcheck alive "robot-adapter/${LING_ROBOT_ID:-kuri-1}" --timeout 5
+ENTRYPOINT ["python", "-m", "robot_adapter"]
+
+FROM ${SERVICE}

@@ -1,0 +1,82 @@
+# The shared Learned Knowledge store. Its data is in Redis (REDIS_URL) and pods keep nothing:
+# replicas on one Redis follow its change feed and see each other's writes in the same order;
+# the writer publishes each change on the bus.
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: knowledge
+spec:
+  replicas: 2
+  selector:
+    matchLabels:
+      app.kubernetes.io/name: knowledge
+  template:
+    metadata:
+      labels:
+        app.kubernetes.io/name: knowledge
+    spec:
+      securityContext:
+        runAsNonRoot: true
+        runAsUser: 10001
+        runAsGroup: 10001
+        fsGroup: 10001
+        seccompProfile:
+          type: RuntimeDefault
+      containers:
+        - name: knowledge
+          image: ling/knowledge
+          imagePullPolicy: IfNotPresent
+          envFrom:
+            - configMapRef:
+                name: ling-bus
+          env:
+            - name: REDIS_URL
+              value: redis://redis:6379/0
+          ports:
+            - name: grpc
+              containerPort: 50052
+          volumeMounts:
+            - name: var
+              mountPath: /srv/ling/var
+            - name: tmp
+              mountPath: /tmp
+          readinessProbe:
+            grpc:
+              port: 50052
+            periodSeconds: 10
+            timeoutSeconds: 5
+          livenessProbe:
+            grpc:
+              port: 50052
+            initialDelaySeconds: 10
+            periodSeconds: 20
+            timeoutSeconds: 5
+          resources:
+            requests:
+              cpu: 100m
+              memory: 256Mi
+            limits:
+              cpu: "1"
+              memory: 512Mi
+          securityContext:
+            allowPrivilegeEscalation: false
+            readOnlyRootFilesystem: true
+            capabilities:
+              drop: ["ALL"]
+      volumes:
+        - name: var
+          emptyDir: {}
+        - name: tmp
+          emptyDir: {}
+---
+apiVersion: v1
+kind: Service
+metadata:
+  name: knowledge
+spec:
+  selector:
+    app.kubernetes.io/name: knowledge
+  ports:
+    - name: grpc
+      port: 50052
+      targetPort: grpc

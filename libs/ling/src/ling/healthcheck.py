@@ -1,0 +1,128 @@
+"""``python -m ling.healthcheck``: is a service up? For container health checks and operators.
+
+    python -m ling.healthcheck grpc ADDRESS [SERVICE] [--timeout S]
+        asks grpc.health.v1 at ADDRESS (host:port) about SERVICE ("" = the whole server):
+        up when the answer is SERVING.
+    python -m ling.healthcheck alive SERVICE/INSTANCE [--timeout S]
+        asks the bus for the liveliness token ling/v1/alive/SERVICE/INSTANCE, for instance
+        robot-adapter/kuri-1: up when it exists. The bus is joined as LING_ZENOH_MODE,
+        LING_ZENOH_LISTEN and LING_ZENOH_CONNECT say (``ling.bus``); in a deployment that is
+        client mode towards the router the instance itself is connected to.
+
+Exit status 0 when up; 1 otherwise (down, unreachable, timed out, bad arguments or settings),
+with a one-line reason on stderr. ``--timeout`` (seconds, default 2) bounds the question, not
+the time to join the bus.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import NoReturn
+
+import grpc
+import zenoh
+
+from ling.bus import BusConfig, alive_key, check_id, open_session
+
+DEFAULT_TIMEOUT = 2.0
+
+
+def grpc_problem(address: str, service: str = "", timeout: float = DEFAULT_TIMEOUT) -> str | None:
+    """None when grpc.health.v1 at ``address`` says ``service`` is SERVING, else why not."""
+    from grpc_health.v1 import health_pb2, health_pb2_grpc
+
+    # A health check talks to the service directly, never through an HTTP proxy of the host.
+    with grpc.insecure_channel(address, options=[("grpc.enable_http_proxy", 0)]) as channel:
+        try:
+            response = health_pb2_grpc.HealthStub(channel).Check(
+                health_pb2.HealthCheckRequest(service=service), timeout=timeout
+            )
+        except grpc.RpcError as exc:
+            code = exc.code() if isinstance(exc, grpc.Call) else None
+            details = exc.details() if isinstance(exc, grpc.Call) else str(exc)
+            if code == grpc.StatusCode.NOT_FOUND:
+                return f"{address} does not know the service {service!r}"
+            name = code.name if code is not None else "error"
+            return f"{address}: {name}: {details}"
+    if response.status == health_pb2.HealthCheckResponse.SERVING:
+        return None
+    status = health_pb2.HealthCheckResponse.ServingStatus.Name(response.status)
+    return f"{address} says {service or 'the server'} is {status}"
+
+
+def grpc_serving(address: str, service: str = "", timeout: float = DEFAULT_TIMEOUT) -> bool:
+    """Whether grpc.health.v1 at ``address`` says ``service`` ("" = the server) is SERVING."""
+    return grpc_problem(address, service, timeout) is None
+
+
+def alive(session: zenoh.Session, key: str, timeout: float = DEFAULT_TIMEOUT) -> bool:
+    """Whether a liveliness token matches the key expression ``key`` within ``timeout`` s.
+
+    Asks again until the deadline: a session opened a moment ago may not be routed yet, and
+    then a question gets no answer although the token exists.
+    """
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        for reply in session.liveliness().get(key, timeout=min(0.5, left)):
+            if reply.ok is not None:
+                return True
+        time.sleep(min(0.1, max(0.0, deadline - time.monotonic())))
+    return False
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        # Exit status 2 is reserved in Docker's HEALTHCHECK: bad usage is "not healthy" too.
+        self.exit(1, f"{self.prog}: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    doc = __doc__ or ""
+    parser = _Parser(
+        prog="python -m ling.healthcheck",
+        description=doc.split("\n\n", 1)[0],
+        epilog=doc.split("\n\n", 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+    grpc_command = commands.add_parser("grpc", help="grpc.health.v1 says SERVING")
+    grpc_command.add_argument("address", help="host:port")
+    grpc_command.add_argument("service", nargs="?", default="", help='default "" (the server)')
+    alive_command = commands.add_parser("alive", help="the liveliness token exists")
+    alive_command.add_argument("instance", metavar="SERVICE/INSTANCE", help="robot-adapter/kuri-1")
+    for command in (grpc_command, alive_command):
+        command.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds")
+    return parser
+
+
+def _alive_problem(instance: str, timeout: float) -> str | None:
+    service, _, name = instance.partition("/")
+    if not service or not name or "/" in name:
+        raise ValueError(f"expected SERVICE/INSTANCE, not {instance!r}")
+    check_id(service)
+    key = alive_key(service, name)
+    with open_session(BusConfig.from_env()) as session:
+        if alive(session, key, timeout):
+            return None
+    return f"no liveliness token {key} within {timeout} s"
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "grpc":
+            problem = grpc_problem(args.address, args.service, args.timeout)
+        else:
+            problem = _alive_problem(args.instance, args.timeout)
+    except (ValueError, zenoh.ZError) as exc:
+        problem = str(exc)
+    if problem is None:
+        return 0
+    print(f"unhealthy: {' '.join(problem.split())}", file=sys.stderr)
+    return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,125 @@
+"""``python -m ling.healthcheck`` against a real gRPC health service and real Zenoh tokens."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Iterator, Mapping
+from concurrent import futures
+from pathlib import Path
+
+import grpc
+import pytest
+import zenoh
+from grpc_health.v1 import health, health_pb2, health_pb2_grpc
+
+from ling.bus import BusConfig, alive_key, open_session
+from ling.healthcheck import alive, grpc_serving
+
+ROUTER_CONFIG = Path(__file__).resolve().parents[2] / "deploy" / "zenoh" / "router.json5"
+STOPPED = "ling.v1.Stopped"
+
+
+def healthcheck(*args: str, environ: Mapping[str, str] | None = None) -> tuple[int, str]:
+    """Run the module as a container would; its exit status and stderr."""
+    done = subprocess.run(
+        [sys.executable, "-m", "ling.healthcheck", *args],
+        env={**os.environ, **(environ or {})},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    return done.returncode, done.stderr
+
+
+@pytest.fixture(scope="module")
+def health_server() -> Iterator[str]:
+    """A gRPC server whose whole is SERVING and whose service ``ling.v1.Stopped`` is not."""
+    server = grpc.server(futures.ThreadPoolExecutor(max_workers=2))
+    servicer = health.HealthServicer()
+    health_pb2_grpc.add_HealthServicer_to_server(servicer, server)
+    port = server.add_insecure_port("127.0.0.1:0")
+    servicer.set("", health_pb2.HealthCheckResponse.SERVING)
+    servicer.set(STOPPED, health_pb2.HealthCheckResponse.NOT_SERVING)
+    server.start()
+    yield f"127.0.0.1:{port}"
+    server.stop(grace=None).wait()
+
+
+@pytest.fixture
+def nothing_listening(endpoint: str) -> str:
+    """A loopback address with a free port (the fixture's Zenoh endpoint, unused)."""
+    return endpoint.removeprefix("tcp/")
+
+
+def test_grpc_serving(health_server: str, nothing_listening: str) -> None:
+    assert grpc_serving(health_server)
+    assert not grpc_serving(health_server, STOPPED)
+    assert not grpc_serving(health_server, "ling.v1.Unknown")
+    assert not grpc_serving(nothing_listening, timeout=1.0)
+
+
+def test_grpc_command(health_server: str, nothing_listening: str) -> None:
+    assert healthcheck("grpc", health_server) == (0, "")
+
+    code, err = healthcheck("grpc", health_server, STOPPED)
+    assert code == 1
+    assert err.count("\n") == 1 and "NOT_SERVING" in err
+
+    code, err = healthcheck("grpc", health_server, "ling.v1.Unknown")
+    assert code == 1 and "does not know the service" in err
+
+    code, err = healthcheck("grpc", nothing_listening, "--timeout", "1")
+    assert code == 1
+    assert err.count("\n") == 1 and nothing_listening in err and "UNAVAILABLE" in err
+
+
+def test_help_and_bad_usage() -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "ling.healthcheck", "--help"], capture_output=True, text=True
+    )
+    assert done.returncode == 0
+    assert "grpc ADDRESS [SERVICE]" in done.stdout and "alive SERVICE/INSTANCE" in done.stdout
+    assert healthcheck("ping")[0] == 1
+    code, err = healthcheck("alive", "robot-adapter")
+    assert code == 1 and "SERVICE/INSTANCE" in err
+
+
+def test_alive(server_session: zenoh.Session, client_session: zenoh.Session) -> None:
+    key = alive_key("robot-adapter", "kuri-7")
+    assert not alive(client_session, key, timeout=0.5)
+    token = server_session.liveliness().declare_token(key)
+    try:
+        assert alive(client_session, key, timeout=5.0)
+        assert not alive(client_session, alive_key("robot-adapter", "kuri-8"), timeout=0.5)
+    finally:
+        token.undeclare()
+
+
+def test_alive_command(server_session: zenoh.Session, endpoint: str) -> None:
+    bus = {"LING_ZENOH_CONNECT": endpoint}
+    with server_session.liveliness().declare_token(alive_key("robot-adapter", "kuri-7")):
+        assert healthcheck("alive", "robot-adapter/kuri-7", environ=bus) == (0, "")
+        code, err = healthcheck("alive", "robot-adapter/kuri-8", "--timeout", "1", environ=bus)
+        assert code == 1
+        key = alive_key("robot-adapter", "kuri-8")
+        assert err == f"unhealthy: no liveliness token {key} within 1.0 s\n"
+
+
+def test_alive_through_the_deployed_router(endpoint: str) -> None:
+    """The deployments' topology: robot and health check are clients of a zenohd-like router
+    that runs deploy/zenoh/router.json5 (its listen endpoint moved to loopback)."""
+    config = zenoh.Config.from_file(str(ROUTER_CONFIG))
+    assert json.loads(config.get_json("mode")) == "router"
+    config.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    client = BusConfig(mode="client", connect=(endpoint,))
+    bus = {"LING_ZENOH_MODE": "client", "LING_ZENOH_CONNECT": endpoint}
+    with zenoh.open(config), open_session(client) as robot:
+        with robot.liveliness().declare_token(alive_key("robot-adapter", "kuri-1")):
+            assert healthcheck("alive", "robot-adapter/kuri-1", environ=bus) == (0, "")
+        code, err = healthcheck("alive", "robot-adapter/kuri-1", "--timeout", "1", environ=bus)
+        assert code == 1 and "no liveliness token" in err
+    code, err = healthcheck("alive", "robot-adapter/kuri-1", environ=bus)
+    assert code == 1 and err.startswith("unhealthy: ") and err.count("\n") == 1

@@ -1,0 +1,485 @@
+"""The deployment files agree with the services they start (deploy/, docs/deploy.md).
+
+Settings: every environment variable that deploy/compose.yaml, the Kubernetes base or the image
+sets for a service is one that service documents, in the settings table of its ``config``
+module's docstring (plus ``LING_ZENOH_*`` of ``ling.bus``). A service whose config module does
+not exist yet is skipped, by name. Images: one stage per service in deploy/docker/Dockerfile,
+non-root, with a health check, listening where its LING_GRPC_ADDRESS says. Compose and
+Kubernetes: ports, probes and addresses agree with the images; file lists are complete.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import json
+import re
+import shlex
+import shutil
+import subprocess
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml  # type: ignore[import-untyped]
+
+from ling.bus import BusConfig
+
+ROOT = Path(__file__).resolve().parents[2]
+DEPLOY = ROOT / "deploy"
+DOCKERFILE = DEPLOY / "docker" / "Dockerfile"
+COMPOSE = DEPLOY / "compose.yaml"
+K8S = DEPLOY / "k8s" / "base"
+ROUTER = DEPLOY / "zenoh" / "router.json5"
+
+PACKAGES = {
+    "translator": "translator",
+    "learner": "learner",
+    "knowledge": "knowledge",
+    "robot-adapter": "robot_adapter",
+}
+GRPC = ("translator", "knowledge", "learner")
+# Settings read outside a service's config module, with the docstring that documents them.
+ELSEWHERE = {"translator": {"LING_DATA_DIR": "translator.corpus:data_dir"}}
+BUS_CONNECT = "tcp/zenohd:7447"
+
+
+# --- what the services document ---------------------------------------------------------------
+
+
+def settings_table(doc: str) -> dict[str, str]:
+    """The settings of a markdown table ``| variable | meaning | default |``: name -> default.
+
+    ``LING_ZENOH_MODE / _LISTEN / _CONNECT`` stands for three names.
+    """
+    settings: dict[str, str] = {}
+    for line in doc.splitlines():
+        cells = [c.strip().strip("`") for c in line.strip().strip("|").split("|")]
+        if not line.strip().startswith("|") or len(cells) < 3:
+            continue
+        parts = [p.strip() for p in cells[0].split("/")]
+        if not re.fullmatch(r"[A-Z][A-Z0-9_]*", parts[0]):
+            continue  # the header or the separator row
+        stem = parts[0].rsplit("_", 1)[0]
+        for part in parts:
+            settings[stem + part if part.startswith("_") else part] = cells[2]
+    return settings
+
+
+def service_settings(service: str) -> dict[str, str]:
+    """The documented settings of a service and their defaults; skips a missing config module."""
+    package = PACKAGES[service]
+    try:
+        module = importlib.import_module(f"{package}.config")
+    except ModuleNotFoundError as exc:
+        if exc.name in (package, f"{package}.config"):
+            pytest.skip(f"services/{service}/src/{package}/config.py does not exist yet")
+        raise
+    table = settings_table(module.__doc__ or "")
+    assert table, f"{package}.config has no settings table in its docstring"
+    return table
+
+
+def documented(service: str) -> set[str]:
+    names = set(service_settings(service)) | set(re.findall(r"LING_ZENOH_[A-Z]+", _bus_source()))
+    for name, where in ELSEWHERE.get(service, {}).items():
+        module, _, attribute = where.partition(":")
+        doc = getattr(importlib.import_module(module), attribute).__doc__ or ""
+        assert name in doc, f"{where} no longer documents {name}"
+        names.add(name)
+    return names
+
+
+def _bus_source() -> str:
+    return inspect.getsource(BusConfig)
+
+
+def port_of(address: str) -> int:
+    return int(address.rsplit(":", 1)[1])
+
+
+# --- the Dockerfile ---------------------------------------------------------------------------
+
+
+@dataclass
+class Stage:
+    name: str
+    base: str
+    instructions: list[tuple[str, str]] = field(default_factory=list)
+
+
+def dockerfile_stages() -> tuple[dict[str, Stage], list[str]]:
+    """The named stages, and every FROM's base in order."""
+    logical: list[str] = []
+    pending = ""
+    for raw in DOCKERFILE.read_text().splitlines():
+        line = raw.strip()
+        if line.startswith("#") or not line:
+            continue
+        if line.endswith("\\"):
+            pending += line[:-1] + " "
+            continue
+        logical.append(pending + line)
+        pending = ""
+    stages: dict[str, Stage] = {}
+    bases: list[str] = []
+    current: Stage | None = None
+    for line in logical:
+        keyword, _, rest = line.partition(" ")
+        keyword = keyword.upper()
+        if keyword == "FROM":
+            words = rest.split()
+            bases.append(words[0])
+            current = Stage(words[2] if len(words) == 3 else "", words[0])
+            if current.name:
+                stages[current.name] = current
+        elif current is not None:
+            current.instructions.append((keyword, rest.strip()))
+    return stages, bases
+
+
+@dataclass
+class Image:
+    env: dict[str, str]
+    expose: list[int]
+    user: str | None
+    healthcheck: str | None
+    entrypoint: list[str] | None
+    copies: list[str]
+
+
+def image(service: str) -> Image:
+    """What the image of a service ends up with, its stage's ancestors included."""
+    stages, _ = dockerfile_stages()
+    assert service in stages, f"deploy/docker/Dockerfile has no stage {service!r}"
+    chain: list[Stage] = []
+    name = service
+    while name in stages:
+        chain.insert(0, stages[name])
+        name = stages[name].base
+    result = Image({}, [], None, None, None, [])
+    for stage in chain:
+        for keyword, rest in stage.instructions:
+            if keyword == "ENV":
+                for word in shlex.split(rest):
+                    name, _, value = word.partition("=")
+                    result.env[name] = value
+            elif keyword == "EXPOSE":
+                result.expose += [int(p.split("/")[0]) for p in rest.split()]
+            elif keyword == "USER":
+                result.user = rest
+            elif keyword == "HEALTHCHECK":
+                result.healthcheck = rest
+            elif keyword == "ENTRYPOINT":
+                result.entrypoint = json.loads(rest)
+            elif keyword == "COPY":
+                result.copies.append(rest)
+    return result
+
+
+def grpc_address(service: str, env: dict[str, Any]) -> str:
+    """LING_GRPC_ADDRESS as set for a container, else as its image sets it."""
+    return str(env.get("LING_GRPC_ADDRESS", image(service).env["LING_GRPC_ADDRESS"]))
+
+
+def test_one_dockerfile_picks_the_service_stage() -> None:
+    stages, bases = dockerfile_stages()
+    assert bases[-1] == "${SERVICE}", "the last stage must be FROM ${SERVICE}"
+    assert set(PACKAGES) <= set(stages)
+
+
+@pytest.mark.parametrize("service", PACKAGES)
+def test_image_runs_the_service_as_non_root_with_a_health_check(service: str) -> None:
+    built = image(service)
+    assert built.entrypoint == ["python", "-m", PACKAGES[service]]
+    assert built.user is not None, "no USER: the image would run as root"
+    uid = built.user.split(":")[0]
+    # Kubernetes' runAsNonRoot can check a numeric user only.
+    assert uid.isdigit() and int(uid) != 0, f"USER {built.user} is root or not numeric"
+    assert built.healthcheck is not None and "python -m ling.healthcheck" in built.healthcheck
+    if service in GRPC:
+        assert "ling.healthcheck grpc" in built.healthcheck
+        assert "${LING_GRPC_ADDRESS##*:}" in built.healthcheck
+    else:
+        assert 'alive "robot-adapter/${LING_ROBOT_ID' in built.healthcheck
+
+
+@pytest.mark.parametrize("service", PACKAGES)
+def test_image_listens_where_it_says(service: str) -> None:
+    built = image(service)
+    if service not in GRPC:
+        assert built.expose == [] and "LING_GRPC_ADDRESS" not in built.env
+        return
+    address = built.env["LING_GRPC_ADDRESS"]
+    assert address.startswith("0.0.0.0:"), "in a container gRPC must listen on every interface"
+    assert built.expose == [port_of(address)]
+    default = service_settings(service)["LING_GRPC_ADDRESS"]
+    assert port_of(default) == port_of(address), f"the image moved {service} off {default}"
+
+
+@pytest.mark.parametrize("service", PACKAGES)
+def test_image_sets_documented_settings_only(service: str) -> None:
+    names = {n for n in image(service).env if n.startswith("LING_") or n == "REDIS_URL"}
+    assert names <= documented(service), names - documented(service)
+
+
+def test_translator_image_carries_the_corpus_with_its_licence() -> None:
+    built = image("translator")
+    sources = [c.split() for c in built.copies if c.startswith("--from=lang2ltl ")]
+    assert sources == [["--from=lang2ltl", ".", built.env["LING_DATA_DIR"] + "/"]]
+    context = compose()["services"]["translator"]["build"]["additional_contexts"]["lang2ltl"]
+    corpus = (DEPLOY / context).resolve()
+    for name in ("LICENSE.txt", "symbolic_batch12_noperm.csv", "cleanup_corlw.csv"):
+        assert (corpus / name).is_file(), f"{corpus / name} is missing"
+    assert "MIT" in (corpus / "LICENSE.txt").read_text()
+
+
+# --- Compose ----------------------------------------------------------------------------------
+
+
+def compose() -> dict[str, Any]:
+    data: dict[str, Any] = yaml.safe_load(COMPOSE.read_text())
+    return data
+
+
+def compose_services_of(service: str) -> dict[str, dict[str, Any]]:
+    """The Compose services that run the image of a LING service."""
+    found = {
+        name: spec
+        for name, spec in compose()["services"].items()
+        if spec.get("image", "").split(":")[0] == f"ling/{service}"
+    }
+    assert found, f"compose.yaml runs no ling/{service}"
+    for spec in found.values():
+        assert spec["build"]["args"]["SERVICE"] == service
+        context = (DEPLOY / spec["build"]["context"]).resolve()
+        assert context == ROOT and context / spec["build"]["dockerfile"] == DOCKERFILE
+    return found
+
+
+def compose_env(spec: dict[str, Any]) -> dict[str, str]:
+    env = spec.get("environment", {})
+    if isinstance(env, list):
+        env = dict(item.split("=", 1) for item in env)
+    return {k: str(v) for k, v in env.items()}
+
+
+@pytest.mark.parametrize("service", PACKAGES)
+def test_compose_sets_documented_settings_only(service: str) -> None:
+    for name, spec in compose_services_of(service).items():
+        extra = set(compose_env(spec)) - documented(service)
+        assert not extra, f"compose service {name} sets {extra}, which {service} does not read"
+
+
+def test_compose_dependencies_exist_and_can_become_healthy() -> None:
+    services = compose()["services"]
+    for name, spec in services.items():
+        depends = spec.get("depends_on", {})
+        for target in depends:
+            assert target in services, f"{name} depends on {target}, which is not a service"
+            if isinstance(depends, dict) and depends[target]["condition"] == "service_healthy":
+                target_spec = services[target]
+                service = target_spec.get("build", {}).get("args", {}).get("SERVICE")
+                has_check = "healthcheck" in target_spec or (
+                    service is not None and image(service).healthcheck is not None
+                )
+                assert has_check, f"{name} waits for {target} to be healthy; it has no check"
+
+
+@pytest.mark.parametrize("service", GRPC)
+def test_compose_ports_are_the_grpc_ports(service: str) -> None:
+    for name, spec in compose_services_of(service).items():
+        address = grpc_address(service, compose_env(spec))
+        published = [int(str(p).split(":")[-1].split("/")[0]) for p in spec.get("ports", [])]
+        published += [int(str(p).split("/")[0]) for p in spec.get("expose", [])]
+        assert published and set(published) == {port_of(address)}, name
+
+
+def test_compose_addresses_name_services_and_their_ports() -> None:
+    services = compose()["services"]
+    for name, spec in services.items():
+        for setting, value in compose_env(spec).items():
+            if setting.endswith("_ADDRESS") and setting != "LING_GRPC_ADDRESS":
+                host, port = value.rsplit(":", 1)
+                assert host in services, f"{name}: {setting}={value} names no service"
+                target = services[host]["build"]["args"]["SERVICE"]
+                assert int(port) == port_of(image(target).env["LING_GRPC_ADDRESS"]), setting
+
+
+def test_compose_bus_and_robots() -> None:
+    services = compose()["services"]
+    robots = []
+    for service in PACKAGES:
+        for name, spec in compose_services_of(service).items():
+            env = compose_env(spec)
+            assert env["LING_ZENOH_MODE"] == "client", name
+            assert env["LING_ZENOH_CONNECT"] == BUS_CONNECT, name
+            if service == "robot-adapter":
+                robots.append(env["LING_ROBOT_ID"])
+    assert sorted(robots) == ["kuri-1", "kuri-2"]
+    zenohd = services["zenohd"]
+    mount = next(v for v in zenohd["volumes"] if v.startswith("./zenoh/"))
+    source, target = mount.split(":")[:2]
+    assert (DEPLOY / source).resolve() == ROUTER and zenohd["command"] == ["-c", target]
+    redis = services["redis"]["command"]
+    assert "--appendonly" in redis and redis[redis.index("--appendonly") + 1] == "yes"
+
+
+def test_router_listens_where_services_connect() -> None:
+    text = ROUTER.read_text()
+    assert '"router"' in text and "tcp/0.0.0.0:7447" in text
+    assert re.search(r"multicast:\s*\{\s*enabled:\s*false", text)
+    assert (K8S / "router.json5").read_bytes() == ROUTER.read_bytes(), (
+        "deploy/k8s/base/router.json5 must be a copy of deploy/zenoh/router.json5"
+    )
+
+
+# --- Kubernetes -------------------------------------------------------------------------------
+
+
+def kustomization() -> dict[str, Any]:
+    data: dict[str, Any] = yaml.safe_load((K8S / "kustomization.yaml").read_text())
+    return data
+
+
+def manifests() -> Iterator[dict[str, Any]]:
+    for resource in kustomization()["resources"]:
+        yield from (d for d in yaml.safe_load_all((K8S / resource).read_text()) if d)
+
+
+def config_maps() -> dict[str, dict[str, str]]:
+    maps: dict[str, dict[str, str]] = {}
+    for generator in kustomization().get("configMapGenerator", []):
+        literals = generator.get("literals", [])
+        maps[generator["name"]] = dict(item.split("=", 1) for item in literals)
+    for doc in manifests():
+        if doc["kind"] == "ConfigMap":
+            maps[doc["metadata"]["name"]] = doc.get("data", {})
+    return maps
+
+
+def workloads() -> Iterator[tuple[str, dict[str, Any], dict[str, Any]]]:
+    """(LING service, workload, its container) for every workload that runs a LING image."""
+    for doc in manifests():
+        if doc["kind"] not in ("Deployment", "StatefulSet"):
+            continue
+        for container in doc["spec"]["template"]["spec"]["containers"]:
+            repository = container["image"].split(":")[0]
+            if repository.startswith("ling/"):
+                yield repository.removeprefix("ling/"), doc, container
+
+
+def container_env(container: dict[str, Any]) -> dict[str, Any]:
+    """Name -> value (or the valueFrom mapping), ConfigMaps of envFrom included."""
+    maps = config_maps()
+    env: dict[str, Any] = {}
+    for source in container.get("envFrom", []):
+        name = source["configMapRef"]["name"]
+        assert name in maps, f"envFrom names the unknown ConfigMap {name}"
+        env.update(maps[name])
+    for item in container.get("env", []):
+        env[item["name"]] = item.get("value", item.get("valueFrom"))
+    return env
+
+
+def test_kustomization_lists_exactly_the_manifests() -> None:
+    listed = kustomization()["resources"]
+    for resource in listed:
+        assert (K8S / resource).is_file(), f"kustomization lists the missing file {resource}"
+    manifests_here = {p.name for p in K8S.glob("*.yaml")} - {"kustomization.yaml"}
+    assert manifests_here == set(listed), f"not listed: {manifests_here - set(listed)}"
+    for generator in kustomization().get("configMapGenerator", []):
+        for file in generator.get("files", []):
+            assert (K8S / file.split("=")[-1]).is_file(), file
+
+
+@pytest.mark.parametrize("service", PACKAGES)
+def test_k8s_sets_documented_settings_only(service: str) -> None:
+    found = [(doc, c) for s, doc, c in workloads() if s == service]
+    assert found, f"no workload runs ling/{service}"
+    for doc, container in found:
+        extra = set(container_env(container)) - documented(service)
+        name = doc["metadata"]["name"]
+        assert not extra, f"{doc['kind']} {name} sets {extra}, which {service} does not read"
+
+
+def test_k8s_grpc_ports_probes_and_services_agree() -> None:
+    docs = list(manifests())
+    services = {d["metadata"]["name"]: d for d in docs if d["kind"] == "Service"}
+    ports: dict[str, int] = {}
+    for service, _, container in workloads():
+        if service not in GRPC:
+            continue
+        env = container_env(container)
+        port = port_of(grpc_address(service, env))
+        named = {p["name"]: p["containerPort"] for p in container["ports"]}
+        assert list(named.values()) == [port], service
+        for probe in ("readinessProbe", "livenessProbe", "startupProbe"):
+            if probe in container:
+                assert container[probe]["grpc"]["port"] == port, f"{service} {probe}"
+        assert "readinessProbe" in container and "livenessProbe" in container, service
+        (spec_port,) = services[service]["spec"]["ports"]
+        target = spec_port["targetPort"]
+        assert named.get(target, target) == port, f"Service {service} misses the pod's port"
+        ports[service] = spec_port["port"]
+    assert set(ports) == set(GRPC)
+    for service, _, container in workloads():
+        for setting, value in container_env(container).items():
+            if setting.endswith("_ADDRESS") and setting != "LING_GRPC_ADDRESS":
+                host, port_text = value.rsplit(":", 1)
+                assert ports.get(host) == int(port_text), f"{service}: {setting}={value}"
+
+
+def test_k8s_robots_are_named_by_their_pods_and_probed_on_the_bus() -> None:
+    found = [(doc, c) for s, doc, c in workloads() if s == "robot-adapter"]
+    assert found
+    for doc, container in found:
+        assert doc["kind"] == "StatefulSet"
+        env = container_env(container)
+        assert env["LING_ROBOT_ID"] == {"fieldRef": {"fieldPath": "metadata.name"}}
+        for probe in ("readinessProbe", "livenessProbe"):
+            command = container[probe]["exec"]["command"]
+            assert command[:2] == ["sh", "-c"], "exec probes do not expand fieldRef variables"
+            assert 'ling.healthcheck alive "robot-adapter/$LING_ROBOT_ID"' in command[2]
+
+
+def test_k8s_bus_redis_and_pods_are_safe_and_bounded() -> None:
+    for *_, container in workloads():
+        env = container_env(container)
+        assert (env["LING_ZENOH_MODE"], env["LING_ZENOH_CONNECT"]) == ("client", BUS_CONNECT)
+    for doc in manifests():
+        if doc["kind"] not in ("Deployment", "StatefulSet"):
+            continue
+        pod = doc["spec"]["template"]["spec"]
+        for container in pod["containers"]:
+            name = f"{doc['metadata']['name']}/{container['name']}"
+            context = {**pod.get("securityContext", {}), **container.get("securityContext", {})}
+            assert context.get("runAsNonRoot") is True, f"{name} may run as root"
+            resources = container["resources"]
+            for kind in ("requests", "limits"):
+                assert {"cpu", "memory"} <= set(resources[kind]), f"{name} {kind}"
+            if doc["metadata"]["name"] == "redis":
+                args = container["args"]
+                assert args[args.index("--appendonly") + 1] == "yes"
+
+
+def test_kustomize_renders() -> None:
+    kubectl = shutil.which("kubectl")
+    if kubectl is None:
+        pytest.skip("kubectl is not installed: the kustomization was not rendered")
+    rendered = subprocess.run(
+        [kubectl, "kustomize", str(K8S)], capture_output=True, text=True, timeout=60, check=True
+    ).stdout
+    docs = [d for d in yaml.safe_load_all(rendered) if d]
+    generated = {d["metadata"]["name"] for d in docs if d["kind"] == "ConfigMap"}
+    for doc in docs:
+        if doc["kind"] != "Namespace":
+            assert doc["metadata"]["namespace"] == "ling", doc["metadata"]["name"]
+        if doc["kind"] in ("Deployment", "StatefulSet"):
+            pod = doc["spec"]["template"]["spec"]
+            refs = [v["configMap"]["name"] for v in pod.get("volumes", []) if "configMap" in v]
+            for container in pod["containers"]:
+                refs += [s["configMapRef"]["name"] for s in container.get("envFrom", [])]
+            assert set(refs) <= generated, set(refs) - generated
