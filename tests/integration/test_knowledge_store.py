@@ -24,6 +24,7 @@ from knowledge.entries import (
     PermissionDenied,
     Scope,
     draft,
+    entry_id,
     query,
     revision_order,
 )
@@ -110,7 +111,7 @@ def test_concurrent_puts_of_one_entry_are_all_counted(open_store: OpenStore) -> 
         thread.start()
     for thread in threads:
         thread.join()
-    entry = stores[0].get(teaching().id)
+    entry = stores[0].get(entry_id(teaching()))
     assert entry is not None and entry.taught_count == 60
 
 

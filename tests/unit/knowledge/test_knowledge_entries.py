@@ -14,6 +14,7 @@ from knowledge.entries import (
     Scope,
     check_id,
     draft,
+    entry_id,
     normalize,
     query,
     revision_order,
@@ -44,7 +45,8 @@ def test_the_id_is_the_teaching_normalized() -> None:
         "Go to the kitchen!", "F(table)", "living_room", "alice", "r1", "home", Scope.PRIVATE
     )
     two = draft("go to the  kitchen", "F table", "living_room", "alice", "r2", "f2", Scope.FLEET)
-    assert one.id == two.id and len(one.id) == 32 and "/" not in one.id
+    assert entry_id(one) == entry_id(two) and len(entry_id(one)) == 32
+    assert "/" not in entry_id(one) and entry_id(taught(None, one, 1)) == entry_id(one)
     assert one.formula == "F table"  # the canonical printing is stored
     for other in (
         draft("go to the kitchen", "F fridge", "living_room", "alice", "", "", Scope.PRIVATE),
@@ -52,7 +54,7 @@ def test_the_id_is_the_teaching_normalized() -> None:
         draft("go to the kitchen", "F table", "living_room", "bob", "", "", Scope.PRIVATE),
         draft("go to the fridge", "F table", "living_room", "alice", "", "", Scope.PRIVATE),
     ):
-        assert other.id != one.id
+        assert entry_id(other) != entry_id(one)
 
 
 @pytest.mark.parametrize(

@@ -8,12 +8,14 @@ by the servicer alone.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import hashlib
 import re
 import unicodedata
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from ling.gltl.formula import FormulaError
 from ling.gltl.parser import parse
@@ -22,6 +24,8 @@ MAX_COMMAND = 1_000
 #: Longest trainer, robot, fleet, environment name or id.
 MAX_NAME = 200
 MAX_K = 50
+#: Hex digits of an id: 128 bits.
+ID_LENGTH = 32
 #: Words, keeping inner apostrophes ("don't"); punctuation and case do not change a command.
 _WORD = re.compile(r"[^\W_]+(?:'[^\W_]+)*")
 
@@ -73,23 +77,13 @@ class Draft:
     fleet: str
     scope: Scope
 
-    @property
-    def id(self) -> str:
-        return entry_id(self.command, self.formula, self.environment, self.trainer)
-
 
 @dataclass(frozen=True)
-class Entry:
-    """A stored entry; timestamps are microseconds since the Unix epoch."""
+class Entry(Draft):
+    """A stored teaching: its id (``entry_id``), counts, and times in microseconds since the
+    Unix epoch."""
 
     id: str
-    command: str
-    formula: str
-    environment: str
-    trainer: str
-    robot: str
-    fleet: str
-    scope: Scope
     taught_count: int
     used_count: int
     created: int
@@ -97,38 +91,19 @@ class Entry:
 
     def fields(self) -> dict[str, str | int]:
         """Flat fields, as a Redis hash, a SQLite row or a JSON object holds them."""
-        return {
-            "id": self.id,
-            "command": self.command,
-            "formula": self.formula,
-            "environment": self.environment,
-            "trainer": self.trainer,
-            "robot": self.robot,
-            "fleet": self.fleet,
-            "scope": self.scope.value,
-            "taught_count": self.taught_count,
-            "used_count": self.used_count,
-            "created": self.created,
-            "updated": self.updated,
-        }
+        return {**vars(self), "scope": self.scope.value}
 
     @classmethod
     def from_fields(cls, fields: Mapping[str, str | int]) -> Entry:
         """The inverse of ``fields``; numbers may come back as strings (Redis)."""
-        return cls(
-            id=str(fields["id"]),
-            command=str(fields["command"]),
-            formula=str(fields["formula"]),
-            environment=str(fields["environment"]),
-            trainer=str(fields["trainer"]),
-            robot=str(fields["robot"]),
-            fleet=str(fields["fleet"]),
-            scope=Scope(fields["scope"]),
-            taught_count=int(fields["taught_count"]),
-            used_count=int(fields["used_count"]),
-            created=int(fields["created"]),
-            updated=int(fields["updated"]),
-        )
+        values: dict[str, Any] = {
+            name: int(fields[name]) if name in _NUMBERS else str(fields[name]) for name in _NAMES
+        }
+        return cls(**values, scope=Scope(fields["scope"]))
+
+
+_NUMBERS = {"taught_count", "used_count", "created", "updated"}
+_NAMES = [f.name for f in dataclasses.fields(Entry) if f.name != "scope"]
 
 
 @dataclass(frozen=True)
@@ -157,10 +132,13 @@ def normalize(command: str) -> str:
     return " ".join(_WORD.findall(text))
 
 
-def entry_id(command: str, formula: str, environment: str, trainer: str) -> str:
-    """128 bits of SHA-256 in hex: never a '/', the same for the same teaching."""
-    key = "\x1f".join((normalize(command), formula, environment, trainer))
-    return hashlib.sha256(key.encode()).hexdigest()[:32]
+def entry_id(teaching: Draft) -> str:
+    """SHA-256 of the normalized teaching in hex, cut to ID_LENGTH: never a '/'; the same for
+    the same (command, formula, environment, trainer), whoever the robot, fleet or scope."""
+    key = "\x1f".join(
+        (normalize(teaching.command), teaching.formula, teaching.environment, teaching.trainer)
+    )
+    return hashlib.sha256(key.encode()).hexdigest()[:ID_LENGTH]
 
 
 def revision_order(revision: str) -> tuple[int, ...]:

@@ -10,12 +10,13 @@ RESOURCE_EXHAUSTED.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 import grpc
 
 from knowledge.entries import (
+    Entry,
     FailedPrecondition,
     InvalidRequest,
     KnowledgeError,
@@ -46,10 +47,6 @@ def _status(context: grpc.ServicerContext) -> Iterator[None]:
         yield
     except KnowledgeError as exc:
         context.abort(_CODES[type(exc)], str(exc))
-
-
-def _entry_request(request: knowledge_pb2.EntryRequest) -> tuple[str, str]:
-    return check_id(request.id), check_name("trainer", request.trainer, required=True)
 
 
 class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServicer):
@@ -98,22 +95,28 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServicer):
     def Share(
         self, request: knowledge_pb2.EntryRequest, context: grpc.ServicerContext
     ) -> knowledge_pb2.EntryResponse:
-        with _status(context):
-            entry = self.replica.share(*_entry_request(request))
-        return knowledge_pb2.EntryResponse(entry=entry_to_proto(entry))
+        return self._on_entry(self.replica.share, request, context)
 
     def Revoke(
         self, request: knowledge_pb2.EntryRequest, context: grpc.ServicerContext
     ) -> knowledge_pb2.EntryResponse:
-        with _status(context):
-            entry = self.replica.revoke(*_entry_request(request))
-        return knowledge_pb2.EntryResponse(entry=entry_to_proto(entry))
+        return self._on_entry(self.replica.revoke, request, context)
 
     def Delete(
         self, request: knowledge_pb2.EntryRequest, context: grpc.ServicerContext
     ) -> knowledge_pb2.EntryResponse:
+        return self._on_entry(self.replica.delete, request, context)
+
+    @staticmethod
+    def _on_entry(
+        action: Callable[[str, str], Entry],
+        request: knowledge_pb2.EntryRequest,
+        context: grpc.ServicerContext,
+    ) -> knowledge_pb2.EntryResponse:
+        """Share, Revoke and Delete: one of the trainer's entries, by id."""
         with _status(context):
-            entry = self.replica.delete(*_entry_request(request))
+            entry_id = check_id(request.id)
+            entry = action(entry_id, check_name("trainer", request.trainer, required=True))
         return knowledge_pb2.EntryResponse(entry=entry_to_proto(entry))
 
     def Watch(

@@ -11,7 +11,7 @@ from __future__ import annotations
 import abc
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import replace
+from dataclasses import fields, replace
 
 from knowledge.entries import (
     Change,
@@ -22,6 +22,7 @@ from knowledge.entries import (
     NotFound,
     PermissionDenied,
     Scope,
+    entry_id,
 )
 
 FEED_LENGTH = 1_000_000
@@ -44,15 +45,10 @@ def taught(existing: Entry | None, draft: Draft, now: int) -> Entry:
     revokes (that takes ``Revoke``).
     """
     if existing is None:
+        teaching = {f.name: getattr(draft, f.name) for f in fields(Draft)}
         return Entry(
-            id=draft.id,
-            command=draft.command,
-            formula=draft.formula,
-            environment=draft.environment,
-            trainer=draft.trainer,
-            robot=draft.robot,
-            fleet=draft.fleet,
-            scope=draft.scope,
+            **teaching,
+            id=entry_id(draft),
             taught_count=1,
             used_count=0,
             created=now,
@@ -93,7 +89,7 @@ class Store(abc.ABC):
     def put(self, draft: Draft) -> tuple[Change, bool]:
         """Store or count a teaching; True when the entry is new."""
         before, change = self._write(
-            draft.id, lambda old: (ChangeKind.PUT, taught(old, draft, now_us()))
+            entry_id(draft), lambda old: (ChangeKind.PUT, taught(old, draft, now_us()))
         )
         assert change is not None  # a put always writes
         return change, before is None
