@@ -116,6 +116,7 @@ def test_changes_share_revoke_delete_and_count() -> None:
 
 
 WORDS = ["go", "to", "the", "visit", "kitchen", "fridge", "oven", "window", "table", "charger"]
+TRAINERS = ["alice", "bob", "carol", "dave", "erin", "frank", "grace", "heidi", "ivan"]
 FORMULAS = ["F table", "F fridge", "G !oven", "F (window & F fridge)", "G F charger", "F oven"]
 
 
@@ -124,7 +125,7 @@ def random_entry(rng: random.Random, i: int) -> Entry:
     return entry(
         command,
         rng.choice(FORMULAS),
-        rng.choice(["alice", "bob", "carol"]),
+        rng.choice(TRAINERS[:-1]),
         rng.choice([Scope.PRIVATE, Scope.FLEET]),
         fleet=rng.choice(["home", "lab"]),
         environment=rng.choice(["living_room", "grid5"]),
@@ -135,7 +136,8 @@ def test_the_index_ranks_as_the_plain_linear_scan_through_growth_and_deletes(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """Small rebuild thresholds, so that the bulk matrix, the recent rows and compactions all
-    take part in a test of a few hundred entries."""
+    take part in a test of a few hundred entries; trainers see a small part of the entries
+    (without a fleet) or a large one (with it), the two ways of scoring."""
     monkeypatch.setattr(index_module, "_MIN_REBUILD", 16)
     rng = random.Random(3)
     index = KnowledgeIndex()
@@ -154,7 +156,7 @@ def test_the_index_ranks_as_the_plain_linear_scan_through_growth_and_deletes(
         for _ in range(5):
             asked = query(
                 " ".join(rng.choices(WORDS, k=rng.randint(1, 5))),
-                rng.choice(["alice", "bob", "carol", "dave"]),
+                rng.choice(TRAINERS),  # the last one taught nothing
                 rng.choice(["home", "lab", ""]),
                 rng.choice(["", "grid5"]),
                 rng.randint(1, 8),

@@ -3,7 +3,8 @@
 A command is a bag of terms: the word unigrams and bigrams of its normalized form. Similarity is
 the cosine of TF-IDF vectors (raw counts, smooth IDF ``ln((1 + n) / (1 + df)) + 1`` over the n
 entries held, recomputed as entries come and go), so it lies in [0, 1] and is 1 for the same
-normalized command. One lookup is one sparse matrix-vector product over every entry.
+normalized command. One lookup is one sparse matrix-vector product, over the rows the asker
+may see (or all rows, when those are a large part of them).
 
 Ranking, for the asking trainer: only entries they may see (their own, and those shared with
 their fleet), in the environment asked for if any, with a score above 0; ordered by score plus
@@ -27,9 +28,9 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
-from numpy.typing import NDArray
+from numpy.typing import DTypeLike, NDArray
 
-from knowledge.entries import Change, ChangeKind, Entry, Query, Scope, normalize
+from knowledge.entries import ID_LENGTH, Change, ChangeKind, Entry, Query, Scope, normalize
 
 OWN_BONUS = 0.2
 _MIN_REBUILD = 1_024
@@ -54,11 +55,11 @@ def smooth_idf(entries: int, df: NDArray[np.float64]) -> NDArray[np.float64]:
 class _Column:
     """A 1-d numpy array that grows by doubling; ``values`` is a view of the used part."""
 
-    def __init__(self, dtype: type) -> None:
+    def __init__(self, dtype: DTypeLike) -> None:
         self._data: NDArray[Any] = np.zeros(64, dtype=dtype)
         self.size = 0
 
-    def append(self, value: float) -> int:
+    def append(self, value: float | str) -> int:
         if self.size == len(self._data):
             self._data = np.concatenate([self._data, np.zeros_like(self._data)])
         self._data[self.size] = value
@@ -108,25 +109,24 @@ class KnowledgeIndex:
     def lookup(self, query: Query) -> list[Match]:
         with self._lock:
             self._refresh()
-            scores = self._scores(query.command)
             own = self._trainer.values == self._trainers.find(query.trainer)
             seen = own.copy()
             if query.fleet:
-                shared = self._shared.values & (
-                    self._fleet.values == self._fleets.find(query.fleet)
-                )
-                seen |= shared
+                seen |= self._shared.values & (self._fleet.values == self._fleets.find(query.fleet))
             if query.environment:
                 seen &= self._environment.values == self._environments.find(query.environment)
-            candidates = np.flatnonzero(seen & self._alive.values & (scores > 0))
-            rank = scores[candidates] + OWN_BONUS * own[candidates]
-            rows = self._best(candidates, rank, query.k)
-            return [Match(self._entries[r], float(scores[r])) for r in rows]
+            rows = np.flatnonzero(seen & self._alive.values)
+            scores = self._scores(query.command, rows)
+            positive = scores > 0
+            candidates, scores = rows[positive], scores[positive]
+            rank = scores + OWN_BONUS * own[candidates]
+            best = self._best(candidates, rank, query.k)
+            return [Match(self._entries[candidates[i]], float(scores[i])) for i in best]
 
     # --- ranking ------------------------------------------------------------------------------
 
     def _best(self, candidates: NDArray[np.intp], rank: NDArray[np.float64], k: int) -> list[int]:
-        """The first row of each formula in ranking order, k of them.
+        """Positions in ``candidates`` of the first row of each formula in ranking order, k.
 
         Sorting is over the best few first (every row ranked at least as high as the
         ``8k + 64``-th, ties included); only when they hold fewer than k formulas over all.
@@ -134,23 +134,31 @@ class KnowledgeIndex:
         wanted = 8 * k + 64
         if len(candidates) > wanted:
             threshold = np.partition(rank, len(rank) - wanted)[len(rank) - wanted]
-            top = rank >= threshold
-            picked = self._first_per_formula(candidates[top], rank[top], k)
+            top = np.flatnonzero(rank >= threshold)
+            picked = self._first_per_formula(candidates, rank, top, k)
             if len(picked) == k:
                 return picked
-        return self._first_per_formula(candidates, rank, k)
+        return self._first_per_formula(candidates, rank, np.arange(len(candidates)), k)
 
     def _first_per_formula(
-        self, rows: NDArray[np.intp], rank: NDArray[np.float64], k: int
+        self,
+        candidates: NDArray[np.intp],
+        rank: NDArray[np.float64],
+        among: NDArray[np.intp],
+        k: int,
     ) -> list[int]:
-        ids = np.array([self._entries[r].id for r in rows])
-        order = np.lexsort((ids, -self._taught.values[rows], -rank))
-        ordered = rows[order]
-        _, first = np.unique(self._formula.values[ordered], return_index=True)
-        return [int(r) for r in ordered[np.sort(first)][:k]]
+        rows = candidates[among]
+        ids = self._id.values[rows]
+        ordered = among[np.lexsort((ids, -self._taught.values[rows], -rank[among]))]
+        _, first = np.unique(self._formula.values[candidates[ordered]], return_index=True)
+        return [int(i) for i in ordered[np.sort(first)][:k]]
 
-    def _scores(self, command: str) -> NDArray[np.float64]:
-        """Cosine similarity of ``command`` with every row (dead rows included)."""
+    def _scores(self, command: str, rows: NDArray[np.intp]) -> NDArray[np.float64]:
+        """Cosine similarity of ``command`` with each of ``rows`` (ascending).
+
+        When the rows are a small part of the index (the usual case: a trainer sees their own
+        entries and their fleet's), only they are multiplied; else the whole matrix is.
+        """
         counts: dict[str, int] = {}
         for term in terms(command):
             counts[term] = counts.get(term, 0) + 1
@@ -163,9 +171,20 @@ class KnowledgeIndex:
         weights = np.zeros(len(self._idf))
         for col, c in known.items():
             weights[col] = c * self._idf[col] ** 2
-        dots = np.concatenate([m @ weights[: m.shape[1]] for m, _ in (self._bulk, self._recent)])
+        (bulk, _), (recent, _) = self._bulk, self._recent
+        if len(rows) > len(self._entries) // 4:
+            dots = np.concatenate([m @ weights[: m.shape[1]] for m in (bulk, recent)])[rows]
+        else:
+            split = int(np.searchsorted(rows, self._bulk_rows))
+            dots = np.concatenate(
+                [
+                    bulk[rows[:split]] @ weights[: bulk.shape[1]],
+                    recent[rows[split:] - self._bulk_rows] @ weights[: recent.shape[1]],
+                ]
+            )
+        norms = self._norms[rows]
         with np.errstate(divide="ignore", invalid="ignore"):
-            scores = np.where(self._norms > 0, dots / (self._norms * norm), 0.0)
+            scores = np.where(norms > 0, dots / (norms * norm), 0.0)
         return np.minimum(scores, 1.0)
 
     # --- maintenance --------------------------------------------------------------------------
@@ -187,6 +206,7 @@ class KnowledgeIndex:
         self._environment, self._formula = _Column(np.int32), _Column(np.int32)
         self._shared, self._alive = _Column(np.bool_), _Column(np.bool_)
         self._taught = _Column(np.int64)
+        self._id = _Column(np.dtype(f"U{ID_LENGTH}"))  # ties are broken by id
         self._dead = 0
         self._bulk_rows = 0
         self._bulk = self._matrix(0, 0)
@@ -226,6 +246,7 @@ class KnowledgeIndex:
         self._shared.append(entry.scope is Scope.FLEET)
         self._alive.append(True)
         self._taught.append(entry.taught_count)
+        self._id.append(entry.id)
         self._stale = True
 
     def _remove(self, entry_id: str) -> None:
