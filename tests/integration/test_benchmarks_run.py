@@ -24,6 +24,7 @@ BENCH = Path(__file__).resolve().parents[2] / "bench"
         ("step_cost.py", ["--steps", "40"], "decision us"),
         ("robot_sim.py", ["--actions", "5"], "real-time factor"),
         ("ch4_grid5.py", ["--rounds", "1", "--skip-missions"], "to learn"),
+        ("knowledge_lookup.py", ["--entries", "300", "--queries", "20"], "ratio"),
     ],
 )
 def test_benchmark_runs(script: str, args: list[str], expect: str) -> None:
