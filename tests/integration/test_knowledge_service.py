@@ -18,9 +18,10 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
 
 from ling.bus import BusConfig, open_session
+from ling.launcher import free_port
 from ling.v1 import knowledge_pb2, knowledge_pb2_grpc
 
-from .conftest import free_port, start_service, stop_service
+from .conftest import start_service, stop_service
 from .test_knowledge_store import REDIS_URL, redis_prefix
 
 pytestmark = pytest.mark.slow

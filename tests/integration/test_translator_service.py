@@ -8,45 +8,29 @@ from pathlib import Path
 
 import grpc
 import pytest
-import torch
 import zenoh
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
 from ling.bus import PROTOBUF
 from ling.gltl.parser import parse
+from ling.launcher import free_port
 from ling.v1 import knowledge_pb2, translator_pb2, translator_pb2_grpc
-from translator.corpus import corpus
-from translator.model import ModelConfig, Seq2Seq
-from translator.training import fit, save, vocabularies
 
-from .conftest import free_port, start_service, stop_service
+from .conftest import start_service, stop_service
 
 pytestmark = pytest.mark.slow
 
 
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A small model trained for seconds: the service's behaviour, not its accuracy."""
-    pairs = corpus()
-    source, target = vocabularies(pairs)
-    torch.manual_seed(0)
-    model = Seq2Seq(ModelConfig(len(source), len(target), embedding=16, hidden=32))
-    fit(model, [p for p in pairs if len(p.target) < 12][:300], source, target, epochs=2, seed=0)
-    path = tmp_path_factory.mktemp("model") / "model.pt"
-    save(path, model, source, target, {"version": 1, "pairs": 300})
-    return path
-
-
 @pytest.fixture
 def service(
-    checkpoint: Path, endpoint: str, client_session: zenoh.Session, tmp_path: Path
+    tiny_model: Path, endpoint: str, client_session: zenoh.Session, tmp_path: Path
 ) -> Iterator[tuple[translator_pb2_grpc.TranslatorStub, Path]]:
     address = f"127.0.0.1:{free_port()}"
     log = tmp_path / "translator.log"
     process = start_service(
         "translator",
         {
-            "LING_TRANSLATOR_CHECKPOINT": str(checkpoint),
+            "LING_TRANSLATOR_CHECKPOINT": str(tiny_model),
             "LING_GRPC_ADDRESS": address,
             "LING_ZENOH_CONNECT": endpoint,
         },

@@ -1,0 +1,239 @@
+"""Run a whole fleet on one machine: every service as its own process (``ling up``, the demo,
+the end-to-end tests).
+
+The launcher holds the Zenoh router itself (a Python session in router mode: no zenohd needed,
+DESIGN.md, Platform notes); services join it as peers. Each process gets the same environment
+variables a container would (docs/deploy.md), its output in ``<logs>/<name>.log``. A service
+counts as up when its gRPC health says SERVING, or, for a robot, when its liveliness token is
+on the bus; a process that exits while starting fails the start with the end of its log.
+``stop()`` sends SIGTERM to all, newest first, and kills what has not stopped in time.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import zenoh
+
+from ling.bus import alive_key, check_id
+from ling.healthcheck import alive, grpc_serving
+
+DEFAULT_ZENOH = "tcp/127.0.0.1:7447"
+DEFAULT_PORTS = {"translator": 50051, "knowledge": 50052, "learner": 50053}
+
+
+class LaunchError(RuntimeError):
+    pass
+
+
+@dataclass(frozen=True)
+class Service:
+    name: str  # "translator", "robot-adapter/kuri-1"
+    module: str  # run as ``python -m module``
+    environ: Mapping[str, str]
+    grpc: str | None = None  # address whose health says the service is up
+    alive: str | None = None  # liveliness key that says the service is up
+
+    @property
+    def log_name(self) -> str:
+        return self.name.replace("/", "-") + ".log"
+
+
+@dataclass(frozen=True)
+class FleetPlan:
+    """What ``ling up`` starts; every field has the embedded default of one machine."""
+
+    var: Path = Path("var")
+    zenoh: str = DEFAULT_ZENOH
+    ports: Mapping[str, int] = field(default_factory=lambda: dict(DEFAULT_PORTS))
+    robots: Sequence[str] = ("kuri-1", "kuri-2")
+    environment: str = "living_room"
+    body: str = "pybullet"
+    extra: Mapping[str, Mapping[str, str]] = field(default_factory=dict)  # per module
+
+    def address(self, service: str) -> str:
+        return f"127.0.0.1:{self.ports[service]}"
+
+    def services(self) -> list[Service]:
+        """In start order: the stores and the translator, the robots, then the learner."""
+        for robot in self.robots:
+            check_id(robot)
+        bus = {"LING_ZENOH_MODE": "peer", "LING_ZENOH_CONNECT": self.zenoh}
+
+        def env(module: str, own: Mapping[str, str]) -> dict[str, str]:
+            return {**bus, **own, **self.extra.get(module, {})}
+
+        var = self.var.resolve()
+        services = [
+            Service(
+                "knowledge",
+                "knowledge",
+                env(
+                    "knowledge",
+                    {
+                        "LING_GRPC_ADDRESS": self.address("knowledge"),
+                        "LING_KNOWLEDGE_DB": str(var / "knowledge" / "knowledge.db"),
+                    },
+                ),
+                grpc=self.address("knowledge"),
+            ),
+            Service(
+                "translator",
+                "translator",
+                env(
+                    "translator",
+                    {
+                        "LING_GRPC_ADDRESS": self.address("translator"),
+                        "LING_TRANSLATOR_CHECKPOINT": str(var / "translator" / "model.pt"),
+                    },
+                ),
+                grpc=self.address("translator"),
+            ),
+        ]
+        services += [
+            Service(
+                f"robot-adapter/{robot}",
+                "robot_adapter",
+                env(
+                    "robot_adapter",
+                    {
+                        "LING_ROBOT_ID": robot,
+                        "LING_ENVIRONMENT": self.environment,
+                        "LING_ROBOT_BODY": self.body,
+                    },
+                ),
+                alive=alive_key("robot-adapter", robot),
+            )
+            for robot in self.robots
+        ]
+        services.append(
+            Service(
+                "learner",
+                "learner",
+                env(
+                    "learner",
+                    {
+                        "LING_GRPC_ADDRESS": self.address("learner"),
+                        "LING_TRANSLATOR_ADDRESS": self.address("translator"),
+                        "LING_KNOWLEDGE_ADDRESS": self.address("knowledge"),
+                        "LING_LEARNER_DB": str(var / "learner" / "sessions.db"),
+                    },
+                ),
+                grpc=self.address("learner"),
+            )
+        )
+        return services
+
+
+def router(endpoint: str) -> zenoh.Session:
+    """The fleet's Zenoh router, listening on ``endpoint``."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps("router"))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    return zenoh.open(conf)
+
+
+@dataclass
+class _Running:
+    service: Service
+    process: subprocess.Popen[bytes]
+    log: Path
+
+
+class Launcher:
+    def __init__(self, logs: Path, session: zenoh.Session) -> None:
+        logs.mkdir(parents=True, exist_ok=True)
+        self.logs = logs
+        self.session = session
+        self.running: list[_Running] = []
+
+    def start(
+        self,
+        service: Service,
+        timeout: float = 120.0,
+        progress: Callable[[str], None] | None = None,
+    ) -> None:
+        """Start one service and wait until it is up; ``progress`` hears its latest log line
+        every few seconds while it starts (the translator may train its model first)."""
+        if any(r.service.name == service.name and r.process.poll() is None for r in self.running):
+            raise LaunchError(f"{service.name} is running already")
+        self.running = [r for r in self.running if r.service.name != service.name]
+        log = self.logs / service.log_name
+        with log.open("ab") as out:  # a restarted service's log goes on
+            process = subprocess.Popen(
+                [sys.executable, "-m", service.module],
+                env={**os.environ, **service.environ},
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,  # Ctrl-C reaches the launcher, which stops them in order
+            )
+        self.running.append(_Running(service, process, log))
+        deadline = time.monotonic() + timeout
+        told = time.monotonic()
+        while not self._up(service):
+            if process.poll() is not None:
+                raise LaunchError(
+                    f"{service.name} exited with {process.returncode} while starting:\n" + tail(log)
+                )
+            if time.monotonic() > deadline:
+                raise LaunchError(f"{service.name} not up within {timeout:g} s:\n" + tail(log))
+            if progress is not None and time.monotonic() - told > 5:
+                told = time.monotonic()
+                last = tail(log, 1).strip()
+                if last:
+                    progress(f"{service.name}: {last}")
+            time.sleep(0.1)
+
+    def _up(self, service: Service) -> bool:
+        if service.grpc is not None:
+            return grpc_serving(service.grpc, timeout=0.5)
+        if service.alive is not None:
+            return alive(self.session, service.alive, timeout=0.5)
+        return True
+
+    def stop(self, timeout: float = 20.0) -> dict[str, int]:
+        """Stop every process, newest first; their exit codes by name (-9: killed)."""
+        codes: dict[str, int] = {}
+        for running in reversed(self.running):
+            process = running.process
+            if process.poll() is None:
+                process.send_signal(signal.SIGTERM)
+                try:
+                    process.wait(timeout=timeout)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait()
+            codes[running.service.name] = process.returncode
+        self.running.clear()
+        return codes
+
+    def process(self, name: str) -> subprocess.Popen[bytes]:
+        for running in self.running:
+            if running.service.name == name:
+                return running.process
+        raise KeyError(name)
+
+
+def free_port() -> int:
+    """A TCP port on loopback that nobody listens on now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def tail(path: Path, lines: int = 20) -> str:
+    try:
+        text = path.read_text(errors="replace")
+    except OSError:
+        return ""
+    return "\n".join(text.splitlines()[-lines:])
