@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import pytest
 
 from learner.session import KNOWLEDGE_PRIOR, SessionError, Status, Task, TeachingSession
@@ -56,7 +55,7 @@ def test_sources_sequence_and_the_knowledge_prior() -> None:
     assert session.sources["G F (window & F fridge)"] == "knowledge"
     assert session.sources["F window"] == "translator"  # also a template: the first source wins
     assert session.sources["F charger"] == "template"
-    best, weight, source = session.ranked(3)[0]
+    best, _, source = session.ranked(3)[0]
     assert (best, source) == ("G F (window & F fridge)", "knowledge")
     i = session.learner.formulas.index(parse(best))
     assert session.learner.reward[i] == KNOWLEDGE_PRIOR

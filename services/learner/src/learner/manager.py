@@ -16,7 +16,7 @@ import queue
 import threading
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, replace
 from typing import Any, TypeVar
@@ -26,14 +26,18 @@ from learner.peers import Kind, KnowledgeClient, PeerRejected, PeerUnavailable, 
 from learner.robots import RobotRefused, Robots, RobotUnreachable
 from learner.session import SessionError, Status, StepRecord, Task, TeachingSession
 from learner.store import Store
-from ling.env import Cell
-from ling.gltl.formula import Formula, to_infix
+from ling.env import Cell, Environment
+from ling.gltl.formula import Formula, FormulaError, propositions, size, to_infix
 from ling.gltl.parser import parse
+from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
 
 log = logging.getLogger("learner")
 T = TypeVar("T")
 RETRY_SECONDS = 5.0  # after a robot failed to act
+# Candidates larger than this are not hypotheses: the seed's tasks have 2-12 nodes, and a
+# model's long garbage would cost seconds of automaton building per formula.
+MAX_CANDIDATE_NODES = 20
 
 
 class UnknownSession(KeyError):
@@ -120,10 +124,13 @@ class _Runner:
             except queue.Empty:
                 continue
             try:
-                future.set_result(change(self.session))
+                result = change(self.session)
             except Exception as exc:
+                self.publish()
                 future.set_exception(exc)
-            self.publish()
+            else:
+                self.publish()  # before answering: the caller reads the snapshot next
+                future.set_result(result)
             if deadline is None:
                 return  # the state may have changed: the loop decides what comes next
 
@@ -254,6 +261,8 @@ class SessionManager:
             except PeerUnavailable as exc:
                 log.warning("teaching without knowledge: %s", exc)
         known, rounds = self.curriculum(task.robot_id, env.propositions)
+        translated = usable(translated, env)
+        matches = [(f, score) for f, score in matches if usable([f], env)]
         session = TeachingSession.create(
             replace(task, round=rounds),
             env,
@@ -273,6 +282,7 @@ class SessionManager:
             len(matches),
         )
         self.checkpoint(session)
+        self.store.put("latest", task.robot_id, task.session_id.encode())
         return self._run(session).snapshot
 
     def curriculum(self, robot_id: str, propositions: Any) -> tuple[list[Formula], int]:
@@ -290,6 +300,17 @@ class SessionManager:
         if runner is None:
             raise UnknownSession(f"no session {session_id!r} on this learner")
         return runner
+
+    def latest(self, robot_id: str) -> str:
+        """The id of the robot's latest session."""
+        with self._lock:
+            session_id = self._by_robot.get(robot_id)
+        if session_id is None:
+            raw = self.store.get("latest", robot_id)
+            if raw is None:
+                raise UnknownSession(f"robot {robot_id!r} has had no session")
+            session_id = raw.decode()
+        return session_id
 
     def get(self, session_id: str) -> Snapshot:
         with self._lock:
@@ -409,6 +430,25 @@ class SessionManager:
         finally:
             with runner.lock:
                 runner.watchers.remove(events)
+
+
+def usable(formulas: Sequence[Formula], env: Environment) -> list[Formula]:
+    """The candidates that make hypotheses: small enough, over the environment's propositions,
+    with a specification automaton within its limits (solving here also fills the cache)."""
+    kept = []
+    for formula in formulas:
+        if size(formula) > MAX_CANDIDATE_NODES or not propositions(formula) <= set(
+            env.propositions
+        ):
+            log.info("candidate %s left out: too large or about unknown things", to_infix(formula))
+            continue
+        try:
+            solve(formula, env)
+        except FormulaError as exc:
+            log.info("candidate %s left out: %s", to_infix(formula), exc)
+            continue
+        kept.append(formula)
+    return kept
 
 
 def new_session_id(robot_id: str) -> str:

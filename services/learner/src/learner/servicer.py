@@ -185,7 +185,13 @@ class LearnerServicer(learner_pb2_grpc.LearnerServicer):
     def GetSession(
         self, request: learner_pb2.GetSessionRequest, context: grpc.ServicerContext
     ) -> learner_pb2.Session:
-        return self._session(context, lambda: self.manager.get(request.session_id))
+        def read() -> Snapshot:
+            if request.session_id:
+                return self.manager.get(request.session_id)
+            check_id(request.robot_id)
+            return self.manager.get(self.manager.latest(request.robot_id))
+
+        return self._session(context, read)
 
     def WatchSession(
         self, request: learner_pb2.WatchSessionRequest, context: grpc.ServicerContext
