@@ -1,0 +1,331 @@
+"""``ling``: the operator's command line for a LING fleet.
+
+    ling up                         start every service on this machine (Ctrl-C stops them)
+    ling teach ROBOT "COMMAND"      start teaching a robot a task
+    ling say ROBOT "TEXT"           spoken feedback: praise, blame or an instruction
+    ling good ROBOT / ling bad ROBOT    +1 / -1
+    ling finish ROBOT               the finish signal
+    ling replace ROBOT X Y          pick the robot up and put it in cell (X, Y)
+    ling watch ROBOT                the robot's session live: grid, steps, hypotheses
+    ling knowledge list|share|revoke    the Learned Knowledge a trainer can see and share
+    ling status                     which services and robots are up
+    ling demo                       the full teaching demo (what `make demo` runs)
+
+A robot is named by its id; the commands act on its latest session. Where the services are:
+LING_LEARNER_ADDRESS (127.0.0.1:50053), LING_KNOWLEDGE_ADDRESS (127.0.0.1:50052),
+LING_TRANSLATOR_ADDRESS (127.0.0.1:50051), and the bus LING_ZENOH_CONNECT
+(tcp/127.0.0.1:7447, where `ling up` listens). The trainer is LING_TRAINER, else $USER.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import os
+import sys
+import threading
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import grpc
+
+from ling.bus import BusConfig, action_from_proto, environment_from_proto, open_session, robot_key
+from ling.gridview import render
+from ling.healthcheck import grpc_problem
+from ling.launcher import DEFAULT_ZENOH, FleetPlan, Launcher, LaunchError, router
+from ling.v1 import common_pb2, knowledge_pb2, knowledge_pb2_grpc, learner_pb2, learner_pb2_grpc
+
+LEARNER = os.environ.get("LING_LEARNER_ADDRESS", "127.0.0.1:50053")
+KNOWLEDGE = os.environ.get("LING_KNOWLEDGE_ADDRESS", "127.0.0.1:50052")
+TRANSLATOR = os.environ.get("LING_TRANSLATOR_ADDRESS", "127.0.0.1:50051")
+TRAINER = os.environ.get("LING_TRAINER") or os.environ.get("USER") or "trainer"
+
+
+def bus() -> BusConfig:
+    config = BusConfig.from_env()
+    return config if config.connect or config.listen else BusConfig(connect=(DEFAULT_ZENOH,))
+
+
+def learner() -> learner_pb2_grpc.LearnerStub:
+    return learner_pb2_grpc.LearnerStub(grpc.insecure_channel(LEARNER))
+
+
+def knowledge() -> knowledge_pb2_grpc.KnowledgeStub:
+    return knowledge_pb2_grpc.KnowledgeStub(grpc.insecure_channel(KNOWLEDGE))
+
+
+def session_of(robot: str) -> learner_pb2.Session:
+    return learner().GetSession(learner_pb2.GetSessionRequest(robot_id=robot), timeout=10)
+
+
+def describe(session: learner_pb2.Session, hypotheses: int = 5) -> str:
+    status = learner_pb2.SessionStatus.Name(session.status).removeprefix("SESSION_STATUS_")
+    lines = [
+        f"session {session.session_id}: robot {session.robot_id} learning {session.command!r}",
+        f"  {status.lower()}, round {session.round}, episode {session.episode}, step "
+        f"{session.step}, at ({session.cell.x}, {session.cell.y}), "
+        f"{session.feedback_count} feedback signals",
+    ]
+    if session.problem:
+        lines.append(f"  problem: {session.problem}")
+    if session.learned:
+        lines.append("  learned: " + " | ".join(session.learned))
+    for h in session.hypotheses[:hypotheses]:
+        lines.append(f"  {h.weight:6.3f}  {h.formula}  ({h.source})")
+    return "\n".join(lines)
+
+
+# --- commands ------------------------------------------------------------------------------
+
+
+def cmd_up(args: argparse.Namespace) -> int:
+    plan = FleetPlan(
+        var=Path(args.var),
+        zenoh=args.zenoh,
+        robots=tuple(args.robots.split(",")),
+        environment=args.environment,
+        body=args.body,
+    )
+    logs = Path(args.var) / "logs"
+    stop = threading.Event()
+    with router(plan.zenoh) as session:
+        launcher = Launcher(logs, session)
+        try:
+            for service in plan.services():
+                print(f"starting {service.name} (log: {logs / service.log_name})", flush=True)
+                launcher.start(service, timeout=args.timeout, progress=print)
+            print(f"every service is up; the bus is {plan.zenoh}. Ctrl-C stops them all.")
+            first = plan.robots[0]
+            print(f'try: ling teach {first} "go to the window" && ling watch {first}')
+            try:
+                stop.wait()
+            except KeyboardInterrupt:
+                print("\nstopping")
+        except LaunchError as exc:
+            print(f"ling up: {exc}", file=sys.stderr)
+            return 1
+        except KeyboardInterrupt:
+            print("\nstopping")
+        finally:
+            for name, code in launcher.stop().items():
+                print(f"  {name} exited with {code}")
+    return 0
+
+
+def cmd_teach(args: argparse.Namespace) -> int:
+    request = learner_pb2.StartTaskRequest(
+        robot_id=args.robot,
+        command=args.command,
+        trainer=args.trainer,
+        share=args.share,
+        training_mode=not args.execute,
+        praise_examples=args.praise,
+        blame_examples=args.blame,
+        step_seconds=args.step_seconds,
+    )
+    print(describe(learner().StartTask(request, timeout=60)))
+    return 0
+
+
+def feedback(robot: str, **given: float | str) -> int:
+    session = session_of(robot)
+    request = learner_pb2.FeedbackRequest(session_id=session.session_id, **given)  # type: ignore[arg-type]
+    print(describe(learner().Feedback(request, timeout=30)))
+    return 0
+
+
+def cmd_value(args: argparse.Namespace, value: float) -> int:
+    return feedback(args.robot, value=value)
+
+
+def cmd_finish(args: argparse.Namespace) -> int:
+    session = session_of(args.robot)
+    request = learner_pb2.FinishRequest(session_id=session.session_id)
+    print(describe(learner().Finish(request, timeout=120)))
+    return 0
+
+
+def cmd_replace(args: argparse.Namespace) -> int:
+    session = session_of(args.robot)
+    request = learner_pb2.ReplaceRequest(
+        session_id=session.session_id, cell=common_pb2.Cell(x=args.x, y=args.y)
+    )
+    print(describe(learner().Replace(request, timeout=120)))
+    return 0
+
+
+def cmd_watch(args: argparse.Namespace) -> int:
+    session = session_of(args.robot)
+    with open_session(bus()) as zsession:
+        replies = [r for r in zsession.get(robot_key(args.robot, "env"), timeout=10) if r.ok]
+    if not replies:
+        print(f"ling watch: robot {args.robot} does not answer on the bus", file=sys.stderr)
+        return 1
+    assert replies[0].ok is not None
+    env = environment_from_proto(
+        common_pb2.Environment.FromString(replies[0].ok.payload.to_bytes())
+    )
+    trail: list[tuple[int, int]] = []
+    last = ""
+    stream = learner().WatchSession(learner_pb2.WatchSessionRequest(session_id=session.session_id))
+    try:
+        for event in stream:
+            if event.HasField("step"):
+                step = event.step
+                action = action_from_proto(step.action)
+                trail.append((step.cell.x, step.cell.y))
+                last = (
+                    f"step {step.step}: {action.name if action else '?'} from "
+                    f"({step.cell.x}, {step.cell.y}), vote share {step.vote_share:.2f}"
+                )
+                continue
+            current = event.session
+            if args.plain:
+                print(describe(current), last, sep="\n", flush=True)
+            else:
+                cell = (current.cell.x, current.cell.y)
+                print("\x1b[2J\x1b[H" + render(env, cell, trail[-12:]), flush=True)
+                print(describe(current, hypotheses=8), last, sep="\n", flush=True)
+    except KeyboardInterrupt:
+        stream.cancel()  # type: ignore[no-untyped-call]
+    return 0
+
+
+def cmd_knowledge(args: argparse.Namespace) -> int:
+    stub = knowledge()
+    if args.action == "list":
+        token = ""
+        while True:
+            page = stub.List(
+                knowledge_pb2.ListRequest(trainer=args.trainer, fleet=args.fleet, page_token=token),
+                timeout=10,
+            )
+            for e in page.entries:
+                scope = knowledge_pb2.Scope.Name(e.scope).removeprefix("SCOPE_").lower()
+                print(
+                    f"{e.id}  {scope:7}  {e.command!r} -> {e.formula}  "
+                    f"({e.environment}, by {e.trainer} on {e.robot}, taught {e.taught_count}x)"
+                )
+            token = page.next_page_token
+            if not token:
+                return 0
+    if args.id is None:
+        print(f"ling knowledge {args.action}: which entry? give its id", file=sys.stderr)
+        return 2
+    change = stub.Share if args.action == "share" else stub.Revoke
+    entry = change(knowledge_pb2.EntryRequest(id=args.id, trainer=args.trainer), timeout=10).entry
+    scope = knowledge_pb2.Scope.Name(entry.scope).removeprefix("SCOPE_").lower()
+    print(f"{entry.id} is now {scope}: {entry.command!r} -> {entry.formula}")
+    return 0
+
+
+def cmd_status(args: argparse.Namespace) -> int:
+    down = 0
+    for name, address in (
+        ("translator", TRANSLATOR),
+        ("knowledge", KNOWLEDGE),
+        ("learner", LEARNER),
+    ):
+        problem = grpc_problem(address, timeout=2.0)
+        down += problem is not None
+        print(f"{name:12} {address:22} {'up' if problem is None else 'DOWN: ' + problem}")
+    with open_session(bus()) as session:
+        tokens = sorted(
+            str(r.ok.key_expr).removeprefix("ling/v1/alive/")
+            for r in session.liveliness().get("ling/v1/alive/**", timeout=args.timeout)
+            if r.ok is not None
+        )
+    print(f"on the bus ({len(tokens)}): " + (", ".join(tokens) if tokens else "nobody"))
+    return 1 if down else 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from ling.demo import run
+
+    return run(Path(args.var), seed=args.seed, body=args.body)
+
+
+# --- parsing -------------------------------------------------------------------------------
+
+
+def parser() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(
+        prog="ling", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    sub = top.add_subparsers(dest="command_name", required=True, metavar="COMMAND")
+
+    def command(
+        name: str, run: Callable[[argparse.Namespace], int], help_text: str
+    ) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(run=run)
+        return p
+
+    up = command("up", cmd_up, "start every service locally with embedded defaults")
+    up.add_argument("--robots", default="kuri-1,kuri-2", help="robot ids, comma-separated")
+    up.add_argument("--environment", default="living_room", help="the robots' environment")
+    up.add_argument("--body", choices=("pybullet", "grid"), default="pybullet")
+    up.add_argument("--var", default="var", help="state and logs folder (default var)")
+    up.add_argument("--zenoh", default=DEFAULT_ZENOH, help="where the bus router listens")
+    up.add_argument("--timeout", type=float, default=600, help="seconds per service to start")
+
+    teach = command("teach", cmd_teach, "start teaching a robot a task")
+    teach.add_argument("robot")
+    teach.add_argument("command", help='e.g. "go to the window then go to the fridge"')
+    teach.add_argument("--trainer", default=TRAINER)
+    teach.add_argument("--share", action="store_true", help="share what is learned with the fleet")
+    teach.add_argument("--execute", action="store_true", help="execute the best hypothesis")
+    teach.add_argument("--praise", action="append", default=[], help='your praise, e.g. "yes!"')
+    teach.add_argument("--blame", action="append", default=[], help='your blame, e.g. "no!"')
+    teach.add_argument("--step-seconds", type=float, default=0.0, help="pause after each action")
+
+    say = command("say", lambda a: feedback(a.robot, text=a.text), "spoken feedback")
+    say.add_argument("robot")
+    say.add_argument("text", help='"good job!", "no, the other way", "go to the fridge"')
+    for name, value in (("good", 1.0), ("bad", -1.0)):
+        p = command(name, functools.partial(cmd_value, value=value), f"feedback {value:+g}")
+        p.add_argument("robot")
+    finish = command("finish", cmd_finish, "the finish signal")
+    finish.add_argument("robot")
+    replace = command("replace", cmd_replace, "pick the robot up and put it in a cell")
+    replace.add_argument("robot")
+    replace.add_argument("x", type=int)
+    replace.add_argument("y", type=int)
+    watch = command("watch", cmd_watch, "follow a robot's session live")
+    watch.add_argument("robot")
+    watch.add_argument(
+        "--plain", action="store_true", help="no screen clearing, one block per change"
+    )
+
+    know = command("knowledge", cmd_knowledge, "list, share or revoke learned knowledge")
+    know.add_argument("action", choices=("list", "share", "revoke"))
+    know.add_argument("id", nargs="?", help="the entry (share, revoke)")
+    know.add_argument("--trainer", default=TRAINER)
+    know.add_argument("--fleet", default=os.environ.get("LING_FLEET", "home"))
+
+    status = command("status", cmd_status, "which services and robots are up")
+    status.add_argument("--timeout", type=float, default=2.0)
+
+    demo = command("demo", cmd_demo, "the teaching demo across every service")
+    demo.add_argument("--var", default="var", help="state and logs folder (default var)")
+    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--body", choices=("pybullet", "grid"), default="pybullet")
+    return top
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return int(args.run(args))
+    except grpc.RpcError as exc:
+        code = exc.code() if isinstance(exc, grpc.Call) else None
+        details = exc.details() if isinstance(exc, grpc.Call) else str(exc)
+        print(
+            f"ling {args.command_name}: {code.name if code else 'error'}: {details}",
+            file=sys.stderr,
+        )
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,342 @@
+"""The teaching demo (`make demo`): a simulated trainer teaches robot kuri-1 the four living-room
+missions of sec. 5.5 by decomposition, in words, then kuri-2 runs one of them untaught.
+
+Everything goes through the running services, as a person's app would: the launcher starts
+knowledge, translator, two robot adapters (pybullet Kuris) and the learner; the trainer talks
+to the learner over gRPC only (StartTask, Replace, Feedback with text, Finish, WatchSession).
+The trainer is the seed's: she judges each action against the task she means, says one of the
+phrases the seed's participant used ("Good job!", "No, it's the wrong way."), wrong with the
+probability measured on people (theta = 0.327, sec. 4.3.9), picks the robot up when the task
+is over, and says "finish" after three perfect episodes in a row (sec. 4.3.5). What kuri-1
+learns is shared with the fleet; kuri-2 is then told one mission by another trainer and gets
+no feedback at all. Prints a transcript and a summary, saves ``<var>/demo/trajectories.png``.
+"""
+
+from __future__ import annotations
+
+import queue
+import random
+import shutil
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import grpc
+
+from ling.bus import action_from_proto
+from ling.env import LIVING_ROOM, Cell
+from ling.gltl.parser import parse
+from ling.gltl.solve import Solution, solve
+from ling.launcher import FleetPlan, Launcher, LaunchError, free_port, router
+from ling.similarity import similarity
+from ling.trainers import SimulatedTrainer
+from ling.v1 import common_pb2, learner_pb2, learner_pb2_grpc
+
+THETA = 0.327
+PRAISE = ["Good job!", "Keep going!", "Yes!", "Great!"]
+BLAME = ["No!", "This is wrong", "Go back!", "No, it's the wrong way."]
+MISSIONS = [  # (mission, its rounds: command and the formula the trainer means)
+    (
+        "go to the window then go to the fridge",
+        [
+            ("go to the window", "F window"),
+            ("go to the fridge", "F fridge"),
+            ("go to the window then go to the fridge", "F (window & F fridge)"),
+        ],
+    ),
+    (
+        "go to the window without touching the oven",
+        [("go to the window without touching the oven", "!oven U window")],
+    ),
+    (
+        "go between the window and the fridge",
+        [("go between the window and the fridge", "G F (window & F fridge)")],
+    ),
+    (
+        "never touch the window until you arrive at the oven",
+        [("never touch the window until you arrive at the oven", "!window U oven")],
+    ),
+]
+EPISODE_STEPS = 25
+MAX_EPISODES = 30
+STEP_SECONDS = 0.3
+WAITING = learner_pb2.SESSION_STATUS_WAITING
+
+
+@dataclass
+class RoundResult:
+    command: str
+    target: str
+    learned: list[str]
+    episodes: int
+    feedback: int
+    late: int  # feedback that arrived after the robot had moved on
+    seconds: float
+    last_trajectory: list[Cell] = field(default_factory=list)
+
+
+class Watch:
+    """A session's event stream, read on a thread of its own."""
+
+    def __init__(self, stub: learner_pb2_grpc.LearnerStub, session_id: str) -> None:
+        self.events: queue.Queue[learner_pb2.SessionEvent | None] = queue.Queue()
+        self.stream = stub.WatchSession(learner_pb2.WatchSessionRequest(session_id=session_id))
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        try:
+            for event in self.stream:
+                self.events.put(event)
+        except grpc.RpcError:
+            pass
+        self.events.put(None)
+
+    def steps(
+        self, begun: learner_pb2.Session, timeout: float = 60.0
+    ) -> Iterator[learner_pb2.Step]:
+        """The steps of the episode ``begun`` started, until the robot waits (tasks ended)."""
+        while True:
+            event = self.events.get(timeout=timeout)
+            if event is None:
+                return
+            if event.HasField("step"):
+                if event.step.episode == begun.episode and event.step.step > begun.step:
+                    yield event.step
+            elif (
+                event.session.episode == begun.episode
+                and event.session.step >= begun.step
+                and event.session.status in (WAITING, learner_pb2.SESSION_STATUS_FINISHED)
+            ):
+                return
+
+    def close(self) -> None:
+        self.stream.cancel()  # type: ignore[no-untyped-call]
+
+
+class Trainer:
+    """The seed's participant, simulated, speaking through the learner's gRPC API."""
+
+    def __init__(
+        self,
+        stub: learner_pb2_grpc.LearnerStub,
+        name: str,
+        seed: int,
+        theta: float = THETA,
+        step_seconds: float = STEP_SECONDS,
+    ) -> None:
+        self.stub, self.name = stub, name
+        self.rng = random.Random(seed)
+        self.theta, self.step_seconds = theta, step_seconds
+
+    def say(self, session_id: str, approve: bool, step: int) -> bool:
+        text = self.rng.choice(PRAISE if approve else BLAME)
+        try:
+            self.stub.Feedback(
+                learner_pb2.FeedbackRequest(session_id=session_id, text=text, step=step),
+                timeout=30,
+            )
+        except grpc.RpcError as exc:
+            if exc.code() == grpc.StatusCode.FAILED_PRECONDITION:
+                return False  # too late: the robot had moved on
+            raise
+        print(f"      step {step}: {text!r}")
+        return True
+
+    def episode(
+        self,
+        session_id: str,
+        watch: Watch,
+        trainer: SimulatedTrainer | None,
+        session: learner_pb2.Session,
+        stats: RoundResult,
+    ) -> bool:
+        """The episode that ``session`` (as it began) starts; whether it was perfect."""
+        start = (session.cell.x, session.cell.y)
+        restart = session.status == learner_pb2.SESSION_STATUS_RESTARTING
+        print(f"    episode {session.episode} from {start}{' (restart)' if restart else ''}")
+        trajectory = [start]
+        if trainer is not None:
+            trainer.start_episode(start)
+        for steps, step in enumerate(watch.steps(session), start=1):
+            action = action_from_proto(step.action)
+            cell = (step.arrived.x, step.arrived.y)
+            trajectory.append(cell)
+            if trainer is not None and action is not None:
+                said = trainer.react(action, cell)
+                if said is not None:
+                    if self.say(session_id, said.value > 0, step.step):
+                        stats.feedback += 1
+                    else:
+                        stats.late += 1
+                if trainer.episode_ended:
+                    break
+            if steps >= EPISODE_STEPS:
+                break
+        print(f"      path {' '.join(f'{x},{y}' for x, y in trajectory)}")
+        stats.last_trajectory = trajectory
+        if trainer is None:
+            return True
+        trainer.end_episode()
+        return trainer.wants_finish
+
+    def teach(
+        self, robot: str, command: str, target_text: str, share: bool, training: bool
+    ) -> RoundResult:
+        began = time.monotonic()
+        target = solve(parse(target_text), LIVING_ROOM)
+        session = self.stub.StartTask(
+            learner_pb2.StartTaskRequest(
+                robot_id=robot,
+                command=command,
+                trainer=self.name,
+                share=share,
+                training_mode=training,
+                praise_examples=["Good job!"],
+                blame_examples=["No!"],
+                step_seconds=self.step_seconds,
+            ),
+            timeout=120,
+        )
+        sid = session.session_id
+        sources = {h.source for h in session.hypotheses[:5]}
+        print(
+            f"  {self.name} to {robot}: {command!r}  [session {sid}, round {session.round}, "
+            f"best guess {session.hypotheses[0].formula} from {', '.join(sorted(sources))}]"
+        )
+        stats = RoundResult(command, target_text, [], 0, 0, 0, 0.0)
+        watch = Watch(self.stub, sid)
+        simulated = (
+            SimulatedTrainer(target, theta=self.theta, seed=self.rng.randrange(1 << 30))
+            if training
+            else None
+        )
+        starts = undecided_starts(target)
+        try:
+            while stats.episodes < MAX_EPISODES:
+                stats.episodes += 1
+                x, y = self.rng.choice(starts)
+                begun = self.stub.Replace(
+                    learner_pb2.ReplaceRequest(session_id=sid, cell=common_pb2.Cell(x=x, y=y)),
+                    timeout=60,
+                )
+                if self.episode(sid, watch, simulated, begun, stats):
+                    break
+            session = self.stub.Finish(learner_pb2.FinishRequest(session_id=sid), timeout=120)
+            while session.status == learner_pb2.SESSION_STATUS_RESTARTING:
+                stats.episodes += 1
+                self.episode(sid, watch, simulated, session, stats)
+                session = self.stub.Finish(learner_pb2.FinishRequest(session_id=sid), timeout=120)
+        finally:
+            watch.close()
+        stats.learned = list(session.learned)
+        stats.seconds = time.monotonic() - began
+        print(f"    finish: learned {' | '.join(stats.learned) or 'nothing'}")
+        return stats
+
+
+def undecided_starts(target: Solution) -> list[Cell]:
+    cells = [c for c in LIVING_ROOM.cells if not target.ended(target.start(c))]
+    return cells or list(LIVING_ROOM.cells)
+
+
+def score(learned: list[str], target: str) -> float:
+    """The least similar learned formula's similarity to the target (sec. 4.3.7)."""
+    if not learned:
+        return 0.0
+    goal = solve(parse(target), LIVING_ROOM)
+    return min(similarity(solve(parse(f), LIVING_ROOM), goal, runs=4) for f in learned)
+
+
+def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
+    state = var / "demo"
+    shutil.rmtree(state, ignore_errors=True)  # a demo starts from an empty fleet memory
+    plan = FleetPlan(
+        var=state,
+        zenoh=f"tcp/127.0.0.1:{free_port()}",
+        ports={name: free_port() for name in ("translator", "knowledge", "learner")},
+        body=body,
+        extra={
+            "translator": {
+                "LING_TRANSLATOR_CHECKPOINT": str((var / "translator/model.pt").resolve())
+            },
+            "learner": {"LING_LEARNER_EPISODE_STEPS": str(EPISODE_STEPS)},
+        },
+    )
+    print(__doc__.split("\n\n")[0] if __doc__ else "", "\n")
+    with router(plan.zenoh) as bus:
+        launcher = Launcher(state / "logs", bus)
+        try:
+            for service in plan.services():
+                print(f"starting {service.name}", flush=True)
+                launcher.start(service, timeout=900, progress=lambda line: print("  " + line))
+            return _teach(plan, state, seed)
+        except LaunchError as exc:
+            print(f"demo: {exc}")
+            return 1
+        finally:
+            codes = launcher.stop()
+            print("stopped: " + ", ".join(f"{n} ({c})" for n, c in codes.items()))
+
+
+def _teach(plan: FleetPlan, state: Path, seed: int) -> int:
+    stub = learner_pb2_grpc.LearnerStub(grpc.insecure_channel(plan.address("learner")))
+    ann = Trainer(stub, "ann", seed)
+    results: list[tuple[str, RoundResult]] = []
+    print("\n== kuri-1 learns the four missions of sec. 5.5, round by round ==")
+    for mission, rounds in MISSIONS:
+        print(f"\nmission: {mission}")
+        for command, target in rounds:
+            results.append((mission, ann.teach("kuri-1", command, target, True, True)))
+    print("\n== kuri-2 is told a mission by bob, and gets no feedback ==")
+    bob = Trainer(stub, "bob", seed + 1)
+    mission, rounds = MISSIONS[0]
+    shared = bob.teach("kuri-2", mission, rounds[-1][1], share=False, training=False)
+    print("\n== summary ==")
+    print(
+        f"{'robot':7} {'command':54} {'episodes':>8} {'feedback':>8} {'late':>4} "
+        f"{'seconds':>7}  {'similarity':>10}  learned"
+    )
+    rows = [("kuri-1", r) for _, r in results] + [("kuri-2", shared)]
+    for robot, r in rows:
+        print(
+            f"{robot:7} {r.command:54} {r.episodes:8d} {r.feedback:8d} {r.late:4d} "
+            f"{r.seconds:7.1f}  {score(r.learned, r.target):10.2f}  {' | '.join(r.learned)}"
+        )
+    picture = state / "trajectories.png"
+    plot(rows, picture)
+    print(f"\ntrajectories: {picture}; logs: {state / 'logs'}")
+    return 0 if shared.learned and shared.feedback == 0 else 1
+
+
+def plot(rows: list[tuple[str, RoundResult]], path: Path) -> None:
+    """The last episode of every round on the living-room grid."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    env = LIVING_ROOM
+    fig, axes = plt.subplots(1, len(rows), figsize=(2.2 * len(rows), 3.2))
+    for ax, (robot, r) in zip(axes, rows, strict=True):
+        for name, cells in env.propositions.items():
+            for x, y in cells:
+                ax.add_patch(Rectangle((x - 0.5, y - 0.5), 1, 1, color="#dde6f0"))
+                ax.text(x, y, name, ha="center", va="center", fontsize=6)
+        xs, ys = zip(*r.last_trajectory, strict=True) if r.last_trajectory else ((), ())
+        ax.plot(xs, ys, "-o", color="#c0392b", markersize=3, linewidth=1.5)
+        if xs:
+            ax.plot(xs[0], ys[0], "s", color="#27ae60", markersize=6)
+        ax.set_xlim(-0.5, env.width - 0.5)
+        ax.set_ylim(-0.5, env.height - 0.5)
+        ax.set_xticks(range(env.width))
+        ax.set_yticks(range(env.height))
+        ax.grid(True, linewidth=0.3)
+        ax.set_aspect("equal")
+        ax.set_title(f"{robot}\n{r.command[:28]}", fontsize=6)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
