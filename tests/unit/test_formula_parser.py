@@ -187,3 +187,14 @@ def test_temporal_classification() -> None:
     assert not is_temporal(parse("a & F b"))
     assert not is_temporal(parse("!a"))
     assert not is_temporal(parse("X a"))
+
+
+def test_parentheses_are_not_levels_of_the_formula() -> None:
+    # The canonical printing of a formula at the depth limit must parse again: the translator
+    # emits such formulas, and the learner reads them back.
+    nested = parse("a")
+    for _ in range(MAX_DEPTH // 2 - 1):
+        nested = parse(f"G ({to_infix(nested)} | b)")
+    assert parse(to_infix(nested)) == nested
+    with pytest.raises(FormulaError, match="deep"):
+        parse("(" * (MAX_DEPTH + 1) + "a" + ")" * (MAX_DEPTH + 1))

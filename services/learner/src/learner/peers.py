@@ -7,15 +7,18 @@ said the request is invalid, with its reason) and ``PeerUnavailable`` (down, slo
 from __future__ import annotations
 
 import enum
-from collections.abc import Iterator, Sequence
+import logging
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 
 import grpc
 
-from ling.gltl.formula import Formula, to_infix
+from ling.gltl.formula import Formula, FormulaError, to_infix
 from ling.gltl.parser import parse
 from ling.v1 import knowledge_pb2, knowledge_pb2_grpc, translator_pb2, translator_pb2_grpc
+
+log = logging.getLogger("learner")
 
 
 class PeerUnavailable(RuntimeError):
@@ -64,6 +67,17 @@ def _calling(peer: str) -> Iterator[None]:
         raise PeerUnavailable(f"{peer} failed ({code.name}): {details}") from None
 
 
+def readable(texts: Iterable[str]) -> list[Formula]:
+    """The formulas among ``texts`` that parse here; a peer's one bad formula loses only itself."""
+    formulas = []
+    for text in texts:
+        try:
+            formulas.append(parse(text))
+        except FormulaError as exc:
+            log.info("a peer's formula left out: %s", exc)
+    return formulas
+
+
 class TranslatorClient:
     def __init__(self, address: str, timeout: float = 10.0) -> None:
         self._channel = grpc.insecure_channel(address)
@@ -91,7 +105,7 @@ class TranslatorClient:
         with _calling("translator"):
             response = self._stub.Translate(request, timeout=self.timeout)
         kind = _KINDS.get(response.kind, Kind.INSTRUCTION)
-        return Understood(kind, [parse(c.formula) for c in response.candidates])
+        return Understood(kind, readable(c.formula for c in response.candidates))
 
 
 class KnowledgeClient:
@@ -111,7 +125,8 @@ class KnowledgeClient:
         )
         with _calling("knowledge"):
             response = self._stub.Lookup(request, timeout=self.timeout)
-        return [Match(parse(m.entry.formula), m.score) for m in response.matches]
+        found = [(readable([m.entry.formula]), m.score) for m in response.matches]
+        return [Match(formulas[0], score) for formulas, score in found if formulas]
 
     def put(
         self,

@@ -133,7 +133,8 @@ class _InfixParser:
         self.tokens = tokenize(text)
         self.i = 0
         self.allowed = allowed
-        self.depth = 0
+        self.depth = 0  # operators on the way down: the formula's depth
+        self.parens = 0  # open parentheses on the way down: bounds the recursion only
         self.nodes = 0
 
     def parse(self) -> Formula:
@@ -176,11 +177,13 @@ class _InfixParser:
             end = len(self.text.rstrip())
             raise _error(self.text, end, "formula ends where an operand was expected")
         self.i += 1
-        self.enter(token.position)
-        try:
-            if token.text in _UNARY:
-                return _UNARY[token.text](self.unary(), token.p)
-            if token.text == "(":
+        if token.text == "(":  # grouping: neither a node nor a level of the formula
+            self.parens += 1
+            try:
+                if self.parens > MAX_DEPTH:
+                    raise _error(
+                        self.text, token.position, f"formula nested more than {MAX_DEPTH} deep"
+                    )
                 inner = self.binary(0)
                 closing = self.peek()
                 if closing is None or closing.text != ")":
@@ -192,6 +195,12 @@ class _InfixParser:
                     )
                 self.i += 1
                 return inner
+            finally:
+                self.parens -= 1
+        self.enter(token.position)
+        try:
+            if token.text in _UNARY:
+                return _UNARY[token.text](self.unary(), token.p)
             if token.text in _BINARY or token.text == ")":
                 raise _error(
                     self.text, token.position, f"expected an operand, found {token.text!r}"
