@@ -49,8 +49,9 @@ bench: setup
 model: setup
 	$(BIN)/python -m translator.bootstrap --out var/translator/model.pt
 
+# The teaching demo across every service (trains the translator's model first if absent).
 demo: setup
-	$(BIN)/python -m ling.gltl demo
+	$(BIN)/ling demo
 
 clean:
 	rm -rf $(VENV) $(GENERATED)/ling/v1/*_pb2*.py* $(GENERATED)/ling/v1/.generated

@@ -124,7 +124,7 @@ def test_a_taught_task_is_shared_and_used_by_another_robot_without_feedback(flee
     bob = Trainer(fleet.learner, "bob", seed=2, theta=0.0, step_seconds=0.2)
     used = bob.teach("kuri-2", "go to the fridge", "F fridge", share=False, training=False)
     assert used.feedback == 0 and used.learned == ["F fridge"], used
-    assert used.last_trajectory[-1] == (0, 0)  # it went to the fridge, untaught
+    assert used.shown[-1] == (0, 0)  # it went to the fridge, untaught
     # The translator heard the shared pair on the bus and learns it.
     deadline = time.monotonic() + 30
     log = fleet.logs / "translator.log"

@@ -17,7 +17,7 @@ import zenoh
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
 
-from ling.bus import BusConfig, open_session
+from ling.bus import CHANGES_KEY, BusConfig, open_session
 from ling.launcher import free_port
 from ling.v1 import knowledge_pb2, knowledge_pb2_grpc
 
@@ -26,7 +26,7 @@ from .test_knowledge_store import REDIS_URL, redis_prefix
 
 pytestmark = pytest.mark.slow
 SERVICE = "ling.v1.Knowledge"
-CHANGES = "ling/v1/knowledge/changes"
+CHANGES = CHANGES_KEY
 
 
 @dataclass

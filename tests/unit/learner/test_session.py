@@ -51,7 +51,7 @@ def walk(session: TeachingSession, steps: int) -> list[str]:
 
 
 def test_sources_sequence_and_the_knowledge_prior() -> None:
-    session = make(matches=(("G F (window & F fridge)", 1.0),))
+    session = make(matches=(("G F (window & F fridge)", 1.0), ("F oven", 0.7)))
     assert session.sources["G F (window & F fridge)"] == "knowledge"
     assert session.sources["F window"] == "translator"  # also a template: the first source wins
     assert session.sources["F charger"] == "template"
@@ -59,6 +59,8 @@ def test_sources_sequence_and_the_knowledge_prior() -> None:
     assert (best, source) == ("G F (window & F fridge)", "knowledge")
     i = session.learner.formulas.index(parse(best))
     assert session.learner.reward[i] == KNOWLEDGE_PRIOR
+    assert session.sources["F oven"] == "knowledge"  # a less similar command: no head start
+    assert session.learner.reward[session.learner.formulas.index(parse("F oven"))] == 0
     assert session.next_action().sequence == 8  # above the robot's last sequence
 
 

@@ -22,6 +22,7 @@ from ling.env import Action, Cell, Environment
 from ling.v1 import common_pb2
 
 PREFIX = "ling/v1"
+CHANGES_KEY = f"{PREFIX}/knowledge/changes"  # every KnowledgeChange, from the replica that wrote it
 T = TypeVar("T")
 PROTOBUF = zenoh.Encoding.APPLICATION_PROTOBUF
 

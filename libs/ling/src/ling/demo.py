@@ -74,7 +74,7 @@ class RoundResult:
     feedback: int
     late: int  # feedback that arrived after the robot had moved on
     seconds: float
-    last_trajectory: list[Cell] = field(default_factory=list)
+    shown: list[Cell] = field(default_factory=list)  # the last perfect episode, else the last
 
 
 class Watch:
@@ -156,7 +156,7 @@ class Trainer:
         start = (session.cell.x, session.cell.y)
         restart = session.status == learner_pb2.SESSION_STATUS_RESTARTING
         print(f"    episode {session.episode} from {start}{' (restart)' if restart else ''}")
-        trajectory = [start]
+        trajectory, perfect = [start], True
         if trainer is not None:
             trainer.start_episode(start)
         for steps, step in enumerate(watch.steps(session), start=1):
@@ -164,6 +164,7 @@ class Trainer:
             cell = (step.arrived.x, step.arrived.y)
             trajectory.append(cell)
             if trainer is not None and action is not None:
+                perfect &= trainer.correct(action)
                 said = trainer.react(action, cell)
                 if said is not None:
                     if self.say(session_id, said.value > 0, step.step):
@@ -175,7 +176,8 @@ class Trainer:
             if steps >= EPISODE_STEPS:
                 break
         print(f"      path {' '.join(f'{x},{y}' for x, y in trajectory)}")
-        stats.last_trajectory = trajectory
+        if perfect or not stats.shown:
+            stats.shown = trajectory
         if trainer is None:
             return True
         trainer.end_episode()
@@ -281,6 +283,7 @@ def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
 
 
 def _teach(plan: FleetPlan, state: Path, seed: int) -> int:
+    began = time.monotonic()
     stub = learner_pb2_grpc.LearnerStub(grpc.insecure_channel(plan.address("learner")))
     ann = Trainer(stub, "ann", seed)
     results: list[tuple[str, RoundResult]] = []
@@ -306,7 +309,10 @@ def _teach(plan: FleetPlan, state: Path, seed: int) -> int:
         )
     picture = state / "trajectories.png"
     plot(rows, picture)
-    print(f"\ntrajectories: {picture}; logs: {state / 'logs'}")
+    print(
+        f"\n{time.monotonic() - began:.0f} s of teaching; trajectories (each round's last "
+        f"perfect episode): {picture}; logs: {state / 'logs'}"
+    )
     return 0 if shared.learned and shared.feedback == 0 else 1
 
 
@@ -325,7 +331,7 @@ def plot(rows: list[tuple[str, RoundResult]], path: Path) -> None:
             for x, y in cells:
                 ax.add_patch(Rectangle((x - 0.5, y - 0.5), 1, 1, color="#dde6f0"))
                 ax.text(x, y, name, ha="center", va="center", fontsize=6)
-        xs, ys = zip(*r.last_trajectory, strict=True) if r.last_trajectory else ((), ())
+        xs, ys = zip(*r.shown, strict=True) if r.shown else ((), ())
         ax.plot(xs, ys, "-o", color="#c0392b", markersize=3, linewidth=1.5)
         if xs:
             ax.plot(xs[0], ys[0], "s", color="#27ae60", markersize=6)

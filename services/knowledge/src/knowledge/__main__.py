@@ -12,13 +12,9 @@ import os
 import socket
 import sqlite3
 import sys
-from concurrent import futures
 from contextlib import ExitStack
 
-import grpc
 import redis
-from grpc_health.v1 import health, health_pb2, health_pb2_grpc
-from grpc_reflection.v1alpha import reflection
 
 from knowledge import config
 from knowledge.bus import ChangePublisher
@@ -29,7 +25,7 @@ from knowledge.servicer import KnowledgeServicer
 from knowledge.sqlite_store import SqliteStore
 from knowledge.store import Store
 from ling.bus import open_session
-from ling.service import configure, stop_signal
+from ling.service import GrpcServer, configure, stop_signal
 from ling.v1 import knowledge_pb2, knowledge_pb2_grpc
 
 log = logging.getLogger("knowledge")
@@ -68,29 +64,21 @@ def main() -> int:
 
 def serve(address: str, replica: Replica) -> int:
     """Serve gRPC until SIGINT or SIGTERM; 0, or 1 if the address cannot be bound."""
-    server = grpc.server(futures.ThreadPoolExecutor(max_workers=WORKERS))
-    knowledge_pb2_grpc.add_KnowledgeServicer_to_server(KnowledgeServicer(replica), server)
-    health_servicer = health.HealthServicer()
-    health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
-    names = (
-        knowledge_pb2.DESCRIPTOR.services_by_name["Knowledge"].full_name,
-        health.SERVICE_NAME,
-        reflection.SERVICE_NAME,
+    grpc = GrpcServer(
+        knowledge_pb2.DESCRIPTOR.services_by_name["Knowledge"].full_name, address, WORKERS
     )
-    reflection.enable_server_reflection(names, server)
-    if server.add_insecure_port(address) == 0:
-        log.error("cannot listen on %s", address)
-        return 1
+    knowledge_pb2_grpc.add_KnowledgeServicer_to_server(KnowledgeServicer(replica), grpc.server)
     stop = stop_signal()
-    server.start()
-    for name in ("", names[0]):
-        health_servicer.set(name, health_pb2.HealthCheckResponse.SERVING)
+    try:
+        grpc.start()
+    except OSError as exc:
+        log.error("%s", exc)
+        return 1
     log.info("serving gRPC on %s", address)
     stop.wait()
     log.info("stopping")
-    health_servicer.enter_graceful_shutdown()
     replica.end_watches()  # Watch streams end now; unary calls get the grace period
-    server.stop(grace=5).wait()
+    grpc.stop()
     return 0
 
 

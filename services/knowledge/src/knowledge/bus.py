@@ -11,9 +11,7 @@ import zenoh
 
 from knowledge.entries import Change
 from knowledge.messages import change_to_proto
-from ling.bus import PREFIX, PROTOBUF, alive_key
-
-CHANGES_KEY = f"{PREFIX}/knowledge/changes"
+from ling.bus import CHANGES_KEY, PROTOBUF, alive_key
 
 
 class ChangePublisher:

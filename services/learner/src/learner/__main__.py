@@ -12,11 +12,6 @@ import logging
 import os
 import socket
 import sys
-from concurrent import futures
-
-import grpc
-from grpc_health.v1 import health, health_pb2, health_pb2_grpc
-from grpc_reflection.v1alpha import reflection
 
 from learner import config
 from learner.config import Config
@@ -26,7 +21,7 @@ from learner.robots import Robots
 from learner.servicer import LearnerServicer
 from learner.store import open_store
 from ling.bus import alive_key, open_session
-from ling.service import configure, stop_signal
+from ling.service import GrpcServer, configure, stop_signal
 from ling.v1 import learner_pb2, learner_pb2_grpc
 
 log = logging.getLogger("learner")
@@ -45,30 +40,27 @@ def main() -> int:
         return 1
     translator = TranslatorClient(cfg.translator_address)
     knowledge = KnowledgeClient(cfg.knowledge_address)
-    server = grpc.server(futures.ThreadPoolExecutor(max_workers=16))
-    health_servicer = health.HealthServicer()
-    health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
-    names = (
-        learner_pb2.DESCRIPTOR.services_by_name["Learner"].full_name,
-        health.SERVICE_NAME,
-        reflection.SERVICE_NAME,
+    # Each WatchSession holds a worker thread while it streams.
+    grpc = GrpcServer(
+        learner_pb2.DESCRIPTOR.services_by_name["Learner"].full_name, cfg.grpc_address, workers=16
     )
-    reflection.enable_server_reflection(names, server)
-    if server.add_insecure_port(cfg.grpc_address) == 0:
-        log.error("cannot listen on %s", cfg.grpc_address)
-        return 1
     stop = stop_signal()
     with open_session(cfg.bus) as session:
         robots = Robots(session, cfg.teaching.robot_timeout)
         manager = SessionManager(store, robots, translator, knowledge, cfg.teaching)
-        learner_pb2_grpc.add_LearnerServicer_to_server(LearnerServicer(manager), server)
+        learner_pb2_grpc.add_LearnerServicer_to_server(LearnerServicer(manager), grpc.server)
         token = session.liveliness().declare_token(
             alive_key("learner", f"{socket.gethostname()}-{os.getpid()}")
         )
         resumed = manager.resume()
-        server.start()
-        for name in ("", names[0]):
-            health_servicer.set(name, health_pb2.HealthCheckResponse.SERVING)
+        try:
+            grpc.start()
+        except OSError as exc:
+            log.error("%s", exc)
+            manager.stop()
+            robots.close()
+            token.undeclare()
+            return 1
         log.info(
             "serving gRPC on %s (fleet %s, %d sessions resumed)",
             cfg.grpc_address,
@@ -77,8 +69,7 @@ def main() -> int:
         )
         stop.wait()
         log.info("stopping")
-        health_servicer.enter_graceful_shutdown()
-        server.stop(grace=5).wait()
+        grpc.stop()
         manager.stop()
         robots.close()
         token.undeclare()

@@ -5,11 +5,13 @@ commands (both also the candidate pool of the sub-tree filter, Alg. 7) and the t
 what the robot knows, tau(K_i) (Fig. 4.1). LING (``algorithms.language``) learns from numeric
 feedback, praise and blame, and translated instructions.
 
-One departure from the seed, which starts every hypothesis at reward 0: a formula proposed by
-knowledge starts at ``KNOWLEDGE_PRIOR`` times the similarity of the commands, so that a robot
-told a command the fleet already taught it executes the known task without feedback (the
-point of sharing, sec. 5.4.3), while feedback still overturns a wrong match within a few
-signals.
+One departure from the seed, which starts every hypothesis at reward 0: a formula that
+knowledge proposes for a command at least ``RECALL`` similar to the new one (the same command,
+up to a word) starts at ``KNOWLEDGE_PRIOR`` times that similarity, so that a robot told a
+command the fleet already taught it executes the known task without feedback (the point of
+sharing, sec. 5.4.3), while feedback still overturns a wrong match within a few signals. Less
+similar commands ("go to the fridge" is 0.7 like "go to the window": the words are the same but
+one) only add their formulas as hypotheses.
 
 No I/O here: ``manager`` drives the robot and the peers and calls these methods from one thread
 per session. Everything round-trips through ``to_bytes`` so that a session survives a restart.
@@ -35,6 +37,7 @@ from ling.gltl.parser import parse
 from ling.gltl.templates import hypotheses
 
 KNOWLEDGE_PRIOR = 5.0  # one more than the leaders' margin: an exact match leads alone
+RECALL = 0.9
 
 
 class Status(enum.Enum):
@@ -128,9 +131,12 @@ class TeachingSession:
             candidates=candidates,
             training=task.training,
             seed=zlib.crc32(task.session_id.encode()),
+            **({} if task.training else {"max_restarts": 0}),  # executing, it asks for nothing
         )
         index = {f: i for i, f in enumerate(formulas)}
         for formula, score in matches:
+            if score < RECALL:
+                continue
             i = index[formula]
             learner.reward[i] = max(learner.reward[i], KNOWLEDGE_PRIOR * score)
         learner.begin_episode(start)

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import zenoh
 
-from ling.bus import PREFIX, PROTOBUF, alive_key, serve_channel
+from ling.bus import CHANGES_KEY, PREFIX, PROTOBUF, alive_key, serve_channel
 from ling.gltl.formula import FormulaError, propositions
 from ling.gltl.parser import parse
 from ling.v1 import knowledge_pb2, translator_pb2
@@ -23,7 +23,6 @@ from translator.servicer import translate
 
 log = logging.getLogger("translator")
 TRANSLATE_KEY = f"{PREFIX}/translator/translate"
-CHANGES_KEY = f"{PREFIX}/knowledge/changes"
 
 
 def shared_with_the_fleet(change: knowledge_pb2.KnowledgeChange) -> bool:
