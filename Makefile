@@ -44,6 +44,8 @@ bench: setup
 	$(BIN)/python bench/similarity.py
 	$(BIN)/python bench/step_cost.py
 	$(BIN)/python bench/robot_sim.py
+	$(BIN)/python bench/knowledge_lookup.py
+	$(BIN)/python bench/session_latency.py
 
 # The translator's bootstrap model (a few minutes on 2 cores), trained from the shared corpus.
 model: setup

@@ -52,8 +52,31 @@ class UnknownRobot(LookupError):
 class Snapshot:
     """A session as it was after its last change, safe to read from any thread."""
 
-    session: TeachingSession  # a copy: never mutated
-    hypotheses: list[tuple[str, float, str]]
+    task: Task
+    status: Status
+    step: int
+    episode: int
+    feedback_count: int
+    learned: tuple[str, ...]
+    cell: Cell
+    environment: str
+    problem: str
+    hypotheses: tuple[tuple[str, float, str], ...]  # the best, best first
+
+    @classmethod
+    def of(cls, session: TeachingSession) -> Snapshot:
+        return cls(
+            session.task,
+            session.status,
+            session.step,
+            session.episode,
+            session.feedback_count,
+            tuple(session.learned),
+            session.cell,
+            session.env.name,
+            session.problem,
+            tuple(session.ranked(32)),
+        )
 
 
 Event = Snapshot | StepRecord | None  # None: the stream ends
@@ -68,15 +91,11 @@ class _Runner:
         )
         self.watchers: list[queue.Queue[Event]] = []
         self.lock = threading.Lock()  # guards snapshot and watchers
-        self.snapshot = self._snap()
+        self.snapshot = Snapshot.of(session)
         self.stopping = threading.Event()
         self.thread = threading.Thread(
             target=self._run, name=f"session-{session.task.session_id}", daemon=True
         )
-
-    def _snap(self) -> Snapshot:
-        copy = TeachingSession.from_bytes(self.session.to_bytes())
-        return Snapshot(copy, self.session.ranked(32))
 
     def call(self, change: Callable[[TeachingSession], T], timeout: float) -> T:
         """Apply ``change`` on the session's thread between two actions."""
@@ -89,7 +108,7 @@ class _Runner:
     def publish(self, event: StepRecord | None = None) -> None:
         """Checkpoint, refresh the snapshot and tell the watchers."""
         self.manager.checkpoint(self.session)
-        snapshot = self._snap()
+        snapshot = Snapshot.of(self.session)
         with self.lock:
             self.snapshot = snapshot
             for watcher in self.watchers:
@@ -233,7 +252,7 @@ class SessionManager:
     def start(self, task: Task) -> Snapshot:
         with self._lock:
             busy = self._by_robot.get(task.robot_id)
-            if busy and self._runners[busy].session.status != Status.FINISHED:
+            if busy and self._runners[busy].snapshot.status != Status.FINISHED:
                 raise SessionError(
                     f"robot {task.robot_id} is busy with session {busy}: finish it first"
                 )
@@ -320,8 +339,7 @@ class SessionManager:
         raw = self.store.get("session", session_id)
         if raw is None:
             raise UnknownSession(f"no session {session_id!r}")
-        session = TeachingSession.from_bytes(raw)
-        return Snapshot(session, session.ranked(32))
+        return Snapshot.of(TeachingSession.from_bytes(raw))
 
     def feedback(
         self, session_id: str, value: float | None, text: str | None, step: int
@@ -417,7 +435,7 @@ class SessionManager:
             first = runner.snapshot
         try:
             yield first
-            if first.session.status == Status.FINISHED:
+            if first.status == Status.FINISHED:
                 return
             while not cancelled.is_set():
                 try:

@@ -96,7 +96,7 @@ def task_of(request: learner_pb2.StartTaskRequest, fleet: str, step_seconds: flo
 
 
 def session_to_proto(snapshot: Snapshot) -> learner_pb2.Session:
-    session, task = snapshot.session, snapshot.session.task
+    task = snapshot.task
     started = Timestamp()
     started.FromNanoseconds(int(task.started * 1e9))
     return learner_pb2.Session(
@@ -104,20 +104,20 @@ def session_to_proto(snapshot: Snapshot) -> learner_pb2.Session:
         robot_id=task.robot_id,
         command=task.command,
         trainer=task.trainer,
-        status=_STATUS[session.status],
+        status=_STATUS[snapshot.status],
         round=task.round,
-        step=session.step,
+        step=snapshot.step,
         hypotheses=[
             learner_pb2.Hypothesis(formula=f, weight=w, source=s) for f, w, s in snapshot.hypotheses
         ],
-        learned=session.learned,
-        cell=cell_to_proto(session.cell),
-        feedback_count=session.feedback_count,
+        learned=snapshot.learned,
+        cell=cell_to_proto(snapshot.cell),
+        feedback_count=snapshot.feedback_count,
         started=started,
-        environment=session.env.name,
-        episode=session.episode,
+        environment=snapshot.environment,
+        episode=snapshot.episode,
         fleet=task.fleet,
-        problem=session.problem,
+        problem=snapshot.problem,
     )
 
 

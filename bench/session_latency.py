@@ -1,0 +1,237 @@
+"""State-to-action latency of a teaching session over Zenoh, next to a bare Zenoh round trip.
+
+The learner runs as its own process (``python -m learner``, real gRPC, real store); the robot
+is played by this script on the bus: it answers the learner's env, state and place queries,
+and answers every ActionCommand with an ActionResult. The latency is from the moment a result
+leaves here to the moment the next command arrives: the learner observes the action,
+checkpoints, tells its watchers, chooses the next action (over ~110 hypotheses), checkpoints
+again and sends it. The reference is the same path without the learner: a message to an echo
+process through the same router and back. Both travel here -> router -> process -> router ->
+here, so the ratio is what the learner adds. Rows for the SQLite and the Redis store.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import shutil
+import statistics
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import grpc
+import redis
+import zenoh
+
+from ling.bus import (
+    PROTOBUF,
+    BusConfig,
+    action_from_proto,
+    cell_to_proto,
+    environment_to_proto,
+    open_session,
+    robot_key,
+    serve_channel,
+)
+from ling.env import LIVING_ROOM, Cell
+from ling.launcher import Launcher, Service, free_port, router
+from ling.v1 import common_pb2, learner_pb2, learner_pb2_grpc
+
+ROBOT = "bench-1"
+log = logging.getLogger("bench")
+
+
+class PlayedRobot:
+    """The robot side of the contract, answering at once; timestamps each command."""
+
+    def __init__(self, session: zenoh.Session, steps: int) -> None:
+        self.session, self.steps = session, steps
+        self.cell: Cell = (3, 0)
+        self.sequence = 0
+        self.sent_at = 0.0
+        self.latencies: list[float] = []
+        self.done = threading.Event()
+        self.results = session.declare_publisher(robot_key(ROBOT, "result"), encoding=PROTOBUF)
+        self.declared = [
+            session.declare_queryable(robot_key(ROBOT, topic))
+            for topic in ("env", "state", "place")
+        ]
+        for queryable in self.declared:
+            serve_channel(queryable.handler, self._answer, "bench-query", log)
+        self.actions = session.declare_subscriber(robot_key(ROBOT, "action"))
+        serve_channel(self.actions.handler, self._on_command, "bench-action", log)
+
+    def state(self) -> common_pb2.RobotState:
+        return common_pb2.RobotState(
+            robot_id=ROBOT,
+            cell=cell_to_proto(self.cell),
+            propositions=sorted(LIVING_ROOM.label(self.cell)),
+            last_sequence=self.sequence,
+        )
+
+    def _answer(self, query: zenoh.Query) -> None:
+        with query:
+            topic = str(query.key_expr).rsplit("/", 1)[-1]
+            if topic == "env":
+                payload = environment_to_proto(LIVING_ROOM).SerializeToString()
+            else:
+                if topic == "place" and query.payload is not None:
+                    cell = common_pb2.Cell.FromString(query.payload.to_bytes())
+                    self.cell = (cell.x, cell.y)
+                payload = self.state().SerializeToString()
+            query.reply(query.key_expr, payload, encoding=PROTOBUF)
+
+    def _on_command(self, sample: zenoh.Sample) -> None:
+        arrived = time.perf_counter()
+        command = common_pb2.ActionCommand.FromString(sample.payload.to_bytes())
+        if self.sent_at:
+            self.latencies.append(arrived - self.sent_at)
+        action = action_from_proto(command.action)
+        if action is not None:
+            self.cell = LIVING_ROOM.move(self.cell, action)
+        self.sequence = command.sequence
+        result = common_pb2.ActionResult(
+            robot_id=ROBOT,
+            sequence=command.sequence,
+            status=common_pb2.ACTION_STATUS_DONE,
+            state=self.state(),
+        )
+        if len(self.latencies) >= self.steps:
+            self.done.set()
+            return
+        self.sent_at = time.perf_counter()
+        self.results.put(result.SerializeToString())
+
+    def close(self) -> None:
+        self.actions.undeclare()
+        self.results.undeclare()
+        for queryable in self.declared:
+            queryable.undeclare()
+
+
+def echo(endpoint: str) -> None:
+    """The reference's other end: every ping back as a pong."""
+    with open_session(BusConfig(connect=(endpoint,))) as session:
+        pong = session.declare_publisher("bench/pong")
+        pings = session.declare_subscriber("bench/ping")
+        while True:
+            pong.put(pings.handler.recv().payload.to_bytes())
+
+
+def round_trips(session: zenoh.Session, endpoint: str, n: int) -> list[float]:
+    process = subprocess.Popen(
+        [sys.executable, __file__, "--echo", endpoint], stdout=subprocess.DEVNULL
+    )
+    try:
+        pongs = session.declare_subscriber("bench/pong")
+        payload = b"x" * 40  # about an ActionResult's size
+        while True:  # until routed both ways: the first pings may find no route yet
+            session.put("bench/ping", payload)
+            time.sleep(0.05)
+            if pongs.handler.try_recv() is not None:
+                break
+        while pongs.handler.try_recv() is not None:
+            pass
+        times = []
+        for _ in range(n):
+            began = time.perf_counter()
+            session.put("bench/ping", payload)
+            pongs.handler.recv()
+            times.append(time.perf_counter() - began)
+        pongs.undeclare()
+        return times
+    finally:
+        process.terminate()
+        process.wait()
+
+
+def session_latencies(
+    session: zenoh.Session, launcher: Launcher, endpoint: str, store: dict[str, str], n: int
+) -> list[float]:
+    address = f"127.0.0.1:{free_port()}"
+    service = Service(
+        "learner",
+        "learner",
+        {
+            "LING_ZENOH_CONNECT": endpoint,
+            "LING_GRPC_ADDRESS": address,
+            "LING_LEARNER_TOP_P": "0",
+            "LING_LEARNER_TOP_K": "0",
+            "LING_LEARNER_STEP_SECONDS": "0",
+            "LING_LEARNER_EPISODE_STEPS": str(10 * n),
+            "LING_LOG_LEVEL": "WARNING",
+            **store,
+        },
+        grpc=address,
+    )
+    launcher.start(service, timeout=60)
+    robot = PlayedRobot(session, n)
+    try:
+        stub = learner_pb2_grpc.LearnerStub(grpc.insecure_channel(address))
+        stub.StartTask(
+            learner_pb2.StartTaskRequest(
+                robot_id=ROBOT, command="go to the window", trainer="bench", training_mode=True
+            ),
+            timeout=60,
+        )
+        if not robot.done.wait(timeout=600):
+            raise RuntimeError(f"only {len(robot.latencies)} steps in 600 s")
+        return robot.latencies[10:]
+    finally:
+        launcher.stop()
+        robot.close()
+
+
+def row(name: str, times: list[float], reference: float) -> str:
+    ms = sorted(t * 1e3 for t in times)
+    p50, p99 = statistics.median(ms), ms[int(0.99 * (len(ms) - 1))]
+    return f"| {name} | {len(ms)} | {p50:.2f} | {p99:.2f} | {p50 / reference:.1f}x |"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=500, help="steps (and round trips) timed")
+    parser.add_argument("--echo", metavar="ENDPOINT", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.echo:
+        echo(args.echo)
+        return
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    var = Path("bench/out/session_latency")
+    shutil.rmtree(var, ignore_errors=True)  # a learner resumes what it finds: start empty
+    prefix = f"bench:{uuid.uuid4().hex[:8]}"
+    with router(endpoint) as bus:
+        launcher = Launcher(var / "logs", bus)
+        with open_session(BusConfig(connect=(endpoint,))) as session:
+            bare = round_trips(session, endpoint, args.steps)
+            sqlite = session_latencies(
+                session,
+                launcher,
+                endpoint,
+                {"LING_LEARNER_DB": str(var / "sessions.db")},
+                args.steps,
+            )
+            redis_rows = session_latencies(
+                session,
+                launcher,
+                endpoint,
+                {"REDIS_URL": "redis://127.0.0.1:6379/0", "LING_LEARNER_REDIS_PREFIX": prefix},
+                args.steps,
+            )
+        client = redis.Redis.from_url("redis://127.0.0.1:6379/0")
+        for key in client.scan_iter(f"{prefix}:*"):
+            client.delete(key)
+    reference = statistics.median(bare) * 1e3
+    print("| path | samples | p50 ms | p99 ms | p50 vs bare |")
+    print("|---|---:|---:|---:|---:|")
+    print(row("bare Zenoh round trip (echo process)", bare, reference))
+    print(row("state -> next action, learner on SQLite", sqlite, reference))
+    print(row("state -> next action, learner on Redis", redis_rows, reference))
+
+
+if __name__ == "__main__":
+    main()
