@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from learner.session import KNOWLEDGE_PRIOR, SessionError, Status, Task, TeachingSession
-from ling.env import LIVING_ROOM
+from ling.env import LIVING_ROOM, Cell
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
@@ -85,36 +85,33 @@ def test_late_feedback_is_refused_not_credited_to_another_action() -> None:
     assert session.feedback_count == 1
 
 
+def episode(session: TeachingSession, trainer: SimulatedTrainer, start: Cell) -> None:
+    """The robot put in ``start`` acts until the trainer's task ends; she judges every step."""
+    session.begin_episode(start)
+    trainer.start_episode(start)
+    while session.acting and not trainer.episode_ended:
+        pending = session.next_action()
+        cell = LIVING_ROOM.move(session.cell, pending.action)
+        session.arrived(cell, episode_steps=30)
+        said = trainer.react(pending.action, cell)
+        if said is not None:
+            session.feedback(said.value, about_step=session.step)
+    trainer.end_episode()
+
+
 def test_a_simulated_trainer_teaches_the_command() -> None:
     session = make()
     target = solve(parse("F (window & F fridge)"), LIVING_ROOM)
     trainer = SimulatedTrainer(target, seed=3)
     starts = [(3, 0), (2, 1), (3, 2), (1, 0), (3, 3), (2, 2), (3, 1), (2, 0)] * 5
     for start in starts:
-        session.begin_episode(start)
-        trainer.start_episode(start)
-        while session.acting and not trainer.episode_ended:
-            pending = session.next_action()
-            cell = LIVING_ROOM.move(session.cell, pending.action)
-            session.arrived(cell, episode_steps=30)
-            said = trainer.react(pending.action, cell)
-            if said is not None:
-                session.feedback(said.value, about_step=session.step)
-        trainer.end_episode()
+        episode(session, trainer, start)
         if trainer.wants_finish:
             break
     restart = session.finish()
     while restart is not None:  # ambiguous: restart where the leaders disagree
         assert session.status == Status.RESTARTING
-        session.begin_episode(restart)
-        trainer.start_episode(restart)
-        while session.acting and not trainer.episode_ended:
-            pending = session.next_action()
-            cell = LIVING_ROOM.move(session.cell, pending.action)
-            session.arrived(cell, episode_steps=30)
-            said = trainer.react(pending.action, cell)
-            if said is not None:
-                session.feedback(said.value)
+        episode(session, trainer, restart)
         restart = session.finish()
     assert session.status == Status.FINISHED
     assert session.learned and session.learned[0] == "F (window & F fridge)"

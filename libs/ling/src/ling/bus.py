@@ -12,6 +12,7 @@ import json
 import logging
 import os
 import threading
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TypeVar
@@ -72,6 +73,21 @@ def open_session(config: BusConfig) -> zenoh.Session:
     if config.connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(config.connect)))
     return zenoh.open(conf)
+
+
+def ask(
+    session: zenoh.Session, key: str, payload: bytes = b"", timeout: float = 10.0
+) -> zenoh.Reply | None:
+    """The first reply to a query on ``key``, or None after ``timeout`` s.
+
+    Asks again until the deadline: a peer that just joined, or a session opened a moment ago,
+    may not be routed yet, and a query then gets no reply at all.
+    """
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        for reply in session.get(key, payload=payload, timeout=min(1.0, left)):
+            return reply
+    return None
 
 
 def serve_channel(

@@ -29,10 +29,17 @@ from pathlib import Path
 
 import grpc
 
-from ling.bus import BusConfig, action_from_proto, environment_from_proto, open_session, robot_key
+from ling.bus import (
+    BusConfig,
+    action_from_proto,
+    ask,
+    environment_from_proto,
+    open_session,
+    robot_key,
+)
 from ling.gridview import render
 from ling.healthcheck import grpc_problem
-from ling.launcher import DEFAULT_ZENOH, FleetPlan, Launcher, LaunchError, router
+from ling.launcher import DEFAULT_PORTS, DEFAULT_ZENOH, FleetPlan, Launcher, LaunchError, router
 from ling.v1 import common_pb2, knowledge_pb2, knowledge_pb2_grpc, learner_pb2, learner_pb2_grpc
 
 LEARNER = os.environ.get("LING_LEARNER_ADDRESS", "127.0.0.1:50053")
@@ -79,9 +86,11 @@ def describe(session: learner_pb2.Session, hypotheses: int = 5) -> str:
 
 
 def cmd_up(args: argparse.Namespace) -> int:
+    ports = dict(zip(("translator", "knowledge", "learner"), args.ports, strict=True))
     plan = FleetPlan(
         var=Path(args.var),
         zenoh=args.zenoh,
+        ports=ports,
         robots=tuple(args.robots.split(",")),
         environment=args.environment,
         body=args.body,
@@ -157,14 +166,11 @@ def cmd_replace(args: argparse.Namespace) -> int:
 def cmd_watch(args: argparse.Namespace) -> int:
     session = session_of(args.robot)
     with open_session(bus()) as zsession:
-        replies = [r for r in zsession.get(robot_key(args.robot, "env"), timeout=10) if r.ok]
-    if not replies:
+        reply = ask(zsession, robot_key(args.robot, "env"))
+    if reply is None or reply.ok is None:
         print(f"ling watch: robot {args.robot} does not answer on the bus", file=sys.stderr)
         return 1
-    assert replies[0].ok is not None
-    env = environment_from_proto(
-        common_pb2.Environment.FromString(replies[0].ok.payload.to_bytes())
-    )
+    env = environment_from_proto(common_pb2.Environment.FromString(reply.ok.payload.to_bytes()))
     trail: list[tuple[int, int]] = []
     last = ""
     stream = learner().WatchSession(learner_pb2.WatchSessionRequest(session_id=session.session_id))
@@ -267,6 +273,12 @@ def parser() -> argparse.ArgumentParser:
     up.add_argument("--body", choices=("pybullet", "grid"), default="pybullet")
     up.add_argument("--var", default="var", help="state and logs folder (default var)")
     up.add_argument("--zenoh", default=DEFAULT_ZENOH, help="where the bus router listens")
+    up.add_argument(
+        "--ports",
+        type=lambda text: [int(p) for p in text.split(",")],
+        default=[DEFAULT_PORTS[name] for name in ("translator", "knowledge", "learner")],
+        help="gRPC ports of translator, knowledge and learner (default 50051,50052,50053)",
+    )
     up.add_argument("--timeout", type=float, default=600, help="seconds per service to start")
 
     teach = command("teach", cmd_teach, "start teaching a robot a task")

@@ -29,6 +29,8 @@ from ling.healthcheck import alive, grpc_serving
 
 DEFAULT_ZENOH = "tcp/127.0.0.1:7447"
 DEFAULT_PORTS = {"translator": 50051, "knowledge": 50052, "learner": 50053}
+# Where the launcher puts state unless the environment says otherwise (as for a container).
+OVERRIDABLE = ("LING_TRANSLATOR_CHECKPOINT", "LING_KNOWLEDGE_DB", "LING_LEARNER_DB")
 
 
 class LaunchError(RuntimeError):
@@ -70,7 +72,8 @@ class FleetPlan:
         bus = {"LING_ZENOH_MODE": "peer", "LING_ZENOH_CONNECT": self.zenoh}
 
         def env(module: str, own: Mapping[str, str]) -> dict[str, str]:
-            return {**bus, **own, **self.extra.get(module, {})}
+            given = {k: os.environ[k] for k in OVERRIDABLE if k in own and k in os.environ}
+            return {**bus, **own, **given, **self.extra.get(module, {})}
 
         var = self.var.resolve()
         services = [

@@ -28,7 +28,7 @@ from typing import Any, cast
 
 import zenoh
 
-from ling.bus import PROTOBUF, action_to_proto, environment_from_proto, robot_key
+from ling.bus import PROTOBUF, action_to_proto, ask, environment_from_proto, robot_key
 from ling.env import Action, Cell, Environment
 from ling.v1 import common_pb2
 
@@ -86,20 +86,19 @@ class _Check:
 
     def environment(self) -> Environment | None:
         """Ask until the robot answers: a robot that just started may not be routed yet."""
-        deadline = time.monotonic() + self.timeout
-        while (left := deadline - time.monotonic()) > 0:
-            for reply in self.session.get(robot_key(self.robot_id, "env"), timeout=min(0.5, left)):
-                if reply.ok is None:
-                    self.problems.append(f"env query answered with an error: {reply.err}")
-                    return None
-                try:
-                    message = common_pb2.Environment.FromString(reply.ok.payload.to_bytes())
-                    return environment_from_proto(message)
-                except Exception as exc:
-                    self.problems.append(f"env query answered with no valid Environment: {exc}")
-                    return None
-        self.problems.append(f"env query got no answer within {self.timeout} s")
-        return None
+        reply = ask(self.session, robot_key(self.robot_id, "env"), timeout=self.timeout)
+        if reply is None:
+            self.problems.append(f"env query got no answer within {self.timeout} s")
+            return None
+        if reply.ok is None:
+            self.problems.append(f"env query answered with an error: {reply.err}")
+            return None
+        try:
+            message = common_pb2.Environment.FromString(reply.ok.payload.to_bytes())
+            return environment_from_proto(message)
+        except Exception as exc:
+            self.problems.append(f"env query answered with no valid Environment: {exc}")
+            return None
 
     def first_state(self, env: Environment) -> common_pb2.RobotState | None:
         state = self.states.next(self.timeout)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import threading
-import time
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 
@@ -21,6 +20,7 @@ from google.protobuf.message import DecodeError
 from ling.bus import (
     PROTOBUF,
     action_to_proto,
+    ask,
     cell_to_proto,
     environment_from_proto,
     robot_key,
@@ -87,16 +87,15 @@ class Robots:
     def _ask(self, robot_id: str, topic: str, payload: bytes = b"") -> bytes:
         """Query until answered: a robot that just joined may not be routed yet."""
         key = robot_key(robot_id, topic)
-        deadline = time.monotonic() + self.timeout
-        while (left := deadline - time.monotonic()) > 0:
-            for reply in self.session.get(key, payload=payload, timeout=min(1.0, left)):
-                if reply.ok is not None:
-                    return bytes(reply.ok.payload.to_bytes())
-                reason = reply.err.payload.to_string() if reply.err is not None else "no reason"
-                raise RobotRefused(f"robot {robot_id}: {reason}")
-        raise RobotUnreachable(
-            f"robot {robot_id} did not answer on {key} within {self.timeout:g} s: is it up?"
-        )
+        reply = ask(self.session, key, payload, self.timeout)
+        if reply is None:
+            raise RobotUnreachable(
+                f"robot {robot_id} did not answer on {key} within {self.timeout:g} s: is it up?"
+            )
+        if reply.ok is not None:
+            return bytes(reply.ok.payload.to_bytes())
+        reason = reply.err.payload.to_string() if reply.err is not None else "no reason"
+        raise RobotRefused(f"robot {robot_id}: {reason}")
 
     def environment(self, robot_id: str) -> Environment:
         self._feed(robot_id)  # subscribe before the first command can be sent

@@ -1,0 +1,122 @@
+"""The operator's command line against a fleet that `ling up` started: every command once."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from ling.launcher import free_port
+
+pytestmark = pytest.mark.slow
+
+
+class Up:
+    """`ling up` as its own process, its output collected line by line."""
+
+    def __init__(self, args: list[str], environ: dict[str, str]) -> None:
+        self.lines: list[str] = []
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "ling.cli", "up", *args],
+            env=environ,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.process.stdout is not None
+        for line in self.process.stdout:
+            self.lines.append(line)
+
+    def wait_for(self, text: str, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while not any(text in line for line in self.lines):
+            if self.process.poll() is not None or time.monotonic() > deadline:
+                pytest.fail("ling up did not get ready:\n" + "".join(self.lines))
+            time.sleep(0.1)
+
+
+@pytest.fixture
+def up(tiny_model: Path, tmp_path: Path) -> Iterator[dict[str, str]]:
+    ports = [free_port() for _ in range(3)]
+    zenoh = f"tcp/127.0.0.1:{free_port()}"
+    environ = {**os.environ, "LING_TRANSLATOR_CHECKPOINT": str(tiny_model), "LING_TRAINER": "cat"}
+    fleet = Up(
+        [
+            "--body",
+            "grid",
+            "--robots",
+            "kuri-5",
+            "--var",
+            str(tmp_path),
+            "--zenoh",
+            zenoh,
+            "--ports",
+            ",".join(map(str, ports)),
+        ],
+        environ,
+    )
+    try:
+        fleet.wait_for("every service is up", timeout=120)
+        yield {
+            **environ,
+            "LING_TRANSLATOR_ADDRESS": f"127.0.0.1:{ports[0]}",
+            "LING_KNOWLEDGE_ADDRESS": f"127.0.0.1:{ports[1]}",
+            "LING_LEARNER_ADDRESS": f"127.0.0.1:{ports[2]}",
+            "LING_ZENOH_CONNECT": zenoh,
+        }
+    finally:
+        fleet.process.send_signal(signal.SIGINT)  # Ctrl-C
+        assert fleet.process.wait(timeout=60) == 0, "".join(fleet.lines)
+        out = "".join(fleet.lines)
+        for name in ("learner", "robot-adapter/kuri-5", "translator", "knowledge"):
+            assert f"{name} exited with 0" in out, out
+
+
+def ling(environ: dict[str, str], *args: str, code: int = 0) -> str:
+    done = subprocess.run(
+        [sys.executable, "-m", "ling.cli", *args],
+        env=environ,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == code, done.stdout + done.stderr
+    return done.stdout + done.stderr
+
+
+def test_every_command_against_a_running_fleet(up: dict[str, str]) -> None:
+    status = ling(up, "status")
+    assert "robot-adapter/kuri-5" in status and "DOWN" not in status
+    started = ling(up, "teach", "kuri-5", "go to the fridge", "--share", "--step-seconds", "0.2")
+    assert "session kuri-5-" in started and "'go to the fridge'" in started
+    assert "1 feedback signals" in ling(up, "good", "kuri-5")
+    assert "2 feedback signals" in ling(up, "say", "kuri-5", "no!")
+    assert "at (3, 0)" in ling(up, "replace", "kuri-5", "3", "0")
+    watch = subprocess.Popen(
+        [sys.executable, "-m", "ling.cli", "watch", "kuri-5", "--plain"],
+        env=up,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(2)  # let it print a few steps; watching has no end of its own
+    watch.send_signal(signal.SIGINT)
+    seen, _ = watch.communicate(timeout=30)
+    assert "step " in seen and "robot kuri-5 learning 'go to the fridge'" in seen
+    finished = ling(up, "finish", "kuri-5")
+    while "restarting" in finished:
+        finished = ling(up, "finish", "kuri-5")
+    assert "finished" in finished and "learned:" in finished
+    assert "'go to the fridge' ->" in ling(up, "knowledge", "list")
+    assert "NOT_FOUND" in ling(up, "teach", "kuri-9", "go to the oven", code=1)
+    assert "usage" in ling(up, "replace", "kuri-5", code=2)
