@@ -1,0 +1,76 @@
+"""The learner's checkpoint store: one suite for SQLite and the real Redis."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import redis
+
+from learner.store import RedisStore, SqliteStore, Store
+
+REDIS = "redis://127.0.0.1:6379/0"
+
+
+@pytest.fixture(params=["sqlite", "redis"])
+def store(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Store]:
+    if request.param == "sqlite":
+        opened: Store = SqliteStore(tmp_path / "sessions.db")
+        yield opened
+        opened.close()
+        return
+    prefix = f"test:learner:{uuid.uuid4().hex[:8]}"
+    opened = RedisStore(REDIS, prefix)
+    yield opened
+    opened.close()
+    client = redis.Redis.from_url(REDIS)
+    for key in client.scan_iter(f"{prefix}:*"):
+        client.delete(key)
+
+
+def test_records_round_trip_and_only_active_ones_are_listed(store: Store) -> None:
+    assert store.get("session", "a") is None
+    store.put("session", "a", b"first", active=True)
+    store.put("session", "b", b"\x00binary\xff", active=True)
+    store.put("robot", "kuri-1", b"known")
+    assert store.get("session", "b") == b"\x00binary\xff"
+    assert store.active("session") == [b"first", b"\x00binary\xff"]
+    store.put("session", "a", b"finished", active=False)  # the last checkpoint of a session
+    assert store.get("session", "a") == b"finished"
+    assert store.active("session") == [b"\x00binary\xff"]
+    assert store.active("robot") == []
+    assert store.get("robot", "kuri-1") == b"known"
+
+
+def test_a_second_process_sees_what_the_first_wrote(tmp_path: Path) -> None:
+    first = SqliteStore(tmp_path / "sessions.db")
+    first.put("session", "a", b"state", active=True)
+    first.close()  # as a killed learner leaves it
+    again = SqliteStore(tmp_path / "sessions.db")
+    assert again.active("session") == [b"state"]
+    again.close()
+
+
+def test_the_service_refuses_bad_settings_and_an_unreachable_store(tmp_path: Path) -> None:
+    def run(**environ: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [sys.executable, "-m", "learner"],
+            env={"PATH": "/usr/bin:/bin", **environ},
+            capture_output=True,
+            text=True,
+            timeout=60,
+            check=False,
+        )
+
+    bad = run(LING_LEARNER_STEP_SECONDS="soon")
+    assert bad.returncode == 2 and "LING_LEARNER_STEP_SECONDS must be a number" in bad.stderr
+    down = run(REDIS_URL="redis://127.0.0.1:1/0")
+    assert down.returncode == 1 and "cannot open the session store" in down.stderr
+    helped = subprocess.run(
+        [sys.executable, "-m", "learner", "--help"], capture_output=True, text=True, check=True
+    )
+    assert "LING_LEARNER_TOP_P" in helped.stdout
