@@ -282,14 +282,19 @@ def parser() -> argparse.ArgumentParser:
     up.add_argument("--timeout", type=float, default=600, help="seconds per service to start")
 
     teach = command("teach", cmd_teach, "start teaching a robot a task")
-    teach.add_argument("robot")
+    teach.add_argument("robot", help="the robot's id, e.g. kuri-1")
     teach.add_argument("command", help='e.g. "go to the window then go to the fridge"')
-    teach.add_argument("--trainer", default=TRAINER)
+    teach.add_argument("--trainer", default=TRAINER, help=f"who teaches (default {TRAINER})")
     teach.add_argument("--share", action="store_true", help="share what is learned with the fleet")
     teach.add_argument("--execute", action="store_true", help="execute the best hypothesis")
     teach.add_argument("--praise", action="append", default=[], help='your praise, e.g. "yes!"')
     teach.add_argument("--blame", action="append", default=[], help='your blame, e.g. "no!"')
-    teach.add_argument("--step-seconds", type=float, default=0.0, help="pause after each action")
+    teach.add_argument(
+        "--step-seconds",
+        type=float,
+        default=0.0,
+        help="pause after each action, your time to judge it (default: the learner's, 1 s)",
+    )
 
     say = command("say", lambda a: feedback(a.robot, text=a.text), "spoken feedback")
     say.add_argument("robot")
@@ -312,7 +317,7 @@ def parser() -> argparse.ArgumentParser:
     know = command("knowledge", cmd_knowledge, "list, share or revoke learned knowledge")
     know.add_argument("action", choices=("list", "share", "revoke"))
     know.add_argument("id", nargs="?", help="the entry (share, revoke)")
-    know.add_argument("--trainer", default=TRAINER)
+    know.add_argument("--trainer", default=TRAINER, help=f"whose view (default {TRAINER})")
     know.add_argument("--fleet", default=os.environ.get("LING_FLEET", "home"))
 
     status = command("status", cmd_status, "which services and robots are up")
