@@ -24,10 +24,12 @@ import functools
 import os
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import grpc
+import zenoh
 
 from ling.bus import (
     BusConfig,
@@ -236,13 +238,21 @@ def cmd_status(args: argparse.Namespace) -> int:
         down += problem is not None
         print(f"{name:12} {address:22} {'up' if problem is None else 'DOWN: ' + problem}")
     with open_session(bus()) as session:
-        tokens = sorted(
-            str(r.ok.key_expr).removeprefix("ling/v1/alive/")
-            for r in session.liveliness().get("ling/v1/alive/**", timeout=args.timeout)
-            if r.ok is not None
-        )
+        tokens = alive_tokens(session, args.timeout)
     print(f"on the bus ({len(tokens)}): " + (", ".join(tokens) if tokens else "nobody"))
     return 1 if down else 0
+
+
+def alive_tokens(session: zenoh.Session, timeout: float) -> list[str]:
+    """Every liveliness token on the bus (``service/instance``). A session opened a moment ago
+    may not be routed yet and hear nothing: ask until someone answers or ``timeout``."""
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        replies = session.liveliness().get("ling/v1/alive/**", timeout=min(0.5, left))
+        found = [str(r.ok.key_expr).removeprefix("ling/v1/alive/") for r in replies if r.ok]
+        if found:
+            return sorted(found)
+    return []
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -321,7 +331,7 @@ def parser() -> argparse.ArgumentParser:
     know.add_argument("--fleet", default=os.environ.get("LING_FLEET", "home"))
 
     status = command("status", cmd_status, "which services and robots are up")
-    status.add_argument("--timeout", type=float, default=2.0)
+    status.add_argument("--timeout", type=float, default=3.0, help="seconds to ask (default 3)")
 
     demo = command("demo", cmd_demo, "the teaching demo across every service")
     demo.add_argument("--var", default="var", help="state and logs folder (default var)")
