@@ -6,10 +6,11 @@ knowledge, translator, two robot adapters (pybullet Kuris) and the learner; the 
 to the learner over gRPC only (StartTask, Replace, Feedback with text, Finish, WatchSession).
 The trainer is the seed's: she judges each action against the task she means, says one of the
 phrases the seed's participant used ("Good job!", "No, it's the wrong way."), wrong with the
-probability measured on people (theta = 0.327, sec. 4.3.9), picks the robot up when the task
-is over, and says "finish" after three perfect episodes in a row (sec. 4.3.5). What kuri-1
-learns is shared with the fleet; kuri-2 is then told one mission by another trainer and gets
-no feedback at all. Prints a transcript and a summary, saves ``<var>/demo/trajectories.png``.
+probability measured on people (theta = 0.327, sec. 4.3.9), after some blames repeats the task
+as an instruction (translated and filtered, Alg. 7), picks the robot up when the task is
+over, and says "finish" after three perfect episodes in a row (sec. 4.3.5). What kuri-1 learns
+is shared with the fleet; kuri-2 is then told one mission by another trainer and gets no
+feedback at all. Prints a transcript and a summary, saves ``<var>/demo/trajectories.png``.
 """
 
 from __future__ import annotations
@@ -62,6 +63,7 @@ MISSIONS = [  # (mission, its rounds: command and the formula the trainer means)
 EPISODE_STEPS = 25
 MAX_EPISODES = 30
 STEP_SECONDS = 0.3
+INSTRUCT = 0.15  # after a blame, how often she says the task again (Alg. 7 feedback)
 WAITING = learner_pb2.SESSION_STATUS_WAITING
 
 
@@ -73,6 +75,7 @@ class RoundResult:
     episodes: int
     feedback: int
     late: int  # feedback that arrived after the robot had moved on
+    instructions: int  # of the feedback, the task said again (Alg. 7)
     seconds: float
     shown: list[Cell] = field(default_factory=list)  # the last perfect episode, else the last
 
@@ -129,9 +132,16 @@ class Trainer:
         self.stub, self.name = stub, name
         self.rng = random.Random(seed)
         self.theta, self.step_seconds = theta, step_seconds
+        self.instructions = 0  # spoken so far
 
-    def say(self, session_id: str, approve: bool, step: int) -> bool:
-        text = self.rng.choice(PRAISE if approve else BLAME)
+    def say(self, session_id: str, approve: bool, step: int, command: str) -> bool:
+        """Praise or blame; after a blame, now and then the task again as an instruction."""
+        said = self.utter(session_id, self.rng.choice(PRAISE if approve else BLAME), step)
+        if said and not approve and self.rng.random() < INSTRUCT:
+            self.instructions += self.utter(session_id, command, step)
+        return said
+
+    def utter(self, session_id: str, text: str, step: int) -> bool:
         try:
             self.stub.Feedback(
                 learner_pb2.FeedbackRequest(session_id=session_id, text=text, step=step),
@@ -167,7 +177,7 @@ class Trainer:
                 perfect &= trainer.correct(action)
                 said = trainer.react(action, cell)
                 if said is not None:
-                    if self.say(session_id, said.value > 0, step.step):
+                    if self.say(session_id, said.value > 0, step.step, stats.command):
                         stats.feedback += 1
                     else:
                         stats.late += 1
@@ -207,7 +217,8 @@ class Trainer:
             f"  {self.name} to {robot}: {command!r}  [session {sid}, round {session.round}, "
             f"best guess {session.hypotheses[0].formula} from {', '.join(sorted(sources))}]"
         )
-        stats = RoundResult(command, target_text, [], 0, 0, 0, 0.0)
+        stats = RoundResult(command, target_text, [], 0, 0, 0, 0, 0.0)
+        instructed = self.instructions
         watch = Watch(self.stub, sid)
         simulated = (
             SimulatedTrainer(target, theta=self.theta, seed=self.rng.randrange(1 << 30))
@@ -233,6 +244,7 @@ class Trainer:
         finally:
             watch.close()
         stats.learned = list(session.learned)
+        stats.instructions = self.instructions - instructed
         stats.seconds = time.monotonic() - began
         print(f"    finish: learned {' | '.join(stats.learned) or 'nothing'}")
         return stats
@@ -298,13 +310,14 @@ def _teach(plan: FleetPlan, state: Path, seed: int) -> int:
     shared = bob.teach("kuri-2", mission, rounds[-1][1], share=False, training=False)
     print("\n== summary ==")
     print(
-        f"{'robot':7} {'command':54} {'episodes':>8} {'feedback':>8} {'late':>4} "
+        f"{'robot':7} {'command':54} {'episodes':>8} {'feedback':>8} {'instr':>5} {'late':>4} "
         f"{'seconds':>7}  {'similarity':>10}  learned"
     )
     rows = [("kuri-1", r) for _, r in results] + [("kuri-2", shared)]
     for robot, r in rows:
         print(
-            f"{robot:7} {r.command:54} {r.episodes:8d} {r.feedback:8d} {r.late:4d} "
+            f"{robot:7} {r.command:54} {r.episodes:8d} {r.feedback:8d} {r.instructions:5d} "
+            f"{r.late:4d} "
             f"{r.seconds:7.1f}  {score(r.learned, r.target):10.2f}  {' | '.join(r.learned)}"
         )
     picture = state / "trajectories.png"
