@@ -223,3 +223,12 @@ def test_language_feedback_through_the_subtree_filter() -> None:
     before = learner.reward[-1]
     learner.instruct(said["go to the fridge"])  # now a leader: raised by theta |r|
     assert learner.reward[-1] == pytest.approx(before * 1.5)
+
+
+def test_an_instruction_does_not_revive_a_rejected_hypothesis() -> None:
+    candidates = formulas("F (window & F fridge)", "F fridge")
+    learner = Language(env=LIVING_ROOM, formulas=candidates, candidates=candidates, seed=0)
+    learner.reward[:] = [2.0, -6.0]  # feedback has rejected F fridge
+    learner.instruct(formulas("F fridge"))  # a mistranslation names it
+    assert learner.reward[1] == -6.0 + learner.discount
+    assert 1 not in learner.leaders()

@@ -5,8 +5,12 @@ translated into its top q formulas (the caller asks the translator, which also s
 utterance is an instruction at all); those that are sub-formulas of the session's
 candidate pool (the p + k formulas from translator and knowledge: the *sub-tree filter*) count.
 A counted formula among the believed set has its reward raised by the discount theta (the seed's
-(1 + theta) r, taken as r + theta |r| so that it is a raise for any sign of r); any other counted
-formula gets reward theta and joins the hypotheses if it was not one.
+(1 + theta) r, taken as r + theta |r| so that it is a raise for any sign of r); a counted formula
+that is not a hypothesis yet joins with reward theta, as in the seed. One departure: a counted
+hypothesis outside the believed set gains theta, where the seed sets its reward to theta. The
+seed's reset revives a formula that feedback has rejected whenever a mistranslation names it:
+in the demo, "go to the window without touching the oven" said again as an instruction kept
+bringing back its mistranslation ``F oven U window``, which was then learned.
 """
 
 from __future__ import annotations
@@ -52,8 +56,10 @@ class Language(Votes):
             i = index[formula]
             if i in leaders:
                 self.reward[i] += self.discount * abs(self.reward[i])
-            else:
+            elif formula in new:
                 self.reward[i] = self.discount
+            else:
+                self.reward[i] += self.discount
         return named
 
     def _add(self, formulas: list[Formula]) -> None:
