@@ -25,7 +25,7 @@ from translator.corpus import Pair, corpus
 from translator.decode import Grammar, beam_search
 from translator.engine import Translator, learn
 from translator.model import Seq2Seq, Vocabulary, parameter_count
-from translator.training import train
+from translator.training import source_ids, train
 
 HELD_OUT_PATTERNS = ("sequenced_visit", "global_avoidance", "future_avoidance")
 
@@ -84,7 +84,8 @@ def evaluate(
     top1 = top5 = loose1 = loose5 = malformed = total = 0
     for pair in test:
         atoms = {t for t in pair.source if t[:1] == "p" and t[1:].isdigit()} | {"true", "false"}
-        hyps = beam_search(model, source.encode(pair.source), target, grammar, atoms, width=5)
+        ids = source_ids(source, pair.source)
+        hyps = beam_search(model, ids, target, grammar, atoms, width=5)
         want = parse_prefix(" ".join(pair.target))
         got = []
         for hyp in hyps:

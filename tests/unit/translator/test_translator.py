@@ -9,6 +9,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ling.gltl.formula import MAX_DEPTH
 from ling.gltl.parser import parse_prefix
 from ling.v1 import knowledge_pb2
 from translator.bus import shared_with_the_fleet
@@ -17,8 +18,9 @@ from translator.decode import Grammar, beam_search
 from translator.engine import TranslationError, Translator
 from translator.feedback import Kind, classify
 from translator.lifting import lift
+from translator.macros import LENGTH, MACROS, compress, expand, normalise_numbers
 from translator.model import ModelConfig, Seq2Seq
-from translator.training import fit, load, save, vocabularies
+from translator.training import fit, load, save, source_ids, vocabularies
 
 PAIRS = corpus()
 SOURCE, TARGET = vocabularies(PAIRS)
@@ -135,3 +137,31 @@ def test_what_the_fleet_shares_is_learned(
         entry=knowledge_pb2.KnowledgeEntry(command="patrol", formula="G F window", scope=scope),
     )
     assert shared_with_the_fleet(change) is learned
+
+
+def test_counting_macros_write_out_the_corpus_formulas() -> None:
+    atoms = ("p0", "p1", "p2", "p3", "p4", "true", "false")
+    for pair in PAIRS:
+        short = compress(pair.target, atoms)
+        assert expand(short) == pair.target
+        if pair.pattern.endswith("restricted_avoidance"):
+            assert short[0] in MACROS or short == ("F", "p0")  # at least once
+            assert len(short) == 2
+    written = "& F & p1 U p1 & ! p1 U ! p1 F p1 F p0"
+    assert " ".join(expand(("&", "#ge2", "p1", "F", "p0"))) == written
+
+
+def test_macros_count_as_their_expansion_against_the_limits() -> None:
+    grammar = Grammar(TARGET)
+    ge2, ge3 = TARGET.id("#ge2"), TARGET.id("#ge3")
+    room = grammar.allowed([[1]], torch.tensor([LENGTH["#ge2"]]), grammar.atoms({"p0"}))
+    assert room[0, ge2] and not room[0, ge3]
+    deep = grammar.allowed([[MAX_DEPTH - 3]], 120, grammar.atoms({"p0"}))
+    assert deep[0, TARGET.id("F")] and not deep[0, ge2]
+
+
+def test_number_words_read_alike() -> None:
+    assert normalise_numbers(("visit", "p0", "twice")) == ("visit", "p0", "2", "times")
+    assert source_ids(SOURCE, ["go", "to", "p0", "twice"]) == SOURCE.encode(
+        ["go", "to", "p0", "2", "times"]
+    )

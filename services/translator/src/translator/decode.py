@@ -5,8 +5,9 @@ of its pending operand slots (one at depth 1 to start); an operator of arity n f
 slot and opens n at the next depth, an atom fills it. At every step only tokens that keep the
 formula completable within the length limit are allowed, atoms only among the placeholders the
 request allows, operators not in a slot at the depth limit of formulas, and EOS only when
-nothing is pending. So every candidate is a well-formed formula within the limits of
-``ling.gltl.formula``.
+nothing is pending. Counting macros (``macros.py``) count as their expansion against the
+length and depth limits and take an atom; candidates come out expanded. So every candidate is
+a well-formed formula within the limits of ``ling.gltl.formula``.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 import torch
 
 from ling.gltl.formula import MAX_DEPTH
+from translator.macros import DEPTH, LENGTH, expand
 from translator.model import BOS, EOS, Seq2Seq, Vocabulary
 
 ARITY = {"!": 1, "X": 1, "F": 1, "G": 1, "&": 2, "|": 2, "->": 2, "U": 2}
@@ -29,15 +31,23 @@ class Hypothesis:
 
 
 class Grammar:
-    """Per-token arity over a target vocabulary, as tensors for masking."""
+    """Per-token arity, expanded length and depth over a target vocabulary, as tensors."""
 
     def __init__(self, vocab: Vocabulary) -> None:
         self.vocab = vocab
         self.eos = vocab.id(EOS)
-        self.arity = torch.zeros(len(vocab), dtype=torch.long)  # atoms and specials: 0
+        size = len(vocab)
+        self.arity = torch.zeros(size, dtype=torch.long)  # atoms and specials: 0
+        self.length = torch.ones(size, dtype=torch.long)  # expanded tokens a token adds
+        self.reach = torch.zeros(size, dtype=torch.long)  # levels below its slot it needs
+        self.operand_depth = torch.zeros(size, dtype=torch.long)  # 0: one level deeper
         for token, i in vocab.ids.items():
             if token in ARITY:
-                self.arity[i] = ARITY[token]
+                self.arity[i], self.reach[i] = ARITY[token], 1
+            elif token in LENGTH:  # a counting macro: its operand is an atom (decode at the
+                # depth limit, where no operator is allowed), then it is written out
+                self.arity[i], self.length[i] = 1, LENGTH[token] - 1
+                self.reach[i], self.operand_depth[i] = DEPTH[token] - 1, MAX_DEPTH
         self.is_operator = self.arity > 0
 
     def atoms(self, allowed: set[str]) -> torch.Tensor:
@@ -48,13 +58,20 @@ class Grammar:
                 mask[self.vocab.id(token)] = True
         return mask
 
-    def allowed(self, slots: list[list[int]], remaining: int, atoms: torch.Tensor) -> torch.Tensor:
-        """Pending slot depths of K beams, steps remaining -> (K, V) bool of allowed tokens."""
+    def allowed(
+        self, slots: list[list[int]], remaining: torch.Tensor | int, atoms: torch.Tensor
+    ) -> torch.Tensor:
+        """Pending slot depths of K beams, expanded tokens remaining (K,) or one for all
+        -> (K, V) bool of allowed tokens."""
         open_slots = torch.tensor([len(s) for s in slots])
-        deep = torch.tensor([bool(s) and s[-1] >= MAX_DEPTH for s in slots])
+        top = torch.tensor([s[-1] if s else MAX_DEPTH for s in slots])
         after = open_slots.unsqueeze(1) - 1 + self.arity.unsqueeze(0)  # (K, V)
-        fits = after <= remaining - 1  # each pending operand needs one more token at least
-        operators = self.is_operator.unsqueeze(0) & ~deep.unsqueeze(1)
+        room = torch.as_tensor(remaining).reshape(-1, 1)
+        # each pending operand needs one more token at least
+        fits = after + self.length.unsqueeze(0) <= room
+        operators = self.is_operator.unsqueeze(0) & (
+            top.unsqueeze(1) + self.reach.unsqueeze(0) <= MAX_DEPTH
+        )
         mask = (operators | atoms.unsqueeze(0)) & fits & (open_slots > 0).unsqueeze(1)
         mask[:, self.eos] = open_slots == 0
         return mask
@@ -77,28 +94,35 @@ def beam_search(
     atoms = grammar.atoms(allowed_atoms)
     tokens: list[list[int]] = [[]]
     slots: list[list[int]] = [[1]]
+    used = [0]  # expanded tokens so far
     scores = torch.zeros(1)
     last = torch.tensor([target_vocab.id(BOS)])
     finished: list[Hypothesis] = []
-    for step in range(max_length + 1):
+    done: set[tuple[str, ...]] = set()
+    for _ in range(max_length + 1):
         k = len(tokens)
         logits, (h, c) = model.decoder.step(
             last, (h, c), states.expand(k, -1, -1), keys.expand(k, -1, -1), mask.expand(k, -1)
         )
         logp = torch.log_softmax(logits, dim=-1)
-        logp = logp.masked_fill(~grammar.allowed(slots, max_length - step, atoms), float("-inf"))
+        room = max_length - torch.tensor(used)
+        logp = logp.masked_fill(~grammar.allowed(slots, room, atoms), float("-inf"))
         total = (scores.unsqueeze(1) + logp).view(-1)
         best = torch.topk(total, min(width, int(torch.isfinite(total).sum())))
-        next_tokens, next_slots, next_scores, rows = [], [], [], []
+        next_tokens, next_slots, next_used, next_scores, rows = [], [], [], [], []
         for score, index in zip(best.values.tolist(), best.indices.tolist(), strict=True):
             row, token = divmod(index, logp.shape[1])
             if token == grammar.eos:
-                names = tuple(target_vocab.tokens[t] for t in tokens[row])
-                finished.append(Hypothesis(names, score))
+                names = expand([target_vocab.tokens[t] for t in tokens[row]])
+                if names not in done:  # a macro and its expansion: the same formula
+                    done.add(names)
+                    finished.append(Hypothesis(names, score))
                 continue
             *rest, depth = slots[row]
+            operand = int(grammar.operand_depth[token]) or depth + 1
             next_tokens.append([*tokens[row], token])
-            next_slots.append(rest + [depth + 1] * int(grammar.arity[token]))
+            next_slots.append(rest + [operand] * int(grammar.arity[token]))
+            next_used.append(used[row] + int(grammar.length[token]))
             next_scores.append(score)
             rows.append(row)
         # Scores only fall as beams grow: stop once no open beam can beat the width-th finished
@@ -109,7 +133,8 @@ def beam_search(
         ):
             break
         index = torch.tensor(rows)
-        tokens, slots, scores = next_tokens, next_slots, torch.tensor(next_scores)
+        tokens, slots, used = next_tokens, next_slots, next_used
+        scores = torch.tensor(next_scores)
         last = torch.tensor([t[-1] for t in tokens])
         h, c = h[index], c[index]
     finished.sort(key=lambda hyp: hyp.log_probability, reverse=True)

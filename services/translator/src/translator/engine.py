@@ -21,7 +21,7 @@ from translator.corpus import Pair, lifted_pair, rename
 from translator.decode import Grammar, beam_search
 from translator.lifting import SYNONYMS, lift
 from translator.model import UNK, Seq2Seq, Vocabulary
-from translator.training import fit, load
+from translator.training import fit, load, source_ids
 
 MAX_TEXT = 1_000
 MAX_CANDIDATES = 20
@@ -64,7 +64,7 @@ class Translator:
         if not 1 <= k <= MAX_CANDIDATES:
             raise TranslationError(f"k = {k}; ask for 1 to {MAX_CANDIDATES} candidates")
         lifted = lift(text, propositions)
-        ids = self.source.encode(lifted.tokens) or [self.source.id(UNK)]
+        ids = source_ids(self.source, lifted.tokens) or [self.source.id(UNK)]
         atoms = set(lifted.placeholders) | {"true", "false"}
         hypotheses = beam_search(self.model, ids, self.target, self.grammar, atoms, width=2 * k)
         seen: dict[str, Candidate] = {}

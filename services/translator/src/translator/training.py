@@ -19,14 +19,22 @@ from torch import nn
 from translator.corpus import Pair
 from translator.decode import ARITY
 from translator.lifting import PLACEHOLDERS
+from translator.macros import MACROS, compress, normalise_numbers
 from translator.model import BOS, EOS, PAD, ModelConfig, Seq2Seq, Vocabulary
 
 Progress = Callable[[str], None]
 
 
+def source_ids(source: Vocabulary, tokens: Sequence[str]) -> list[int]:
+    """What the encoder reads: the lifted tokens with number words as digits, so that
+    "twice", "two times" and "2 times" read alike (``macros.normalise_numbers``)."""
+    return source.encode(normalise_numbers(tokens))
+
+
 def vocabularies(pairs: Sequence[Pair]) -> tuple[Vocabulary, Vocabulary]:
-    source = sorted({t for p in pairs for t in p.source} | set(PLACEHOLDERS))
-    target = [*ARITY, *PLACEHOLDERS, "true", "false"]
+    words = {t for p in pairs for t in normalise_numbers(p.source)}
+    source = sorted(words | set(PLACEHOLDERS))
+    target = [*ARITY, *MACROS, *PLACEHOLDERS, "true", "false"]
     return Vocabulary(source), Vocabulary(target)
 
 
@@ -35,15 +43,19 @@ def batches(
 ) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]]:
     # Batches of similar target length (a few formulas are 100 tokens long, most under 20),
     # in random order: padding would otherwise multiply the decoder's steps.
-    order = list(pairs)
+    # The model learns counting formulas as macros (``macros.py``) if its vocabulary has them
+    # (checkpoints from before the macros do not).
+    short = all(m in target.ids for m in MACROS)
+    atoms = (*PLACEHOLDERS, "true", "false")
+    order = [(p.source, compress(p.target, atoms) if short else p.target) for p in pairs]
     rng.shuffle(order)
-    order.sort(key=lambda p: len(p.target))
+    order.sort(key=lambda p: len(p[1]))
     chunks = [order[start : start + size] for start in range(0, len(order), size)]
     rng.shuffle(chunks)
     out = []
     for chunk in chunks:
-        src = [source.encode(p.source) or [source.id(PAD)] for p in chunk]
-        tgt = [[target.id(BOS), *target.encode(p.target), target.id(EOS)] for p in chunk]
+        src = [source_ids(source, s) or [source.id(PAD)] for s, _ in chunk]
+        tgt = [[target.id(BOS), *target.encode(t), target.id(EOS)] for _, t in chunk]
         s_len, t_len = max(map(len, src)), max(map(len, tgt))
         src_t = torch.zeros(len(chunk), s_len, dtype=torch.long)
         tgt_t = torch.zeros(len(chunk), t_len, dtype=torch.long)
@@ -65,11 +77,19 @@ def fit(
     lr: float = 3e-3,
     batch_size: int = 48,
     progress: Progress | None = None,
+    decay: bool = False,
 ) -> float:
-    """Train in place; returns the last epoch's mean loss."""
+    """Train in place; returns the last epoch's mean loss. ``decay``: the learning rate falls
+    along a cosine to a twentieth of ``lr`` over the epochs (otherwise it stays)."""
     torch.manual_seed(seed)
     rng = random.Random(seed)
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)
+    steps = epochs * -(-len(pairs) // batch_size)
+    schedule = (
+        torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=steps, eta_min=lr / 20)
+        if decay
+        else None
+    )
     loss_fn = nn.CrossEntropyLoss(ignore_index=target.id(PAD))
     started, mean = time.perf_counter(), float("nan")
     for epoch in range(1, epochs + 1):
@@ -82,6 +102,8 @@ def fit(
             loss.backward()
             nn.utils.clip_grad_norm_(model.parameters(), 1.0)
             optimizer.step()
+            if schedule is not None:
+                schedule.step()
             total, count = total + loss.item() * len(src), count + len(src)
         mean = total / max(count, 1)
         if progress is not None:
@@ -96,11 +118,13 @@ def train(
     epochs: int = 30,
     seed: int = 0,
     progress: Progress | None = None,
+    lr: float = 3e-3,
+    decay: bool = False,
     **config: Any,
 ) -> tuple[Seq2Seq, Vocabulary, Vocabulary]:
     source, target = vocabularies(pairs)
     model = Seq2Seq(ModelConfig(len(source), len(target), **config))
-    fit(model, pairs, source, target, epochs, seed, progress=progress)
+    fit(model, pairs, source, target, epochs, seed, lr=lr, progress=progress, decay=decay)
     return model, source, target
 
 
