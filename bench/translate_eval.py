@@ -21,6 +21,7 @@ import torch
 
 from ling.gltl.formula import And, Formula, Or, to_infix
 from ling.gltl.parser import parse, parse_prefix
+from translator.bootstrap import EPOCHS
 from translator.corpus import Pair, corpus
 from translator.decode import Grammar, beam_search
 from translator.engine import Translator, learn
@@ -112,7 +113,7 @@ def evaluate(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--epochs", type=int, default=30)
+    parser.add_argument("--epochs", type=int, default=EPOCHS)  # as the bootstrap model
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     torch.set_num_threads(1)

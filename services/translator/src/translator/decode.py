@@ -91,6 +91,7 @@ def beam_search(
     model.eval()
     src = torch.tensor([source], dtype=torch.long)
     states, keys, mask, (h, c) = model.encode(src, torch.tensor([len(source)]))
+    copies = model.copies(src)
     atoms = grammar.atoms(allowed_atoms)
     tokens: list[list[int]] = [[]]
     slots: list[list[int]] = [[1]]
@@ -102,7 +103,12 @@ def beam_search(
     for _ in range(max_length + 1):
         k = len(tokens)
         logits, (h, c) = model.decoder.step(
-            last, (h, c), states.expand(k, -1, -1), keys.expand(k, -1, -1), mask.expand(k, -1)
+            last,
+            (h, c),
+            states.expand(k, -1, -1),
+            keys.expand(k, -1, -1),
+            mask.expand(k, -1),
+            None if copies is None else copies.expand(k, -1),
         )
         logp = torch.log_softmax(logits, dim=-1)
         room = max_length - torch.tensor(used)

@@ -22,8 +22,9 @@ class ModelConfig:
     embedding: int = 128
     hidden: int = 256
     dropout: float = 0.1
+    copy: bool = False  # placeholders' logits get the attention on their mentions
 
-    def to_dict(self) -> dict[str, float]:
+    def to_dict(self) -> dict[str, float | bool]:
         return asdict(self)
 
 
@@ -83,13 +84,13 @@ class Attention(nn.Module):
 
     def forward(
         self, query: torch.Tensor, states: torch.Tensor, keys: torch.Tensor, mask: torch.Tensor
-    ) -> torch.Tensor:
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """query (B, H), states (B, S, H), keys = w_states(states) (B, S, H), mask (B, S) bool
-        -> context (B, H)."""
+        -> context (B, H), weights (B, S)."""
         scores = self.v(torch.tanh(keys + self.w_query(query).unsqueeze(1))).squeeze(-1)
         scores = scores.masked_fill(~mask, float("-inf"))
         weights = torch.softmax(scores, dim=-1)  # (B, S)
-        return torch.bmm(weights.unsqueeze(1), states).squeeze(1)
+        return torch.bmm(weights.unsqueeze(1), states).squeeze(1), weights
 
 
 class Decoder(nn.Module):
@@ -100,6 +101,7 @@ class Decoder(nn.Module):
         self.cell = nn.LSTMCell(config.embedding + config.hidden, config.hidden)
         self.out = nn.Linear(2 * config.hidden, config.target_vocab)
         self.dropout = nn.Dropout(config.dropout)
+        self.copy_weight = nn.Parameter(torch.tensor(1.0)) if config.copy else None
 
     def step(
         self,
@@ -108,13 +110,20 @@ class Decoder(nn.Module):
         states: torch.Tensor,
         keys: torch.Tensor,
         mask: torch.Tensor,
+        copies: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
-        """token (B,) ids, state (h, c) each (B, H), states/keys (B, S, H), mask (B, S)
-        -> logits (B, V), new state."""
+        """token (B,) ids, state (h, c) each (B, H), states/keys (B, S, H), mask (B, S),
+        copies (B, S) the target id each source position names (0: none) -> logits (B, V),
+        new state. With copies, a placeholder's logit rises with the attention on its
+        mentions (a soft copy: "avoid p1" attends to p1 as it writes the p1 of G ! p1)."""
         h, c = state
-        context = self.attention(h, states, keys, mask)
+        context, weights = self.attention(h, states, keys, mask)
         h, c = self.cell(torch.cat((self.dropout(self.embed(token)), context), dim=-1), (h, c))
         logits = self.out(self.dropout(torch.cat((h, context), dim=-1)))
+        if copies is not None and self.copy_weight is not None:
+            mass = torch.zeros_like(logits).scatter_add(1, copies, weights)
+            mass[:, 0] = 0.0  # positions naming no target token
+            logits = logits + self.copy_weight * mass
         return logits, (h, c)
 
 
@@ -124,6 +133,25 @@ class Seq2Seq(nn.Module):
         self.config = config
         self.encoder = Encoder(config)
         self.decoder = Decoder(config)
+        # source id -> the target id of the same placeholder (0 for other words); checkpoints
+        # from before the copy have none
+        self.copy_map: torch.Tensor | None
+        if config.copy:
+            self.register_buffer("copy_map", torch.zeros(config.source_vocab, dtype=torch.long))
+        else:
+            self.copy_map = None
+
+    def link(self, source: Vocabulary, target: Vocabulary) -> None:
+        """Tell the copy which source tokens are target atoms (the placeholders)."""
+        if self.copy_map is None:
+            return
+        for token, i in source.ids.items():
+            if token in target.ids and token not in SPECIALS:
+                self.copy_map[i] = target.ids[token]
+
+    def copies(self, source: torch.Tensor) -> torch.Tensor | None:
+        """source (B, S) ids -> (B, S) target ids of the placeholders, if the model copies."""
+        return None if self.copy_map is None else self.copy_map[source]
 
     def encode(
         self, source: torch.Tensor, lengths: torch.Tensor
@@ -141,9 +169,10 @@ class Seq2Seq(nn.Module):
         """Teacher forcing. source (B, S), lengths (B,), target_in (B, T) starting with BOS
         -> logits (B, T, V)."""
         states, keys, mask, state = self.encode(source, lengths)
+        copies = self.copies(source)
         outputs = []
         for t in range(target_in.shape[1]):
-            logits, state = self.decoder.step(target_in[:, t], state, states, keys, mask)
+            logits, state = self.decoder.step(target_in[:, t], state, states, keys, mask, copies)
             outputs.append(logits)
         return torch.stack(outputs, dim=1)
 

@@ -119,11 +119,14 @@ def train(
     seed: int = 0,
     progress: Progress | None = None,
     lr: float = 3e-3,
-    decay: bool = False,
+    decay: bool = True,
     **config: Any,
 ) -> tuple[Seq2Seq, Vocabulary, Vocabulary]:
+    """A new model (with the copy unless ``copy=False``), trained with the cosine decay."""
     source, target = vocabularies(pairs)
+    config.setdefault("copy", True)
     model = Seq2Seq(ModelConfig(len(source), len(target), **config))
+    model.link(source, target)
     fit(model, pairs, source, target, epochs, seed, lr=lr, progress=progress, decay=decay)
     return model, source, target
 
