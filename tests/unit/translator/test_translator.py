@@ -28,7 +28,9 @@ SOURCE, TARGET = vocabularies(PAIRS)
 
 def random_model(seed: int) -> Seq2Seq:
     torch.manual_seed(seed)
-    return Seq2Seq(ModelConfig(len(SOURCE), len(TARGET), embedding=16, hidden=32))
+    model = Seq2Seq(ModelConfig(len(SOURCE), len(TARGET), embedding=16, hidden=32, copy=True))
+    model.link(SOURCE, TARGET)
+    return model
 
 
 def test_lifting_round_trip() -> None:
