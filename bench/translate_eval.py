@@ -21,11 +21,12 @@ import torch
 
 from ling.gltl.formula import And, Formula, Or, to_infix
 from ling.gltl.parser import parse, parse_prefix
+from translator.bootstrap import EPOCHS
 from translator.corpus import Pair, corpus
 from translator.decode import Grammar, beam_search
 from translator.engine import Translator, learn
 from translator.model import Seq2Seq, Vocabulary, parameter_count
-from translator.training import train
+from translator.training import source_ids, train
 
 HELD_OUT_PATTERNS = ("sequenced_visit", "global_avoidance", "future_avoidance")
 
@@ -84,7 +85,8 @@ def evaluate(
     top1 = top5 = loose1 = loose5 = malformed = total = 0
     for pair in test:
         atoms = {t for t in pair.source if t[:1] == "p" and t[1:].isdigit()} | {"true", "false"}
-        hyps = beam_search(model, source.encode(pair.source), target, grammar, atoms, width=5)
+        ids = source_ids(source, pair.source)
+        hyps = beam_search(model, ids, target, grammar, atoms, width=5)
         want = parse_prefix(" ".join(pair.target))
         got = []
         for hyp in hyps:
@@ -111,7 +113,7 @@ def evaluate(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--epochs", type=int, default=30)
+    parser.add_argument("--epochs", type=int, default=EPOCHS)  # as the bootstrap model
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     torch.set_num_threads(1)
