@@ -86,6 +86,8 @@ def ask(
     deadline = time.monotonic() + timeout
     while (left := deadline - time.monotonic()) > 0:
         for reply in session.get(key, payload=payload, timeout=min(1.0, left)):
+            if reply.err is not None and reply.err.payload.to_bytes() == b"Timeout":
+                continue  # Zenoh's own: a route that led to no answer in time
             return reply
     return None
 
