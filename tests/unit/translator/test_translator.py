@@ -20,7 +20,7 @@ from translator.feedback import Kind, classify
 from translator.lifting import lift
 from translator.macros import LENGTH, MACROS, compress, expand, normalise_numbers
 from translator.model import ModelConfig, Seq2Seq
-from translator.training import fit, load, save, source_ids, vocabularies
+from translator.training import fit, load, save, source_ids, train, vocabularies
 
 PAIRS = corpus()
 SOURCE, TARGET = vocabularies(PAIRS)
@@ -167,3 +167,11 @@ def test_number_words_read_alike() -> None:
     assert source_ids(SOURCE, ["go", "to", "p0", "twice"]) == SOURCE.encode(
         ["go", "to", "p0", "2", "times"]
     )
+
+
+def test_the_same_seed_trains_the_same_model() -> None:
+    pairs = [p for p in corpus() if len(p.target) < 8][:40]
+    first, _, _ = train(pairs, epochs=1, seed=3, embedding=8, hidden=8)
+    again, _, _ = train(pairs, epochs=1, seed=3, embedding=8, hidden=8)
+    for a, b in zip(first.state_dict().values(), again.state_dict().values(), strict=True):
+        assert torch.equal(a, b)

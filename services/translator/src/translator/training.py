@@ -125,6 +125,7 @@ def train(
     """A new model (with the copy unless ``copy=False``), trained with the cosine decay."""
     source, target = vocabularies(pairs)
     config.setdefault("copy", True)
+    torch.manual_seed(seed)  # the initial weights too, not only the batches, follow the seed
     model = Seq2Seq(ModelConfig(len(source), len(target), **config))
     model.link(source, target)
     fit(model, pairs, source, target, epochs, seed, lr=lr, progress=progress, decay=decay)
