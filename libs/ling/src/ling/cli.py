@@ -244,15 +244,14 @@ def cmd_status(args: argparse.Namespace) -> int:
 
 
 def alive_tokens(session: zenoh.Session, timeout: float) -> list[str]:
-    """Every liveliness token on the bus (``service/instance``). A session opened a moment ago
-    may not be routed yet and hear nothing: ask until someone answers or ``timeout``."""
+    """Every liveliness token on the bus (``service/instance``), gathered for ``timeout`` s:
+    a session opened a moment ago hears the tokens of some peers before others'."""
+    found: set[str] = set()
     deadline = time.monotonic() + timeout
     while (left := deadline - time.monotonic()) > 0:
         replies = session.liveliness().get("ling/v1/alive/**", timeout=min(0.5, left))
-        found = [str(r.ok.key_expr).removeprefix("ling/v1/alive/") for r in replies if r.ok]
-        if found:
-            return sorted(found)
-    return []
+        found |= {str(r.ok.key_expr).removeprefix("ling/v1/alive/") for r in replies if r.ok}
+    return sorted(found)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
