@@ -109,10 +109,13 @@ def test_every_command_against_a_running_fleet(up: dict[str, str]) -> None:
         stdout=subprocess.PIPE,
         text=True,
     )
-    time.sleep(2)  # let it print a few steps; watching has no end of its own
-    watch.send_signal(signal.SIGINT)
-    seen, _ = watch.communicate(timeout=30)
-    assert "step " in seen and "robot kuri-5 learning 'go to the fridge'" in seen
+    assert watch.stdout is not None
+    seen = [next(watch.stdout) for _ in range(2)]
+    while sum("\nstep " in "\n" + line for line in seen) < 2:  # two steps, then stop watching
+        seen.append(next(watch.stdout))
+    watch.send_signal(signal.SIGINT)  # watching has no end of its own
+    watch.communicate(timeout=30)
+    assert "robot kuri-5 learning 'go to the fridge'" in "".join(seen)
     finished = ling(up, "finish", "kuri-5")
     while "restarting" in finished:
         finished = ling(up, "finish", "kuri-5")

@@ -13,6 +13,7 @@ import pytest
 import zenoh
 
 from ling.bus import BusConfig, open_session
+from ling.healthcheck import grpc_problem
 from ling.launcher import free_port
 
 
@@ -60,6 +61,23 @@ def wait_for_reply(
             if reply.ok is not None:
                 return reply.ok.payload.to_bytes()
     pytest.fail(f"no answer on {key} within {deadline_s} s:\n{log.read_text()}")
+
+
+def wait_serving(
+    address: str,
+    process: subprocess.Popen[bytes],
+    log: Path,
+    service: str = "",
+    deadline_s: float = 60.0,
+) -> None:
+    """Ask grpc.health.v1 until ``service`` serves; fail if the process dies or time runs out."""
+    deadline = time.monotonic() + deadline_s
+    while (problem := grpc_problem(address, service, timeout=1.0)) is not None:
+        if process.poll() is not None:
+            pytest.fail(f"service exited with {process.returncode}:\n{log.read_text()}")
+        if time.monotonic() > deadline:
+            pytest.fail(f"not serving within {deadline_s} s ({problem}):\n{log.read_text()}")
+        time.sleep(0.1)
 
 
 def stop_service(process: subprocess.Popen[bytes], timeout: float = 20.0) -> int:

@@ -21,7 +21,7 @@ from ling.bus import CHANGES_KEY, BusConfig, open_session
 from ling.launcher import free_port
 from ling.v1 import knowledge_pb2, knowledge_pb2_grpc
 
-from .conftest import start_service, stop_service
+from .conftest import start_service, stop_service, wait_serving
 from .test_knowledge_store import REDIS_URL, redis_prefix
 
 pytestmark = pytest.mark.slow
@@ -36,19 +36,6 @@ class Service:
     session: zenoh.Session
     published: queue.Queue[bytes]
     log: Path
-
-
-def wait_serving(channel: grpc.Channel, process: subprocess.Popen[bytes], log: Path) -> None:
-    """Follow the health of the Knowledge service until it serves (30 s at most)."""
-    request = health_pb2.HealthCheckRequest(service=SERVICE)
-    try:
-        for reply in health_pb2_grpc.HealthStub(channel).Watch(
-            request, timeout=30, wait_for_ready=True
-        ):
-            if reply.status == health_pb2.HealthCheckResponse.SERVING:
-                return
-    except grpc.RpcError as exc:
-        pytest.fail(f"not serving ({exc.code()}), exit {process.poll()}:\n{log.read_text()}")
 
 
 @pytest.fixture(scope="module", params=["sqlite", "redis"])
@@ -80,7 +67,7 @@ def service(
         )
         channel = grpc.insecure_channel(address)
         try:
-            wait_serving(channel, process, log)
+            wait_serving(address, process, log, SERVICE, deadline_s=30)
             yield Service(
                 knowledge_pb2_grpc.KnowledgeStub(channel), channel, session, published, log
             )

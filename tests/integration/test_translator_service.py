@@ -9,14 +9,13 @@ from pathlib import Path
 import grpc
 import pytest
 import zenoh
-from grpc_health.v1 import health_pb2, health_pb2_grpc
 
 from ling.bus import PROTOBUF
 from ling.gltl.parser import parse
 from ling.launcher import free_port
 from ling.v1 import knowledge_pb2, translator_pb2, translator_pb2_grpc
 
-from .conftest import start_service, stop_service
+from .conftest import start_service, stop_service, wait_serving
 
 pytestmark = pytest.mark.slow
 
@@ -37,20 +36,7 @@ def service(
         log,
     )
     channel = grpc.insecure_channel(address)
-    health = health_pb2_grpc.HealthStub(channel)
-    deadline = time.monotonic() + 60
-    while True:
-        if process.poll() is not None:
-            pytest.fail(f"translator exited with {process.returncode}:\n{log.read_text()}")
-        try:
-            reply = health.Check(health_pb2.HealthCheckRequest(service=""), timeout=1)
-            if reply.status == health_pb2.HealthCheckResponse.SERVING:
-                break
-        except grpc.RpcError:
-            pass
-        if time.monotonic() > deadline:
-            pytest.fail(f"translator not serving within 60 s:\n{log.read_text()}")
-        time.sleep(0.2)
+    wait_serving(address, process, log)
     try:
         yield translator_pb2_grpc.TranslatorStub(channel), log
     finally:
