@@ -24,6 +24,9 @@ from ling.gltl.formula import (
     Prop,
     Until,
     is_temporal,
+    normal_form,
+    propositions,
+    size,
     to_infix,
     to_prefix,
 )
@@ -63,6 +66,35 @@ def test_infix_round_trip(formula: Formula) -> None:
 @given(formulas)
 def test_prefix_round_trip(formula: Formula) -> None:
     assert parse_prefix(to_prefix(formula)) == formula
+
+
+def swap_operands(formula: Formula) -> Formula:
+    """The formula with the operands of every & and | swapped (and nothing else changed)."""
+    if isinstance(formula, (And, Or)):
+        return type(formula)(swap_operands(formula.right), swap_operands(formula.left))
+    if isinstance(formula, (Not, Next)):
+        return type(formula)(swap_operands(formula.arg))
+    if isinstance(formula, (Eventually, Always)):
+        return type(formula)(swap_operands(formula.arg), formula.p)
+    if isinstance(formula, (Implies, Until)):
+        args = (swap_operands(formula.left), swap_operands(formula.right))
+        return Until(*args, formula.p) if isinstance(formula, Until) else Implies(*args)
+    return formula
+
+
+@settings(max_examples=400)
+@given(formulas)
+def test_normal_form_ignores_the_order_of_and_and_or_operands(formula: Formula) -> None:
+    normal = normal_form(formula)
+    assert normal_form(normal) == normal
+    assert normal_form(swap_operands(formula)) == normal
+    assert size(normal) == size(formula) and propositions(normal) == propositions(formula)
+
+
+def test_normal_form_flattens_chains_and_keeps_reading_order() -> None:
+    assert to_infix(normal_form(parse("F c & (F a & F b)"))) == "F a & F b & F c"
+    assert to_infix(normal_form(parse("F (F fridge & window)"))) == "F (window & F fridge)"
+    assert to_infix(normal_form(parse("G !oven & F a"))) == "F a & G !oven"
 
 
 @pytest.mark.parametrize(

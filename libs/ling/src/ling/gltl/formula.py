@@ -13,7 +13,7 @@ one the environment's default applies when the formula is solved.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 #: Formulas larger than this many nodes are refused: the hypothesis space never needs them and
 #: the specification automaton of a formula can grow exponentially with its size.
@@ -195,6 +195,35 @@ def prefix_tokens(formula: Formula) -> list[str]:
             tokens.append(symbol + probability_suffix(node))
             stack.extend(reversed(node.children()))
     return tokens
+
+
+def normal_form(formula: Formula) -> Formula:
+    """The formula with every chain of ``&`` (and of ``|``) flattened, its operands in the order
+    of their canonical printing, and rebuilt left-nested. ``a & b`` and ``b & a`` then print
+    alike: the translator ranks them as one candidate, and its training targets (the corpus
+    writes "visit a and b" both ways) say one thing. Operands without a temporal operator come
+    first, so ``F (window & F fridge)`` keeps the order people read. (Grouping operands by
+    shape instead, to keep the steps of a chain together, lost 3 points of held-out top-1.)"""
+    children = formula.children()
+    if not children:
+        return formula
+    if isinstance(formula, (And, Or)):
+        kind = type(formula)
+        operands: list[Formula] = []
+        stack: list[Formula] = [formula]
+        while stack:
+            node = stack.pop()
+            if isinstance(node, kind):
+                stack += [node.right, node.left]
+            else:
+                operands.append(normal_form(node))
+        operands.sort(key=lambda operand: (is_temporal(operand), to_infix(operand)))
+        out = operands[0]
+        for operand in operands[1:]:
+            out = kind(out, operand)
+        return out
+    names = ("arg",) if len(children) == 1 else ("left", "right")
+    return replace(formula, **{n: normal_form(c) for n, c in zip(names, children, strict=True)})
 
 
 def walk(formula: Formula) -> Iterator[Formula]:
