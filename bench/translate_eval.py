@@ -1,11 +1,12 @@
 """The translator on held-out data, its speed, and learning one taught pair (issue 4).
 
-Three splits of the deduplicated lifted corpus, a model trained for each: by sentence (10% of
-pairs), by formula (10% of the distinct formulas, all their sentences), by pattern type (whole
-Lang2LTL pattern types). Exact match of the canonical printing, top-1 and top-5, and the same
-up to the order of & and | operands (the corpus writes "visit a and b" both ways); malformed
-candidates over the whole evaluation; Translate latency with beam 5, parameters, resident
-memory; then one taught pair: seconds until it is top-1, and by-sentence top-1 before and after.
+Three splits of the deduplicated lifted corpus, a model (an ensemble, as the service's) trained
+for each: by sentence (10% of pairs), by formula (10% of the distinct formulas, all their
+sentences), by pattern type (whole Lang2LTL pattern types). Exact match of the canonical
+printing of the normal form (& and | operands in one order: the corpus writes "visit a and b"
+both ways), top-1 and top-5; malformed candidates over the whole evaluation; Translate latency
+with beam 5, parameters, resident memory; then one taught pair: seconds until it is top-1, and
+by-sentence top-1 before and after.
 """
 
 from __future__ import annotations
@@ -15,46 +16,19 @@ import random
 import resource
 import statistics
 import time
-from dataclasses import fields, replace
 
 import torch
 
-from ling.gltl.formula import And, Formula, Or, to_infix
+from ling.gltl.formula import Formula, normal_form, to_infix
 from ling.gltl.parser import parse, parse_prefix
 from translator.bootstrap import EPOCHS
 from translator.corpus import Pair, corpus
 from translator.decode import Grammar, beam_search
 from translator.engine import Translator, learn
-from translator.model import Seq2Seq, Vocabulary, parameter_count
-from translator.training import source_ids, train
+from translator.model import Seq2Seq, Vocabulary
+from translator.training import MEMBERS, source_ids, train_ensemble
 
 HELD_OUT_PATTERNS = ("sequenced_visit", "global_avoidance", "future_avoidance")
-
-
-def unordered(formula: Formula) -> Formula:
-    """The formula with chains of & and of | flattened and sorted."""
-    changes = {
-        f.name: unordered(getattr(formula, f.name))
-        for f in fields(formula)
-        if isinstance(getattr(formula, f.name), Formula)
-    }
-    formula = replace(formula, **changes) if changes else formula
-    if isinstance(formula, (And, Or)):
-        kind = type(formula)
-        parts: list[Formula] = []
-        stack: list[Formula] = [formula]
-        while stack:
-            node = stack.pop()
-            if isinstance(node, kind):
-                stack += [node.left, node.right]
-            else:
-                parts.append(node)
-        parts.sort(key=to_infix)
-        out = parts[0]
-        for part in parts[1:]:
-            out = kind(out, part)
-        return out
-    return formula
 
 
 def splits(pairs: list[Pair], seed: int) -> dict[str, tuple[list[Pair], list[Pair]]]:
@@ -65,79 +39,75 @@ def splits(pairs: list[Pair], seed: int) -> dict[str, tuple[list[Pair], list[Pai
     formulas = sorted({p.target for p in pairs})
     rng.shuffle(formulas)
     held = set(formulas[: len(formulas) // 10])
+    unseen = {p.target for p in pairs if p.pattern in HELD_OUT_PATTERNS}
     return {
         "by sentence": (shuffled[cut:], shuffled[:cut]),
         "by formula": (
             [p for p in pairs if p.target not in held],
             [p for p in pairs if p.target in held],
         ),
+        # generated phrasings of a held-out pattern's formulas are held out too
         "by pattern type": (
-            [p for p in pairs if p.pattern not in HELD_OUT_PATTERNS],
+            [p for p in pairs if p.pattern not in HELD_OUT_PATTERNS and p.target not in unseen],
             [p for p in pairs if p.pattern in HELD_OUT_PATTERNS],
         ),
     }
 
 
 def evaluate(
-    model: Seq2Seq, source: Vocabulary, target: Vocabulary, test: list[Pair]
+    models: list[Seq2Seq], source: Vocabulary, target: Vocabulary, test: list[Pair]
 ) -> dict[str, float]:
+    """Exact match of the normal form's canonical printing; candidates as the service ranks
+    them (a beam twice as wide, unique after normal form, the first five)."""
     grammar = Grammar(target)
-    top1 = top5 = loose1 = loose5 = malformed = total = 0
+    top1 = top5 = malformed = total = 0
     for pair in test:
         atoms = {t for t in pair.source if t[:1] == "p" and t[1:].isdigit()} | {"true", "false"}
         ids = source_ids(source, pair.source)
-        hyps = beam_search(model, ids, target, grammar, atoms, width=5)
-        want = parse_prefix(" ".join(pair.target))
-        got = []
+        hyps = beam_search(models, ids, target, grammar, atoms, width=10)
+        want = normal_form(parse_prefix(" ".join(pair.target)))
+        got: list[Formula] = []
         for hyp in hyps:
             total += 1
             try:
-                got.append(parse_prefix(" ".join(hyp.tokens)))
+                formula = normal_form(parse_prefix(" ".join(hyp.tokens)))
             except ValueError:
                 malformed += 1
-        top1 += bool(got) and got[0] == want
-        top5 += want in got
-        loose1 += bool(got) and unordered(got[0]) == unordered(want)
-        loose5 += unordered(want) in [unordered(g) for g in got]
+                continue
+            if formula not in got:
+                got.append(formula)
+        top1 += got[:1] == [want]
+        top5 += want in got[:5]
     n = len(test)
-    return {
-        "top1": top1 / n,
-        "top5": top5 / n,
-        "loose1": loose1 / n,
-        "loose5": loose5 / n,
-        "malformed": malformed,
-        "candidates": total,
-        "n": n,
-    }
+    return {"top1": top1 / n, "top5": top5 / n, "malformed": malformed, "candidates": total, "n": n}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--epochs", type=int, default=EPOCHS)  # as the bootstrap model
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--members", type=int, default=MEMBERS, help="models per ensemble")
     args = parser.parse_args()
     torch.set_num_threads(1)
     pairs = corpus()
     print(f"{len(pairs)} deduplicated lifted pairs, {len({p.target for p in pairs})} formulas")
-    print(
-        f"{'split':<16} {'test':>5} {'top-1':>6} {'top-5':>6} {'top-1 *':>8} {'top-5 *':>8} "
-        f"{'malformed':>10} {'train s':>8}"
-    )
-    models = {}
+    print(f"{'split':<16} {'test':>5} {'top-1':>6} {'top-5':>6} {'malformed':>10} {'train s':>8}")
+    trained = {}
     for name, (train_pairs, test) in splits(pairs, args.seed).items():
         started = time.perf_counter()
-        model, source, target = train(train_pairs, epochs=args.epochs, seed=args.seed)
+        members, source, target = train_ensemble(
+            train_pairs, args.members, epochs=args.epochs, seed=args.seed
+        )
         seconds = time.perf_counter() - started
-        m = evaluate(model, source, target, test)
-        models[name] = (model, source, target, test, train_pairs)
+        m = evaluate(members, source, target, test)
+        trained[name] = (members, source, target, test, train_pairs)
         print(
-            f"{name:<16} {m['n']:>5} {m['top1']:>6.1%} {m['top5']:>6.1%} {m['loose1']:>8.1%} "
-            f"{m['loose5']:>8.1%} {m['malformed']:>5}/{m['candidates']:<4} {seconds:>8.0f}",
+            f"{name:<16} {m['n']:>5} {m['top1']:>6.1%} {m['top5']:>6.1%} "
+            f"{m['malformed']:>5}/{m['candidates']:<4} {seconds:>8.0f}",
             flush=True,
         )
-    print("* up to the order of & and | operands")
-    model, source, target, test, train_pairs = models["by sentence"]
-    translator = Translator(model, source, target, {"version": 1})
+    members, source, target, test, train_pairs = trained["by sentence"]
+    translator = Translator(members, source, target, {"version": 1})
     texts = [
         "go to the window then the fridge",
         "never touch the oven until you reach the window",
@@ -154,21 +124,22 @@ def main() -> None:
     print(
         f"\nTranslate, beam 5: p50 {statistics.median(latencies) * 1e3:.1f} ms, p99 "
         f"{latencies[int(len(latencies) * 0.99) - 1] * 1e3:.1f} ms; "
-        f"{parameter_count(model):,} parameters; peak RSS of this process {rss:.0f} MiB"
+        f"{translator.parameters:,} parameters; peak RSS of this process {rss:.0f} MiB"
     )
     taught = (
         "circle the kitchen island twice and then rest by the charger",
         parse("F (table & F (table & F G charger))"),
         ["table", "charger"],
     )
-    before = evaluate(model, source, target, test)["top1"]
+    before = evaluate(members, source, target, test)["top1"]
     started = time.perf_counter()
     updated = learn(translator, [taught], train_pairs, seed=args.seed)
     seconds = time.perf_counter() - started
     first = updated.translate(taught[0], taught[2], k=1)[0].text
-    after = evaluate(updated.model, source, target, test)["top1"]
+    reached = first == to_infix(normal_form(taught[1]))
+    after = evaluate(updated.models, source, target, test)["top1"]
     print(
-        f"one taught pair: top-1 {'reached' if first == to_infix(taught[1]) else 'NOT reached'} "
+        f"one taught pair: top-1 {'reached' if reached else 'NOT reached'} "
         f"after {seconds:.1f} s; by-sentence top-1 {before:.1%} before, {after:.1%} after"
     )
 

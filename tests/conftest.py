@@ -22,5 +22,5 @@ def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     model = Seq2Seq(ModelConfig(len(source), len(target), embedding=16, hidden=32))
     fit(model, [p for p in pairs if len(p.target) < 12][:300], source, target, epochs=2, seed=0)
     path = tmp_path_factory.mktemp("model") / "model.pt"
-    save(path, model, source, target, {"version": 1, "pairs": 300})
+    save(path, [model], source, target, {"version": 1, "pairs": 300})
     return path

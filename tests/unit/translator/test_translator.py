@@ -9,7 +9,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ling.gltl.formula import MAX_DEPTH
+from ling.gltl.formula import MAX_DEPTH, normal_form
 from ling.gltl.parser import parse_prefix
 from ling.v1 import knowledge_pb2
 from translator.bus import shared_with_the_fleet
@@ -18,9 +18,9 @@ from translator.decode import Grammar, beam_search
 from translator.engine import TranslationError, Translator
 from translator.feedback import Kind, classify
 from translator.lifting import lift
-from translator.macros import LENGTH, MACROS, compress, expand, normalise_numbers
+from translator.macros import LENGTH, MACROS, TEMPLATES, compress, expand, normalise_numbers
 from translator.model import ModelConfig, Seq2Seq
-from translator.training import fit, load, save, source_ids, train, vocabularies
+from translator.training import fit, load, save, source_ids, train, train_ensemble, vocabularies
 
 PAIRS = corpus()
 SOURCE, TARGET = vocabularies(PAIRS)
@@ -61,7 +61,7 @@ def test_constrained_decoding_never_emits_an_invalid_formula(
 ) -> None:
     model = random_model(seed % 5)
     for hyp in beam_search(
-        model, SOURCE.encode(words), TARGET, Grammar(TARGET), atoms, width=4, max_length=30
+        [model], SOURCE.encode(words), TARGET, Grammar(TARGET), atoms, width=4, max_length=30
     ):
         formula = parse_prefix(" ".join(hyp.tokens))
         assert {t for t in hyp.tokens if t[0].islower()} <= atoms
@@ -69,23 +69,24 @@ def test_constrained_decoding_never_emits_an_invalid_formula(
 
 
 def test_checkpoint_round_trip_gives_identical_outputs(tmp_path: Path) -> None:
-    model = random_model(1)
-    fit(model, PAIRS[:64], SOURCE, TARGET, epochs=1, seed=0)
+    members = [random_model(1), random_model(2)]
+    for model in members:
+        fit(model, PAIRS[:64], SOURCE, TARGET, epochs=1, seed=0)
     path = tmp_path / "model.pt"
-    save(path, model, SOURCE, TARGET, {"version": 3})
+    save(path, members, SOURCE, TARGET, {"version": 3})
     again, source, target, meta = load(path)
-    assert meta["version"] == 3 and source.tokens == SOURCE.tokens
+    assert meta["version"] == 3 and source.tokens == SOURCE.tokens and len(again) == 2
     words = SOURCE.encode(["go", "to", "the", "p0"])
     grammar = Grammar(TARGET)
-    assert beam_search(model.eval(), words, TARGET, grammar, {"p0"}) == beam_search(
-        again, words, target, grammar, {"p0"}
+    assert beam_search([m.eval() for m in members], words, TARGET, grammar, {"p0"}) == (
+        beam_search(again, words, target, grammar, {"p0"})
     )
 
 
 def test_translate_puts_propositions_back_and_refuses_bad_requests(tmp_path: Path) -> None:
     model = random_model(2)
     fit(model, [p for p in PAIRS if p.target == ("F", "p0")][:40], SOURCE, TARGET, epochs=3, seed=0)
-    translator = Translator(model, SOURCE, TARGET, {})
+    translator = Translator([model], SOURCE, TARGET, {})
     candidates = translator.translate("go to the kitchen island", ["table", "fridge"], k=3)
     assert candidates and all(c.formula is not None for c in candidates)
     assert len({c.text for c in candidates}) == len(candidates)
@@ -175,3 +176,26 @@ def test_the_same_seed_trains_the_same_model() -> None:
     again, _, _ = train(pairs, epochs=1, seed=3, embedding=8, hidden=8)
     for a, b in zip(first.state_dict().values(), again.state_dict().values(), strict=True):
         assert torch.equal(a, b)
+
+
+def test_ensemble_members_train_in_parallel_as_their_seeds_do_alone() -> None:
+    pairs = [p for p in corpus() if len(p.target) < 8][:40]
+    lines: list[str] = []
+    members, source, _ = train_ensemble(
+        pairs, 2, epochs=1, seed=3, progress=lines.append, embedding=8, hidden=8
+    )
+    alone, alone_source, _ = train(pairs, epochs=1, seed=4, embedding=8, hidden=8)
+    assert source.tokens == alone_source.tokens
+    for a, b in zip(members[1].state_dict().values(), alone.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+    assert not torch.equal(members[0].decoder.out.weight, members[1].decoder.out.weight)
+    assert sorted(line.split(":")[0] for line in lines) == ["member 1/2", "member 2/2"]
+
+
+def test_the_corpus_and_the_macros_are_in_normal_form() -> None:
+    for pair in PAIRS:
+        formula = parse_prefix(" ".join(pair.target))
+        assert normal_form(formula) == formula
+    for template in TEMPLATES.values():
+        formula = parse_prefix(template.replace("x", "p0"))
+        assert normal_form(formula) == formula

@@ -1,8 +1,9 @@
 """Train the bootstrap model on the whole corpus and save the checkpoint (``make model``).
 
-    python -m translator.bootstrap [--out var/translator/model.pt] [--epochs 40]
+    python -m translator.bootstrap [--out var/translator/model.pt] [--epochs 50] [--members 2]
 
-Progress is printed per epoch; on 2 CPU cores it takes a few minutes. The checkpoint holds the
+The members of the ensemble train in parallel processes; progress is printed per epoch and
+member. On 2 CPU cores it takes about three minutes. The checkpoint holds every member's
 weights, both vocabularies and the configuration; the service loads it at start.
 """
 
@@ -16,34 +17,29 @@ import torch
 
 from translator.corpus import corpus
 from translator.model import parameter_count
-from translator.training import save, train
+from translator.training import MEMBERS, save, train_ensemble
 
 DEFAULT_CHECKPOINT = Path("var/translator/model.pt")
-EPOCHS = 40
+EPOCHS = 50
 
 
-def bootstrap(out: Path, epochs: int = EPOCHS, seed: int = 0, quiet: bool = False) -> Path:
+def bootstrap(
+    out: Path, epochs: int = EPOCHS, seed: int = 0, quiet: bool = False, members: int = MEMBERS
+) -> Path:
     # One thread: the matrices are small, and a second thread only contends with the rest of
     # the machine (measured: 3 s an epoch alone against 8 s with two threads under load).
     torch.set_num_threads(1)
     pairs = corpus()
     started = time.perf_counter()
-    model, source, target = train(
-        pairs,
-        epochs=epochs,
-        seed=seed,
-        progress=None if quiet else print,
+    models, source, target = train_ensemble(
+        pairs, members, epochs=epochs, seed=seed, progress=None if quiet else print
     )
-    save(
-        out,
-        model,
-        source,
-        target,
-        {"version": 1, "pairs": len(pairs), "epochs": epochs, "seed": seed},
-    )
+    meta = {"version": 1, "pairs": len(pairs), "epochs": epochs, "seed": seed, "members": members}
+    save(out, models, source, target, meta)
     if not quiet:
         print(
-            f"trained on {len(pairs)} pairs, {parameter_count(model):,} parameters, "
+            f"trained {members} member(s) on {len(pairs)} pairs, "
+            f"{sum(parameter_count(m) for m in models):,} parameters, "
             f"{time.perf_counter() - started:.0f} s; saved {out}"
         )
     return out
@@ -54,8 +50,14 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=DEFAULT_CHECKPOINT)
     parser.add_argument("--epochs", type=int, default=EPOCHS)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--members",
+        type=int,
+        default=MEMBERS,
+        help=f"models in the ensemble, trained in parallel processes (default {MEMBERS})",
+    )
     args = parser.parse_args()
-    bootstrap(args.out, args.epochs, args.seed)
+    bootstrap(args.out, args.epochs, args.seed, members=args.members)
 
 
 if __name__ == "__main__":

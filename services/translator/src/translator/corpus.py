@@ -16,7 +16,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from ling.gltl.formula import Formula, Prop, prefix_tokens
+from ling.gltl.formula import Formula, Prop, normal_form, prefix_tokens
 from ling.gltl.parser import from_lang2ltl, parse
 from translator.lifting import PLACEHOLDERS, lift
 
@@ -71,12 +71,13 @@ def lifted_pair(
 ) -> Pair | None:
     """Lift an utterance and the formula alike; None when a proposition is never mentioned.
 
-    The corpus lifts exact names only (its placeholder "a" must not catch "as"); taught
-    commands lift as requests do, with plurals and synonyms.
+    The target is in normal form (``&`` and ``|`` operands in one order), as the translator
+    writes its candidates. The corpus lifts exact names only (its placeholder "a" must not
+    catch "as"); taught commands lift as requests do, with plurals and synonyms.
     """
     lifted = lift(utterance, propositions, synonyms=synonyms or {}, plurals=plurals)
     names = {p: ph for ph, p in lifted.placeholders.items()}
-    renamed = rename(formula, names)
+    renamed = normal_form(rename(formula, names))
     tokens = prefix_tokens(renamed)
     if any(t.islower() and t not in PLACEHOLDERS and t not in ("true", "false") for t in tokens):
         return None

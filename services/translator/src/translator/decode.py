@@ -12,6 +12,7 @@ a well-formed formula within the limits of ``ling.gltl.formula``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -79,7 +80,7 @@ class Grammar:
 
 @torch.no_grad()
 def beam_search(
-    model: Seq2Seq,
+    models: Sequence[Seq2Seq],
     source: list[int],
     target_vocab: Vocabulary,
     grammar: Grammar,
@@ -87,11 +88,20 @@ def beam_search(
     width: int = 5,
     max_length: int = MAX_LENGTH,
 ) -> list[Hypothesis]:
-    """The ``width`` best complete formulas for one source sentence, best first."""
-    model.eval()
+    """The ``width`` best complete formulas for one source sentence, best first.
+
+    With several models (an ensemble trained from different seeds), a token's score is the
+    mean of their log-probabilities (a product of experts): a formula ranks high only where
+    every member finds it likely, which corrects one member's slips."""
     src = torch.tensor([source], dtype=torch.long)
-    states, keys, mask, (h, c) = model.encode(src, torch.tensor([len(source)]))
-    copies = model.copies(src)
+    lengths = torch.tensor([len(source)])
+    encoded = []  # per model: states, keys, mask, copies
+    hidden = []  # per model: decoder state (h, c), one row per beam
+    for model in models:
+        model.eval()
+        states, keys, mask, state = model.encode(src, lengths)
+        encoded.append((states, keys, mask, model.copies(src)))
+        hidden.append(state)
     atoms = grammar.atoms(allowed_atoms)
     tokens: list[list[int]] = [[]]
     slots: list[list[int]] = [[1]]
@@ -102,15 +112,20 @@ def beam_search(
     done: set[tuple[str, ...]] = set()
     for _ in range(max_length + 1):
         k = len(tokens)
-        logits, (h, c) = model.decoder.step(
-            last,
-            (h, c),
-            states.expand(k, -1, -1),
-            keys.expand(k, -1, -1),
-            mask.expand(k, -1),
-            None if copies is None else copies.expand(k, -1),
-        )
-        logp = torch.log_softmax(logits, dim=-1)
+        logp = torch.zeros(k, len(target_vocab))
+        for i, (model, (states, keys, mask, copies)) in enumerate(
+            zip(models, encoded, strict=True)
+        ):
+            logits, hidden[i] = model.decoder.step(
+                last,
+                hidden[i],
+                states.expand(k, -1, -1),
+                keys.expand(k, -1, -1),
+                mask.expand(k, -1),
+                None if copies is None else copies.expand(k, -1),
+            )
+            logp += torch.log_softmax(logits, dim=-1)
+        logp /= len(models)
         room = max_length - torch.tensor(used)
         logp = logp.masked_fill(~grammar.allowed(slots, room, atoms), float("-inf"))
         total = (scores.unsqueeze(1) + logp).view(-1)
@@ -142,6 +157,6 @@ def beam_search(
         tokens, slots, used = next_tokens, next_slots, next_used
         scores = torch.tensor(next_scores)
         last = torch.tensor([t[-1] for t in tokens])
-        h, c = h[index], c[index]
+        hidden = [(h[index], c[index]) for h, c in hidden]
     finished.sort(key=lambda hyp: hyp.log_probability, reverse=True)
     return finished[:width]

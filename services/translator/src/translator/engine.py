@@ -1,9 +1,10 @@
 """Translation as the service offers it: text and allowed propositions in, ranked formulas out.
 
-Lifts the text (``lifting.py``), decodes with the grammar-constrained beam (``decode.py``),
-puts the propositions back, and returns candidates unique after canonical printing, best
-first, each with its log-probability. Text that names no allowed proposition still gets
-candidates, over ``true`` and ``false`` only, with low scores: never an error.
+Lifts the text (``lifting.py``), decodes with the grammar-constrained beam of the ensemble
+(``decode.py``), puts the propositions back, and returns candidates unique after canonical
+printing of their normal form (``a & b`` and ``b & a`` are one candidate), best first, each
+with its score: the members' mean log-probability. Text that names no allowed proposition still
+gets candidates, over ``true`` and ``false`` only, with low scores: never an error.
 """
 
 from __future__ import annotations
@@ -15,12 +16,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ling.gltl.formula import Formula, to_infix, to_prefix
+from ling.gltl.formula import Formula, normal_form, to_infix, to_prefix
 from ling.gltl.parser import parse_prefix
 from translator.corpus import Pair, lifted_pair, rename
 from translator.decode import Grammar, beam_search
 from translator.lifting import SYNONYMS, lift
-from translator.model import UNK, Seq2Seq, Vocabulary
+from translator.model import UNK, Seq2Seq, Vocabulary, parameter_count
 from translator.training import fit, load, source_ids
 
 MAX_TEXT = 1_000
@@ -46,11 +47,21 @@ class Candidate:
 
 
 class Translator:
+    """An ensemble of models over one pair of vocabularies (``training.train_ensemble``)."""
+
     def __init__(
-        self, model: Seq2Seq, source: Vocabulary, target: Vocabulary, meta: dict[str, Any]
+        self,
+        models: list[Seq2Seq],
+        source: Vocabulary,
+        target: Vocabulary,
+        meta: dict[str, Any],
     ) -> None:
-        self.model, self.source, self.target, self.meta = model, source, target, meta
+        self.models, self.source, self.target, self.meta = models, source, target, meta
         self.grammar = Grammar(target)
+
+    @property
+    def parameters(self) -> int:
+        return sum(parameter_count(model) for model in self.models)
 
     @classmethod
     def load(cls, path: Path) -> Translator:
@@ -66,10 +77,10 @@ class Translator:
         lifted = lift(text, propositions)
         ids = source_ids(self.source, lifted.tokens) or [self.source.id(UNK)]
         atoms = set(lifted.placeholders) | {"true", "false"}
-        hypotheses = beam_search(self.model, ids, self.target, self.grammar, atoms, width=2 * k)
+        hypotheses = beam_search(self.models, ids, self.target, self.grammar, atoms, width=2 * k)
         seen: dict[str, Candidate] = {}
         for hyp in hypotheses:
-            formula = rename(parse_prefix(" ".join(hyp.tokens)), lifted.placeholders)
+            formula = normal_form(rename(parse_prefix(" ".join(hyp.tokens)), lifted.placeholders))
             seen.setdefault(to_infix(formula), Candidate(formula, hyp.log_probability))
         return list(seen.values())[:k]
 
@@ -88,7 +99,7 @@ def learn(
     its formula or ``max_rounds`` pass. The original is untouched: the caller swaps the copy
     in when it is ready.
     """
-    model = copy.deepcopy(translator.model)
+    models = [copy.deepcopy(model) for model in translator.models]
     lifted_pairs = []
     for text, formula, propositions in taught:
         pair = lifted_pair(
@@ -101,22 +112,23 @@ def learn(
         lifted_pairs.append(pair)
     rng = random.Random(seed)
     meta = {**translator.meta, "version": int(translator.meta.get("version", 0)) + 1}
-    candidate = Translator(model, translator.source, translator.target, meta)
+    candidate = Translator(models, translator.source, translator.target, meta)
     for round_ in range(max_rounds):
         if all(
-            candidate.translate(text, props, k=1)[0].text == to_infix(formula)
+            candidate.translate(text, props, k=1)[0].text == to_infix(normal_form(formula))
             for text, formula, props in taught
         ):
             break
         batch = lifted_pairs * 4 + rng.sample(replay, min(len(replay), 4 * len(lifted_pairs)))
-        fit(
-            model,
-            batch,
-            translator.source,
-            translator.target,
-            epochs=1,
-            seed=seed + round_,
-            lr=1e-3,
-            batch_size=16,
-        )
+        for model in models:
+            fit(
+                model,
+                batch,
+                translator.source,
+                translator.target,
+                epochs=1,
+                seed=seed + round_,
+                lr=1e-3,
+                batch_size=16,
+            )
     return candidate

@@ -17,7 +17,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Sequence
 
-from ling.gltl.formula import depth
+from ling.gltl.formula import depth, normal_form, to_prefix
 from ling.gltl.parser import parse_prefix
 
 _ATOM = "x"
@@ -35,12 +35,14 @@ def _exactly(n: int) -> str:
     return f"U {leave} & {visits} {leave}"
 
 
-#: macro token -> prefix template over the atom ``x``
-TEMPLATES: dict[str, str] = {
+_WRITTEN = {
     **{f"#ge{n}": _at_least(n) for n in COUNTS if n > 1},  # at least once is F x
     **{f"#le{n}": "! " + _at_least(n + 1) for n in COUNTS},
     **{f"#eq{n}": _exactly(n) for n in COUNTS},
 }
+#: macro token -> prefix template over the atom ``x``, in the normal form the model learns
+#: (``ling.gltl.formula.normal_form``; the operand order it picks is the same for any atom)
+TEMPLATES = {m: to_prefix(normal_form(parse_prefix(t))) for m, t in _WRITTEN.items()}
 MACROS = tuple(TEMPLATES)
 _TOKENS = {m: tuple(t.split()) for m, t in TEMPLATES.items()}
 #: expanded length (atom occurrences included) and nesting depth of each macro

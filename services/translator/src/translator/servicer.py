@@ -14,7 +14,6 @@ from ling.gltl.parser import parse
 from ling.v1 import translator_pb2, translator_pb2_grpc
 from translator.engine import Candidate, TranslationError
 from translator.feedback import Kind, classify
-from translator.model import parameter_count
 from translator.served import ServedModel
 
 _KIND = {
@@ -93,7 +92,7 @@ class TranslatorServicer(translator_pb2_grpc.TranslatorServicer):
         model = self.served.current
         return translator_pb2.ModelInfoResponse(
             version=int(model.meta.get("version", 1)),
-            parameters=parameter_count(model.model),
+            parameters=model.parameters,
             training_pairs=int(model.meta.get("pairs", 0)),
             vocabulary=len(model.source),
             learning=self.served.learning,

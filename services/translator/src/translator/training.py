@@ -1,14 +1,21 @@
 """Training the translator: from scratch on the corpus, or fine-tuning with replay.
 
-Teacher forcing with cross-entropy, Adam, gradient clipping; fixed seeds. Progress goes to a
-callback (the command line prints it). A checkpoint holds the weights, both vocabularies and
-the model configuration, and loads with ``weights_only=True``.
+Teacher forcing with cross-entropy (label-smoothed), Adam, gradient clipping; fixed seeds. A
+new model is an ensemble of members trained in parallel processes from different seeds
+(``decode.beam_search`` averages them). Progress goes to a callback (the command line prints
+it). A checkpoint holds every member's weights, both vocabularies and the model configuration,
+and loads with ``weights_only=True``.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import io
+import multiprocessing
+import queue
 import random
 import time
+import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -23,6 +30,12 @@ from translator.macros import MACROS, compress, normalise_numbers
 from translator.model import BOS, EOS, PAD, ModelConfig, Seq2Seq, Vocabulary
 
 Progress = Callable[[str], None]
+
+#: Members of a new model's ensemble (``train_ensemble``): two, one per core of the target
+#: machine (docs/translator.md: what it adds).
+MEMBERS = 2
+#: Label smoothing of new models (``fit``).
+LABEL_SMOOTHING = 0.1
 
 
 def source_ids(source: Vocabulary, tokens: Sequence[str]) -> list[int]:
@@ -78,9 +91,12 @@ def fit(
     batch_size: int = 48,
     progress: Progress | None = None,
     decay: bool = False,
+    label_smoothing: float = 0.0,
 ) -> float:
     """Train in place; returns the last epoch's mean loss. ``decay``: the learning rate falls
-    along a cosine to a twentieth of ``lr`` over the epochs (otherwise it stays)."""
+    along a cosine to a twentieth of ``lr`` over the epochs (otherwise it stays).
+    ``label_smoothing`` moves that share of each target's probability onto the other tokens,
+    so that the small corpus's one phrasing per formula is not learnt with full certainty."""
     torch.manual_seed(seed)
     rng = random.Random(seed)
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)
@@ -90,7 +106,7 @@ def fit(
         if decay
         else None
     )
-    loss_fn = nn.CrossEntropyLoss(ignore_index=target.id(PAD))
+    loss_fn = nn.CrossEntropyLoss(ignore_index=target.id(PAD), label_smoothing=label_smoothing)
     started, mean = time.perf_counter(), float("nan")
     for epoch in range(1, epochs + 1):
         model.train()
@@ -120,6 +136,8 @@ def train(
     progress: Progress | None = None,
     lr: float = 3e-3,
     decay: bool = True,
+    label_smoothing: float = LABEL_SMOOTHING,
+    batch_size: int = 48,
     **config: Any,
 ) -> tuple[Seq2Seq, Vocabulary, Vocabulary]:
     """A new model (with the copy unless ``copy=False``), trained with the cosine decay."""
@@ -128,20 +146,128 @@ def train(
     torch.manual_seed(seed)  # the initial weights too, not only the batches, follow the seed
     model = Seq2Seq(ModelConfig(len(source), len(target), **config))
     model.link(source, target)
-    fit(model, pairs, source, target, epochs, seed, lr=lr, progress=progress, decay=decay)
+    fit(
+        model,
+        pairs,
+        source,
+        target,
+        epochs,
+        seed,
+        lr=lr,
+        batch_size=batch_size,
+        progress=progress,
+        decay=decay,
+        label_smoothing=label_smoothing,
+    )
     return model, source, target
 
 
-def save(
-    path: Path, model: Seq2Seq, source: Vocabulary, target: Vocabulary, meta: dict[str, Any]
+def train_ensemble(
+    pairs: Sequence[Pair],
+    members: int = MEMBERS,
+    epochs: int = 30,
+    seed: int = 0,
+    progress: Progress | None = None,
+    **options: Any,
+) -> tuple[list[Seq2Seq], Vocabulary, Vocabulary]:
+    """``members`` models trained as ``train`` does, with seeds ``seed``, ``seed + 1``, ...,
+    each in its own process (one torch thread each, so two members take the time of one on two
+    cores). Progress lines name their member. One member trains in this process."""
+    if members == 1:
+        model, source, target = train(pairs, epochs, seed, progress, **options)
+        return [model], source, target
+    context = multiprocessing.get_context("spawn")  # torch state must not be forked
+    messages = context.Queue()
+    workers = [
+        context.Process(
+            target=_train_member,
+            args=(messages, i, list(pairs), epochs, seed + i, progress is not None, options),
+            name=f"translator-train-{i}",
+            daemon=True,
+        )
+        for i in range(members)
+    ]
+    for worker in workers:
+        worker.start()
+    trained: dict[int, bytes] = {}
+    try:
+        while len(trained) < members:
+            try:
+                kind, member, body = messages.get(timeout=1.0)
+            except queue.Empty:
+                for worker in workers:
+                    if worker.exitcode:  # killed, say by the out-of-memory killer
+                        raise RuntimeError(
+                            f"{worker.name} died with exit code {worker.exitcode}"
+                        ) from None
+                continue
+            if kind == "progress" and progress is not None:
+                progress(f"member {member + 1}/{members}: {body}")
+            elif kind == "failed":
+                raise RuntimeError(f"training member {member + 1} failed:\n{body}")
+            elif kind == "done":
+                trained[member] = body
+    finally:
+        for worker in workers:
+            worker.join(timeout=5)
+            if worker.is_alive():
+                worker.terminate()
+    source, target = vocabularies(pairs)
+    models = []
+    for member in range(members):
+        model = Seq2Seq(ModelConfig(len(source), len(target), **_model_config(options)))
+        model.load_state_dict(torch.load(io.BytesIO(trained[member]), weights_only=True))
+        models.append(model.eval())
+    return models, source, target
+
+
+def _model_config(options: dict[str, Any]) -> dict[str, Any]:
+    names = {f.name for f in dataclasses.fields(ModelConfig)}
+    return {"copy": True} | {k: v for k, v in options.items() if k in names}
+
+
+def _train_member(
+    messages: Any,
+    member: int,
+    pairs: list[Pair],
+    epochs: int,
+    seed: int,
+    report: bool,
+    options: dict[str, Any],
 ) -> None:
-    """Write atomically: a reader never sees half a checkpoint."""
+    """One ensemble member, in a child process: its state dict (as bytes) goes back on the
+    queue, or the traceback if training failed."""
+    torch.set_num_threads(1)
+    try:
+        model, _, _ = train(
+            pairs,
+            epochs,
+            seed,
+            (lambda line: messages.put(("progress", member, line))) if report else None,
+            **options,
+        )
+        buffer = io.BytesIO()
+        torch.save(model.state_dict(), buffer)
+        messages.put(("done", member, buffer.getvalue()))
+    except Exception:
+        messages.put(("failed", member, traceback.format_exc()))
+
+
+def save(
+    path: Path,
+    models: Sequence[Seq2Seq],
+    source: Vocabulary,
+    target: Vocabulary,
+    meta: dict[str, Any],
+) -> None:
+    """Write atomically: a reader never sees half a checkpoint. All members share one
+    configuration and the vocabularies."""
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_suffix(path.suffix + ".partial")
     torch.save(
         {
-            "config": model.config.to_dict(),
-            "state": model.state_dict(),
+            "config": models[0].config.to_dict(),
+            "states": [model.state_dict() for model in models],
             "source": source.tokens,
             "target": target.tokens,
             "meta": meta,
@@ -151,10 +277,14 @@ def save(
     partial.replace(path)
 
 
-def load(path: Path) -> tuple[Seq2Seq, Vocabulary, Vocabulary, dict[str, Any]]:
+def load(path: Path) -> tuple[list[Seq2Seq], Vocabulary, Vocabulary, dict[str, Any]]:
+    """The members, the vocabularies and the meta data; a checkpoint from before ensembles
+    holds one ``state``."""
     data = torch.load(path, weights_only=True)
     config = ModelConfig(**data["config"])
-    model = Seq2Seq(config)
-    model.load_state_dict(data["state"])
-    model.eval()
-    return model, Vocabulary(data["source"]), Vocabulary(data["target"]), dict(data["meta"])
+    models = []
+    for state in data.get("states") or [data["state"]]:
+        model = Seq2Seq(config)
+        model.load_state_dict(state)
+        models.append(model.eval())
+    return models, Vocabulary(data["source"]), Vocabulary(data["target"]), dict(data["meta"])
