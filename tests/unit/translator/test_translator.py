@@ -184,7 +184,12 @@ def test_ensemble_members_train_in_parallel_as_their_seeds_do_alone() -> None:
     members, source, _ = train_ensemble(
         pairs, 2, epochs=1, seed=3, progress=lines.append, embedding=8, hidden=8
     )
-    alone, alone_source, _ = train(pairs, epochs=1, seed=4, embedding=8, hidden=8)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as a member trains
+    try:
+        alone, alone_source, _ = train(pairs, epochs=1, seed=4, embedding=8, hidden=8)
+    finally:
+        torch.set_num_threads(threads)
     assert source.tokens == alone_source.tokens
     for a, b in zip(members[1].state_dict().values(), alone.state_dict().values(), strict=True):
         assert torch.equal(a, b)

@@ -10,10 +10,12 @@ and loads with ``weights_only=True``.
 from __future__ import annotations
 
 import dataclasses
-import io
 import multiprocessing
+import os
 import queue
 import random
+import tempfile
+import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -171,53 +173,59 @@ def train_ensemble(
     **options: Any,
 ) -> tuple[list[Seq2Seq], Vocabulary, Vocabulary]:
     """``members`` models trained as ``train`` does, with seeds ``seed``, ``seed + 1``, ...,
-    each in its own process (one torch thread each, so two members take the time of one on two
-    cores). Progress lines name their member. One member trains in this process."""
+    each in its own process with one torch thread (two members take the time of one on two
+    cores); with ``members=1``, in this process. Progress lines name their member. A member
+    that fails or dies fails the whole; members stop when this process dies."""
+    if members < 1:
+        raise ValueError(f"an ensemble needs at least one member, not {members}")
     if members == 1:
         model, source, target = train(pairs, epochs, seed, progress, **options)
         return [model], source, target
     context = multiprocessing.get_context("spawn")  # torch state must not be forked
-    messages = context.Queue()
-    workers = [
-        context.Process(
-            target=_train_member,
-            args=(messages, i, list(pairs), epochs, seed + i, progress is not None, options),
-            name=f"translator-train-{i}",
-            daemon=True,
-        )
-        for i in range(members)
-    ]
-    for worker in workers:
-        worker.start()
-    trained: dict[int, bytes] = {}
-    try:
-        while len(trained) < members:
-            try:
-                kind, member, body = messages.get(timeout=1.0)
-            except queue.Empty:
-                for worker in workers:
-                    if worker.exitcode:  # killed, say by the out-of-memory killer
-                        raise RuntimeError(
-                            f"{worker.name} died with exit code {worker.exitcode}"
-                        ) from None
-                continue
-            if kind == "progress" and progress is not None:
-                progress(f"member {member + 1}/{members}: {body}")
-            elif kind == "failed":
-                raise RuntimeError(f"training member {member + 1} failed:\n{body}")
-            elif kind == "done":
-                trained[member] = body
-    finally:
-        for worker in workers:
-            worker.join(timeout=5)
-            if worker.is_alive():
-                worker.terminate()
-    source, target = vocabularies(pairs)
-    models = []
-    for member in range(members):
-        model = Seq2Seq(ModelConfig(len(source), len(target), **_model_config(options)))
-        model.load_state_dict(torch.load(io.BytesIO(trained[member]), weights_only=True))
-        models.append(model.eval())
+    messages: multiprocessing.Queue[tuple[str, int, str]] = context.Queue()
+    trained: dict[int, Path] = {}
+    report = progress is not None
+    with tempfile.TemporaryDirectory(prefix="translator-train-") as folder:
+        workers = [
+            context.Process(
+                target=_train_member,
+                args=(messages, i, Path(folder), list(pairs), epochs, seed + i, report, options),
+                name=f"translator-train-{i + 1}",
+                daemon=True,
+            )
+            for i in range(members)
+        ]
+        try:
+            for worker in workers:
+                worker.start()
+            while len(trained) < members:
+                try:
+                    kind, member, body = messages.get(timeout=1.0)
+                except queue.Empty:
+                    for i, worker in enumerate(workers):
+                        if worker.exitcode not in (None, 0) and i not in trained:
+                            raise RuntimeError(  # killed, say by the out-of-memory killer
+                                f"{worker.name} died with exit code {worker.exitcode}"
+                            ) from None
+                    continue
+                if kind == "progress" and progress is not None:
+                    progress(f"member {member + 1}/{members}: {body}")
+                elif kind == "failed":
+                    raise RuntimeError(f"training member {member + 1} failed:\n{body}")
+                elif kind == "done":
+                    trained[member] = Path(body)
+            source, target = vocabularies(pairs)
+            models = []
+            for member in range(members):
+                model = Seq2Seq(ModelConfig(len(source), len(target), **_model_config(options)))
+                model.load_state_dict(torch.load(trained[member], weights_only=True))
+                models.append(model.eval())
+        finally:
+            for worker in workers:
+                if worker.is_alive():
+                    worker.terminate()
+                if worker.pid is not None:
+                    worker.join(timeout=5)
     return models, source, target
 
 
@@ -227,16 +235,26 @@ def _model_config(options: dict[str, Any]) -> dict[str, Any]:
 
 
 def _train_member(
-    messages: Any,
+    messages: multiprocessing.Queue[tuple[str, int, str]],
     member: int,
+    folder: Path,
     pairs: list[Pair],
     epochs: int,
     seed: int,
     report: bool,
     options: dict[str, Any],
 ) -> None:
-    """One ensemble member, in a child process: its state dict (as bytes) goes back on the
-    queue, or the traceback if training failed."""
+    """One ensemble member, in a child process: its state dict goes to a file in ``folder``
+    (only the path crosses the queue), or the traceback if training failed. It exits if its
+    parent dies (a SIGKILL leaves no one to stop it)."""
+    parent = os.getppid()
+
+    def orphaned() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=orphaned, name="watch-parent", daemon=True).start()
     torch.set_num_threads(1)
     try:
         model, _, _ = train(
@@ -246,9 +264,9 @@ def _train_member(
             (lambda line: messages.put(("progress", member, line))) if report else None,
             **options,
         )
-        buffer = io.BytesIO()
-        torch.save(model.state_dict(), buffer)
-        messages.put(("done", member, buffer.getvalue()))
+        out = folder / f"member-{member + 1}.pt"
+        torch.save(model.state_dict(), out)
+        messages.put(("done", member, str(out)))
     except Exception:
         messages.put(("failed", member, traceback.format_exc()))
 
