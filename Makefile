@@ -39,17 +39,22 @@ type: setup
 test: setup
 	$(BIN)/pytest
 
-bench: setup
+bench: setup var/translator/model.pt
 	$(BIN)/python bench/solve.py
 	$(BIN)/python bench/similarity.py
 	$(BIN)/python bench/step_cost.py
 	$(BIN)/python bench/robot_sim.py
 	$(BIN)/python bench/knowledge_lookup.py
 	$(BIN)/python bench/session_latency.py
+	$(BIN)/python bench/translator_service.py
 
-# The translator's bootstrap model (a few minutes on 2 cores), trained from the shared corpus.
+# The translator's bootstrap model (about 4 minutes on 2 cores), trained from the shared corpus.
 model: setup
 	$(BIN)/python -m translator.bootstrap --out var/translator/model.pt
+
+# The bootstrap model, trained only if absent (what the benchmarks need).
+var/translator/model.pt:
+	$(MAKE) model
 
 # The teaching demo across every service (trains the translator's model first if absent).
 demo: setup

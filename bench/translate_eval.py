@@ -4,17 +4,15 @@ Three splits of the deduplicated lifted corpus, a model (an ensemble, as the ser
 for each: by sentence (10% of pairs), by formula (10% of the distinct formulas, all their
 sentences), by pattern type (whole Lang2LTL pattern types). Exact match of the canonical
 printing of the normal form (& and | operands in one order: the corpus writes "visit a and b"
-both ways), top-1 and top-5; malformed candidates over the whole evaluation; Translate latency
-with beam 5, parameters, resident memory; then one taught pair: seconds until it is top-1, and
-by-sentence top-1 before and after.
+both ways), top-1 and top-5; malformed candidates over the whole evaluation; then one taught
+pair: seconds until it is top-1, and by-sentence top-1 before and after. Translate latency and
+the service's memory: ``bench/translator_service.py``.
 """
 
 from __future__ import annotations
 
 import argparse
 import random
-import resource
-import statistics
 import time
 
 import torch
@@ -108,24 +106,6 @@ def main() -> None:
         )
     members, source, target, test, train_pairs = trained["by sentence"]
     translator = Translator(members, source, target, {"version": 1})
-    texts = [
-        "go to the window then the fridge",
-        "never touch the oven until you reach the window",
-        "go between the kitchen island and the fridge",
-        "stay at the charger",
-    ] * 25
-    latencies = []
-    for text in texts:
-        started = time.perf_counter()
-        translator.translate(text, ["window", "fridge", "oven", "table", "charger"], k=5)
-        latencies.append(time.perf_counter() - started)
-    latencies.sort()
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(
-        f"\nTranslate, beam 5: p50 {statistics.median(latencies) * 1e3:.1f} ms, p99 "
-        f"{latencies[int(len(latencies) * 0.99) - 1] * 1e3:.1f} ms; "
-        f"{translator.parameters:,} parameters; peak RSS of this process {rss:.0f} MiB"
-    )
     taught = (
         "circle the kitchen island twice and then rest by the charger",
         parse("F (table & F (table & F G charger))"),
