@@ -92,7 +92,7 @@ def test_normal_form_ignores_the_order_of_and_and_or_operands(formula: Formula) 
 
 
 def test_normal_form_flattens_chains_and_keeps_reading_order() -> None:
-    assert to_infix(normal_form(parse("F c & (F a & F b)"))) == "F a & F b & F c"
+    assert to_infix(normal_form(parse("F c & F a & F b"))) == "F a & (F b & F c)"
     assert to_infix(normal_form(parse("F (F fridge & window)"))) == "F (window & F fridge)"
     assert to_infix(normal_form(parse("G !oven & F a"))) == "F a & G !oven"
 

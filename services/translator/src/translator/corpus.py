@@ -182,5 +182,10 @@ def generated_pairs() -> Iterator[Pair]:
 
 
 def corpus(folder: Path | None = None) -> list[Pair]:
-    """Every pair, deduplicated (same source and target)."""
-    return list(dict.fromkeys([*lang2ltl_pairs(folder), *generated_pairs()]))
+    """Every pair once: the first of those with one source and target (Lang2LTL files name a
+    few commands, "reach a" among them, under two pattern types; both copies could otherwise
+    land on the two sides of a held-out split)."""
+    unique: dict[tuple[tuple[str, ...], tuple[str, ...]], Pair] = {}
+    for pair in [*lang2ltl_pairs(folder), *generated_pairs()]:
+        unique.setdefault((pair.source, pair.target), pair)
+    return list(unique.values())

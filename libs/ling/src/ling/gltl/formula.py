@@ -13,7 +13,7 @@ one the environment's default applies when the formula is solved.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 #: Formulas larger than this many nodes are refused: the hypothesis space never needs them and
 #: the specification automaton of a formula can grow exponentially with its size.
@@ -198,12 +198,15 @@ def prefix_tokens(formula: Formula) -> list[str]:
 
 
 def normal_form(formula: Formula) -> Formula:
-    """The formula with every chain of ``&`` (and of ``|``) flattened, its operands in the order
-    of their canonical printing, and rebuilt left-nested. ``a & b`` and ``b & a`` then print
-    alike: the translator ranks them as one candidate, and its training targets (the corpus
-    writes "visit a and b" both ways) say one thing. Operands without a temporal operator come
-    first, so ``F (window & F fridge)`` keeps the order people read. (Grouping operands by
-    shape instead, to keep the steps of a chain together, lost 3 points of held-out top-1.)"""
+    """The formula with every chain of ``&`` (and of ``|``) flattened, its operands ordered and
+    rebuilt right-nested. ``a & b`` and ``b & a`` then print alike: the translator ranks them
+    as one candidate, and its training targets (the corpus writes "visit a and b" both ways)
+    say one thing. Operands that are not temporal (``is_temporal``) come first, so
+    ``F (window & F fridge)`` keeps the order people read; then by canonical printing.
+    Right-nested, the prefix form interleaves operators and operands (``& a & b c``) as the
+    Lang2LTL corpus does, so a decoder need not count a chain's operands before writing the
+    first. (Left-nested chains, and operands grouped by shape, each cost the translator about
+    a point of held-out top-1.)"""
     children = formula.children()
     if not children:
         return formula
@@ -218,12 +221,16 @@ def normal_form(formula: Formula) -> Formula:
             else:
                 operands.append(normal_form(node))
         operands.sort(key=lambda operand: (is_temporal(operand), to_infix(operand)))
-        out = operands[0]
-        for operand in operands[1:]:
-            out = kind(out, operand)
+        out = operands[-1]
+        for operand in reversed(operands[:-1]):
+            out = kind(operand, out)
         return out
-    names = ("arg",) if len(children) == 1 else ("left", "right")
-    return replace(formula, **{n: normal_form(c) for n, c in zip(names, children, strict=True)})
+    changes = {
+        f.name: normal_form(getattr(formula, f.name))
+        for f in fields(formula)
+        if isinstance(getattr(formula, f.name), Formula)
+    }
+    return replace(formula, **changes)
 
 
 def walk(formula: Formula) -> Iterator[Formula]:
