@@ -27,6 +27,7 @@ from translator.model import Seq2Seq, Vocabulary
 from translator.training import MEMBERS, source_ids, train_ensemble
 
 HELD_OUT_PATTERNS = ("sequenced_visit", "global_avoidance", "future_avoidance")
+SPLITS = ("by sentence", "by formula", "by pattern type")
 
 
 def splits(pairs: list[Pair], seed: int) -> dict[str, tuple[list[Pair], list[Pair]]]:
@@ -85,6 +86,12 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=EPOCHS)  # as the bootstrap model
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--members", type=int, default=MEMBERS, help="models per ensemble")
+    parser.add_argument(
+        "--split",
+        choices=SPLITS,
+        action="append",
+        help="evaluate only this split (repeatable); the taught pair needs by sentence",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     pairs = corpus()
@@ -92,6 +99,8 @@ def main() -> None:
     print(f"{'split':<16} {'test':>5} {'top-1':>6} {'top-5':>6} {'malformed':>10} {'train s':>8}")
     trained = {}
     for name, (train_pairs, test) in splits(pairs, args.seed).items():
+        if args.split and name not in args.split:
+            continue
         started = time.perf_counter()
         members, source, target = train_ensemble(
             train_pairs, args.members, epochs=args.epochs, seed=args.seed
@@ -104,6 +113,8 @@ def main() -> None:
             f"{m['malformed']:>5}/{m['candidates']:<4} {seconds:>8.0f}",
             flush=True,
         )
+    if "by sentence" not in trained:
+        return
     members, source, target, test, train_pairs = trained["by sentence"]
     translator = Translator(members, source, target, {"version": 1})
     taught = (

@@ -11,6 +11,8 @@ import os
 import socket
 import sys
 
+import torch
+
 from ling.bus import open_session
 from ling.service import GrpcServer, configure, stop_signal
 from ling.v1 import translator_pb2, translator_pb2_grpc
@@ -30,6 +32,9 @@ def main() -> int:
     )
     if isinstance(cfg, int):
         return cfg
+    # One torch thread per request: the matrices are small, and a second intra-op thread only
+    # contends with gRPC, Zenoh and the other requests (bench/translator_service.py).
+    torch.set_num_threads(1)
     if not cfg.checkpoint.exists():
         log.info("no model at %s: training the bootstrap model first", cfg.checkpoint)
         bootstrap(cfg.checkpoint, quiet=False)
