@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import functools
 import os
+import signal
 import sys
 import threading
 import time
@@ -341,6 +342,9 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    # Ctrl-C is how `up`, `watch` and `demo` stop, even when started from a background job,
+    # which starts its children with SIGINT ignored (Python then installs no handler).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return int(args.run(args))
     except grpc.RpcError as exc:
