@@ -26,6 +26,7 @@ from pathlib import Path
 import grpc
 import redis
 import zenoh
+from latency import row
 
 from ling.bus import (
     PROTOBUF,
@@ -184,12 +185,6 @@ def session_latencies(
     finally:
         launcher.stop()
         robot.close()
-
-
-def row(name: str, times: list[float], reference: float) -> str:
-    ms = sorted(t * 1e3 for t in times)
-    p50, p99 = statistics.median(ms), ms[int(0.99 * (len(ms) - 1))]
-    return f"| {name} | {len(ms)} | {p50:.2f} | {p99:.2f} | {p50 / reference:.1f}x |"
 
 
 def main() -> None:

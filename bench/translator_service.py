@@ -19,6 +19,7 @@ from pathlib import Path
 
 import grpc
 import torch
+from latency import row
 
 from ling.launcher import Launcher, Service, free_port, router
 from ling.v1 import translator_pb2, translator_pb2_grpc
@@ -53,12 +54,6 @@ def resident_mib(pid: int) -> float:
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024
     raise RuntimeError(f"no VmRSS for process {pid}")
-
-
-def row(name: str, times: list[float], reference: float) -> str:
-    ms = sorted(t * 1e3 for t in times)
-    p50, p99 = statistics.median(ms), ms[int(0.99 * (len(ms) - 1))]
-    return f"| {name} | {len(ms)} | {p50:.1f} | {p99:.1f} | {p50 / reference:.2f}x |"
 
 
 def main() -> None:
