@@ -14,11 +14,20 @@ from ling.gltl.parser import parse_prefix
 from ling.v1 import knowledge_pb2
 from translator.bus import shared_with_the_fleet
 from translator.corpus import corpus
-from translator.decode import Grammar, beam_search
+from translator.decode import Grammar, OpenList, beam_search
 from translator.engine import TranslationError, Translator
 from translator.feedback import Kind, classify
 from translator.lifting import lift
-from translator.macros import LENGTH, MACROS, TEMPLATES, compress, expand, normalise_numbers
+from translator.macros import (
+    END,
+    LENGTH,
+    LIST_LENGTH,
+    MACROS,
+    TEMPLATES,
+    compress,
+    expand,
+    normalise_numbers,
+)
 from translator.model import ModelConfig, Seq2Seq
 from translator.training import fit, load, save, source_ids, train, train_ensemble, vocabularies
 
@@ -142,7 +151,17 @@ def test_what_the_fleet_shares_is_learned(
     assert shared_with_the_fleet(change) is learned
 
 
-def test_counting_macros_write_out_the_corpus_formulas() -> None:
+_LIST_PATTERNS = {
+    "visit": "#visit",
+    "patrolling": "#patrol",
+    "global_avoidance": "#avoid",
+    "sequenced_visit": "#sequence",
+    "ordered_visit": "#ordered",
+    "strictly_ordered_visit": "#strict",
+}
+
+
+def test_macros_write_out_the_corpus_formulas() -> None:
     atoms = ("p0", "p1", "p2", "p3", "p4", "true", "false")
     for pair in PAIRS:
         short = compress(pair.target, atoms)
@@ -150,8 +169,17 @@ def test_counting_macros_write_out_the_corpus_formulas() -> None:
         if pair.pattern.endswith("restricted_avoidance"):
             assert short[0] in MACROS or short == ("F", "p0")  # at least once
             assert len(short) == 2
+        places = len({t for t in pair.target if t in atoms})
+        if pair.pattern in _LIST_PATTERNS and places > 1:
+            assert short == (_LIST_PATTERNS[pair.pattern], *short[1:-1], END)
+            assert len(short) == places + 2
     written = "& F & p1 U p1 & ! p1 U ! p1 F p1 F p0"
     assert " ".join(expand(("&", "#ge2", "p1", "F", "p0"))) == written
+    assert " ".join(expand(("#ordered", "p2", "p0", END))) == "& U ! p0 p2 F p0"
+    # order-free patterns keep their places sorted, ordered ones in order
+    visit, sequence = ("&", "F", "p0", "F", "p1"), ("F", "&", "p1", "F", "p0")
+    assert compress(visit, atoms) == ("#visit", "p0", "p1", END)
+    assert compress(sequence, atoms) == ("#sequence", "p1", "p0", END)
 
 
 def test_macros_count_as_their_expansion_against_the_limits() -> None:
@@ -161,6 +189,30 @@ def test_macros_count_as_their_expansion_against_the_limits() -> None:
     assert room[0, ge2] and not room[0, ge3]
     deep = grammar.allowed([[MAX_DEPTH - 3]], 120, grammar.atoms({"p0"}))
     assert deep[0, TARGET.id("F")] and not deep[0, ge2]
+
+
+def test_a_list_macro_takes_two_to_five_distinct_places() -> None:
+    grammar = Grammar(TARGET)
+    atoms = grammar.atoms({"p0", "p1", "p2", "p3", "p4", "true"})
+    strict, end = TARGET.id("#strict"), TARGET.id(END)
+    p0, p1 = TARGET.id("p0"), TARGET.id("p1")
+    fits = LIST_LENGTH["#strict"][2]
+    assert grammar.allowed([[1]], fits, atoms)[0, strict]
+    assert not grammar.allowed([[1]], fits - 1, atoms)[0, strict]
+    assert not grammar.allowed([[1]], 120, grammar.atoms({"p0", "true"}))[0, strict]
+
+    def after(places: tuple[int, ...], room: int = 120) -> torch.Tensor:
+        return grammar.allowed([[]], room, atoms, [OpenList("#strict", places, 1)])[0]
+
+    one = after((p0,))
+    assert one[p1] and not one[p0] and not one[end] and not one[TARGET.id("true")]
+    assert not one[TARGET.id("F")] and not one[grammar.eos]
+    two = after((p0, p1))
+    assert two[end] and two[TARGET.id("p2")]
+    three = LIST_LENGTH["#strict"][3]
+    assert not after((p0, p1), room=three - LIST_LENGTH["#strict"][2] - 1)[TARGET.id("p2")]
+    five = after(tuple(TARGET.id(f"p{i}") for i in range(5)))
+    assert five.nonzero().flatten().tolist() == [end]
 
 
 def test_number_words_read_alike() -> None:

@@ -5,8 +5,9 @@ of its pending operand slots (one at depth 1 to start); an operator of arity n f
 slot and opens n at the next depth, an atom fills it. At every step only tokens that keep the
 formula completable within the length limit are allowed, atoms only among the placeholders the
 request allows, operators not in a slot at the depth limit of formulas, and EOS only when
-nothing is pending. Counting macros (``macros.py``) count as their expansion against the
-length and depth limits and take an atom; candidates come out expanded. So every candidate is
+nothing is pending. Macros (``macros.py``) count as their expansion against the length and
+depth limits: a counting macro takes one atom; a list macro fills its slot and then takes two
+to five distinct placeholders and ``#end``. Candidates come out expanded. So every candidate is
 a well-formed formula within the limits of ``ling.gltl.formula``.
 """
 
@@ -18,11 +19,13 @@ from dataclasses import dataclass
 import torch
 
 from ling.gltl.formula import MAX_DEPTH
-from translator.macros import DEPTH, LENGTH, expand
+from translator.lifting import PLACEHOLDERS
+from translator.macros import DEPTH, END, ITEMS, LENGTH, LIST_DEPTH, LIST_LENGTH, expand
 from translator.model import BOS, EOS, Seq2Seq, Vocabulary
 
 ARITY = {"!": 1, "X": 1, "F": 1, "G": 1, "&": 2, "|": 2, "->": 2, "U": 2}
 MAX_LENGTH = 120  # the longest corpus formula has 105 prefix tokens
+_FEWEST, _MOST = ITEMS[0], ITEMS[-1]
 
 
 @dataclass(frozen=True)
@@ -31,17 +34,36 @@ class Hypothesis:
     log_probability: float
 
 
+@dataclass(frozen=True)
+class OpenList:
+    """A list macro still taking places: which, the places so far, the depth of its slot."""
+
+    macro: str
+    places: tuple[int, ...]
+    depth: int
+
+    def grown(self) -> int:
+        """Expanded tokens one more place adds (the macro paid for two when it opened)."""
+        n = len(self.places)
+        if n + 1 <= _FEWEST:
+            return 0
+        return LIST_LENGTH[self.macro][n + 1] - LIST_LENGTH[self.macro][n]
+
+
 class Grammar:
     """Per-token arity, expanded length and depth over a target vocabulary, as tensors."""
 
     def __init__(self, vocab: Vocabulary) -> None:
         self.vocab = vocab
         self.eos = vocab.id(EOS)
+        self.end = vocab.ids.get(END)
         size = len(vocab)
         self.arity = torch.zeros(size, dtype=torch.long)  # atoms and specials: 0
         self.length = torch.ones(size, dtype=torch.long)  # expanded tokens a token adds
         self.reach = torch.zeros(size, dtype=torch.long)  # levels below its slot it needs
         self.operand_depth = torch.zeros(size, dtype=torch.long)  # 0: one level deeper
+        self.is_list = torch.zeros(size, dtype=torch.bool)
+        self.places = self.atoms(set(PLACEHOLDERS))
         for token, i in vocab.ids.items():
             if token in ARITY:
                 self.arity[i], self.reach[i] = ARITY[token], 1
@@ -49,7 +71,11 @@ class Grammar:
                 # depth limit, where no operator is allowed), then it is written out
                 self.arity[i], self.length[i] = 1, LENGTH[token] - 1
                 self.reach[i], self.operand_depth[i] = DEPTH[token] - 1, MAX_DEPTH
-        self.is_operator = self.arity > 0
+            elif token in LIST_LENGTH:  # a list macro fills its slot; its places follow
+                self.is_list[i] = True
+                self.length[i] = LIST_LENGTH[token][_FEWEST]
+                self.reach[i] = LIST_DEPTH[token][_FEWEST] - 1
+        self.is_operator = (self.arity > 0) | self.is_list
 
     def atoms(self, allowed: set[str]) -> torch.Tensor:
         """(V,) bool: the atom tokens a request allows."""
@@ -60,21 +86,48 @@ class Grammar:
         return mask
 
     def allowed(
-        self, slots: list[list[int]], remaining: torch.Tensor | int, atoms: torch.Tensor
+        self,
+        slots: list[list[int]],
+        remaining: torch.Tensor | int,
+        atoms: torch.Tensor,
+        lists: Sequence[OpenList | None] = (),
     ) -> torch.Tensor:
-        """Pending slot depths of K beams, expanded tokens remaining (K,) or one for all
-        -> (K, V) bool of allowed tokens."""
+        """Pending slot depths of K beams, expanded tokens remaining (K,) or one for all, and
+        each beam's open list macro if any -> (K, V) bool of allowed tokens."""
         open_slots = torch.tensor([len(s) for s in slots])
         top = torch.tensor([s[-1] if s else MAX_DEPTH for s in slots])
         after = open_slots.unsqueeze(1) - 1 + self.arity.unsqueeze(0)  # (K, V)
-        room = torch.as_tensor(remaining).reshape(-1, 1)
+        room = torch.as_tensor(remaining).reshape(-1, 1).expand(len(slots), 1)
         # each pending operand needs one more token at least
         fits = after + self.length.unsqueeze(0) <= room
         operators = self.is_operator.unsqueeze(0) & (
             top.unsqueeze(1) + self.reach.unsqueeze(0) <= MAX_DEPTH
         )
+        if int((atoms & self.places).sum()) < _FEWEST:
+            operators &= ~self.is_list  # a list could never close
         mask = (operators | atoms.unsqueeze(0)) & fits & (open_slots > 0).unsqueeze(1)
         mask[:, self.eos] = open_slots == 0
+        for row, open_list in enumerate(lists):
+            if open_list is not None:
+                mask[row] = self._continue(open_list, len(slots[row]), int(room[row]), atoms)
+        return mask
+
+    def _continue(
+        self, open_list: OpenList, pending: int, room: int, atoms: torch.Tensor
+    ) -> torch.Tensor:
+        """(V,) bool: what may follow an open list: a new place, if the longer pattern fits,
+        or ``#end`` once it has two."""
+        mask = torch.zeros(len(self.vocab), dtype=torch.bool)
+        n = len(open_list.places)
+        if (
+            n < _MOST
+            and open_list.grown() + pending <= room
+            and open_list.depth + LIST_DEPTH[open_list.macro][max(n + 1, _FEWEST)] - 1 <= MAX_DEPTH
+        ):
+            mask = atoms & self.places
+            mask[list(open_list.places)] = False
+        if n >= _FEWEST and self.end is not None:
+            mask[self.end] = True
         return mask
 
 
@@ -106,6 +159,7 @@ def beam_search(
     tokens: list[list[int]] = [[]]
     slots: list[list[int]] = [[1]]
     used = [0]  # expanded tokens so far
+    lists: list[OpenList | None] = [None]
     scores = torch.zeros(1)
     last = torch.tensor([target_vocab.id(BOS)])
     finished: list[Hypothesis] = []
@@ -127,10 +181,10 @@ def beam_search(
             logp += torch.log_softmax(logits, dim=-1)
         logp /= len(models)
         room = max_length - torch.tensor(used)
-        logp = logp.masked_fill(~grammar.allowed(slots, room, atoms), float("-inf"))
+        logp = logp.masked_fill(~grammar.allowed(slots, room, atoms, lists), float("-inf"))
         total = (scores.unsqueeze(1) + logp).view(-1)
         best = torch.topk(total, min(width, int(torch.isfinite(total).sum())))
-        next_tokens, next_slots, next_used, next_scores, rows = [], [], [], [], []
+        next_tokens, next_slots, next_used, next_lists, next_scores, rows = [], [], [], [], [], []
         for score, index in zip(best.values.tolist(), best.indices.tolist(), strict=True):
             row, token = divmod(index, logp.shape[1])
             if token == grammar.eos:
@@ -139,11 +193,27 @@ def beam_search(
                     done.add(names)
                     finished.append(Hypothesis(names, score))
                 continue
-            *rest, depth = slots[row]
-            operand = int(grammar.operand_depth[token]) or depth + 1
+            open_list = lists[row]
+            if open_list is not None:  # a place of the list, or its end
+                grows = token != grammar.end
+                next_slots.append(slots[row])
+                next_used.append(used[row] + (open_list.grown() if grows else 0))
+                next_lists.append(
+                    OpenList(open_list.macro, (*open_list.places, token), open_list.depth)
+                    if grows
+                    else None
+                )
+            else:
+                *rest, depth = slots[row]
+                operand = int(grammar.operand_depth[token]) or depth + 1
+                next_slots.append(rest + [operand] * int(grammar.arity[token]))
+                next_used.append(used[row] + int(grammar.length[token]))
+                next_lists.append(
+                    OpenList(target_vocab.tokens[token], (), depth)
+                    if grammar.is_list[token]
+                    else None
+                )
             next_tokens.append([*tokens[row], token])
-            next_slots.append(rest + [operand] * int(grammar.arity[token]))
-            next_used.append(used[row] + int(grammar.length[token]))
             next_scores.append(score)
             rows.append(row)
         # Scores only fall as beams grow: stop once no open beam can beat the width-th finished
@@ -154,7 +224,7 @@ def beam_search(
         ):
             break
         index = torch.tensor(rows)
-        tokens, slots, used = next_tokens, next_slots, next_used
+        tokens, slots, used, lists = next_tokens, next_slots, next_used, next_lists
         scores = torch.tensor(next_scores)
         last = torch.tensor([t[-1] for t in tokens])
         hidden = [(h[index], c[index]) for h, c in hidden]

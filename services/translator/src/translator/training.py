@@ -58,11 +58,11 @@ def batches(
 ) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]]:
     # Batches of similar target length (a few formulas are 100 tokens long, most under 20),
     # in random order: padding would otherwise multiply the decoder's steps.
-    # The model learns counting formulas as macros (``macros.py``) if its vocabulary has them
-    # (checkpoints from before the macros do not).
-    short = all(m in target.ids for m in MACROS)
+    # The model learns counting and list formulas as the macros (``macros.py``) its vocabulary
+    # has (checkpoints from before the list macros have the counting ones only).
+    macros = tuple(m for m in MACROS if m in target.ids)
     atoms = (*PLACEHOLDERS, "true", "false")
-    order = [(p.source, compress(p.target, atoms) if short else p.target) for p in pairs]
+    order = [(p.source, compress(p.target, atoms, macros)) for p in pairs]
     rng.shuffle(order)
     order.sort(key=lambda p: len(p[1]))
     chunks = [order[start : start + size] for start in range(0, len(order), size)]
