@@ -14,20 +14,11 @@ from ling.gltl.parser import parse_prefix
 from ling.v1 import knowledge_pb2
 from translator.bus import shared_with_the_fleet
 from translator.corpus import corpus
-from translator.decode import Grammar, OpenList, beam_search
+from translator.decode import Grammar, OpenMacro, beam_search
 from translator.engine import TranslationError, Translator
 from translator.feedback import Kind, classify
-from translator.lifting import lift
-from translator.macros import (
-    END,
-    LENGTH,
-    LIST_LENGTH,
-    MACROS,
-    TEMPLATES,
-    compress,
-    expand,
-    normalise_numbers,
-)
+from translator.lifting import PLACEHOLDERS, lift
+from translator.macros import COUNTING, END, LENGTH, compress, expand, normalise_numbers, written
 from translator.model import ModelConfig, Seq2Seq
 from translator.training import fit, load, save, source_ids, train, train_ensemble, vocabularies
 
@@ -167,14 +158,14 @@ def test_macros_write_out_the_corpus_formulas() -> None:
         short = compress(pair.target, atoms)
         assert expand(short) == pair.target
         if pair.pattern.endswith("restricted_avoidance"):
-            assert short[0] in MACROS or short == ("F", "p0")  # at least once
-            assert len(short) == 2
+            assert short[0] in COUNTING or short == ("F", "p0")  # at least once
+            assert len(short) in (2, 3)
         places = len({t for t in pair.target if t in atoms})
         if pair.pattern in _LIST_PATTERNS and places > 1:
             assert short == (_LIST_PATTERNS[pair.pattern], *short[1:-1], END)
             assert len(short) == places + 2
     written = "& F & p1 U p1 & ! p1 U ! p1 F p1 F p0"
-    assert " ".join(expand(("&", "#ge2", "p1", "F", "p0"))) == written
+    assert " ".join(expand(("&", "#ge", "2", "p1", "F", "p0"))) == written
     assert " ".join(expand(("#ordered", "p2", "p0", END))) == "& U ! p0 p2 F p0"
     # order-free patterns keep their places sorted, ordered ones in order
     visit, sequence = ("&", "F", "p0", "F", "p1"), ("F", "&", "p1", "F", "p0")
@@ -182,37 +173,66 @@ def test_macros_write_out_the_corpus_formulas() -> None:
     assert compress(sequence, atoms) == ("#sequence", "p1", "p0", END)
 
 
-def test_macros_count_as_their_expansion_against_the_limits() -> None:
+def open_macro(
+    grammar: Grammar, macro: str, args: tuple[str, ...], room: int = 120
+) -> torch.Tensor:
+    """(V,) bool: what may follow a macro opened at depth 1 with these arguments."""
+    state = OpenMacro(macro, (), 1)
+    for arg in args:
+        grown, _ = grammar.advance(state, TARGET.id(arg))
+        assert grown is not None
+        state = grown
+    atoms = grammar.atoms({"p0", "p1", "p2", "p3", "p4", "true"})
+    return grammar.allowed([[]], room - state.charged(), atoms, [state])[0]
+
+
+def test_a_counting_macro_takes_a_count_that_fits_then_an_atom() -> None:
     grammar = Grammar(TARGET)
-    ge2, ge3 = TARGET.id("#ge2"), TARGET.id("#ge3")
-    room = grammar.allowed([[1]], torch.tensor([LENGTH["#ge2"]]), grammar.atoms({"p0"}))
-    assert room[0, ge2] and not room[0, ge3]
-    deep = grammar.allowed([[MAX_DEPTH - 3]], 120, grammar.atoms({"p0"}))
-    assert deep[0, TARGET.id("F")] and not deep[0, ge2]
+    ge = TARGET.id("#ge")
+    p0 = grammar.atoms({"p0"})
+    assert grammar.allowed([[1]], torch.tensor([LENGTH["#ge"][2]]), p0)[0, ge]
+    assert not grammar.allowed([[1]], LENGTH["#ge"][2] - 1, p0)[0, ge]
+    deep = grammar.allowed([[MAX_DEPTH - 3]], 120, p0)
+    assert deep[0, TARGET.id("F")] and not deep[0, ge]
+    counts = open_macro(grammar, "#ge", (), room=LENGTH["#ge"][3])
+    assert counts.nonzero().flatten().tolist() == [TARGET.id("2"), TARGET.id("3")]
+    atom = open_macro(grammar, "#ge", ("3",))
+    assert atom[TARGET.id("p0")] and atom[TARGET.id("true")] and not atom[TARGET.id("F")]
+    done, added = grammar.advance(OpenMacro("#ge", ("3",), 1), TARGET.id("p0"))
+    assert done is None and added == 0
+    assert grammar.advance(OpenMacro("#ge", (), 1), TARGET.id("3"))[1] == (
+        LENGTH["#ge"][3] - LENGTH["#ge"][2]
+    )
 
 
 def test_a_list_macro_takes_two_to_five_distinct_places() -> None:
     grammar = Grammar(TARGET)
     atoms = grammar.atoms({"p0", "p1", "p2", "p3", "p4", "true"})
     strict, end = TARGET.id("#strict"), TARGET.id(END)
-    p0, p1 = TARGET.id("p0"), TARGET.id("p1")
-    fits = LIST_LENGTH["#strict"][2]
+    fits = LENGTH["#strict"][2]
     assert grammar.allowed([[1]], fits, atoms)[0, strict]
     assert not grammar.allowed([[1]], fits - 1, atoms)[0, strict]
     assert not grammar.allowed([[1]], 120, grammar.atoms({"p0", "true"}))[0, strict]
-
-    def after(places: tuple[int, ...], room: int = 120) -> torch.Tensor:
-        return grammar.allowed([[]], room, atoms, [OpenList("#strict", places, 1)])[0]
-
-    one = after((p0,))
-    assert one[p1] and not one[p0] and not one[end] and not one[TARGET.id("true")]
-    assert not one[TARGET.id("F")] and not one[grammar.eos]
-    two = after((p0, p1))
+    one = open_macro(grammar, "#strict", ("p0",))
+    assert one[TARGET.id("p1")] and not one[TARGET.id("p0")] and not one[end]
+    assert not one[TARGET.id("true")] and not one[TARGET.id("F")] and not one[grammar.eos]
+    two = open_macro(grammar, "#strict", ("p0", "p1"))
     assert two[end] and two[TARGET.id("p2")]
-    three = LIST_LENGTH["#strict"][3]
-    assert not after((p0, p1), room=three - LIST_LENGTH["#strict"][2] - 1)[TARGET.id("p2")]
-    five = after(tuple(TARGET.id(f"p{i}") for i in range(5)))
+    tight = open_macro(grammar, "#strict", ("p0", "p1"), room=LENGTH["#strict"][3] - 1)
+    assert tight.nonzero().flatten().tolist() == [end]
+    five = open_macro(grammar, "#strict", ("p0", "p1", "p2", "p3", "p4"))
     assert five.nonzero().flatten().tolist() == [end]
+
+
+def test_the_corpus_and_the_macros_are_in_normal_form() -> None:
+    for pair in PAIRS:
+        formula = parse_prefix(" ".join(pair.target))
+        assert normal_form(formula) == formula
+    for macro, sizes in LENGTH.items():
+        for n in sizes:
+            args = (str(n), "p0") if macro in COUNTING else PLACEHOLDERS[:n]
+            formula = parse_prefix(" ".join(written(macro, args)))
+            assert normal_form(formula) == formula
 
 
 def test_number_words_read_alike() -> None:
@@ -247,12 +267,3 @@ def test_ensemble_members_train_in_parallel_as_their_seeds_do_alone() -> None:
         assert torch.equal(a, b)
     assert not torch.equal(members[0].decoder.out.weight, members[1].decoder.out.weight)
     assert sorted(line.split(":")[0] for line in lines) == ["member 1/2", "member 2/2"]
-
-
-def test_the_corpus_and_the_macros_are_in_normal_form() -> None:
-    for pair in PAIRS:
-        formula = parse_prefix(" ".join(pair.target))
-        assert normal_form(formula) == formula
-    for template in TEMPLATES.values():
-        formula = parse_prefix(template.replace("x", "p0"))
-        assert normal_form(formula) == formula

@@ -5,10 +5,11 @@ of its pending operand slots (one at depth 1 to start); an operator of arity n f
 slot and opens n at the next depth, an atom fills it. At every step only tokens that keep the
 formula completable within the length limit are allowed, atoms only among the placeholders the
 request allows, operators not in a slot at the depth limit of formulas, and EOS only when
-nothing is pending. Macros (``macros.py``) count as their expansion against the length and
-depth limits: a counting macro takes one atom; a list macro fills its slot and then takes two
-to five distinct placeholders and ``#end``. Candidates come out expanded. So every candidate is
-a well-formed formula within the limits of ``ling.gltl.formula``.
+nothing is pending. A macro (``macros.py``) fills its slot and then takes only its arguments:
+a counting macro a count and an atom, a list macro two to five distinct placeholders and
+``#end``. It counts as its expansion against the length and depth limits: the smallest when
+it opens, the rest as its count or places come. Candidates come out expanded. So every
+candidate is a well-formed formula within the limits of ``ling.gltl.formula``.
 """
 
 from __future__ import annotations
@@ -20,12 +21,11 @@ import torch
 
 from ling.gltl.formula import MAX_DEPTH
 from translator.lifting import PLACEHOLDERS
-from translator.macros import DEPTH, END, ITEMS, LENGTH, LIST_DEPTH, LIST_LENGTH, expand
+from translator.macros import COUNTING, DEPTH, END, ITEMS, LENGTH, LISTS, expand
 from translator.model import BOS, EOS, Seq2Seq, Vocabulary
 
 ARITY = {"!": 1, "X": 1, "F": 1, "G": 1, "&": 2, "|": 2, "->": 2, "U": 2}
 MAX_LENGTH = 120  # the longest corpus formula has 105 prefix tokens
-_FEWEST, _MOST = ITEMS[0], ITEMS[-1]
 
 
 @dataclass(frozen=True)
@@ -35,19 +35,28 @@ class Hypothesis:
 
 
 @dataclass(frozen=True)
-class OpenList:
-    """A list macro still taking places: which, the places so far, the depth of its slot."""
+class OpenMacro:
+    """A macro still taking arguments: which, its arguments so far, the depth of its slot."""
 
     macro: str
-    places: tuple[int, ...]
+    args: tuple[str, ...]
     depth: int
 
-    def grown(self) -> int:
-        """Expanded tokens one more place adds (the macro paid for two when it opened)."""
-        n = len(self.places)
-        if n + 1 <= _FEWEST:
-            return 0
-        return LIST_LENGTH[self.macro][n + 1] - LIST_LENGTH[self.macro][n]
+    @property
+    def counting(self) -> bool:
+        return self.macro in COUNTING
+
+    def size(self) -> int:
+        """Its count, or its number of places."""
+        return int(self.args[0]) if self.counting else len(self.args)
+
+    def charged(self) -> int:
+        """Expanded tokens charged so far: the smallest expansion, or the one its arguments
+        make once they make a larger one."""
+        sizes = LENGTH[self.macro]
+        if not self.args:
+            return min(sizes.values())
+        return sizes.get(self.size(), min(sizes.values()))
 
 
 class Grammar:
@@ -56,26 +65,21 @@ class Grammar:
     def __init__(self, vocab: Vocabulary) -> None:
         self.vocab = vocab
         self.eos = vocab.id(EOS)
-        self.end = vocab.ids.get(END)
         size = len(vocab)
         self.arity = torch.zeros(size, dtype=torch.long)  # atoms and specials: 0
         self.length = torch.ones(size, dtype=torch.long)  # expanded tokens a token adds
         self.reach = torch.zeros(size, dtype=torch.long)  # levels below its slot it needs
-        self.operand_depth = torch.zeros(size, dtype=torch.long)  # 0: one level deeper
+        self.is_macro = torch.zeros(size, dtype=torch.bool)
         self.is_list = torch.zeros(size, dtype=torch.bool)
         self.places = self.atoms(set(PLACEHOLDERS))
         for token, i in vocab.ids.items():
             if token in ARITY:
                 self.arity[i], self.reach[i] = ARITY[token], 1
-            elif token in LENGTH:  # a counting macro: its operand is an atom (decode at the
-                # depth limit, where no operator is allowed), then it is written out
-                self.arity[i], self.length[i] = 1, LENGTH[token] - 1
-                self.reach[i], self.operand_depth[i] = DEPTH[token] - 1, MAX_DEPTH
-            elif token in LIST_LENGTH:  # a list macro fills its slot; its places follow
-                self.is_list[i] = True
-                self.length[i] = LIST_LENGTH[token][_FEWEST]
-                self.reach[i] = LIST_DEPTH[token][_FEWEST] - 1
-        self.is_operator = (self.arity > 0) | self.is_list
+            elif token in LENGTH:  # a macro fills its slot; its arguments follow
+                self.is_macro[i], self.is_list[i] = True, token in LISTS
+                self.length[i] = min(LENGTH[token].values())
+                self.reach[i] = min(DEPTH[token].values()) - 1
+        self.is_operator = (self.arity > 0) | self.is_macro
 
     def atoms(self, allowed: set[str]) -> torch.Tensor:
         """(V,) bool: the atom tokens a request allows."""
@@ -90,10 +94,10 @@ class Grammar:
         slots: list[list[int]],
         remaining: torch.Tensor | int,
         atoms: torch.Tensor,
-        lists: Sequence[OpenList | None] = (),
+        macros: Sequence[OpenMacro | None] = (),
     ) -> torch.Tensor:
         """Pending slot depths of K beams, expanded tokens remaining (K,) or one for all, and
-        each beam's open list macro if any -> (K, V) bool of allowed tokens."""
+        each beam's open macro if any -> (K, V) bool of allowed tokens."""
         open_slots = torch.tensor([len(s) for s in slots])
         top = torch.tensor([s[-1] if s else MAX_DEPTH for s in slots])
         after = open_slots.unsqueeze(1) - 1 + self.arity.unsqueeze(0)  # (K, V)
@@ -103,32 +107,54 @@ class Grammar:
         operators = self.is_operator.unsqueeze(0) & (
             top.unsqueeze(1) + self.reach.unsqueeze(0) <= MAX_DEPTH
         )
-        if int((atoms & self.places).sum()) < _FEWEST:
+        if int((atoms & self.places).sum()) < min(ITEMS):
             operators &= ~self.is_list  # a list could never close
         mask = (operators | atoms.unsqueeze(0)) & fits & (open_slots > 0).unsqueeze(1)
         mask[:, self.eos] = open_slots == 0
-        for row, open_list in enumerate(lists):
-            if open_list is not None:
-                mask[row] = self._continue(open_list, len(slots[row]), int(room[row]), atoms)
+        for row, macro in enumerate(macros):
+            if macro is not None:
+                mask[row] = self._arguments(macro, len(slots[row]), int(room[row]), atoms)
         return mask
 
-    def _continue(
-        self, open_list: OpenList, pending: int, room: int, atoms: torch.Tensor
+    def _arguments(
+        self, macro: OpenMacro, pending: int, room: int, atoms: torch.Tensor
     ) -> torch.Tensor:
-        """(V,) bool: what may follow an open list: a new place, if the longer pattern fits,
-        or ``#end`` once it has two."""
+        """(V,) bool: what may follow an open macro: a count whose expansion fits, then an
+        atom; or a new distinct place, if the longer list fits, and ``#end`` after two."""
+        if macro.counting and macro.args:
+            return atoms.clone()
+        sizes = LENGTH[macro.macro]
+
+        def fits(n: int) -> bool:
+            return (
+                sizes[n] - macro.charged() + pending <= room
+                and macro.depth + DEPTH[macro.macro][n] - 1 <= MAX_DEPTH
+            )
+
         mask = torch.zeros(len(self.vocab), dtype=torch.bool)
-        n = len(open_list.places)
-        if (
-            n < _MOST
-            and open_list.grown() + pending <= room
-            and open_list.depth + LIST_DEPTH[open_list.macro][max(n + 1, _FEWEST)] - 1 <= MAX_DEPTH
-        ):
-            mask = atoms & self.places
-            mask[list(open_list.places)] = False
-        if n >= _FEWEST and self.end is not None:
-            mask[self.end] = True
+        if macro.counting:
+            for n in sizes:
+                if str(n) in self.vocab.ids and fits(n):
+                    mask[self.vocab.id(str(n))] = True
+            return mask
+        n = max(len(macro.args) + 1, min(sizes))
+        if n in sizes and fits(n):
+            mask |= atoms & self.places
+            mask[[self.vocab.id(p) for p in macro.args]] = False
+        if len(macro.args) >= min(sizes) and END in self.vocab.ids:
+            mask[self.vocab.id(END)] = True
         return mask
+
+    def advance(self, macro: OpenMacro, token: int) -> tuple[OpenMacro | None, int]:
+        """An open macro after one more token: still open or complete, and the expanded
+        tokens that token adds."""
+        name = self.vocab.tokens[token]
+        if name == END:
+            return None, 0
+        grown = OpenMacro(macro.macro, (*macro.args, name), macro.depth)
+        added = grown.charged() - macro.charged()
+        complete = grown.counting and len(grown.args) == 2
+        return (None if complete else grown), added
 
 
 @torch.no_grad()
@@ -159,7 +185,7 @@ def beam_search(
     tokens: list[list[int]] = [[]]
     slots: list[list[int]] = [[1]]
     used = [0]  # expanded tokens so far
-    lists: list[OpenList | None] = [None]
+    macros: list[OpenMacro | None] = [None]
     scores = torch.zeros(1)
     last = torch.tensor([target_vocab.id(BOS)])
     finished: list[Hypothesis] = []
@@ -181,10 +207,11 @@ def beam_search(
             logp += torch.log_softmax(logits, dim=-1)
         logp /= len(models)
         room = max_length - torch.tensor(used)
-        logp = logp.masked_fill(~grammar.allowed(slots, room, atoms, lists), float("-inf"))
+        logp = logp.masked_fill(~grammar.allowed(slots, room, atoms, macros), float("-inf"))
         total = (scores.unsqueeze(1) + logp).view(-1)
         best = torch.topk(total, min(width, int(torch.isfinite(total).sum())))
-        next_tokens, next_slots, next_used, next_lists, next_scores, rows = [], [], [], [], [], []
+        next_tokens, next_slots, next_used, next_scores, rows = [], [], [], [], []
+        next_macros: list[OpenMacro | None] = []
         for score, index in zip(best.values.tolist(), best.indices.tolist(), strict=True):
             row, token = divmod(index, logp.shape[1])
             if token == grammar.eos:
@@ -193,26 +220,18 @@ def beam_search(
                     done.add(names)
                     finished.append(Hypothesis(names, score))
                 continue
-            open_list = lists[row]
-            if open_list is not None:  # a place of the list, or its end
-                grows = token != grammar.end
+            macro = macros[row]
+            if macro is not None:  # an argument of the open macro
+                macro, added = grammar.advance(macro, token)
                 next_slots.append(slots[row])
-                next_used.append(used[row] + (open_list.grown() if grows else 0))
-                next_lists.append(
-                    OpenList(open_list.macro, (*open_list.places, token), open_list.depth)
-                    if grows
-                    else None
-                )
+                next_used.append(used[row] + added)
             else:
                 *rest, depth = slots[row]
-                operand = int(grammar.operand_depth[token]) or depth + 1
-                next_slots.append(rest + [operand] * int(grammar.arity[token]))
+                next_slots.append(rest + [depth + 1] * int(grammar.arity[token]))
                 next_used.append(used[row] + int(grammar.length[token]))
-                next_lists.append(
-                    OpenList(target_vocab.tokens[token], (), depth)
-                    if grammar.is_list[token]
-                    else None
-                )
+                if grammar.is_macro[token]:
+                    macro = OpenMacro(target_vocab.tokens[token], (), depth)
+            next_macros.append(macro)
             next_tokens.append([*tokens[row], token])
             next_scores.append(score)
             rows.append(row)
@@ -224,7 +243,7 @@ def beam_search(
         ):
             break
         index = torch.tensor(rows)
-        tokens, slots, used, lists = next_tokens, next_slots, next_used, next_lists
+        tokens, slots, used, macros = next_tokens, next_slots, next_used, next_macros
         scores = torch.tensor(next_scores)
         last = torch.tensor([t[-1] for t in tokens])
         hidden = [(h[index], c[index]) for h, c in hidden]

@@ -85,6 +85,12 @@ class Translator:
         return list(seen.values())[:k]
 
 
+#: Per taught pair and round of ``learn``: its copies, and the corpus pairs replayed with it.
+#: With 28 replayed the taught pair came out first as soon as with 4 (4 rounds against 6) and
+#: the held-out pairs lost nothing (bench/translate_eval.py).
+_COPIES, _REPLAYED = 4, 28
+
+
 def learn(
     translator: Translator,
     taught: list[tuple[str, Formula, list[str]]],
@@ -94,10 +100,10 @@ def learn(
 ) -> Translator:
     """A fine-tuned copy that ranks each taught (text, formula, propositions) first.
 
-    Trains on the taught pairs mixed with as many replayed corpus pairs (so that what was
-    known is not forgotten), a round at a time, until every taught text translates top-1 to
-    its formula or ``max_rounds`` pass. The original is untouched: the caller swaps the copy
-    in when it is ready.
+    Trains on copies of the taught pairs mixed with seven times as many replayed corpus pairs
+    (so that what was known is not forgotten), one step a round, until every taught text
+    translates top-1 to its formula or ``max_rounds`` pass. The original is untouched: the
+    caller swaps the copy in when it is ready.
     """
     models = [copy.deepcopy(model) for model in translator.models]
     lifted_pairs = []
@@ -119,7 +125,9 @@ def learn(
             for text, formula, props in taught
         ):
             break
-        batch = lifted_pairs * 4 + rng.sample(replay, min(len(replay), 4 * len(lifted_pairs)))
+        batch = lifted_pairs * _COPIES + rng.sample(
+            replay, min(len(replay), _REPLAYED * len(lifted_pairs))
+        )
         for model in models:
             fit(
                 model,
@@ -129,6 +137,6 @@ def learn(
                 epochs=1,
                 seed=seed + round_,
                 lr=1e-3,
-                batch_size=16,
+                batch_size=_COPIES + _REPLAYED,
             )
     return candidate

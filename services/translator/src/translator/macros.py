@@ -2,16 +2,18 @@
 
 Lang2LTL writes "visit a at least three times" as 24 prefix tokens of near-repetition, and
 "exactly five times" as 105; a decoder that writes them token by token loses count (most of
-its errors were one repetition too few). Here each such formula is one macro token followed by
-its atom (``#ge3 p0``). Patterns over several places are the same story at their own scale: "go
-to a, b, c and d in strict order" is 47 tokens in which the model would drop one step or pick
-the wrong operator for a whole list; as a list macro it is ``#strict p0 p1 p2 p3 #end``, the
-pattern decided once and the places written in their order. The model learns the short forms
-and ``expand`` writes the formulas out, in normal form, after decoding.
+its errors were one repetition too few). Here such a formula is a counting macro, its count
+and its atom (``#ge 3 p0``); the count is a target token the model can copy from the command
+as it copies placeholders (the source reads "three times" as "3 times"). Patterns over several
+places are the same story at their own scale: "go to a, b, c and d in strict order" is 47
+tokens in which the model would drop one step or pick the wrong operator for a whole list; as
+a list macro it is ``#strict p0 p1 p2 p3 #end``, the pattern decided once and the places
+written in their order. The model learns the short forms and ``expand`` writes the formulas
+out, in normal form, after decoding.
 
 The decoder (``decode.py``) treats a macro as its expansion against the formula limits and
-lets it take atoms only (counting macros one, list macros two to five distinct placeholders),
-so an expanded candidate is as well-formed as any other.
+lets it take only its arguments (a count and an atom; two to five distinct placeholders), so
+an expanded candidate is as well-formed as any other.
 
 Source side, ``normalise_numbers`` makes "twice", "two times" and "2 times" the same tokens
 (applied as the encoder reads, ``training.source_ids``; the corpus keeps the words).
@@ -23,37 +25,30 @@ import functools
 import itertools
 from collections.abc import Callable, Sequence
 
-from ling.gltl.formula import depth, normal_form, prefix_tokens, to_prefix
+from ling.gltl.formula import depth, normal_form, prefix_tokens
 from ling.gltl.parser import parse_prefix
 from translator.lifting import PLACEHOLDERS
 
-_ATOM = "x"
-COUNTS = range(1, 6)  # the corpus counts 1 to 5
 
-
-def _at_least(n: int) -> str:
+def _at_least(n: int, x: str) -> str:
     """F (x & (x U (!x & (!x U F (x & ...))))): n separate visits."""
-    return "F & x U x & ! x U ! x " * (n - 1) + "F x"
+    return f"F & {x} U {x} & ! {x} U ! {x} " * (n - 1) + f"F {x}"
 
 
-def _exactly(n: int) -> str:
-    leave = "| ! x G | x G " * (n - 1) + "| ! x G | x G ! x"
-    visits = "& x F & ! x F " * (n - 1) + "x"
+def _exactly(n: int, x: str) -> str:
+    leave = f"| ! {x} G | {x} G " * (n - 1) + f"| ! {x} G | {x} G ! {x}"
+    visits = f"& {x} F & ! {x} F " * (n - 1) + x
     return f"U {leave} & {visits} {leave}"
 
 
-_WRITTEN = {
-    **{f"#ge{n}": _at_least(n) for n in COUNTS if n > 1},  # at least once is F x
-    **{f"#le{n}": "! " + _at_least(n + 1) for n in COUNTS},
-    **{f"#eq{n}": _exactly(n) for n in COUNTS},
+#: counting macro -> the counts it takes (the corpus counts 1 to 5; at least once is F x)
+#: and its formula over a count and an atom
+_COUNTING: dict[str, tuple[range, Callable[[int, str], str]]] = {
+    "#ge": (range(2, 6), _at_least),
+    "#le": (range(1, 6), lambda n, x: "! " + _at_least(n + 1, x)),
+    "#eq": (range(1, 6), _exactly),
 }
-#: counting macro token -> prefix template over the atom ``x``, in the normal form the model
-#: learns (``ling.gltl.formula.normal_form``; the operand order it picks is the same for any atom)
-TEMPLATES = {m: to_prefix(normal_form(parse_prefix(t))) for m, t in _WRITTEN.items()}
-_TOKENS = {m: tuple(t.split()) for m, t in TEMPLATES.items()}
-#: expanded length (atom occurrences included) and nesting depth of each counting macro
-LENGTH = {m: len(t) for m, t in _TOKENS.items()}
-DEPTH = {m: depth(parse_prefix(TEMPLATES[m])) for m in TEMPLATES}
+COUNTS = tuple(str(n) for n in range(1, 6))  # count tokens, as the source writes numbers
 
 
 def _all(parts: Sequence[str]) -> str:
@@ -71,7 +66,7 @@ def _strictly_ordered(places: Sequence[str]) -> str:
 
 
 #: list macro -> its formula over places in order, Lang2LTL's pattern types
-_PATTERNS: dict[str, Callable[[Sequence[str]], str]] = {
+_LISTS: dict[str, Callable[[Sequence[str]], str]] = {
     "#visit": lambda places: _all([f"F {p}" for p in places]),
     "#patrol": lambda places: _all([f"G F {p}" for p in places]),
     "#avoid": lambda places: _all([f"G ! {p}" for p in places]),
@@ -83,42 +78,54 @@ _PATTERNS: dict[str, Callable[[Sequence[str]], str]] = {
 }
 END = "#end"  # closes a list macro's places
 ITEMS = range(2, len(PLACEHOLDERS) + 1)  # a list names two to five places
-LISTS = tuple(_PATTERNS)
-MACROS = (*TEMPLATES, *LISTS, END)
+COUNTING, LISTS = tuple(_COUNTING), tuple(_LISTS)
+MACROS = (*COUNTING, *LISTS, END, *COUNTS)  # the target tokens they add
 
 
 @functools.cache
-def written(macro: str, places: tuple[str, ...]) -> tuple[str, ...]:
-    """A list macro over these places as prefix tokens in normal form."""
-    return tuple(prefix_tokens(normal_form(parse_prefix(_PATTERNS[macro](places)))))
+def written(macro: str, args: tuple[str, ...]) -> tuple[str, ...]:
+    """A macro over its arguments (a count and an atom, or the places) as prefix tokens in
+    normal form."""
+    if macro in _COUNTING:
+        count, atom = args
+        prefix = _COUNTING[macro][1](int(count), atom)
+    else:
+        prefix = _LISTS[macro](args)
+    return tuple(prefix_tokens(normal_form(parse_prefix(prefix))))
 
 
-def _largest(measure: Callable[[tuple[str, ...]], int], macro: str, n: int) -> int:
-    # over every choice of placeholders: normal form orders the operands by their names
-    return max(measure(written(macro, ps)) for ps in itertools.permutations(PLACEHOLDERS, n))
+def _examples(macro: str, n: int) -> list[tuple[str, ...]]:
+    """Arguments of a macro with count or number of places n, over every placeholder choice
+    (normal form orders operands by their names, so a list's depth can depend on them)."""
+    if macro in _COUNTING:
+        return [(str(n), PLACEHOLDERS[0])]
+    return list(itertools.permutations(PLACEHOLDERS, n))
 
 
-#: list macro -> number of places -> expanded length, and largest nesting depth
-LIST_LENGTH = {m: {n: _largest(len, m, n) for n in ITEMS} for m in LISTS}
-LIST_DEPTH = {
-    m: {n: _largest(lambda t: depth(parse_prefix(" ".join(t))), m, n) for n in ITEMS} for m in LISTS
-}
+def _sizes(measure: Callable[[tuple[str, ...]], int]) -> dict[str, dict[int, int]]:
+    sizes = {m: _COUNTING[m][0] for m in COUNTING} | {m: ITEMS for m in LISTS}
+    return {
+        m: {n: max(measure(written(m, args)) for args in _examples(m, n)) for n in ns}
+        for m, ns in sizes.items()
+    }
 
 
-def expansion(macro: str, atom: str) -> tuple[str, ...]:
-    return tuple(atom if t == _ATOM else t for t in _TOKENS[macro])
+#: macro -> count or number of places -> expanded length, and (largest) nesting depth
+LENGTH = _sizes(len)
+DEPTH = _sizes(lambda tokens: depth(parse_prefix(" ".join(tokens))))
 
 
 def expand(tokens: Sequence[str]) -> tuple[str, ...]:
-    """Prefix tokens with every ``macro atom`` and ``macro places... #end`` written out."""
+    """Prefix tokens with every ``#macro count atom`` and ``#macro places... #end`` written
+    out (a macro whose arguments are cut short is left as it is)."""
     out: list[str] = []
     i = 0
     while i < len(tokens):
         token = tokens[i]
-        if token in TEMPLATES and i + 1 < len(tokens):
-            out += expansion(token, tokens[i + 1])
-            i += 2
-        elif token in _PATTERNS and END in tokens[i:]:
+        if token in _COUNTING and i + 2 < len(tokens) and tokens[i + 1] in COUNTS:
+            out += written(token, (tokens[i + 1], tokens[i + 2]))
+            i += 3
+        elif token in _LISTS and END in tokens[i:]:
             close = tokens.index(END, i)
             out += written(token, tuple(tokens[i + 1 : close]))
             i = close + 1
@@ -136,10 +143,10 @@ def _shorthands(
     out: dict[tuple[str, ...], tuple[str, ...]] = {}
     places = [a for a in atoms if a in PLACEHOLDERS]
     for m in macros:
-        if m in TEMPLATES:
-            for a in atoms:
-                out.setdefault(expansion(m, a), (m, a))
-        elif m in _PATTERNS:
+        if m in _COUNTING:
+            for n, a in itertools.product(LENGTH[m], atoms):
+                out.setdefault(written(m, (str(n), a)), (m, str(n), a))
+        elif m in _LISTS:
             for n in ITEMS:
                 # permutations of sorted places come sorted first: an order-free pattern
                 # (visit, patrol, avoid) keeps its places sorted
