@@ -48,6 +48,12 @@ def test_the_id_is_the_teaching_normalized() -> None:
     assert entry_id(one) == entry_id(two) and len(entry_id(one)) == 32
     assert "/" not in entry_id(one) and entry_id(taught(None, one, 1)) == entry_id(one)
     assert one.formula == "F table"  # the canonical printing is stored
+    # ... of the normal form: operand order does not make another teaching
+    both = [
+        draft("tidy up", f, "living_room", "alice", "", "", Scope.PRIVATE)
+        for f in ("F window & G !oven", "G !oven & F window")
+    ]
+    assert both[0].formula == both[1].formula and entry_id(both[0]) == entry_id(both[1])
     for other in (
         draft("go to the kitchen", "F fridge", "living_room", "alice", "", "", Scope.PRIVATE),
         draft("go to the kitchen", "F table", "grid5", "alice", "", "", Scope.PRIVATE),

@@ -6,6 +6,7 @@ import pytest
 
 from learner.session import KNOWLEDGE_PRIOR, SessionError, Status, Task, TeachingSession
 from ling.env import LIVING_ROOM, Cell
+from ling.gltl.formula import to_infix
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
@@ -117,6 +118,23 @@ def test_a_simulated_trainer_teaches_the_command() -> None:
     assert session.learned and session.learned[0] == "F (window & F fridge)"
     with pytest.raises(SessionError, match="finished"):
         session.feedback(1.0)
+
+
+def test_one_formula_in_two_operand_orders_is_one_hypothesis() -> None:
+    session = TeachingSession.create(
+        task(True),
+        LIVING_ROOM,
+        (3, 0),
+        last_sequence=0,
+        known=KNOWN,
+        translated=[parse("G !oven & F window")],
+        matches=[(parse("F window & G !oven"), 1.0)],
+    )
+    texts = [to_infix(f) for f in session.learner.formulas]
+    assert texts.count("F window & G !oven") == 1 and "G !oven & F window" not in texts
+    assert session.sources["F window & G !oven"] == "knowledge"
+    walk(session, 1)
+    assert session.instruct([parse("G !oven & F window")]) == [parse("F window & G !oven")]
 
 
 def test_an_instruction_through_the_subtree_filter_names_its_source() -> None:

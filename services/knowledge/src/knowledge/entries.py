@@ -17,7 +17,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ling.gltl.formula import FormulaError
+from ling.gltl.formula import FormulaError, normal_form
 from ling.gltl.parser import parse
 
 MAX_COMMAND = 1_000
@@ -147,8 +147,10 @@ def revision_order(revision: str) -> tuple[int, ...]:
 
 
 def canonical_formula(text: str) -> str:
+    """The canonical printing of the formula's normal form: "F window & G !oven" and
+    "G !oven & F window" are one teaching (``ling.gltl.formula.normal_form``)."""
     try:
-        return str(parse(text))
+        return str(normal_form(parse(text)))
     except FormulaError as exc:
         raise InvalidRequest(f"formula {text!r} does not parse: {exc}") from None
 

@@ -32,7 +32,7 @@ import numpy as np
 from learner.algorithms.base import cell_of
 from learner.algorithms.language import Language
 from ling.env import Action, Cell, Environment
-from ling.gltl.formula import Formula, to_infix
+from ling.gltl.formula import Formula, normal_form, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.templates import hypotheses
 
@@ -115,6 +115,11 @@ class TeachingSession:
         translated: Sequence[Formula],
         matches: Sequence[tuple[Formula, float]],
     ) -> TeachingSession:
+        # one operand order for every source: templates write both, the translator and the
+        # knowledge store one, and two orders of one formula would split its votes
+        known = [normal_form(f) for f in known]
+        translated = [normal_form(f) for f in translated]
+        matches = [(normal_form(f), score) for f, score in matches]
         sources: dict[str, str] = {}
         for formulas, source in (
             ([f for f, _ in matches], "knowledge"),
@@ -212,7 +217,7 @@ class TeachingSession:
     def instruct(self, translations: Sequence[Formula], about_step: int = 0) -> list[Formula]:
         """An instruction's translations; those that passed the sub-tree filter are returned."""
         self._check_feedback(about_step)
-        named = self.learner.instruct(translations)
+        named = self.learner.instruct([normal_form(f) for f in translations])  # as in create
         for formula in named:
             self.sources.setdefault(to_infix(formula), "instruction")
         self.feedback_count += 1
