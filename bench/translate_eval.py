@@ -22,7 +22,7 @@ from ling.gltl.parser import parse, parse_prefix
 from translator.bootstrap import EPOCHS
 from translator.corpus import Pair, corpus
 from translator.decode import Grammar, beam_search
-from translator.engine import Translator, learn
+from translator.engine import Translator, beam_width, learn
 from translator.model import Seq2Seq, Vocabulary
 from translator.training import MEMBERS, source_ids, train_ensemble
 
@@ -57,13 +57,13 @@ def evaluate(
     models: list[Seq2Seq], source: Vocabulary, target: Vocabulary, test: list[Pair]
 ) -> dict[str, float]:
     """Exact match of the normal form's canonical printing; candidates as the service ranks
-    them (a beam twice as wide, unique after normal form, the first five)."""
+    them (a beam of ``beam_width(5)``, unique after normal form, the first five)."""
     grammar = Grammar(target)
     top1 = top5 = malformed = total = 0
     for pair in test:
         atoms = {t for t in pair.source if t[:1] == "p" and t[1:].isdigit()} | {"true", "false"}
         ids = source_ids(source, pair.source)
-        hyps = beam_search(models, ids, target, grammar, atoms, width=10)
+        hyps = beam_search(models, ids, target, grammar, atoms, width=beam_width(5))
         want = normal_form(parse_prefix(" ".join(pair.target)))
         got: list[Formula] = []
         for hyp in hyps:

@@ -1,7 +1,7 @@
 """Translate latency of the served translator, next to the same model in process.
 
 Loads the bootstrap checkpoint (``make model``) and times ``Translator.translate`` with k = 5
-(a beam of 10) on living-room commands three ways: one member of the ensemble alone, the
+(a beam of 7) on living-room commands three ways: one member of the ensemble alone, the
 whole ensemble (what the service runs), and gRPC ``Translate`` to the service as its own
 process (``python -m translator``, over loopback, with its Zenoh session on a local router).
 The ratios are against one member in process, so they say what the ensemble and the service

@@ -14,12 +14,12 @@ from ling.gltl.parser import parse_prefix
 from ling.v1 import knowledge_pb2
 from translator.bus import shared_with_the_fleet
 from translator.corpus import corpus
-from translator.decode import Grammar, OpenMacro, beam_search
+from translator.decode import ARITY, Grammar, OpenMacro, beam_search
 from translator.engine import TranslationError, Translator
 from translator.feedback import Kind, classify
 from translator.lifting import PLACEHOLDERS, lift
 from translator.macros import COUNTING, END, LENGTH, compress, expand, normalise_numbers, written
-from translator.model import ModelConfig, Seq2Seq
+from translator.model import ModelConfig, Seq2Seq, Vocabulary
 from translator.training import fit, load, save, source_ids, train, train_ensemble, vocabularies
 
 PAIRS = corpus()
@@ -233,6 +233,19 @@ def test_the_corpus_and_the_macros_are_in_normal_form() -> None:
             args = (str(n), "p0") if macro in COUNTING else PLACEHOLDERS[:n]
             formula = parse_prefix(" ".join(written(macro, args)))
             assert normal_form(formula) == formula
+
+
+def test_a_model_without_macro_tokens_learns_and_writes_formulas_out() -> None:
+    # a checkpoint from before the macros, or with the one-token-per-count ones (#ge3)
+    target = Vocabulary([*ARITY, "#ge3", *PLACEHOLDERS, "true", "false"])
+    torch.manual_seed(0)
+    model = Seq2Seq(ModelConfig(len(SOURCE), len(target), embedding=8, hidden=8, copy=True))
+    model.link(SOURCE, target)
+    pairs = [p for p in PAIRS if p.pattern in ("visit", "lower_restricted_avoidance")][:32]
+    fit(model, pairs, SOURCE, target, epochs=1, seed=0)
+    words = SOURCE.encode(["visit", "p0", "and", "p1"])
+    hyps = beam_search([model], words, target, Grammar(target), {"p0", "p1"}, width=3)
+    assert hyps and not any(t.startswith("#") for h in hyps for t in h.tokens)
 
 
 def test_number_words_read_alike() -> None:

@@ -46,6 +46,13 @@ class Candidate:
         return to_prefix(self.formula)
 
 
+def beam_width(k: int) -> int:
+    """Beams for k candidates: two spare, for hypotheses that turn out one formula in normal
+    form (rare since the targets are in normal form: a beam of k + 2 and one of 2k gave the same
+    top-1 and top-5 on two splits, 27% faster at k = 5; docs/benchmarks.md)."""
+    return k + 2
+
+
 class Translator:
     """An ensemble of models over one pair of vocabularies (``training.train_ensemble``)."""
 
@@ -77,7 +84,8 @@ class Translator:
         lifted = lift(text, propositions)
         ids = source_ids(self.source, lifted.tokens) or [self.source.id(UNK)]
         atoms = set(lifted.placeholders) | {"true", "false"}
-        hypotheses = beam_search(self.models, ids, self.target, self.grammar, atoms, width=2 * k)
+        width = beam_width(k)
+        hypotheses = beam_search(self.models, ids, self.target, self.grammar, atoms, width=width)
         seen: dict[str, Candidate] = {}
         for hyp in hypotheses:
             formula = normal_form(rename(parse_prefix(" ".join(hyp.tokens)), lifted.placeholders))
