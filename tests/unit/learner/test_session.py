@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import pytest
 
+from learner.peers import readable
 from learner.session import KNOWLEDGE_PRIOR, SessionError, Status, Task, TeachingSession
 from ling.env import LIVING_ROOM, Cell
-from ling.gltl.formula import to_infix
+from ling.gltl.formula import normal_form, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
@@ -126,12 +127,13 @@ def test_one_formula_in_two_operand_orders_is_one_hypothesis() -> None:
         LIVING_ROOM,
         (3, 0),
         last_sequence=0,
-        known=KNOWN,
+        known=[*KNOWN, parse("F window"), parse("G !oven")],  # templates: G !oven & F window
         translated=[parse("G !oven & F window")],
         matches=[(parse("F window & G !oven"), 1.0)],
     )
     texts = [to_infix(f) for f in session.learner.formulas]
     assert texts.count("F window & G !oven") == 1 and "G !oven & F window" not in texts
+    assert all(normal_form(f) == f for f in session.learner.formulas)  # templates too
     assert session.sources["F window & G !oven"] == "knowledge"
     walk(session, 1)
     assert session.instruct([parse("G !oven & F window")]) == [parse("F window & G !oven")]
@@ -157,3 +159,8 @@ def test_a_checkpoint_resumes_to_identical_next_actions() -> None:
         assert s.pending is not None
         s.arrived(LIVING_ROOM.move(s.cell, s.pending.action), episode_steps=40)
     assert walk(resumed, 8) == walk(session, 8)
+
+
+def test_peer_formulas_are_read_in_normal_form_and_within_the_limits() -> None:
+    deep = "(F window & F fridge) & " + "G " * 38 + "oven"  # depth 40, 41 once the chains merge
+    assert readable(["G !oven & F window", "F (", deep]) == [parse("F window & G !oven")]

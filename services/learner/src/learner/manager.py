@@ -27,7 +27,7 @@ from learner.robots import RobotRefused, Robots, RobotUnreachable
 from learner.session import SessionError, Status, StepRecord, Task, TeachingSession
 from learner.store import Store
 from ling.env import Cell, Environment
-from ling.gltl.formula import Formula, FormulaError, propositions, size, to_infix
+from ling.gltl.formula import Formula, FormulaError, normal_form, propositions, size, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
@@ -311,7 +311,8 @@ class SessionManager:
         if raw is None:
             return basic_knowledge(propositions), 0
         record = json.loads(raw)
-        return [parse(t) for t in record["known"]], int(record["rounds"])
+        # normal form: what it learned before formulas were normalized compares as it does now
+        return [normal_form(parse(t)) for t in record["known"]], int(record["rounds"])
 
     def _runner(self, session_id: str) -> _Runner:
         with self._lock:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import grpc
 
-from ling.gltl.formula import Formula, FormulaError, to_infix
+from ling.gltl.formula import Formula, FormulaError, check_limits, normal_form, to_infix
 from ling.gltl.parser import parse
 from ling.v1 import knowledge_pb2, knowledge_pb2_grpc, translator_pb2, translator_pb2_grpc
 
@@ -68,11 +68,13 @@ def _calling(peer: str) -> Iterator[None]:
 
 
 def readable(texts: Iterable[str]) -> list[Formula]:
-    """The formulas among ``texts`` that parse here; a peer's one bad formula loses only itself."""
+    """The formulas among ``texts`` that parse here, in normal form (one operand order, as the
+    session compares them; within the limits once normalized too); a peer's one bad formula
+    loses only itself."""
     formulas = []
     for text in texts:
         try:
-            formulas.append(parse(text))
+            formulas.append(check_limits(normal_form(parse(text))))
         except FormulaError as exc:
             log.info("a peer's formula left out: %s", exc)
     return formulas

@@ -124,7 +124,7 @@ class TeachingSession:
         for formulas, source in (
             ([f for f, _ in matches], "knowledge"),
             (translated, "translator"),
-            (hypotheses(known), "template"),
+            ([normal_form(f) for f in hypotheses(known)], "template"),
         ):
             for formula in formulas:
                 sources.setdefault(to_infix(formula), source)
