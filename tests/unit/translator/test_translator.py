@@ -14,7 +14,7 @@ from ling.gltl.parser import parse_prefix
 from ling.v1 import knowledge_pb2
 from translator.bus import shared_with_the_fleet
 from translator.corpus import corpus
-from translator.decode import ARITY, Grammar, OpenMacro, beam_search
+from translator.decode import ARITY, Grammar, Hypothesis, OpenMacro, beam_search
 from translator.engine import TranslationError, Translator
 from translator.feedback import Kind, classify
 from translator.lifting import PLACEHOLDERS, lift
@@ -167,6 +167,8 @@ def test_macros_write_out_the_corpus_formulas() -> None:
     written = "& F & p1 U p1 & ! p1 U ! p1 F p1 F p0"
     assert " ".join(expand(("&", "#ge", "2", "p1", "F", "p0"))) == written
     assert " ".join(expand(("#ordered", "p2", "p0", END))) == "& U ! p0 p2 F p0"
+    for malformed in (("#visit", "p0", "p0", END), ("#visit", "p0", END), ("#ge", "3", "#end")):
+        assert expand(malformed) == malformed  # left as is: it will not parse
     # order-free patterns keep their places sorted, ordered ones in order
     visit, sequence = ("&", "F", "p0", "F", "p1"), ("F", "&", "p1", "F", "p0")
     assert compress(visit, atoms) == ("#visit", "p0", "p1", END)
@@ -233,6 +235,25 @@ def test_the_corpus_and_the_macros_are_in_normal_form() -> None:
             args = (str(n), "p0") if macro in COUNTING else PLACEHOLDERS[:n]
             formula = parse_prefix(" ".join(written(macro, args)))
             assert normal_form(formula) == formula
+
+
+def test_a_candidate_too_deep_once_normalized_is_left_out(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # (F p0 & F p1) & G...G p2 is 40 deep as decoded, 41 once its chains merge
+    deep = ("&", "&", "F", "p0", "F", "p1", *["G"] * 38, "p2")
+    found = [Hypothesis(deep, -0.1), Hypothesis(("F", "p0"), -0.5)]
+    monkeypatch.setattr("translator.engine.beam_search", lambda *args, **kwargs: found)
+    translator = Translator([random_model(0)], SOURCE, TARGET, {})
+    got = translator.translate("the window, the fridge and the oven", ["window", "fridge", "oven"])
+    assert [c.text for c in got] == ["F window"]
+
+
+def test_a_macro_the_vocabulary_cannot_complete_is_never_opened() -> None:
+    target = Vocabulary([*ARITY, "#ge", "#visit", *PLACEHOLDERS, "true", "false"])
+    grammar = Grammar(target)
+    allowed = grammar.allowed([[1]], 120, grammar.atoms({"p0", "p1"}))[0]
+    assert not allowed[target.id("#ge")] and not allowed[target.id("#visit")]
 
 
 def test_a_model_without_macro_tokens_learns_and_writes_formulas_out() -> None:

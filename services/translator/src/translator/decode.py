@@ -51,8 +51,8 @@ class OpenMacro:
         return int(self.args[0]) if self.counting else len(self.args)
 
     def charged(self) -> int:
-        """Expanded tokens charged so far: the smallest expansion, or the one its arguments
-        make once they make a larger one."""
+        """Expanded tokens charged so far: the smallest expansion (a list of one place is
+        charged as one of two), or the one its arguments make once they make a larger one."""
         sizes = LENGTH[self.macro]
         if not self.args:
             return min(sizes.values())
@@ -75,11 +75,18 @@ class Grammar:
         for token, i in vocab.ids.items():
             if token in ARITY:
                 self.arity[i], self.reach[i] = ARITY[token], 1
-            elif token in LENGTH:  # a macro fills its slot; its arguments follow
+            elif token in LENGTH and self._has_arguments(token):
+                # a macro fills its slot; its arguments follow
                 self.is_macro[i], self.is_list[i] = True, token in LISTS
                 self.length[i] = min(LENGTH[token].values())
                 self.reach[i] = min(DEPTH[token].values()) - 1
         self.is_operator = (self.arity > 0) | self.is_macro
+
+    def _has_arguments(self, macro: str) -> bool:
+        """Whether the vocabulary can complete the macro: a count token, or ``#end``."""
+        if macro in COUNTING:
+            return any(str(n) in self.vocab.ids for n in LENGTH[macro])
+        return END in self.vocab.ids
 
     def atoms(self, allowed: set[str]) -> torch.Tensor:
         """(V,) bool: the atom tokens a request allows."""
@@ -141,7 +148,7 @@ class Grammar:
         if n in sizes and fits(n):
             mask |= atoms & self.places
             mask[[self.vocab.id(p) for p in macro.args]] = False
-        if len(macro.args) >= min(sizes) and END in self.vocab.ids:
+        if len(macro.args) >= min(sizes):
             mask[self.vocab.id(END)] = True
         return mask
 

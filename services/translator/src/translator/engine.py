@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ling.gltl.formula import Formula, normal_form, to_infix, to_prefix
+from ling.gltl.formula import Formula, FormulaError, check_limits, normal_form, to_infix, to_prefix
 from ling.gltl.parser import parse_prefix
 from translator.corpus import Pair, lifted_pair, rename
 from translator.decode import Grammar, beam_search
@@ -48,8 +48,9 @@ class Candidate:
 
 def beam_width(k: int) -> int:
     """Beams for k candidates: two spare, for hypotheses that turn out one formula in normal
-    form (rare since the targets are in normal form: a beam of k + 2 and one of 2k gave the same
-    top-1 and top-5 on two splits, 27% faster at k = 5; docs/benchmarks.md)."""
+    form (rare since the targets are in normal form). Against a beam of 2k: the same top-1 on
+    every split and the same top-5 by sentence, 3 points less top-5 by pattern type, a third
+    less time at k = 5 (docs/benchmarks.md)."""
     return k + 2
 
 
@@ -89,6 +90,10 @@ class Translator:
         seen: dict[str, Candidate] = {}
         for hyp in hypotheses:
             formula = normal_form(rename(parse_prefix(" ".join(hyp.tokens)), lifted.placeholders))
+            try:  # merging chains can nest a candidate one level deeper than it was decoded
+                check_limits(formula)
+            except FormulaError:
+                continue
             seen.setdefault(to_infix(formula), Candidate(formula, hyp.log_probability))
         return list(seen.values())[:k]
 
@@ -109,7 +114,8 @@ def learn(
     """A fine-tuned copy that ranks each taught (text, formula, propositions) first.
 
     Trains on copies of the taught pairs mixed with seven times as many replayed corpus pairs
-    (so that what was known is not forgotten), one step a round, until every taught text
+    (so that what was known is not forgotten), one step per taught pair a round, until every
+    taught text
     translates top-1 to its formula or ``max_rounds`` pass. The original is untouched: the
     caller swaps the copy in when it is ready.
     """

@@ -115,20 +115,30 @@ LENGTH = _sizes(len)
 DEPTH = _sizes(lambda tokens: depth(parse_prefix(" ".join(tokens))))
 
 
+def _places(tokens: Sequence[str]) -> bool:
+    """Whether these are a list macro's places: two to five distinct placeholders."""
+    distinct = len(set(tokens)) == len(tokens)
+    return len(tokens) in ITEMS and distinct and all(t in PLACEHOLDERS for t in tokens)
+
+
+def _atom(token: str) -> bool:
+    return token[:1].isalpha() and token.islower()
+
+
 def expand(tokens: Sequence[str]) -> tuple[str, ...]:
     """Prefix tokens with every ``#macro count atom`` and ``#macro places... #end`` written
-    out (a macro whose arguments are cut short is left as it is)."""
+    out (a macro without the arguments it takes is left as it is, and will not parse)."""
     out: list[str] = []
     i = 0
     while i < len(tokens):
-        token = tokens[i]
-        if token in _COUNTING and i + 2 < len(tokens) and tokens[i + 1] in COUNTS:
-            out += written(token, (tokens[i + 1], tokens[i + 2]))
+        token, rest = tokens[i], tokens[i + 1 :]
+        if token in _COUNTING and len(rest) > 1 and rest[0] in COUNTS and _atom(rest[1]):
+            out += written(token, (rest[0], rest[1]))
             i += 3
-        elif token in _LISTS and END in tokens[i:]:
-            close = tokens.index(END, i)
-            out += written(token, tuple(tokens[i + 1 : close]))
-            i = close + 1
+        elif token in _LISTS and END in rest and _places(rest[: rest.index(END)]):
+            places = tuple(rest[: rest.index(END)])
+            out += written(token, places)
+            i += len(places) + 2
         else:
             out.append(token)
             i += 1

@@ -142,7 +142,8 @@ class Seq2Seq(nn.Module):
             self.copy_map = None
 
     def link(self, source: Vocabulary, target: Vocabulary) -> None:
-        """Tell the copy which source tokens are target atoms (the placeholders)."""
+        """Tell the copy which source tokens are also target tokens: the placeholders, and the
+        digits that are counting macros' counts."""
         if self.copy_map is None:
             return
         for token, i in source.ids.items():

@@ -59,7 +59,7 @@ def batches(
     # Batches of similar target length (a few formulas are 100 tokens long, most under 20),
     # in random order: padding would otherwise multiply the decoder's steps.
     # The model learns counting and list formulas as the macros (``macros.py``) its vocabulary
-    # has (checkpoints from before the list macros have the counting ones only).
+    # has (checkpoints from before them, or with the one-token-per-count #ge3 kind, have none).
     macros = tuple(m for m in MACROS if m in target.ids)
     atoms = (*PLACEHOLDERS, "true", "false")
     order = [(p.source, compress(p.target, atoms, macros)) for p in pairs]
