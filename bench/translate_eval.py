@@ -6,13 +6,15 @@ sentences), by pattern type (whole Lang2LTL pattern types). Exact match of the c
 printing of the normal form (& and | operands in one order: the corpus writes "visit a and b"
 both ways), top-1 and top-5; malformed candidates over the whole evaluation; then one taught
 pair: seconds until it is top-1, and by-sentence top-1 before and after. Translate latency and
-the service's memory: ``bench/translator_service.py``.
+the service's memory: ``bench/translator_service.py``. Training progress goes to stderr.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import random
+import sys
 import time
 
 import torch
@@ -81,6 +83,10 @@ def evaluate(
     return {"top1": top1 / n, "top5": top5 / n, "malformed": malformed, "candidates": total, "n": n}
 
 
+def report(split: str, line: str) -> None:
+    print(f"  {split}: {line}", file=sys.stderr, flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--epochs", type=int, default=EPOCHS)  # as the bootstrap model
@@ -103,7 +109,11 @@ def main() -> None:
             continue
         started = time.perf_counter()
         members, source, target = train_ensemble(
-            train_pairs, args.members, epochs=args.epochs, seed=args.seed
+            train_pairs,
+            args.members,
+            epochs=args.epochs,
+            seed=args.seed,
+            progress=functools.partial(report, name),
         )
         seconds = time.perf_counter() - started
         m = evaluate(members, source, target, test)
