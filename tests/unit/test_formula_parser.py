@@ -24,6 +24,7 @@ from ling.gltl.formula import (
     Prop,
     Until,
     is_temporal,
+    map_children,
     normal_form,
     propositions,
     size,
@@ -72,14 +73,7 @@ def swap_operands(formula: Formula) -> Formula:
     """The formula with the operands of every & and | swapped (and nothing else changed)."""
     if isinstance(formula, (And, Or)):
         return type(formula)(swap_operands(formula.right), swap_operands(formula.left))
-    if isinstance(formula, (Not, Next)):
-        return type(formula)(swap_operands(formula.arg))
-    if isinstance(formula, (Eventually, Always)):
-        return type(formula)(swap_operands(formula.arg), formula.p)
-    if isinstance(formula, (Implies, Until)):
-        args = (swap_operands(formula.left), swap_operands(formula.right))
-        return Until(*args, formula.p) if isinstance(formula, Until) else Implies(*args)
-    return formula
+    return map_children(formula, swap_operands)
 
 
 @settings(max_examples=400)

@@ -16,7 +16,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from ling.gltl.formula import Formula, Prop, normal_form, prefix_tokens
+from ling.gltl.formula import Formula, Prop, map_children, normal_form, prefix_tokens
 from ling.gltl.parser import from_lang2ltl, parse
 from translator.lifting import PLACEHOLDERS, lift
 
@@ -49,16 +49,9 @@ def data_dir() -> Path:
 
 def rename(formula: Formula, names: dict[str, str]) -> Formula:
     """The formula with propositions renamed (unmapped ones kept)."""
-    from dataclasses import fields, replace
-
     if isinstance(formula, Prop):
         return Prop(names.get(formula.name, formula.name))
-    changes = {
-        f.name: rename(getattr(formula, f.name), names)
-        for f in fields(formula)
-        if isinstance(getattr(formula, f.name), Formula)
-    }
-    return replace(formula, **changes) if changes else formula
+    return map_children(formula, lambda operand: rename(operand, names))
 
 
 def lifted_pair(

@@ -12,7 +12,7 @@ one the environment's default applies when the formula is solved.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, fields, replace
 
 #: Formulas larger than this many nodes are refused: the hypothesis space never needs them and
@@ -225,12 +225,18 @@ def normal_form(formula: Formula) -> Formula:
         for operand in reversed(operands[:-1]):
             out = kind(operand, out)
         return out
+    return map_children(formula, normal_form)
+
+
+def map_children(formula: Formula, function: Callable[[Formula], Formula]) -> Formula:
+    """The node with ``function`` applied to each of its operands (a leaf as it is): the one
+    way to rebuild a formula below its root, whatever the node's fields."""
     changes = {
-        f.name: normal_form(getattr(formula, f.name))
+        f.name: function(getattr(formula, f.name))
         for f in fields(formula)
         if isinstance(getattr(formula, f.name), Formula)
     }
-    return replace(formula, **changes)
+    return replace(formula, **changes) if changes else formula
 
 
 def walk(formula: Formula) -> Iterator[Formula]:
