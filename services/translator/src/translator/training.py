@@ -9,7 +9,6 @@ and loads with ``weights_only=True``.
 
 from __future__ import annotations
 
-import dataclasses
 import multiprocessing
 import os
 import queue
@@ -214,12 +213,10 @@ def train_ensemble(
                     raise RuntimeError(f"training member {member + 1} failed:\n{body}")
                 elif kind == "done":
                     trained[member] = Path(body)
-            source, target = vocabularies(pairs)
             models = []
             for member in range(members):
-                model = Seq2Seq(ModelConfig(len(source), len(target), **_model_config(options)))
-                model.load_state_dict(torch.load(trained[member], weights_only=True))
-                models.append(model.eval())
+                (model,), source, target, _ = load(trained[member])
+                models.append(model)
         finally:
             for worker in workers:
                 if worker.is_alive():
@@ -227,11 +224,6 @@ def train_ensemble(
                 if worker.pid is not None:
                     worker.join(timeout=5)
     return models, source, target
-
-
-def _model_config(options: dict[str, Any]) -> dict[str, Any]:
-    names = {f.name for f in dataclasses.fields(ModelConfig)}
-    return {"copy": True} | {k: v for k, v in options.items() if k in names}
 
 
 def _train_member(
@@ -244,20 +236,20 @@ def _train_member(
     report: bool,
     options: dict[str, Any],
 ) -> None:
-    """One ensemble member, in a child process: its state dict goes to a file in ``folder``
+    """One ensemble member, in a child process: its checkpoint goes to a file in ``folder``
     (only the path crosses the queue), or the traceback if training failed. It exits if its
     parent dies (a SIGKILL leaves no one to stop it)."""
-    parent = os.getppid()
 
     def orphaned() -> None:
-        while os.getppid() == parent:
-            time.sleep(1.0)
-        os._exit(1)
+        parent = multiprocessing.parent_process()
+        if parent is not None:
+            parent.join()  # returns when the parent's end of the process sentinel closes
+            os._exit(1)
 
     threading.Thread(target=orphaned, name="watch-parent", daemon=True).start()
     torch.set_num_threads(1)
     try:
-        model, _, _ = train(
+        model, source, target = train(
             pairs,
             epochs,
             seed,
@@ -265,7 +257,7 @@ def _train_member(
             **options,
         )
         out = folder / f"member-{member + 1}.pt"
-        torch.save(model.state_dict(), out)
+        save(out, [model], source, target, {})
         messages.put(("done", member, str(out)))
     except Exception:
         messages.put(("failed", member, traceback.format_exc()))
