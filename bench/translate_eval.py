@@ -117,7 +117,7 @@ def main() -> None:
         )
         seconds = time.perf_counter() - started
         m = evaluate(members, source, target, test)
-        trained[name] = (members, source, target, test, train_pairs)
+        trained[name] = (members, source, target, test, train_pairs, m["top1"])
         print(
             f"{name:<16} {m['n']:>5} {m['top1']:>6.1%} {m['top5']:>6.1%} "
             f"{m['malformed']:>5}/{m['candidates']:<4} {seconds:>8.0f}",
@@ -125,14 +125,13 @@ def main() -> None:
         )
     if "by sentence" not in trained:
         return
-    members, source, target, test, train_pairs = trained["by sentence"]
+    members, source, target, test, train_pairs, before = trained["by sentence"]
     translator = Translator(members, source, target, {"version": 1})
     taught = (
         "circle the kitchen island twice and then rest by the charger",
         parse("F (table & F (table & F G charger))"),
         ["table", "charger"],
     )
-    before = evaluate(members, source, target, test)["top1"]
     started = time.perf_counter()
     updated = learn(translator, [taught], train_pairs, seed=args.seed)
     seconds = time.perf_counter() - started

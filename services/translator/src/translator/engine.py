@@ -99,8 +99,8 @@ class Translator:
 
 
 #: Per taught pair and round of ``learn``: its copies, and the corpus pairs replayed with it.
-#: With 28 replayed the taught pair came out first as soon as with 4 (4 rounds against 6) and
-#: the held-out pairs lost nothing (bench/translate_eval.py).
+#: With 28 replayed rather than 4, the taught pair came out first in 4 rounds instead of 6, and
+#: held-out top-1 lost under a point on three splits (docs/benchmarks.md).
 _COPIES, _REPLAYED = 4, 28
 
 
@@ -115,9 +115,8 @@ def learn(
 
     Trains on copies of the taught pairs mixed with seven times as many replayed corpus pairs
     (so that what was known is not forgotten), one step per taught pair a round, until every
-    taught text
-    translates top-1 to its formula or ``max_rounds`` pass. The original is untouched: the
-    caller swaps the copy in when it is ready.
+    taught text translates top-1 to its formula or ``max_rounds`` pass. The original is
+    untouched: the caller swaps the copy in when it is ready.
     """
     models = [copy.deepcopy(model) for model in translator.models]
     lifted_pairs = []
@@ -133,10 +132,10 @@ def learn(
     rng = random.Random(seed)
     meta = {**translator.meta, "version": int(translator.meta.get("version", 0)) + 1}
     candidate = Translator(models, translator.source, translator.target, meta)
+    wanted = [(text, to_infix(normal_form(formula)), props) for text, formula, props in taught]
     for round_ in range(max_rounds):
         if all(
-            candidate.translate(text, props, k=1)[0].text == to_infix(normal_form(formula))
-            for text, formula, props in taught
+            candidate.translate(text, props, k=1)[0].text == want for text, want, props in wanted
         ):
             break
         batch = lifted_pairs * _COPIES + rng.sample(
