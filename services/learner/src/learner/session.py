@@ -115,9 +115,9 @@ class TeachingSession:
         translated: Sequence[Formula],
         matches: Sequence[tuple[Formula, float]],
     ) -> TeachingSession:
-        # one operand order for every source: templates write both, the translator and the
-        # knowledge store one, and two orders of one formula would split its votes
-        known = [normal_form(f) for f in known]
+        # one operand order for every source: templates write both, and two orders of one
+        # formula would split its votes (the manager's peers already read formulas in normal
+        # form, peers.readable; other callers need not)
         translated = [normal_form(f) for f in translated]
         matches = [(normal_form(f), score) for f, score in matches]
         sources: dict[str, str] = {}
