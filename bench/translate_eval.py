@@ -25,6 +25,7 @@ from translator.bootstrap import EPOCHS
 from translator.corpus import Pair, corpus
 from translator.decode import Grammar, beam_search
 from translator.engine import Translator, beam_width, learn
+from translator.ensemble import Ensemble
 from translator.model import Seq2Seq, Vocabulary
 from translator.training import MEMBERS, source_ids, train_ensemble
 
@@ -60,12 +61,12 @@ def evaluate(
 ) -> dict[str, float]:
     """Exact match of the normal form's canonical printing; candidates as the service ranks
     them (a beam of ``beam_width(5)``, unique after normal form, the first five)."""
-    grammar = Grammar(target)
+    grammar, ensemble = Grammar(target), Ensemble(models)
     top1 = top5 = malformed = total = 0
     for pair in test:
         atoms = {t for t in pair.source if t[:1] == "p" and t[1:].isdigit()} | {"true", "false"}
         ids = source_ids(source, pair.source)
-        hyps = beam_search(models, ids, target, grammar, atoms, width=beam_width(5))
+        hyps = beam_search(ensemble, ids, target, grammar, atoms, width=beam_width(5))
         want = normal_form(parse_prefix(" ".join(pair.target)))
         got: list[Formula] = []
         for hyp in hyps:

@@ -1,11 +1,13 @@
 """Translate latency of the served translator, next to the same model in process.
 
 Loads the bootstrap checkpoint (``make model``) and times ``Translator.translate`` with k = 5
-(a beam of 7) on living-room commands three ways: one member of the ensemble alone, the
-whole ensemble (what the service runs), and gRPC ``Translate`` to the service as its own
-process (``python -m translator``, over loopback, with its Zenoh session on a local router).
-The ratios are against one member in process, so they say what the ensemble and the service
-add. Also the parameters and the service's resident memory after the run.
+(a beam of 7) on living-room commands four ways: one member of the ensemble alone, the whole
+ensemble (what the service runs: the members' weights stacked, ``translator.ensemble``), the
+same ensemble with its members stepped one after another (the reference the stacking
+replaced), and gRPC ``Translate`` to the service as its own process (``python -m
+translator``, over loopback, with its Zenoh session on a local router). The ratios are
+against one member in process, so they say what the ensemble and the service add. Also the
+parameters and the service's resident memory after the run.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from ling.launcher import Launcher, Service, free_port, router
 from ling.v1 import translator_pb2, translator_pb2_grpc
 from translator.bootstrap import DEFAULT_CHECKPOINT
 from translator.engine import Translator
+from translator.ensemble import Ensemble
 
 PROPOSITIONS = ["window", "fridge", "oven", "table", "charger"]
 COMMANDS = [
@@ -34,6 +37,31 @@ COMMANDS = [
     "stay at the charger",
     "visit the oven twice and then rest by the charger",
 ]
+
+
+class SteppedInTurn(Ensemble):
+    """The reference: each member's own ``Decoder.step`` in turn, their log-probabilities
+    averaged (the arithmetic of ``Ensemble.step``, one member's dispatch cost at a time)."""
+
+    @torch.no_grad()
+    def step(
+        self,
+        token: torch.Tensor,
+        state: tuple[torch.Tensor, ...],
+        states: torch.Tensor,
+        keys: torch.Tensor,
+        mask: torch.Tensor,
+        copies: torch.Tensor | None,
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        logp, hs, cs = [], [], []
+        for i, model in enumerate(self.models):
+            logits, (h, c) = model.decoder.step(
+                token, (state[0][i], state[1][i]), states[i], keys[i], mask, copies
+            )
+            logp.append(torch.log_softmax(logits, dim=-1))
+            hs.append(h)
+            cs.append(c)
+        return torch.stack(logp).mean(dim=0), (torch.stack(hs), torch.stack(cs))
 
 
 def timed(call: Callable[[str], object], rounds: int) -> list[float]:
@@ -68,6 +96,9 @@ def main() -> None:
     single = Translator(ensemble.models[:1], ensemble.source, ensemble.target, ensemble.meta)
     alone = timed(lambda text: single.translate(text, PROPOSITIONS, k=5), args.rounds)
     both = timed(lambda text: ensemble.translate(text, PROPOSITIONS, k=5), args.rounds)
+    in_turn = Translator(ensemble.models, ensemble.source, ensemble.target, ensemble.meta)
+    in_turn.ensemble = SteppedInTurn(ensemble.models)
+    stepped = timed(lambda text: in_turn.translate(text, PROPOSITIONS, k=5), args.rounds)
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     address = f"127.0.0.1:{free_port()}"
@@ -106,7 +137,8 @@ def main() -> None:
     print("| path | calls | p50 ms | p99 ms | p50 vs one member |")
     print("|---|---:|---:|---:|---:|")
     print(row("in process, one member", alone, reference))
-    print(row(f"in process, ensemble of {members}", both, reference))
+    print(row(f"in process, ensemble of {members}, stacked", both, reference))
+    print(row(f"in process, ensemble of {members}, members in turn", stepped, reference))
     print(row("gRPC Translate to the service", served, reference))
     print(f"service resident memory after {len(served)} requests: {rss:.0f} MiB")
 

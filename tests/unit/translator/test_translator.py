@@ -10,12 +10,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ling.gltl.formula import MAX_DEPTH, normal_form
-from ling.gltl.parser import parse_prefix
+from ling.gltl.parser import parse, parse_prefix
 from ling.v1 import knowledge_pb2
 from translator.bus import shared_with_the_fleet
 from translator.corpus import corpus
 from translator.decode import ARITY, Grammar, Hypothesis, OpenMacro, beam_search
-from translator.engine import TranslationError, Translator
+from translator.engine import TranslationError, Translator, learn
+from translator.ensemble import Ensemble
 from translator.feedback import Kind, classify
 from translator.lifting import PLACEHOLDERS, lift
 from translator.macros import COUNTING, END, LENGTH, compress, expand, normalise_numbers, written
@@ -61,7 +62,13 @@ def test_constrained_decoding_never_emits_an_invalid_formula(
 ) -> None:
     model = random_model(seed % 5)
     for hyp in beam_search(
-        [model], SOURCE.encode(words), TARGET, Grammar(TARGET), atoms, width=4, max_length=30
+        Ensemble([model]),
+        SOURCE.encode(words),
+        TARGET,
+        Grammar(TARGET),
+        atoms,
+        width=4,
+        max_length=30,
     ):
         formula = parse_prefix(" ".join(hyp.tokens))
         assert {t for t in hyp.tokens if t[0].islower()} <= atoms
@@ -78,9 +85,63 @@ def test_checkpoint_round_trip_gives_identical_outputs(tmp_path: Path) -> None:
     assert meta["version"] == 3 and source.tokens == SOURCE.tokens and len(again) == 2
     words = SOURCE.encode(["go", "to", "the", "p0"])
     grammar = Grammar(TARGET)
-    assert beam_search([m.eval() for m in members], words, TARGET, grammar, {"p0"}) == (
-        beam_search(again, words, target, grammar, {"p0"})
+    assert beam_search(Ensemble(members), words, TARGET, grammar, {"p0"}) == (
+        beam_search(Ensemble(again), words, target, grammar, {"p0"})
     )
+
+
+def test_the_stacked_ensemble_steps_as_its_members_do() -> None:
+    members = [random_model(1), random_model(2), random_model(3)]
+    for model in members:
+        fit(model, PAIRS[:64], SOURCE, TARGET, epochs=1, seed=0)
+    ensemble = Ensemble(members)
+    words = torch.tensor([SOURCE.encode(["go", "to", "p1", "then", "p0"])])
+    lengths = torch.tensor([5])
+    tokens = torch.tensor([TARGET.id("F"), TARGET.id("&"), TARGET.id("p1")])  # three beams
+    states, keys, mask, copies, (h, c) = ensemble.encode(words, lengths)
+    assert copies is not None
+    logp, (h1, c1) = ensemble.step(
+        tokens,
+        (h.expand(-1, 3, -1), c.expand(-1, 3, -1)),
+        states.expand(-1, 3, -1, -1),
+        keys.expand(-1, 3, -1, -1),
+        mask.expand(3, -1),
+        copies.expand(3, -1),
+    )
+    expected = []
+    with torch.no_grad():
+        for i, model in enumerate(members):
+            s, k, m, (h0, c0) = model.encode(words, lengths)
+            logits, (h2, c2) = model.decoder.step(
+                tokens,
+                (h0.expand(3, -1), c0.expand(3, -1)),
+                s.expand(3, -1, -1),
+                k.expand(3, -1, -1),
+                m.expand(3, -1),
+                copies.expand(3, -1),
+            )
+            expected.append(torch.log_softmax(logits, dim=-1))
+            assert torch.allclose(h1[i], h2, atol=1e-6) and torch.allclose(c1[i], c2, atol=1e-6)
+    assert torch.allclose(logp, torch.stack(expected).mean(dim=0), atol=1e-5)
+
+
+def test_learning_serves_the_fine_tuned_weights_and_leaves_the_original() -> None:
+    # (the engine's "taught pair comes out first" needs a real model: bench/translate_eval.py)
+    members = [random_model(4), random_model(5)]
+    for model in members:
+        fit(model, PAIRS[:64], SOURCE, TARGET, epochs=1, seed=0)
+    translator = Translator(members, SOURCE, TARGET, {"version": 1})
+    text, props = "guard the fridge", ["fridge"]
+
+    def ranked(t: Translator) -> dict[str, float]:
+        return {c.text: c.log_probability for c in t.translate(text, props, k=5)}
+
+    before = ranked(translator)
+    updated = learn(translator, [(text, parse("G fridge"), props)], PAIRS[:200], max_rounds=3)
+    after = ranked(updated)
+    assert after == ranked(Translator(updated.models, SOURCE, TARGET, {}))  # not stale
+    assert after["G fridge"] > before["G fridge"]
+    assert updated.meta["version"] == 2 and ranked(translator) == before
 
 
 def test_translate_puts_propositions_back_and_refuses_bad_requests(tmp_path: Path) -> None:
@@ -265,7 +326,7 @@ def test_a_model_without_macro_tokens_learns_and_writes_formulas_out() -> None:
     pairs = [p for p in PAIRS if p.pattern in ("visit", "lower_restricted_avoidance")][:32]
     fit(model, pairs, SOURCE, target, epochs=1, seed=0)
     words = SOURCE.encode(["visit", "p0", "and", "p1"])
-    hyps = beam_search([model], words, target, Grammar(target), {"p0", "p1"}, width=3)
+    hyps = beam_search(Ensemble([model]), words, target, Grammar(target), {"p0", "p1"}, width=3)
     assert hyps and not any(t.startswith("#") for h in hyps for t in h.tokens)
 
 

@@ -20,9 +20,10 @@ from dataclasses import dataclass
 import torch
 
 from ling.gltl.formula import MAX_DEPTH
+from translator.ensemble import Ensemble
 from translator.lifting import PLACEHOLDERS
 from translator.macros import COUNTING, DEPTH, END, ITEMS, LENGTH, LISTS, expand
-from translator.model import BOS, EOS, Seq2Seq, Vocabulary
+from translator.model import BOS, EOS, Vocabulary
 
 ARITY = {"!": 1, "X": 1, "F": 1, "G": 1, "&": 2, "|": 2, "->": 2, "U": 2}
 MAX_LENGTH = 120  # the longest corpus formula has 105 prefix tokens
@@ -166,7 +167,7 @@ class Grammar:
 
 @torch.no_grad()
 def beam_search(
-    models: Sequence[Seq2Seq],
+    ensemble: Ensemble,
     source: list[int],
     target_vocab: Vocabulary,
     grammar: Grammar,
@@ -174,20 +175,10 @@ def beam_search(
     width: int = 5,
     max_length: int = MAX_LENGTH,
 ) -> list[Hypothesis]:
-    """The ``width`` best complete formulas for one source sentence, best first.
-
-    With several models (an ensemble trained from different seeds), a token's score is the
-    mean of their log-probabilities (a product of experts): a formula ranks high only where
-    every member finds it likely, which corrects one member's slips."""
+    """The ``width`` best complete formulas for one source sentence, best first, scored by
+    the ensemble's mean log-probability (``ensemble.py``; one model is an ensemble of one)."""
     src = torch.tensor([source], dtype=torch.long)
-    lengths = torch.tensor([len(source)])
-    encoded = []  # per model: states, keys, mask, copies
-    hidden = []  # per model: decoder state (h, c), one row per beam
-    for model in models:
-        model.eval()
-        states, keys, mask, state = model.encode(src, lengths)
-        encoded.append((states, keys, mask, model.copies(src)))
-        hidden.append(state)
+    states, keys, mask, copies, state = ensemble.encode(src, torch.tensor([len(source)]))
     atoms = grammar.atoms(allowed_atoms)
     tokens: list[list[int]] = [[]]
     slots: list[list[int]] = [[1]]
@@ -199,20 +190,14 @@ def beam_search(
     done: set[tuple[str, ...]] = set()
     for _ in range(max_length + 1):
         k = len(tokens)
-        logp = torch.zeros(k, len(target_vocab))
-        for i, (model, (states, keys, mask, copies)) in enumerate(
-            zip(models, encoded, strict=True)
-        ):
-            logits, hidden[i] = model.decoder.step(
-                last,
-                hidden[i],
-                states.expand(k, -1, -1),
-                keys.expand(k, -1, -1),
-                mask.expand(k, -1),
-                None if copies is None else copies.expand(k, -1),
-            )
-            logp += torch.log_softmax(logits, dim=-1)
-        logp /= len(models)
+        logp, state = ensemble.step(
+            last,
+            state,
+            states.expand(-1, k, -1, -1),
+            keys.expand(-1, k, -1, -1),
+            mask.expand(k, -1),
+            None if copies is None else copies.expand(k, -1),
+        )
         room = max_length - torch.tensor(used)
         logp = logp.masked_fill(~grammar.allowed(slots, room, atoms, macros), float("-inf"))
         total = (scores.unsqueeze(1) + logp).view(-1)
@@ -253,6 +238,6 @@ def beam_search(
         tokens, slots, used, macros = next_tokens, next_slots, next_used, next_macros
         scores = torch.tensor(next_scores)
         last = torch.tensor([t[-1] for t in tokens])
-        hidden = [(h[index], c[index]) for h, c in hidden]
+        state = (state[0][:, index], state[1][:, index])
     finished.sort(key=lambda hyp: hyp.log_probability, reverse=True)
     return finished[:width]

@@ -20,6 +20,7 @@ from ling.gltl.formula import Formula, FormulaError, check_limits, normal_form, 
 from ling.gltl.parser import parse_prefix
 from translator.corpus import Pair, lifted_pair, rename
 from translator.decode import Grammar, beam_search
+from translator.ensemble import Ensemble
 from translator.lifting import SYNONYMS, lift
 from translator.model import UNK, Seq2Seq, Vocabulary, parameter_count
 from translator.training import fit, load, source_ids
@@ -65,7 +66,7 @@ class Translator:
         meta: dict[str, Any],
     ) -> None:
         self.models, self.source, self.target, self.meta = models, source, target, meta
-        self.grammar = Grammar(target)
+        self.grammar, self.ensemble = Grammar(target), Ensemble(models)
 
     @property
     def parameters(self) -> int:
@@ -86,7 +87,7 @@ class Translator:
         ids = source_ids(self.source, lifted.tokens) or [self.source.id(UNK)]
         atoms = set(lifted.placeholders) | {"true", "false"}
         width = beam_width(k)
-        hypotheses = beam_search(self.models, ids, self.target, self.grammar, atoms, width=width)
+        hypotheses = beam_search(self.ensemble, ids, self.target, self.grammar, atoms, width=width)
         seen: dict[str, Candidate] = {}
         for hyp in hypotheses:
             formula = normal_form(rename(parse_prefix(" ".join(hyp.tokens)), lifted.placeholders))
@@ -152,4 +153,5 @@ def learn(
                 lr=1e-3,
                 batch_size=_COPIES + _REPLAYED,
             )
+        candidate = Translator(models, translator.source, translator.target, meta)  # restacked
     return candidate
