@@ -47,7 +47,7 @@ class SteppedInTurn(Ensemble):
     def step(
         self,
         token: torch.Tensor,
-        state: tuple[torch.Tensor, ...],
+        state: tuple[torch.Tensor, torch.Tensor],
         states: torch.Tensor,
         keys: torch.Tensor,
         mask: torch.Tensor,

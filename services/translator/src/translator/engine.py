@@ -153,5 +153,5 @@ def learn(
                 lr=1e-3,
                 batch_size=_COPIES + _REPLAYED,
             )
-        candidate = Translator(models, translator.source, translator.target, meta)  # restacked
+        candidate.ensemble = Ensemble(models)  # the stacked weights are copies: restack
     return candidate

@@ -54,7 +54,11 @@ class Ensemble:
     def encode(
         self, source: torch.Tensor, lengths: torch.Tensor
     ) -> tuple[
-        torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None, tuple[torch.Tensor, ...]
+        torch.Tensor,
+        torch.Tensor,
+        torch.Tensor,
+        torch.Tensor | None,
+        tuple[torch.Tensor, torch.Tensor],
     ]:
         """source (B, S), lengths (B,) -> states (M, B, S, H), keys (M, B, S, H), mask (B, S),
         copies (B, S) or None, initial decoder state (h, c) each (M, B, H)."""
@@ -70,7 +74,7 @@ class Ensemble:
     def step(
         self,
         token: torch.Tensor,
-        state: tuple[torch.Tensor, ...],
+        state: tuple[torch.Tensor, torch.Tensor],
         states: torch.Tensor,
         keys: torch.Tensor,
         mask: torch.Tensor,
