@@ -27,7 +27,7 @@ from ling.launcher import Launcher, Service, free_port, router
 from ling.v1 import translator_pb2, translator_pb2_grpc
 from translator.bootstrap import DEFAULT_CHECKPOINT
 from translator.engine import Translator
-from translator.ensemble import Ensemble
+from translator.ensemble import Ensemble, Memory, State
 
 PROPOSITIONS = ["window", "fridge", "oven", "table", "charger"]
 COMMANDS = [
@@ -41,22 +41,23 @@ COMMANDS = [
 
 class SteppedInTurn(Ensemble):
     """The reference: each member's own ``Decoder.step`` in turn, their log-probabilities
-    averaged (the arithmetic of ``Ensemble.step``, one member's dispatch cost at a time)."""
+    averaged (the arithmetic of ``Ensemble.step`` as the members write it: every step reads
+    all their weights, one member's dispatch cost at a time)."""
 
     @torch.no_grad()
-    def step(
-        self,
-        token: torch.Tensor,
-        state: tuple[torch.Tensor, torch.Tensor],
-        states: torch.Tensor,
-        keys: torch.Tensor,
-        mask: torch.Tensor,
-        copies: torch.Tensor | None,
-    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+    def step(self, token: torch.Tensor, state: State, memory: Memory) -> tuple[torch.Tensor, State]:
+        beams, length = len(token), memory.states.shape[1]
+        mask = torch.ones(beams, length, dtype=torch.bool)
+        copies = None if memory.copies is None else memory.copies.expand(beams, -1)
         logp, hs, cs = [], [], []
         for i, model in enumerate(self.models):
             logits, (h, c) = model.decoder.step(
-                token, (state[0][i], state[1][i]), states[i], keys[i], mask, copies
+                token,
+                (state[0][i], state[1][i]),
+                memory.states[i].expand(beams, -1, -1),
+                memory.keys[i].expand(beams, -1, -1),
+                mask,
+                copies,
             )
             logp.append(torch.log_softmax(logits, dim=-1))
             hs.append(h)

@@ -95,34 +95,25 @@ def test_the_stacked_ensemble_steps_as_its_members_do() -> None:
     for model in members:
         fit(model, PAIRS[:64], SOURCE, TARGET, epochs=1, seed=0)
     ensemble = Ensemble(members)
-    words = torch.tensor([SOURCE.encode(["go", "to", "p1", "then", "p0"])])
-    lengths = torch.tensor([5])
+    words = SOURCE.encode(["go", "to", "p1", "then", "p0"])
     tokens = torch.tensor([TARGET.id("F"), TARGET.id("&"), TARGET.id("p1")])  # three beams
-    states, keys, mask, copies, (h, c) = ensemble.encode(words, lengths)
-    assert copies is not None
-    logp, (h1, c1) = ensemble.step(
-        tokens,
-        (h.expand(-1, 3, -1), c.expand(-1, 3, -1)),
-        states.expand(-1, 3, -1, -1),
-        keys.expand(-1, 3, -1, -1),
-        mask.expand(3, -1),
-        copies.expand(3, -1),
-    )
-    expected = []
-    with torch.no_grad():
-        for i, model in enumerate(members):
-            s, k, m, (h0, c0) = model.encode(words, lengths)
-            logits, (h2, c2) = model.decoder.step(
-                tokens,
-                (h0.expand(3, -1), c0.expand(3, -1)),
-                s.expand(3, -1, -1),
-                k.expand(3, -1, -1),
-                m.expand(3, -1),
-                copies.expand(3, -1),
-            )
-            expected.append(torch.log_softmax(logits, dim=-1))
-            assert torch.allclose(h1[i], h2, atol=1e-6) and torch.allclose(c1[i], c2, atol=1e-6)
-    assert torch.allclose(logp, torch.stack(expected).mean(dim=0), atol=1e-5)
+    memory, (h, c) = ensemble.encode(words)
+    state = (h.expand(-1, 3, -1), c.expand(-1, 3, -1))
+    for _ in range(2):  # from the encoder's state, then from a state of the step's own
+        logp, (h1, c1) = ensemble.step(tokens, state, memory)
+        expected = []
+        with torch.no_grad():
+            for i, model in enumerate(members):
+                src = torch.tensor([words]).expand(3, -1)
+                s, k, m, _ = model.encode(src, torch.tensor([5, 5, 5]))
+                logits, (h2, c2) = model.decoder.step(
+                    tokens, (state[0][i], state[1][i]), s, k, m, model.copies(src)
+                )
+                expected.append(torch.log_softmax(logits, dim=-1))
+                assert torch.allclose(h1[i], h2, atol=1e-5)
+                assert torch.allclose(c1[i], c2, atol=1e-5)
+        assert torch.allclose(logp, torch.stack(expected).mean(dim=0), atol=1e-5)
+        state = (h1, c1)
 
 
 def test_learning_serves_the_fine_tuned_weights_and_leaves_the_original() -> None:

@@ -177,8 +177,7 @@ def beam_search(
 ) -> list[Hypothesis]:
     """The ``width`` best complete formulas for one source sentence, best first, scored by
     the ensemble's mean log-probability (``ensemble.py``; one model is an ensemble of one)."""
-    src = torch.tensor([source], dtype=torch.long)
-    states, keys, mask, copies, state = ensemble.encode(src, torch.tensor([len(source)]))
+    memory, state = ensemble.encode(source)
     atoms = grammar.atoms(allowed_atoms)
     tokens: list[list[int]] = [[]]
     slots: list[list[int]] = [[1]]
@@ -189,15 +188,7 @@ def beam_search(
     finished: list[Hypothesis] = []
     done: set[tuple[str, ...]] = set()
     for _ in range(max_length + 1):
-        k = len(tokens)
-        logp, state = ensemble.step(
-            last,
-            state,
-            states.expand(-1, k, -1, -1),
-            keys.expand(-1, k, -1, -1),
-            mask.expand(k, -1),
-            None if copies is None else copies.expand(k, -1),
-        )
+        logp, state = ensemble.step(last, state, memory)
         room = max_length - torch.tensor(used)
         logp = logp.masked_fill(~grammar.allowed(slots, room, atoms, macros), float("-inf"))
         total = (scores.unsqueeze(1) + logp).view(-1)

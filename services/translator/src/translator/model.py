@@ -60,13 +60,16 @@ class Encoder(nn.Module):
     ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
         """source (B, S) ids, lengths (B,) -> states (B, S, H), (h, c) each (1, B, H)."""
         embedded = self.dropout(self.embed(source))
-        packed = nn.utils.rnn.pack_padded_sequence(
-            embedded, lengths.cpu(), batch_first=True, enforce_sorted=False
-        )
-        out, (h, c) = self.rnn(packed)
-        states, _ = nn.utils.rnn.pad_packed_sequence(
-            out, batch_first=True, total_length=source.shape[1]
-        )
+        if bool((lengths == source.shape[1]).all()):  # no padding (one command): no packing
+            states, (h, c) = self.rnn(embedded)
+        else:
+            packed = nn.utils.rnn.pack_padded_sequence(
+                embedded, lengths.cpu(), batch_first=True, enforce_sorted=False
+            )
+            out, (h, c) = self.rnn(packed)
+            states, _ = nn.utils.rnn.pad_packed_sequence(
+                out, batch_first=True, total_length=source.shape[1]
+            )
         # join the two directions' final states: (2, B, H/2) -> (1, B, H)
         h = torch.cat((h[0], h[1]), dim=-1).unsqueeze(0)
         c = torch.cat((c[0], c[1]), dim=-1).unsqueeze(0)
