@@ -13,6 +13,7 @@ parameters and the service's resident memory after the run.
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import sys
 import time
@@ -40,7 +41,7 @@ COMMANDS = [
 
 
 class SteppedInTurn(Ensemble):
-    """The reference: each member's own ``Decoder.step`` in turn, their log-probabilities
+    """The reference: each member's own ``Decoder.step`` in turn, their probabilities
     averaged (the arithmetic of ``Ensemble.step`` as the members write it: every step reads
     all their weights, one member's dispatch cost at a time)."""
 
@@ -62,7 +63,8 @@ class SteppedInTurn(Ensemble):
             logp.append(torch.log_softmax(logits, dim=-1))
             hs.append(h)
             cs.append(c)
-        return torch.stack(logp).mean(dim=0), (torch.stack(hs), torch.stack(cs))
+        mixture = torch.logsumexp(torch.stack(logp), dim=0) - math.log(len(self))
+        return mixture, (torch.stack(hs), torch.stack(cs))
 
 
 def timed(call: Callable[[str], object], rounds: int) -> list[float]:

@@ -112,7 +112,8 @@ def test_the_stacked_ensemble_steps_as_its_members_do() -> None:
                 expected.append(torch.log_softmax(logits, dim=-1))
                 assert torch.allclose(h1[i], h2, atol=1e-5)
                 assert torch.allclose(c1[i], c2, atol=1e-5)
-        assert torch.allclose(logp, torch.stack(expected).mean(dim=0), atol=1e-5)
+        mixture = torch.stack(expected).exp().mean(dim=0).log()
+        assert torch.allclose(logp, mixture, atol=1e-5)
         state = (h1, c1)
 
 

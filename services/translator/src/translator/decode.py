@@ -176,7 +176,7 @@ def beam_search(
     max_length: int = MAX_LENGTH,
 ) -> list[Hypothesis]:
     """The ``width`` best complete formulas for one source sentence, best first, scored by
-    the ensemble's mean log-probability (``ensemble.py``; one model is an ensemble of one)."""
+    their log-probability under the ensemble (``ensemble.py``; one model is one member)."""
     memory, state = ensemble.encode(source)
     atoms = grammar.atoms(allowed_atoms)
     tokens: list[list[int]] = [[]]

@@ -3,8 +3,9 @@
 Lifts the text (``lifting.py``), decodes with the grammar-constrained beam of the ensemble
 (``decode.py``), puts the propositions back, and returns candidates unique after canonical
 printing of their normal form (``a & b`` and ``b & a`` are one candidate), best first, each
-with its score: the members' mean log-probability. Text that names no allowed proposition still
-gets candidates, over ``true`` and ``false`` only, with low scores: never an error.
+with its score: its log-probability under the members' mixture. Text that names no allowed
+proposition still gets candidates, over ``true`` and ``false`` only, with low scores: never
+an error.
 """
 
 from __future__ import annotations

@@ -16,6 +16,7 @@ inference on one command at a time: training and fine-tuning work on the members
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -38,9 +39,12 @@ class Memory:
 
 
 class Ensemble:
-    """Members of one configuration (one checkpoint's), decoded together: a token's score is
-    the mean of the members' log-probabilities (a product of experts), so a formula ranks
-    high only where every member finds it likely."""
+    """Members of one configuration (one checkpoint's), decoded together: a token's
+    probability is the mean of the members' (a mixture), so a candidate's score is its
+    log-probability under one distribution. Against the mean of the members'
+    log-probabilities (a product of experts), top-1 by sentence was a pair higher in four of
+    nine runs (three splits, two to four members), the same in three, a pair lower in two
+    (docs/benchmarks.md)."""
 
     def __init__(self, models: Sequence[Seq2Seq]) -> None:
         if not models:
@@ -104,7 +108,7 @@ class Ensemble:
     @torch.no_grad()
     def step(self, token: torch.Tensor, state: State, memory: Memory) -> tuple[torch.Tensor, State]:
         """token (K,) the last token of K beams, state (h, c) each (M, K, H) -> log-probabilities
-        (K, V), the members' mean, and the new state."""
+        (K, V) of the members' mean probabilities, and the new state."""
         h, c = state
         query = torch.baddbmm(self.b_query, h, self.w_query)  # (M, K, H)
         energy = torch.tanh(memory.keys.unsqueeze(1) + query.unsqueeze(2))  # (M, K, S, H)
@@ -120,4 +124,5 @@ class Ensemble:
             mass = torch.zeros_like(logits).scatter_add(2, index, weights)
             mass[..., 0] = 0.0  # positions naming no target token
             logits = logits + self.copy_weight * mass
-        return torch.log_softmax(logits, dim=-1).mean(dim=0), (h, c)
+        members = torch.log_softmax(logits, dim=-1)
+        return torch.logsumexp(members, dim=0) - math.log(len(self)), (h, c)
