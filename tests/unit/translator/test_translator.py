@@ -337,20 +337,22 @@ def test_the_same_seed_trains_the_same_model() -> None:
         assert torch.equal(a, b)
 
 
-def test_ensemble_members_train_in_parallel_as_their_seeds_do_alone() -> None:
+def test_ensemble_members_train_in_processes_as_their_seeds_do_alone() -> None:
+    # three members: on two cores, one process trains two of them in turn
     pairs = [p for p in corpus() if len(p.target) < 8][:40]
     lines: list[str] = []
     members, source, _ = train_ensemble(
-        pairs, 2, epochs=1, seed=3, progress=lines.append, embedding=8, hidden=8
+        pairs, 3, epochs=1, seed=3, progress=lines.append, embedding=8, hidden=8
     )
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # as a member trains
     try:
-        alone, alone_source, _ = train(pairs, epochs=1, seed=4, embedding=8, hidden=8)
+        alone = [train(pairs, epochs=1, seed=seed, embedding=8, hidden=8) for seed in (4, 5)]
     finally:
         torch.set_num_threads(threads)
-    assert source.tokens == alone_source.tokens
-    for a, b in zip(members[1].state_dict().values(), alone.state_dict().values(), strict=True):
-        assert torch.equal(a, b)
+    for member, (model, alone_source, _) in zip(members[1:], alone, strict=True):
+        assert source.tokens == alone_source.tokens
+        for a, b in zip(member.state_dict().values(), model.state_dict().values(), strict=True):
+            assert torch.equal(a, b)
     assert not torch.equal(members[0].decoder.out.weight, members[1].decoder.out.weight)
-    assert sorted(line.split(":")[0] for line in lines) == ["member 1/2", "member 2/2"]
+    assert sorted(line.split(":")[0] for line in lines) == [f"member {i}/3" for i in (1, 2, 3)]

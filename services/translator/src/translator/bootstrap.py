@@ -2,9 +2,9 @@
 
     python -m translator.bootstrap [--out var/translator/model.pt] [--epochs 50] [--members 2]
 
-The members of the ensemble train in parallel processes; progress is printed per epoch and
-member. On 2 CPU cores it takes about three minutes. The checkpoint holds every member's
-weights, both vocabularies and the configuration; the service loads it at start.
+The members of the ensemble train in parallel processes, one per core; progress is printed
+per epoch and member. On 2 CPU cores it takes about three minutes. The checkpoint holds every
+member's weights, both vocabularies and the configuration; the service loads it at start.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def main() -> None:
         "--members",
         type=int,
         default=MEMBERS,
-        help=f"models in the ensemble, trained in parallel processes (default {MEMBERS})",
+        help=f"models in the ensemble, trained in one process per core (default {MEMBERS})",
     )
     args = parser.parse_args()
     bootstrap(args.out, args.epochs, args.seed, members=args.members)

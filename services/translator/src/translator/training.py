@@ -1,8 +1,8 @@
 """Training the translator: from scratch on the corpus, or fine-tuning with replay.
 
 Teacher forcing with cross-entropy (label-smoothed), Adam, gradient clipping; fixed seeds. A
-new model is an ensemble of members trained in parallel processes from different seeds
-(``decode.beam_search`` averages them). Progress goes to a callback (the command line prints
+new model is an ensemble of members trained from different seeds in parallel processes, one
+per core (``ensemble.py`` averages them). Progress goes to a callback (the command line prints
 it). A checkpoint holds every member's weights, both vocabularies and the model configuration,
 and loads with ``weights_only=True``.
 """
@@ -33,7 +33,7 @@ from translator.model import BOS, EOS, PAD, ModelConfig, Seq2Seq, Vocabulary
 Progress = Callable[[str], None]
 
 #: Members of a new model's ensemble (``train_ensemble``): two, one per core of the target
-#: machine (docs/translator.md: what it adds).
+#: machine (docs/translator.md: what more would add).
 MEMBERS = 2
 #: Label smoothing of new models (``fit``).
 LABEL_SMOOTHING = 0.1
@@ -172,9 +172,10 @@ def train_ensemble(
     **options: Any,
 ) -> tuple[list[Seq2Seq], Vocabulary, Vocabulary]:
     """``members`` models trained as ``train`` does, with seeds ``seed``, ``seed + 1``, ...,
-    each in its own process with one torch thread (two members take the time of one on two
-    cores); with ``members=1``, in this process. Progress lines name their member. A member
-    that fails or dies fails the whole; members stop when this process dies."""
+    shared among one process per core (one torch thread each: two members on two cores take
+    the time of one, four the time of two); with ``members=1``, in this process. Progress lines
+    name their member. A member that fails or a process that dies fails the whole; the
+    processes stop when this one dies."""
     if members < 1:
         raise ValueError(f"an ensemble needs at least one member, not {members}")
     if members == 1:
@@ -184,15 +185,25 @@ def train_ensemble(
     messages: multiprocessing.Queue[tuple[str, int, str]] = context.Queue()
     trained: dict[int, Path] = {}
     report = progress is not None
+    processes = min(members, len(os.sched_getaffinity(0)))
     with tempfile.TemporaryDirectory(prefix="translator-train-") as folder:
         workers = [
             context.Process(
-                target=_train_member,
-                args=(messages, i, Path(folder), list(pairs), epochs, seed + i, report, options),
-                name=f"translator-train-{i + 1}",
+                target=_train_members,
+                args=(
+                    messages,
+                    list(range(first, members, processes)),
+                    Path(folder),
+                    list(pairs),
+                    epochs,
+                    seed,
+                    report,
+                    options,
+                ),
+                name=f"translator-train-{first + 1}",
                 daemon=True,
             )
-            for i in range(members)
+            for first in range(processes)
         ]
         try:
             for worker in workers:
@@ -201,8 +212,8 @@ def train_ensemble(
                 try:
                     kind, member, body = messages.get(timeout=1.0)
                 except queue.Empty:
-                    for i, worker in enumerate(workers):
-                        if worker.exitcode not in (None, 0) and i not in trained:
+                    for worker in workers:
+                        if worker.exitcode not in (None, 0):
                             raise RuntimeError(  # killed, say by the out-of-memory killer
                                 f"{worker.name} died with exit code {worker.exitcode}"
                             ) from None
@@ -226,9 +237,9 @@ def train_ensemble(
     return models, source, target
 
 
-def _train_member(
+def _train_members(
     messages: multiprocessing.Queue[tuple[str, int, str]],
-    member: int,
+    members: list[int],
     folder: Path,
     pairs: list[Pair],
     epochs: int,
@@ -236,9 +247,9 @@ def _train_member(
     report: bool,
     options: dict[str, Any],
 ) -> None:
-    """One ensemble member, in a child process: its checkpoint goes to a file in ``folder``
-    (only the path crosses the queue), or the traceback if training failed. It exits if its
-    parent dies (a SIGKILL leaves no one to stop it)."""
+    """Ensemble members one after another, in a child process: each checkpoint goes to a file
+    in ``folder`` (only the path crosses the queue), or the traceback if training failed. It
+    exits if its parent dies (a SIGKILL leaves no one to stop it)."""
 
     def orphaned() -> None:
         parent = multiprocessing.parent_process()
@@ -248,19 +259,21 @@ def _train_member(
 
     threading.Thread(target=orphaned, name="watch-parent", daemon=True).start()
     torch.set_num_threads(1)
-    try:
-        model, source, target = train(
-            pairs,
-            epochs,
-            seed,
-            (lambda line: messages.put(("progress", member, line))) if report else None,
-            **options,
-        )
-        out = folder / f"member-{member + 1}.pt"
-        save(out, [model], source, target, {})
-        messages.put(("done", member, str(out)))
-    except Exception:
-        messages.put(("failed", member, traceback.format_exc()))
+    for member in members:
+
+        def progress(line: str, member: int = member) -> None:
+            messages.put(("progress", member, line))
+
+        try:
+            model, source, target = train(
+                pairs, epochs, seed + member, progress if report else None, **options
+            )
+            out = folder / f"member-{member + 1}.pt"
+            save(out, [model], source, target, {})
+            messages.put(("done", member, str(out)))
+        except Exception:
+            messages.put(("failed", member, traceback.format_exc()))
+            return
 
 
 def save(
