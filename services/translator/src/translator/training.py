@@ -55,15 +55,16 @@ def vocabularies(pairs: Sequence[Pair]) -> tuple[Vocabulary, Vocabulary]:
 def batches(
     pairs: Sequence[Pair], source: Vocabulary, target: Vocabulary, size: int, rng: random.Random
 ) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]]:
-    # Batches of similar target length (a few formulas are 100 tokens long, most under 20),
-    # in random order: padding would otherwise multiply the decoder's steps.
+    # Batches of similar source length (within 3 tokens) and, among those, of similar target
+    # length, in random order: commands run from 2 to 75 words, and sorted by target alone
+    # they were padded to three times their mean (an epoch took 1.36 times as long).
     # The model learns counting and list formulas as the macros (``macros.py``) its vocabulary
     # has (checkpoints from before them, or with the one-token-per-count #ge3 kind, have none).
     macros = tuple(m for m in MACROS if m in target.ids)
     atoms = (*PLACEHOLDERS, "true", "false")
     order = [(p.source, compress(p.target, atoms, macros)) for p in pairs]
     rng.shuffle(order)
-    order.sort(key=lambda p: len(p[1]))
+    order.sort(key=lambda p: (len(p[0]) // 3, len(p[1])))
     chunks = [order[start : start + size] for start in range(0, len(order), size)]
     rng.shuffle(chunks)
     out = []
