@@ -48,7 +48,7 @@ bench: setup var/translator/model.pt
 	$(BIN)/python bench/session_latency.py
 	$(BIN)/python bench/translator_service.py
 
-# The translator's bootstrap model (about 3 minutes on 2 cores), trained from the shared corpus.
+# The translator's bootstrap model (about 2 minutes on 2 cores), trained from the shared corpus.
 model: setup
 	$(BIN)/python -m translator.bootstrap --out var/translator/model.pt
 
