@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -223,6 +225,21 @@ def test_language_feedback_through_the_subtree_filter() -> None:
     before = learner.reward[-1]
     learner.instruct(said["go to the fridge"])  # now a leader: raised by theta |r|
     assert learner.reward[-1] == pytest.approx(before * 1.5)
+
+
+def test_an_instruction_raises_each_reading_by_its_likelihood() -> None:
+    # Two orders of one patrol, both leading: the translator finds the second 140 times less
+    # likely, so it gains 1/140 of the first's raise (the seed raises both alike, and a
+    # leader's raise compounds with every instruction).
+    candidates = formulas("G F (window & F fridge)", "G F (fridge & F window)")
+    learner = Language(env=LIVING_ROOM, formulas=candidates, candidates=candidates, seed=0)
+    learner.reward[:] = [2.0, 2.0]
+    named = learner.instruct(candidates, [math.log(0.56), math.log(0.004)])
+    assert named == candidates
+    assert learner.reward[0] == pytest.approx(2.0 + 0.5 * 2.0)
+    assert learner.reward[1] == pytest.approx(2.0 + 0.5 * 2.0 / 140)
+    learner.instruct(candidates)  # no probabilities: alike, as the seed
+    assert learner.reward.tolist() == pytest.approx([4.5, 1.5 * (2.0 + 1.0 / 140)])
 
 
 def test_an_instruction_does_not_revive_a_rejected_hypothesis() -> None:

@@ -357,8 +357,10 @@ class SessionManager:
             elif understood.kind == Kind.BLAME:
                 value = -1.0
             else:
-                formulas = understood.formulas
-                runner.call(lambda s: s.instruct(formulas, step), self.teaching.robot_timeout)
+                runner.call(
+                    lambda s: s.instruct(understood.formulas, step, understood.log_probabilities),
+                    self.teaching.robot_timeout,
+                )
                 return runner.snapshot
         assert value is not None
         signal = value

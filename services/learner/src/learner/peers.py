@@ -48,6 +48,7 @@ class Understood:
 
     kind: Kind
     formulas: list[Formula]  # best first
+    log_probabilities: list[float]  # of the formulas, under the translator's model
 
 
 @dataclass(frozen=True)
@@ -107,7 +108,9 @@ class TranslatorClient:
         with _calling("translator"):
             response = self._stub.Translate(request, timeout=self.timeout)
         kind = _KINDS.get(response.kind, Kind.INSTRUCTION)
-        return Understood(kind, readable(c.formula for c in response.candidates))
+        read = [(readable([c.formula]), c.log_probability) for c in response.candidates]
+        kept = [(found[0], score) for found, score in read if found]
+        return Understood(kind, [f for f, _ in kept], [score for _, score in kept])
 
 
 class KnowledgeClient:

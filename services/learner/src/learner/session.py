@@ -214,10 +214,19 @@ class TeachingSession:
         self.learner.feedback(value)
         self.feedback_count += 1
 
-    def instruct(self, translations: Sequence[Formula], about_step: int = 0) -> list[Formula]:
-        """An instruction's translations; those that passed the sub-tree filter are returned."""
+    def instruct(
+        self,
+        translations: Sequence[Formula],
+        about_step: int = 0,
+        log_probabilities: Sequence[float] | None = None,
+    ) -> list[Formula]:
+        """An instruction's translations, best first, and their log-probabilities if known;
+        those that passed the sub-tree filter are returned."""
         self._check_feedback(about_step)
-        named = self.learner.instruct([normal_form(f) for f in translations])  # as in create
+        named = self.learner.instruct(
+            [normal_form(f) for f in translations],
+            log_probabilities,  # normal form as in create
+        )
         for formula in named:
             self.sources.setdefault(to_infix(formula), "instruction")
         self.feedback_count += 1

@@ -11,10 +11,21 @@ hypothesis outside the believed set gains theta, where the seed sets its reward 
 seed's reset revives a formula that feedback has rejected whenever a mistranslation names it:
 in the demo, "go to the window without touching the oven" said again as an instruction kept
 bringing back its mistranslation ``F oven U window``, which was then learned.
+
+A second departure: each named formula's raise is weighted by its translation's probability
+relative to the likeliest named one (1 for that one: the seed's raise), when the translator
+gives probabilities. The seed raises all top q alike, and a leader's raise compounds: in the
+demo's patrol round ("go between the window and the fridge") the third translation,
+``G F (fridge & F window)`` at probability 0.004 against 0.56 for the right order, led early,
+and 44 instructions multiplied its lead to 1e7, which feedback never overturned. Replayed
+offline over the demo's six rounds, 100 simulated trainers each (``bench/instructions.py``),
+the weighted raise learned 573 of 600 rounds exactly in 6.8 episodes on average, the seed's
+510 in 8.4 (the patrol: 100 against 86).
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -43,9 +54,18 @@ class Language(Votes):
         super().__post_init__()
         self.filter = subtree_filter(self.candidates)
 
-    def instruct(self, translations: Sequence[Formula]) -> list[Formula]:
-        """Take an instruction's top q translations; returns those that passed the filter."""
-        named = [f for f in dict.fromkeys(translations) if f in self.filter]
+    def instruct(
+        self, translations: Sequence[Formula], log_probabilities: Sequence[float] | None = None
+    ) -> list[Formula]:
+        """Take an instruction's top q translations, best first, and their log-probabilities
+        if known (else all alike, as the seed); returns those that passed the filter."""
+        scores = [0.0] * len(translations) if log_probabilities is None else log_probabilities
+        likeliest: dict[Formula, float] = {}
+        for formula, score in zip(translations, scores, strict=True):
+            if formula in self.filter:
+                likeliest[formula] = max(score, likeliest.get(formula, -math.inf))
+        named = list(likeliest)
+        best = max(likeliest.values(), default=0.0)
         leaders = set(self.leaders().tolist())
         index = {f: i for i, f in enumerate(self.formulas)}
         new = [f for f in named if f not in index]
@@ -53,13 +73,13 @@ class Language(Votes):
             self._add(new)
             index = {f: i for i, f in enumerate(self.formulas)}
         for formula in named:
-            i = index[formula]
+            i, raise_ = index[formula], self.discount * math.exp(likeliest[formula] - best)
             if i in leaders:
-                self.reward[i] += self.discount * abs(self.reward[i])
+                self.reward[i] += raise_ * abs(self.reward[i])
             elif formula in new:
-                self.reward[i] = self.discount
+                self.reward[i] = raise_
             else:
-                self.reward[i] += self.discount
+                self.reward[i] += raise_
         return named
 
     def _add(self, formulas: list[Formula]) -> None:
