@@ -46,6 +46,7 @@ bench: setup var/translator/model.pt
 	$(BIN)/python bench/robot_sim.py
 	$(BIN)/python bench/knowledge_lookup.py
 	$(BIN)/python bench/session_latency.py
+	$(BIN)/python bench/instructions.py
 	$(BIN)/python bench/translator_service.py
 
 # The translator's bootstrap model (about 2 minutes on 2 cores), trained from the shared corpus.

@@ -8,6 +8,7 @@ asks (sec. 4.3.7).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from learner.algorithms.base import Finish, Learner
@@ -23,8 +24,14 @@ class Episode:
 
 
 def run_episode(
-    learner: Learner, trainer: SimulatedTrainer, start: Cell, max_steps: int
+    learner: Learner,
+    trainer: SimulatedTrainer,
+    start: Cell,
+    max_steps: int,
+    after_blame: Callable[[], None] | None = None,
 ) -> Episode:
+    """One episode; ``after_blame`` is called after each blame the learner hears (a trainer
+    who may then say the task again, Alg. 7)."""
     learner.begin_episode(start)
     trainer.start_episode(start)
     perfect, feedback, steps = True, 0, 0
@@ -37,13 +44,19 @@ def run_episode(
         if said is not None:
             learner.feedback(said.value)
             feedback += 1
+            if said.value < 0 and after_blame is not None:
+                after_blame()
         steps += 1
     learner.end_episode()
     return Episode(perfect, feedback, steps)
 
 
 def finish_lesson(
-    learner: Learner, trainer: SimulatedTrainer, max_steps: int, max_episodes: int = 20
+    learner: Learner,
+    trainer: SimulatedTrainer,
+    max_steps: int,
+    max_episodes: int = 20,
+    after_blame: Callable[[], None] | None = None,
 ) -> tuple[Finish, int]:
     """The finish signal, then the restarts the learner asks for; (result, feedback given)."""
     feedback = 0
@@ -51,6 +64,6 @@ def finish_lesson(
     for _ in range(max_episodes):
         if result.done or result.restart is None:
             break
-        feedback += run_episode(learner, trainer, result.restart, max_steps).feedback
+        feedback += run_episode(learner, trainer, result.restart, max_steps, after_blame).feedback
         result = learner.finish()
     return result, feedback

@@ -1,0 +1,145 @@
+"""Instructions in a teaching session: the seed's raise against the likelihood-weighted one.
+
+Replays the teaching demo's rounds for kuri-1 (``ling.demo.MISSIONS``) offline, without the
+services: each round's session is built as the learner service builds it
+(``TeachingSession.create`` over basic knowledge and what the robot learned in the earlier
+rounds, the bootstrap translator's top 5 translations of the command, in process, and the
+earlier rounds' formulas as what knowledge proposes), and taught by the demo's simulated
+trainer (theta 0.327; after a blame, with probability 0.15, the command said again, its top 3
+translations an instruction, Alg. 7). The demo caps a round at 30 episodes before the finish
+signal. Two rules side by side, with the same trainers' seeds: the seed's (every named
+translation raised alike) and the service's (each raised by its probability relative to the
+likeliest named one, ``learner.algorithms.language``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import random
+import statistics
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from learner.algorithms.language import Language
+from learner.algorithms.simulation import finish_lesson, run_episode
+from learner.session import Task, TeachingSession
+from ling.demo import EPISODE_STEPS, INSTRUCT, MAX_EPISODES, MISSIONS, THETA, undecided_starts
+from ling.env import LIVING_ROOM
+from ling.gltl.formula import Formula, normal_form
+from ling.gltl.parser import parse
+from ling.gltl.solve import solve
+from ling.gltl.templates import basic_knowledge
+from ling.trainers import SimulatedTrainer
+from translator.bootstrap import DEFAULT_CHECKPOINT
+from translator.engine import Translator
+
+RULES = ("the seed's: all alike", "weighted by probability")
+TOP_P, TOP_Q, TOP_K = 5, 3, 3  # the learner service's defaults (learner.config)
+
+
+@dataclass(frozen=True)
+class Translated:
+    formulas: list[Formula]  # best first, in normal form
+    log_probabilities: list[float]
+
+
+@dataclass(frozen=True)
+class Lesson:
+    exact: bool
+    episodes: int
+    feedback: int  # evaluative signals and instructions
+
+
+def teach(
+    command: str,
+    target: Formula,
+    learned: Sequence[Formula],
+    translated: Translated,
+    weighted: bool,
+    seed: int,
+) -> Lesson:
+    """One round, as the demo teaches it."""
+    known = [*basic_knowledge(LIVING_ROOM.propositions), *learned]
+    task = Task(f"bench-{seed}", "kuri-1", command, "ann", "demo", False, True, 0.0)
+    session = TeachingSession.create(
+        task,
+        LIVING_ROOM,
+        (0, 0),
+        0,
+        known,
+        translated.formulas[:TOP_P],
+        [(f, 0.0) for f in learned[-TOP_K:]],
+    )
+    learner = session.learner
+    assert isinstance(learner, Language)
+    solution = solve(target, LIVING_ROOM)
+    rng = random.Random(seed)
+    trainer = SimulatedTrainer(solution, theta=THETA, seed=rng.randrange(1 << 30))
+    said = 0
+
+    def after_blame() -> None:
+        nonlocal said
+        if rng.random() < INSTRUCT:
+            said += 1
+            probabilities = translated.log_probabilities[:TOP_Q] if weighted else None
+            learner.instruct(translated.formulas[:TOP_Q], probabilities)
+
+    starts = undecided_starts(solution)
+    feedback = episodes = 0
+    while episodes < MAX_EPISODES and not trainer.wants_finish:
+        episodes += 1
+        start = rng.choice(starts)
+        feedback += run_episode(learner, trainer, start, EPISODE_STEPS, after_blame).feedback
+        trainer.end_episode()
+    result, more = finish_lesson(learner, trainer, EPISODE_STEPS, after_blame=after_blame)
+    exact = list(result.learned) == [normal_form(target)]
+    return Lesson(exact, episodes + learner.restarts, feedback + more + said)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--trainers", type=int, default=100, help="seeds per round and rule")
+    parser.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT)
+    args = parser.parse_args()
+    translator = Translator.load(args.checkpoint)
+    rounds = [(command, parse(target)) for _, steps in MISSIONS for command, target in steps]
+    names = sorted(LIVING_ROOM.propositions)
+    print(f"{len(rounds)} rounds of the demo, {args.trainers} simulated trainers each")
+    print("| round | rule | exact | episodes (mean) | feedback (mean) | seconds so far |")
+    print("|---|---|---:|---:|---:|---:|")
+    taught: dict[str, list[Lesson]] = {rule: [] for rule in RULES}
+    seconds = dict.fromkeys(RULES, 0.0)
+    learned: list[Formula] = []
+    for command, target in rounds:
+        candidates = translator.translate(command, names, k=TOP_P)
+        translated = Translated(
+            [c.formula for c in candidates], [c.log_probability for c in candidates]
+        )
+        for rule in RULES:
+            started = time.perf_counter()
+            lessons = [
+                teach(command, target, learned, translated, rule != RULES[0], seed)
+                for seed in range(args.trainers)
+            ]
+            seconds[rule] += time.perf_counter() - started
+            taught[rule] += lessons
+            print(f"| {command} | {rule} | {summary(lessons)} | {seconds[rule]:.1f} |", flush=True)
+        learned.append(normal_form(target))
+    for rule, lessons in taught.items():
+        print(f"| all rounds | {rule} | {summary(lessons)} | {seconds[rule]:.1f} |")
+    ratio = sum(x.episodes for x in taught[RULES[0]]) / sum(x.episodes for x in taught[RULES[1]])
+    print(f"episodes, the seed's rule / the weighted one: {ratio:.2f}x")
+
+
+def summary(lessons: list[Lesson]) -> str:
+    """Exact rounds, mean episodes and mean feedback, as table cells."""
+    exact = sum(lesson.exact for lesson in lessons)
+    episodes = statistics.mean(lesson.episodes for lesson in lessons)
+    feedback = statistics.mean(lesson.feedback for lesson in lessons)
+    return f"{exact}/{len(lessons)} | {episodes:.1f} | {feedback:.1f}"
+
+
+if __name__ == "__main__":
+    main()
