@@ -337,8 +337,11 @@ def test_the_same_seed_trains_the_same_model() -> None:
         assert torch.equal(a, b)
 
 
-def test_ensemble_members_train_in_processes_as_their_seeds_do_alone() -> None:
-    # three members: on two cores, one process trains two of them in turn
+def test_ensemble_members_train_in_processes_as_their_seeds_do_alone(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # three members on two cores: one process trains two of them in turn
+    monkeypatch.setattr("translator.training.cores", lambda: 2)
     pairs = [p for p in corpus() if len(p.target) < 8][:40]
     lines: list[str] = []
     members, source, _ = train_ensemble(

@@ -55,9 +55,10 @@ def vocabularies(pairs: Sequence[Pair]) -> tuple[Vocabulary, Vocabulary]:
 def batches(
     pairs: Sequence[Pair], source: Vocabulary, target: Vocabulary, size: int, rng: random.Random
 ) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]]:
-    # Batches of similar source length (within 3 tokens) and, among those, of similar target
-    # length, in random order: commands run from 2 to 75 words, and sorted by target alone
-    # they were padded to three times their mean (an epoch took 1.36 times as long).
+    # Pairs sorted by source length (in buckets of 3 tokens) and, within a bucket, by target
+    # length, cut into batches taken in random order: commands run from 2 to 75 words, and
+    # sorted by target alone they were padded to three times their mean (an epoch took 1.36
+    # times as long).
     # The model learns counting and list formulas as the macros (``macros.py``) its vocabulary
     # has (checkpoints from before them, or with the one-token-per-count #ge3 kind, have none).
     macros = tuple(m for m in MACROS if m in target.ids)
@@ -164,6 +165,13 @@ def train(
     return model, source, target
 
 
+def cores() -> int:
+    """The cores this process may run on (all of the machine's where the system cannot say)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def train_ensemble(
     pairs: Sequence[Pair],
     members: int = MEMBERS,
@@ -186,7 +194,7 @@ def train_ensemble(
     messages: multiprocessing.Queue[tuple[str, int, str]] = context.Queue()
     trained: dict[int, Path] = {}
     report = progress is not None
-    processes = min(members, len(os.sched_getaffinity(0)))
+    processes = min(members, cores())
     with tempfile.TemporaryDirectory(prefix="translator-train-") as folder:
         workers = [
             context.Process(
