@@ -22,7 +22,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from learner.algorithms.language import Language
 from learner.algorithms.simulation import finish_lesson, run_episode
 from learner.session import Task, TeachingSession
 from ling.demo import EPISODE_STEPS, INSTRUCT, MAX_EPISODES, MISSIONS, THETA, undecided_starts
@@ -41,8 +40,15 @@ TOP_P, TOP_Q, TOP_K = 5, 3, 3  # the learner service's defaults (learner.config)
 
 @dataclass(frozen=True)
 class Translated:
-    formulas: list[Formula]  # best first, in normal form
+    formulas: list[Formula]  # best first
     log_probabilities: list[float]
+
+    @classmethod
+    def of(cls, translator: Translator, command: str, k: int) -> Translated:
+        """The top k, as the service decodes them (a beam of k + 2: the top 3 of a request for
+        5 need not be those of a request for 3)."""
+        candidates = translator.translate(command, sorted(LIVING_ROOM.propositions), k=k)
+        return cls([c.formula for c in candidates], [c.log_probability for c in candidates])
 
 
 @dataclass(frozen=True)
@@ -57,10 +63,12 @@ def teach(
     target: Formula,
     learned: Sequence[Formula],
     translated: Translated,
+    instruction: Translated,
     weighted: bool,
     seed: int,
 ) -> Lesson:
-    """One round, as the demo teaches it."""
+    """One round, as the demo teaches it: ``translated`` makes hypotheses, ``instruction`` is
+    what the command said again translates to."""
     known = [*basic_knowledge(LIVING_ROOM.propositions), *learned]
     task = Task(f"bench-{seed}", "kuri-1", command, "ann", "demo", False, True, 0.0)
     session = TeachingSession.create(
@@ -69,11 +77,10 @@ def teach(
         (0, 0),
         0,
         known,
-        translated.formulas[:TOP_P],
+        translated.formulas,
         [(f, 0.0) for f in learned[-TOP_K:]],
     )
     learner = session.learner
-    assert isinstance(learner, Language)
     solution = solve(target, LIVING_ROOM)
     rng = random.Random(seed)
     trainer = SimulatedTrainer(solution, theta=THETA, seed=rng.randrange(1 << 30))
@@ -83,8 +90,8 @@ def teach(
         nonlocal said
         if rng.random() < INSTRUCT:
             said += 1
-            probabilities = translated.log_probabilities[:TOP_Q] if weighted else None
-            learner.instruct(translated.formulas[:TOP_Q], probabilities)
+            probabilities = instruction.log_probabilities if weighted else None
+            session.instruct(instruction.formulas, 0, probabilities)
 
     starts = undecided_starts(solution)
     feedback = episodes = 0
@@ -105,7 +112,6 @@ def main() -> None:
     args = parser.parse_args()
     translator = Translator.load(args.checkpoint)
     rounds = [(command, parse(target)) for _, steps in MISSIONS for command, target in steps]
-    names = sorted(LIVING_ROOM.propositions)
     print(f"{len(rounds)} rounds of the demo, {args.trainers} simulated trainers each")
     print("| round | rule | exact | episodes (mean) | feedback (mean) | seconds so far |")
     print("|---|---|---:|---:|---:|---:|")
@@ -113,14 +119,12 @@ def main() -> None:
     seconds = dict.fromkeys(RULES, 0.0)
     learned: list[Formula] = []
     for command, target in rounds:
-        candidates = translator.translate(command, names, k=TOP_P)
-        translated = Translated(
-            [c.formula for c in candidates], [c.log_probability for c in candidates]
-        )
+        translated = Translated.of(translator, command, TOP_P)
+        instruction = Translated.of(translator, command, TOP_Q)
         for rule in RULES:
             started = time.perf_counter()
             lessons = [
-                teach(command, target, learned, translated, rule != RULES[0], seed)
+                teach(command, target, learned, translated, instruction, rule != RULES[0], seed)
                 for seed in range(args.trainers)
             ]
             seconds[rule] += time.perf_counter() - started

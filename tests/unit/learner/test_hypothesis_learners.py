@@ -242,6 +242,17 @@ def test_an_instruction_raises_each_reading_by_its_likelihood() -> None:
     assert learner.reward.tolist() == pytest.approx([4.5, 1.5 * (2.0 + 1.0 / 140)])
 
 
+def test_an_unlikely_new_reading_joins_with_its_share_of_the_raise() -> None:
+    candidates = formulas("F (window & F fridge)", "F oven")
+    learner = Language(env=LIVING_ROOM, formulas=candidates, candidates=candidates, seed=0)
+    learner.reward[:] = [3.0, -6.0]  # feedback has all but rejected F oven
+    learner.begin_episode((3, 4))
+    said = formulas("F (window & F fridge)", "F fridge", "F oven", "F window")  # F window: filtered
+    named = learner.instruct(said, [math.log(0.8), math.log(0.08), math.log(0.008), 0.0])
+    assert named == said[:3] and learner.formulas[-1] == parse("F fridge")
+    assert learner.reward.tolist() == pytest.approx([3.0 * 1.5, -6.0 + 0.005, 0.05])
+
+
 def test_an_instruction_does_not_revive_a_rejected_hypothesis() -> None:
     candidates = formulas("F (window & F fridge)", "F fridge")
     learner = Language(env=LIVING_ROOM, formulas=candidates, candidates=candidates, seed=0)

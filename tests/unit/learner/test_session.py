@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from learner.peers import readable
+from learner.peers import Kind, TranslatorClient, readable
 from learner.session import KNOWLEDGE_PRIOR, SessionError, Status, Task, TeachingSession
 from ling.env import LIVING_ROOM, Cell
 from ling.gltl.formula import normal_form, to_infix
@@ -12,6 +12,7 @@ from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
 from ling.trainers import SimulatedTrainer
+from ling.v1 import translator_pb2
 
 KNOWN = basic_knowledge(LIVING_ROOM.propositions)
 
@@ -164,3 +165,26 @@ def test_a_checkpoint_resumes_to_identical_next_actions() -> None:
 def test_peer_formulas_are_read_in_normal_form_and_within_the_limits() -> None:
     deep = "(F window & F fridge) & " + "G " * 38 + "oven"  # depth 40, 41 once the chains merge
     assert readable(["G !oven & F window", "F (", deep]) == [parse("F window & G !oven")]
+
+
+def test_a_translation_keeps_its_log_probability_when_another_is_unreadable() -> None:
+    class Stub:
+        def Translate(self, request: object, timeout: float) -> translator_pb2.TranslateResponse:
+            return translator_pb2.TranslateResponse(
+                kind=translator_pb2.UTTERANCE_KIND_INSTRUCTION,
+                candidates=[
+                    translator_pb2.Candidate(formula="G !oven & F window", log_probability=-0.5),
+                    translator_pb2.Candidate(formula="F (", log_probability=-2.0),
+                    translator_pb2.Candidate(formula="F fridge", log_probability=-3.0),
+                ],
+            )
+
+    client = TranslatorClient("127.0.0.1:1")  # never dialled: the stub answers
+    client._stub = Stub()  # type: ignore[assignment]
+    try:
+        understood = client.translate("go to the window", ["window", "oven", "fridge"], 3)
+    finally:
+        client.close()
+    assert understood.kind == Kind.INSTRUCTION
+    assert understood.formulas == [parse("F window & G !oven"), parse("F fridge")]
+    assert understood.log_probabilities == [-0.5, -3.0]

@@ -223,10 +223,8 @@ class TeachingSession:
         """An instruction's translations, best first, and their log-probabilities if known;
         those that passed the sub-tree filter are returned."""
         self._check_feedback(about_step)
-        named = self.learner.instruct(
-            [normal_form(f) for f in translations],
-            log_probabilities,  # normal form as in create
-        )
+        # in normal form, as in create
+        named = self.learner.instruct([normal_form(f) for f in translations], log_probabilities)
         for formula in named:
             self.sources.setdefault(to_infix(formula), "instruction")
         self.feedback_count += 1
