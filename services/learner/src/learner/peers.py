@@ -68,6 +68,12 @@ def _calling(peer: str) -> Iterator[None]:
         raise PeerUnavailable(f"{peer} failed ({code.name}): {details}") from None
 
 
+def readable_scored(scored: Iterable[tuple[str, float]]) -> list[tuple[Formula, float]]:
+    """``readable`` for formulas that come with a score (a log-probability, a similarity): each
+    readable one keeps its own."""
+    return [(found[0], score) for text, score in scored if (found := readable([text]))]
+
+
 def readable(texts: Iterable[str]) -> list[Formula]:
     """The formulas among ``texts`` that parse here, in normal form (one operand order, as the
     session compares them; within the limits once normalized too); a peer's one bad formula
@@ -108,8 +114,7 @@ class TranslatorClient:
         with _calling("translator"):
             response = self._stub.Translate(request, timeout=self.timeout)
         kind = _KINDS.get(response.kind, Kind.INSTRUCTION)
-        read = [(readable([c.formula]), c.log_probability) for c in response.candidates]
-        kept = [(found[0], score) for found, score in read if found]
+        kept = readable_scored((c.formula, c.log_probability) for c in response.candidates)
         return Understood(kind, [f for f, _ in kept], [score for _, score in kept])
 
 
@@ -130,8 +135,8 @@ class KnowledgeClient:
         )
         with _calling("knowledge"):
             response = self._stub.Lookup(request, timeout=self.timeout)
-        found = [(readable([m.entry.formula]), m.score) for m in response.matches]
-        return [Match(formulas[0], score) for formulas, score in found if formulas]
+        found = readable_scored((m.entry.formula, m.score) for m in response.matches)
+        return [Match(formula, score) for formula, score in found]
 
     def put(
         self,
