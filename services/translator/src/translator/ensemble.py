@@ -31,7 +31,7 @@ State = tuple[torch.Tensor, torch.Tensor]
 class Memory:
     """One command as every member's decoder attends to it (M members, S source tokens)."""
 
-    states: torch.Tensor  # (M, S, H) the encoder's states
+    states: torch.Tensor  # (M, S, H) the encoder's states (the step reads their projections)
     keys: torch.Tensor  # (M, S, H) their attention keys
     gates: torch.Tensor  # (M, S, 4H) their share of the cell's gates, were each the context
     logits: torch.Tensor  # (M, S, V) their share of the output logits, likewise
