@@ -67,8 +67,6 @@ services:
       <<: *build
       args:
         SERVICE: translator
-      additional_contexts:
-        lang2ltl: ../../shared/data/lang2ltl
     environment:
       <<: *bus
     volumes:

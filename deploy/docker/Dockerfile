@@ -2,15 +2,14 @@
 # One Dockerfile for the four LING services; the build argument SERVICE picks one:
 #
 #   docker build -f deploy/docker/Dockerfile --build-arg SERVICE=knowledge -t ling/knowledge:dev .
-#   docker build -f deploy/docker/Dockerfile --build-arg SERVICE=translator \
-#       --build-context lang2ltl=../shared/data/lang2ltl -t ling/translator:dev .
+#   docker build -f deploy/docker/Dockerfile --build-arg SERVICE=translator -t ling/translator:dev .
 #
 # The build context is the repository root. SERVICE is a folder of services/ (translator,
 # learner, knowledge, robot-adapter) and names the final stage: the last line of this file is
 # `FROM ${SERVICE}`, so a build runs the shared builder and runtime stages and that service's
-# few lines, nothing else. The translator alone needs the named context `lang2ltl`, the
-# Lang2LTL corpus with its LICENSE.txt (MIT). BuildKit (Docker 23 and later) or Buildah/Podman
-# is required (RUN --mount, --build-context). See deploy/README.md.
+# few lines, nothing else. The translator's wheel carries its Lang2LTL corpus with the corpus's
+# LICENSE.txt (MIT). BuildKit (Docker 23 and later) or Buildah/Podman is required (RUN --mount).
+# See deploy/README.md.
 
 ARG SERVICE
 ARG PYTHON_IMAGE=python:3.11-slim
@@ -65,9 +64,7 @@ HEALTHCHECK --interval=15s --timeout=10s --start-period=20m --retries=3 \
     CMD python -m ling.healthcheck grpc "127.0.0.1:${LING_GRPC_ADDRESS##*:}" --timeout 5
 
 FROM grpc AS translator
-# hadolint ignore=DL3022
-COPY --from=lang2ltl . /opt/ling/data/lang2ltl/
-ENV LING_DATA_DIR=/opt/ling/data/lang2ltl LING_GRPC_ADDRESS=0.0.0.0:50051
+ENV LING_GRPC_ADDRESS=0.0.0.0:50051
 EXPOSE 50051
 ENTRYPOINT ["python", "-m", "translator"]
 

@@ -41,8 +41,6 @@ PACKAGES = {
     "robot-adapter": "robot_adapter",
 }
 GRPC = ("translator", "knowledge", "learner")
-# Settings read outside a service's config module, with the docstring that documents them.
-ELSEWHERE = {"translator": {"LING_DATA_DIR": "translator.corpus:data_dir"}}
 BUS_CONNECT = "tcp/zenohd:7447"
 
 
@@ -83,13 +81,7 @@ def service_settings(service: str) -> dict[str, str]:
 
 
 def documented(service: str) -> set[str]:
-    names = set(service_settings(service)) | set(re.findall(r"LING_ZENOH_[A-Z]+", _bus_source()))
-    for name, where in ELSEWHERE.get(service, {}).items():
-        module, _, attribute = where.partition(":")
-        doc = getattr(importlib.import_module(module), attribute).__doc__ or ""
-        assert name in doc, f"{where} no longer documents {name}"
-        names.add(name)
-    return names
+    return set(service_settings(service)) | set(re.findall(r"LING_ZENOH_[A-Z]+", _bus_source()))
 
 
 def _bus_source() -> str:
@@ -223,17 +215,6 @@ def test_image_listens_where_it_says(service: str) -> None:
 def test_image_sets_documented_settings_only(service: str) -> None:
     names = {n for n in image(service).env if n.startswith("LING_") or n == "REDIS_URL"}
     assert names <= documented(service), names - documented(service)
-
-
-def test_translator_image_carries_the_corpus_with_its_licence() -> None:
-    built = image("translator")
-    sources = [c.split() for c in built.copies if c.startswith("--from=lang2ltl ")]
-    assert sources == [["--from=lang2ltl", ".", built.env["LING_DATA_DIR"] + "/"]]
-    context = compose()["services"]["translator"]["build"]["additional_contexts"]["lang2ltl"]
-    corpus = (DEPLOY / context).resolve()
-    for name in ("LICENSE.txt", "symbolic_batch12_noperm.csv", "cleanup_corlw.csv"):
-        assert (corpus / name).is_file(), f"{corpus / name} is missing"
-    assert "MIT" in (corpus / "LICENSE.txt").read_text()
 
 
 # --- Compose ----------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Environments exactly as DESIGN.md has them, loading from files, and validation."""
+"""Environments exactly as docs/design.md has them, loading from files, and validation."""
 
 from __future__ import annotations
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -32,8 +31,9 @@ from ling.gltl.formula import (
     to_prefix,
 )
 from ling.gltl.parser import from_lang2ltl, parse, parse_prefix
+from translator.corpus import data_dir
 
-DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "lang2ltl"
+DATA = data_dir()
 
 probabilities = st.one_of(st.none(), st.floats(0.01, 0.99))
 atoms = st.one_of(

@@ -21,7 +21,7 @@ def test_a_formula_is_fully_similar_to_itself() -> None:
 
 
 def test_seed_examples() -> None:
-    """Sec. 4.3.7's examples; docs/similarity.md compares the figures with the seed's."""
+    """Sec. 4.3.7's examples; docs/benchmarks.md (Similarity) compares them with the seed's."""
     assert similarity(sol("F charger"), sol("G fridge"), seed=3) == 0.0
     assert 0.3 < similarity(sol("F charger"), sol("F fridge"), seed=3) < 0.7
     assert similarity(sol("!table U charger"), sol("F charger"), seed=3) > 0.95

@@ -1,4 +1,4 @@
-"""The Zenoh side of the contracts (DESIGN.md, Messages): key expressions, sessions, messages.
+"""The Zenoh side of the contracts (docs/design.md, Messages): key expressions, sessions, messages.
 
 Every service builds its keys here, so that a key has one spelling in the whole fleet, and
 opens its session with ``open_session``: peer mode on loopback with multicast scouting off by

@@ -1,4 +1,4 @@
-"""Grid environments (DESIGN.md, Environments): cells, propositions, actions and moves.
+"""Grid environments (docs/design.md, Environments): cells, propositions, actions and moves.
 
 Coordinates are (x, y), x to the right, y up, origin bottom-left. A move off the grid leaves the
 robot where it is. Environments are immutable and hashable so that solved formulas can be cached

@@ -2,7 +2,7 @@
 the end-to-end tests).
 
 The launcher holds the Zenoh router itself (a Python session in router mode: no zenohd needed,
-DESIGN.md, Platform notes); services join it as peers. Each process gets the same environment
+docs/design.md, Conventions); services join it as peers. Each process gets the same environment
 variables a container would (docs/deploy.md), its output in ``<logs>/<name>.log``. A service
 counts as up when its gRPC health says SERVING, or, for a robot, when its liveliness token is
 on the bus; a process that exits while starting fails the start with the end of its log.

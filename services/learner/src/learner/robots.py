@@ -1,4 +1,6 @@
-"""The robots as the learner sees them: Zenoh requests to any robot adapter (DESIGN.md, Messages).
+"""The robots as the learner sees them: Zenoh requests to any robot adapter.
+
+The keys and messages are those of docs/design.md, Messages.
 
 ``environment`` and ``state`` ask the robot's queryables, ``place`` picks it up and puts it in a
 cell, ``execute`` publishes an ActionCommand and waits for the ActionResult of its sequence

@@ -1,4 +1,4 @@
-"""One teaching session (DESIGN.md, A teaching session; sec. 5.4.3) as plain state and steps.
+"""One teaching session (docs/design.md, A teaching session; sec. 5.4.3) as plain state and steps.
 
 The hypotheses are the command's top p translations, the formulas of the top k similar known
 commands (both also the candidate pool of the sub-tree filter, Alg. 7) and the templates over

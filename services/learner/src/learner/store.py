@@ -2,7 +2,8 @@
 
 A learner writes a session's checkpoint after every step and every feedback signal, and marks
 the sessions that still run as active, so that a restarted learner (or another replica) resumes
-them (DESIGN.md, Services). A robot's curriculum, the formulas it knows (K_i), is kept here too.
+them (docs/design.md, Services). A robot's curriculum, the formulas it knows (K_i), is kept
+here too.
 Records are opaque bytes under a kind ("session", "robot") and an id.
 """
 

@@ -1,4 +1,4 @@
-"""The robot on the bus: one body bridged to Zenoh (DESIGN.md, Messages).
+"""The robot on the bus: one body bridged to Zenoh (docs/design.md, Messages).
 
 * subscribes to ``ling/v1/robot/<id>/action`` (ActionCommand) and executes the commands in the
   order they arrive; commands that arrive while the robot moves wait in a bounded queue;

@@ -2,7 +2,7 @@
 
 Turn in place until facing the move's heading, then drive toward the target cell's centre with
 proportional speed and heading correction, and report arrival within a tolerance. Speeds are
-the Kuri's: at most 0.3 m/s and 1.5 rad/s (DESIGN.md); wheels 0.175 m apart, radius 0.035 m.
+the Kuri's: at most 0.3 m/s and 1.5 rad/s (docs/design.md); wheels 0.175 m apart, radius 0.035 m.
 """
 
 from __future__ import annotations

@@ -5,7 +5,6 @@
 | LING_TRANSLATOR_CHECKPOINT | model checkpoint, trained first if absent | var/translator/model.pt |
 | LING_GRPC_ADDRESS | where gRPC listens | 127.0.0.1:50051 |
 | LING_TRANSLATOR_TOP_K | candidates when a request asks for 0 | 5 |
-| LING_DATA_DIR | the Lang2LTL corpus, to train the bootstrap model | ../shared/data/lang2ltl |
 | LING_LOG_LEVEL | logging level | INFO |
 | LING_ZENOH_MODE / _LISTEN / _CONNECT | how to join the bus (``ling.bus``) | peer, none, none |
 """

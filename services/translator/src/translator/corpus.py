@@ -1,19 +1,19 @@
 """The training corpus: Lang2LTL's commands converted to our syntax and lifted, plus phrasings.
 
-``../shared/data/lang2ltl`` (MIT licence, ``LICENSE.txt`` beside the files) holds commands over
-placeholder propositions (``a b c d h``) and over coloured rooms; both become lifted pairs
-(utterance tokens, prefix formula over p0..p4). Generated augmentation adds phrasings of the
-basic tasks of the seed (sec. 4.3.5, 5.5) over every order of placeholders. Nothing is
-downloaded: a missing data folder is an error that says where it looked.
+The Lang2LTL data ships inside this package (``translator/data/lang2ltl``: MIT licence,
+``LICENSE.txt`` and ``NOTICE.md`` beside the files). It holds commands over placeholder
+propositions (``a b c d h``) and over coloured rooms; both become lifted pairs (utterance
+tokens, prefix formula over p0..p4). Generated augmentation adds phrasings of the basic tasks
+of the seed (sec. 4.3.5, 5.5) over every order of placeholders. Nothing is downloaded.
 """
 
 from __future__ import annotations
 
 import csv
 import itertools
-import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 from ling.gltl.formula import Formula, Prop, map_children, normal_form, prefix_tokens
@@ -32,19 +32,8 @@ class Pair:
 
 
 def data_dir() -> Path:
-    """``LING_DATA_DIR``, else ``shared/data/lang2ltl`` beside the repository."""
-    configured = os.environ.get("LING_DATA_DIR")
-    if configured:
-        return Path(configured)
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        candidate = parent / "shared" / "data" / "lang2ltl"
-        if candidate.is_dir():
-            return candidate
-    raise FileNotFoundError(
-        "the Lang2LTL data was not found: set LING_DATA_DIR to the folder "
-        "holding symbolic_batch12_noperm.csv and cleanup_corlw.csv"
-    )
+    """The Lang2LTL files shipped with the package (a folder on disk: wheels install unzipped)."""
+    return Path(str(resources.files("translator") / "data" / "lang2ltl"))
 
 
 def rename(formula: Formula, names: dict[str, str]) -> Formula:

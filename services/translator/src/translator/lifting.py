@@ -15,7 +15,7 @@ from dataclasses import dataclass
 #: Placeholders the model knows: p0 .. p4 (the corpus never needs more than five).
 PLACEHOLDERS = tuple(f"p{i}" for i in range(5))
 
-#: Words people use for the propositions of our environments (DESIGN.md, sec. 5.5).
+#: Words people use for the propositions of our environments (docs/design.md, sec. 5.5).
 SYNONYMS: dict[str, tuple[str, ...]] = {
     "table": ("kitchen island", "island", "counter"),
     "fridge": ("refrigerator",),

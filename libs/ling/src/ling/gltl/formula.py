@@ -1,4 +1,4 @@
-"""GLTL formula syntax tree and its one canonical printing (DESIGN.md, Formulas).
+"""GLTL formula syntax tree and its one canonical printing (docs/design.md, Formulas).
 
 Formulas are immutable and hashable, so they can key caches and sets. Two formulas are the same
 hypothesis exactly when their canonical printings are equal.

@@ -230,7 +230,7 @@ _LANG2LTL_OPERATORS = {"i": "->", "e": "e", "M": "M"}
 
 
 def from_lang2ltl(text: str, propositions: Iterable[str] | None = None) -> Formula:
-    """Convert a formula of the Lang2LTL corpus (``../shared/data/lang2ltl``) to ours.
+    """Convert a formula in the Lang2LTL corpus's prefix notation to ours.
 
     ``i`` becomes ``->``; ``e`` (equivalence) becomes ``(a -> b) & (b -> a)``; ``M`` (strong
     release, ``a M b``: b holds up to and including the moment a first holds, which must happen)

@@ -1,9 +1,9 @@
 """What the hypothesis-eliminating learners (Alg. 2, 3, 7) share: acting on a set of formulas.
 
 Training mode takes the action whose supporters hold closest to half the weight (Alg. 2 over
-counts, Alg. 3 over vote mass: the errata of DESIGN.md), unless no action divides the vote (when
-all but a sliver agree, every action is as far from half); execution mode, and training mode
-where nothing divides, follows the best hypothesis. On the finish signal, if more than
+counts, Alg. 3 over vote mass: the errata in docs/design.md), unless no action divides the
+vote (when all but a sliver agree, every action is as far from half); execution mode, and
+training mode where nothing divides, follows the best hypothesis. On the finish signal, if more than
 ``finish_at`` leaders remain, the learner asks to restart where the best of them and its
 strongest rival that a trajectory can tell apart disagree (sec. 4.3.7), splitting the vote
 between those two until the next finish signal, at most ``max_restarts`` times; then it returns

@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- A Kuri-like home robot written for LING fleet (DESIGN.md, "Kuri in simulation"):
+<!-- A Kuri-like home robot written for LING fleet (docs/design.md, "Kuri in simulation"):
      about 0.51 m tall and 6 kg; differential drive with wheels 0.175 m apart of radius
      0.035 m; casters front and back; base radius 0.15 m; a head that pans (+-0.78 rad) and
      tilts. Frame: x forward, y left, z up; the base origin is on the floor under the axle. -->
