@@ -6,18 +6,35 @@ PACKAGES := libs/ling services/translator services/learner services/knowledge se
 GENERATED := libs/ling/src
 PROTOS := $(wildcard proto/ling/v1/*.proto)
 STAMP := $(VENV)/.installed
+LOCK := requirements.lock
+LOCKVENV := .venv-lock
 
-.PHONY: setup proto lint type test bench demo model clean
+.PHONY: setup lock proto lint type test bench demo model clean
 
 setup: $(STAMP) proto
 
-# torch is installed first and pinned: it takes the CPU build on disk, any other spec a CUDA one.
-$(STAMP): requirements-dev.txt $(foreach p,$(PACKAGES),$(p)/pyproject.toml)
+# Everything third-party comes from the lock, hash-checked (torch is pinned there to the CPU
+# build: any other spec pulls a CUDA one); then this repository's packages, editable, with no
+# dependency resolution of their own; pip check proves the lock satisfies them.
+$(STAMP): $(LOCK) $(foreach p,$(PACKAGES),$(p)/pyproject.toml)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -r requirements-dev.txt $(foreach p,$(PACKAGES),-e $(p))
+	$(BIN)/pip install --quiet --require-hashes --no-deps -r $(LOCK)
+	$(BIN)/pip install --quiet --no-deps --no-build-isolation $(foreach p,$(PACKAGES),-e $(p))
+	$(BIN)/pip check
 	touch $@
+
+# Resolve requirements.in and every pyproject.toml again (minutes): pip-tools, because it resolves
+# through pip and so sees the CPU torch wheel that pip's configuration finds, where uv would take
+# PyPI's CUDA build. Our own packages are left out of the lock: they install from the tree. It has
+# a venv of its own, so that a lock that no longer fits the pyproject files can still be remade.
+lock:
+	$(PYTHON) -m venv $(LOCKVENV)
+	$(LOCKVENV)/bin/pip install --quiet pip-tools==7.7.0
+	$(LOCKVENV)/bin/pip-compile --quiet --generate-hashes --allow-unsafe --strip-extras \
+	  --no-emit-index-url --no-emit-find-links -o $(LOCK) requirements.in
+	awk '/^# (WARNING: pip install will require|Consider using a hashable URL)/ {next} \
+	  /^-e / {own=1; next} own && /^    #/ {next} {own=0; print}' $(LOCK) > $(LOCK).tmp
+	mv $(LOCK).tmp $(LOCK)
 
 proto: $(STAMP) $(GENERATED)/ling/v1/.generated
 
@@ -49,7 +66,7 @@ bench: setup var/translator/model.pt
 	$(BIN)/python bench/instructions.py
 	$(BIN)/python bench/translator_service.py
 
-# The translator's bootstrap model (about 2 minutes on 2 cores), trained from the shared corpus.
+# The translator's bootstrap model (about 2 minutes on 2 cores), trained from the Lang2LTL corpus inside the translator package.
 model: setup
 	$(BIN)/python -m translator.bootstrap --out var/translator/model.pt
 
@@ -62,4 +79,4 @@ demo: setup
 	$(BIN)/ling demo
 
 clean:
-	rm -rf $(VENV) $(GENERATED)/ling/v1/*_pb2*.py* $(GENERATED)/ling/v1/.generated
+	rm -rf $(VENV) $(LOCKVENV) $(GENERATED)/ling/v1/*_pb2*.py* $(GENERATED)/ling/v1/.generated

@@ -18,25 +18,20 @@ ARG PYTHON_IMAGE=python:3.11-slim
 FROM ${PYTHON_IMAGE} AS builder
 ARG SERVICE
 ENV PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_NO_CACHE_DIR=1
-# torch is the translator's only: the CPU build from PyTorch's index, pinned by a constraint so
-# that resolving the service cannot swap in PyPI's torch, which pulls several GB of CUDA.
-RUN if [ "${SERVICE}" = translator ]; then \
-        pip wheel --wheel-dir /wheels --index-url https://download.pytorch.org/whl/cpu \
-            torch==2.13.0 \
-        && echo "torch==2.13.0+cpu" > /constraints.txt; \
-    else \
-        mkdir -p /wheels && : > /constraints.txt; \
-    fi
-RUN pip install grpcio-tools==1.86.0
 WORKDIR /src
+# Every version comes from the repository's lock (its hashes dropped: pip takes no hashes in a
+# constraints file), so that an image holds what `make setup` and CI tested. torch is pinned
+# there to the CPU build (2.13.0+cpu), which only PyTorch's CPU index has: PyPI's pulls CUDA.
+COPY requirements.lock requirements.lock
+RUN sed -E '/^ *(#|--hash)/d; s/ *\\$//' requirements.lock > /constraints.txt
+RUN pip install --constraint /constraints.txt grpcio-tools
 COPY proto proto
 COPY libs/ling libs/ling
 RUN python -m grpc_tools.protoc -Iproto --python_out=libs/ling/src --pyi_out=libs/ling/src \
         --grpc_python_out=libs/ling/src proto/ling/v1/*.proto
 COPY services/${SERVICE} services/${SERVICE}
-# grpcio-health-checking: ling.healthcheck's grpc command uses it in every image.
-RUN pip wheel --wheel-dir /wheels --find-links /wheels --constraint /constraints.txt \
-        ./libs/ling ./services/${SERVICE} "grpcio-health-checking>=1.85"
+RUN pip wheel --wheel-dir /wheels --constraint /constraints.txt \
+        --extra-index-url https://download.pytorch.org/whl/cpu ./libs/ling ./services/${SERVICE}
 
 # --- runtime: the wheels installed (not kept), a non-root user, a writable var/ --------------
 FROM ${PYTHON_IMAGE} AS runtime
@@ -44,8 +39,7 @@ ARG SERVICE
 ENV PYTHONUNBUFFERED=1 PYTHONDONTWRITEBYTECODE=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 # hadolint ignore=DL3013
 RUN --mount=type=bind,from=builder,source=/wheels,target=/wheels \
-    pip install --no-cache-dir --no-index --find-links /wheels \
-        "${SERVICE}" grpcio-health-checking
+    pip install --no-cache-dir --no-index --find-links /wheels "ling-${SERVICE}"
 RUN groupadd --system --gid 10001 ling \
     && useradd --system --uid 10001 --gid 10001 --home-dir /srv/ling --no-create-home ling
 WORKDIR /srv/ling

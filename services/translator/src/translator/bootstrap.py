@@ -27,7 +27,7 @@ def bootstrap(
     out: Path, epochs: int = EPOCHS, seed: int = 0, quiet: bool = False, members: int = MEMBERS
 ) -> Path:
     # One thread: the matrices are small, and a second thread only contends with the rest of
-    # the machine (measured: 3 s an epoch alone against 8 s with two threads under load).
+    # the machine (docs/benchmarks.md, Translator).
     torch.set_num_threads(1)
     pairs = corpus()
     started = time.perf_counter()

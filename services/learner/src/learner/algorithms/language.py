@@ -17,10 +17,9 @@ relative to the likeliest named one (1 for that one: the seed's raise), when the
 gives probabilities. The seed raises all top q alike, and a leader's raise compounds: in the
 demo's patrol round ("go between the window and the fridge") the third translation,
 ``G F (fridge & F window)`` at probability 0.004 against 0.56 for the right order, led early,
-and 44 instructions multiplied its lead to 1e7, which feedback never overturned. Replayed
-offline over the demo's six rounds, 100 simulated trainers each (``bench/instructions.py``),
-the weighted raise learned 573 of 600 rounds exactly in 6.8 episodes on average, the seed's
-510 in 8.4 (the patrol: 100 against 86).
+and 44 instructions multiplied its lead to 1e7, which feedback never overturned.
+``bench/instructions.py`` replays the demo's rounds under both rules; docs/benchmarks.md
+(Instructions in a teaching session) has the figures.
 """
 
 from __future__ import annotations
