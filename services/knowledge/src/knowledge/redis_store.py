@@ -13,11 +13,14 @@ land in one Cluster slot:
 
 A write is an optimistic transaction: WATCH the entry, read it, decide, then MULTI: write, index,
 XADD (trimmed to about ``FEED_LENGTH``); EXEC, and again from the read if the entry changed in
-between. The revision is the stream id.
+between, after a random pause that doubles with each conflict (so that writers racing for one
+entry spread out instead of colliding again in step). The revision is the stream id.
 """
 
 from __future__ import annotations
 
+import random
+import time
 from collections.abc import Iterator, Sequence
 from typing import Any, cast
 
@@ -28,7 +31,9 @@ from knowledge.entries import Change, ChangeKind, Entry, Scope
 from knowledge.store import FEED_LENGTH, Decision, Store
 
 _BATCH = 1_000
-_RETRIES = 20
+_RETRIES = 30
+#: The first pause after a conflict, and the longest (seconds).
+_BACKOFF = (0.001, 0.05)
 # HINCRBY would create a hash for an entry deleted in the meantime; -1 marks one that is gone.
 _MARK_USED = """
 local counts = {}
@@ -55,7 +60,7 @@ class RedisStore(Store):
 
     def _write(self, entry_id: str, decide: Decision) -> tuple[Entry | None, Change | None]:
         key = self._key("entry", entry_id)
-        for _ in range(_RETRIES):
+        for attempt in range(_RETRIES):
             with self._redis.pipeline() as pipe:
                 try:
                     pipe.watch(key)  # type: ignore[no-untyped-call]  # redis-py leaves it untyped
@@ -76,7 +81,7 @@ class RedisStore(Store):
                     revision = pipe.execute()[-1]
                     return before, Change(kind, entry, str(revision))
                 except redis.WatchError:
-                    continue
+                    time.sleep(random.uniform(0, min(_BACKOFF[1], _BACKOFF[0] * 2**attempt)))
         raise RuntimeError(f"entry {entry_id} changed {_RETRIES} times while being written")
 
     def _index(self, pipe: redis.client.Pipeline, kind: ChangeKind, entry: Entry) -> None:
