@@ -12,6 +12,7 @@ from collections.abc import Iterator
 import pytest
 import zenoh
 
+from ling.bus import ask
 from ling.env import LIVING_ROOM, Action, Cell
 from ling.robot_contract import check_robot
 from ling.v1 import common_pb2
@@ -115,8 +116,13 @@ def test_nothing_listening_is_reported(client_session: zenoh.Session) -> None:
 
 
 def collect(client: zenoh.Session, count: int) -> tuple[threading.Thread, list[object]]:
-    """Subscribe to kuri-1's results now; a thread gathers the next ``count`` of them."""
+    """Subscribe to kuri-1's results now; a thread gathers the next ``count`` of them.
+
+    Returns once the robot answers a query from ``client``: the subscription, declared before
+    the query on the same link, has then reached the robot's session too.
+    """
     subscriber = client.declare_subscriber("ling/v1/robot/kuri-1/result")
+    assert ask(client, "ling/v1/robot/kuri-1/env") is not None, "the robot is not on the bus"
     got: list[object] = []
 
     def read() -> None:

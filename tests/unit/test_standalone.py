@@ -42,6 +42,7 @@ def test_every_cited_page_of_the_docs_exists() -> None:
     cited = {
         page: path.relative_to(ROOT)
         for path, text in tracked_text_files().items()
+        if path.name != "test_standalone.py"
         for page in DOC_PAGE.findall(text)
     }
     missing = {page: str(where) for page, where in cited.items() if not (ROOT / page).is_file()}
