@@ -4,12 +4,22 @@ VENV := .venv
 BIN := $(VENV)/bin
 PACKAGES := libs/ling services/translator services/learner services/knowledge services/robot-adapter
 GENERATED := libs/ling/src
-PROTOS := $(wildcard proto/ling/v1/*.proto)
+# One package per service, proto/ling/<service>/v1/<service>.proto, so each versions on its own.
+PROTOS := $(sort $(wildcard proto/ling/*/v1/*.proto))
+PROTO_STAMP := $(GENERATED)/ling/.generated
+API_DOC := docs/api.md
 STAMP := $(VENV)/.installed
+# buf (lint, format, breaking) comes from npm: package.json pins it, package-lock.json locks it.
+BUF := node_modules/.bin/buf
+NPM_STAMP := node_modules/.installed
+# What `buf breaking` compares the contracts with. On a branch it is main, so the check reports
+# what the branch would break; on main itself it compares main with itself, which only fails for
+# uncommitted changes. Another baseline: make lint BUF_AGAINST='.git#tag=v1.2.0'.
+BUF_AGAINST ?= .git#branch=main
 
 .PHONY: setup proto lint type test bench demo model clean
 
-setup: $(STAMP) proto
+setup: $(STAMP) $(NPM_STAMP) $(PROTO_STAMP)
 
 # torch is installed first and pinned: it takes the CPU build on disk, any other spec a CUDA one.
 $(STAMP): requirements-dev.txt $(foreach p,$(PACKAGES),$(p)/pyproject.toml)
@@ -19,9 +29,15 @@ $(STAMP): requirements-dev.txt $(foreach p,$(PACKAGES),$(p)/pyproject.toml)
 	$(BIN)/pip install --quiet -r requirements-dev.txt $(foreach p,$(PACKAGES),-e $(p))
 	touch $@
 
-proto: $(STAMP) $(GENERATED)/ling/v1/.generated
+$(NPM_STAMP): package.json package-lock.json
+	npm ci --no-audit --no-fund
+	touch $@
 
-$(GENERATED)/ling/v1/.generated: $(PROTOS)
+# The Python code (not in git) and the API reference (in git: `make lint` checks it is current).
+# Generated with grpc_tools.protoc rather than `buf generate`, whose remote plugins need the network.
+proto: $(STAMP) $(PROTO_STAMP) $(API_DOC)
+
+$(PROTO_STAMP): $(PROTOS)
 	$(BIN)/python -m grpc_tools.protoc -Iproto \
 	  --python_out=$(GENERATED) --pyi_out=$(GENERATED) \
 	  --grpc_python_out=$(GENERATED) \
@@ -29,7 +45,16 @@ $(GENERATED)/ling/v1/.generated: $(PROTOS)
 	  $(PROTOS)
 	touch $@
 
+$(API_DOC): $(PROTOS) proto/reference.py
+	$(BIN)/python proto/reference.py --out $@ $(PROTOS)
+
 lint: setup
+	$(BUF) lint
+	$(BUF) format --diff --exit-code
+	$(BUF) breaking --against "$(BUF_AGAINST)"
+	@tmp=$$(mktemp) && $(BIN)/python proto/reference.py --out $$tmp $(PROTOS) \
+	  && { diff -u $(API_DOC) $$tmp || { echo "$(API_DOC) is out of date: make proto"; rm $$tmp; exit 1; }; } \
+	  && rm $$tmp
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
@@ -62,4 +87,4 @@ demo: setup
 	$(BIN)/ling demo
 
 clean:
-	rm -rf $(VENV) $(GENERATED)/ling/v1/*_pb2*.py* $(GENERATED)/ling/v1/.generated
+	rm -rf $(VENV) node_modules $(GENERATED)/ling/*/v1/*_pb2*.py* $(PROTO_STAMP)

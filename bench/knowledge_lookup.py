@@ -34,7 +34,7 @@ from knowledge.replica import Replica
 from knowledge.servicer import KnowledgeServicer
 from knowledge.sqlite_store import SqliteStore
 from knowledge.store import Store
-from ling.v1 import knowledge_pb2, knowledge_pb2_grpc
+from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
 
 REDIS_URL = "redis://127.0.0.1:6379/0"
 PLACES = {
@@ -151,11 +151,11 @@ def _batches(keys: Iterator[bytes], size: int = 10_000) -> Iterator[list[bytes]]
 
 def grpc_lookup(replica: Replica) -> tuple[Callable[[Query], object], Callable[[], None]]:
     server = grpc.server(futures.ThreadPoolExecutor(max_workers=4))
-    knowledge_pb2_grpc.add_KnowledgeServicer_to_server(KnowledgeServicer(replica), server)
+    knowledge_pb2_grpc.add_KnowledgeServiceServicer_to_server(KnowledgeServicer(replica), server)
     port = server.add_insecure_port("127.0.0.1:0")
     server.start()
     channel = grpc.insecure_channel(f"127.0.0.1:{port}")
-    stub = knowledge_pb2_grpc.KnowledgeStub(channel)
+    stub = knowledge_pb2_grpc.KnowledgeServiceStub(channel)
 
     def lookup(q: Query) -> object:
         return stub.Lookup(

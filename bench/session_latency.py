@@ -40,7 +40,8 @@ from ling.bus import (
 )
 from ling.env import LIVING_ROOM, Cell
 from ling.launcher import Launcher, Service, free_port, router
-from ling.v1 import common_pb2, learner_pb2, learner_pb2_grpc
+from ling.learner.v1 import learner_pb2, learner_pb2_grpc
+from ling.robot.v1 import robot_pb2
 
 ROBOT = "bench-1"
 log = logging.getLogger("bench")
@@ -66,8 +67,8 @@ class PlayedRobot:
         self.actions = session.declare_subscriber(robot_key(ROBOT, "action"))
         serve_channel(self.actions.handler, self._on_command, "bench-action", log)
 
-    def state(self) -> common_pb2.RobotState:
-        return common_pb2.RobotState(
+    def state(self) -> robot_pb2.RobotState:
+        return robot_pb2.RobotState(
             robot_id=ROBOT,
             cell=cell_to_proto(self.cell),
             propositions=sorted(LIVING_ROOM.label(self.cell)),
@@ -81,24 +82,24 @@ class PlayedRobot:
                 payload = environment_to_proto(LIVING_ROOM).SerializeToString()
             else:
                 if topic == "place" and query.payload is not None:
-                    cell = common_pb2.Cell.FromString(query.payload.to_bytes())
+                    cell = robot_pb2.Cell.FromString(query.payload.to_bytes())
                     self.cell = (cell.x, cell.y)
                 payload = self.state().SerializeToString()
             query.reply(query.key_expr, payload, encoding=PROTOBUF)
 
     def _on_command(self, sample: zenoh.Sample) -> None:
         arrived = time.perf_counter()
-        command = common_pb2.ActionCommand.FromString(sample.payload.to_bytes())
+        command = robot_pb2.ActionCommand.FromString(sample.payload.to_bytes())
         if self.sent_at:
             self.latencies.append(arrived - self.sent_at)
         action = action_from_proto(command.action)
         if action is not None:
             self.cell = LIVING_ROOM.move(self.cell, action)
         self.sequence = command.sequence
-        result = common_pb2.ActionResult(
+        result = robot_pb2.ActionResult(
             robot_id=ROBOT,
             sequence=command.sequence,
-            status=common_pb2.ACTION_STATUS_DONE,
+            status=robot_pb2.ACTION_STATUS_DONE,
             state=self.state(),
         )
         if len(self.latencies) >= self.steps:
@@ -172,7 +173,7 @@ def session_latencies(
     launcher.start(service, timeout=60)
     robot = PlayedRobot(session, n)
     try:
-        stub = learner_pb2_grpc.LearnerStub(grpc.insecure_channel(address))
+        stub = learner_pb2_grpc.LearnerServiceStub(grpc.insecure_channel(address))
         stub.StartTask(
             learner_pb2.StartTaskRequest(
                 robot_id=ROBOT, command="go to the window", trainer="bench", training_mode=True

@@ -25,7 +25,7 @@ import torch
 from latency import row
 
 from ling.launcher import Launcher, Service, free_port, router
-from ling.v1 import translator_pb2, translator_pb2_grpc
+from ling.translator.v1 import translator_pb2, translator_pb2_grpc
 from translator.bootstrap import DEFAULT_CHECKPOINT
 from translator.engine import Translator
 from translator.ensemble import Ensemble, Memory, State
@@ -122,7 +122,7 @@ def main() -> None:
         launcher.start(service, timeout=120)
         try:
             with grpc.insecure_channel(address) as channel:
-                stub = translator_pb2_grpc.TranslatorStub(channel)
+                stub = translator_pb2_grpc.TranslatorServiceStub(channel)
 
                 def translate(text: str) -> object:
                     request = translator_pb2.TranslateRequest(

@@ -33,7 +33,7 @@ WORKDIR /src
 COPY proto proto
 COPY libs/ling libs/ling
 RUN python -m grpc_tools.protoc -Iproto --python_out=libs/ling/src --pyi_out=libs/ling/src \
-        --grpc_python_out=libs/ling/src proto/ling/v1/*.proto
+        --grpc_python_out=libs/ling/src proto/ling/*/v1/*.proto
 COPY services/${SERVICE} services/${SERVICE}
 # grpcio-health-checking: ling.healthcheck's grpc command uses it in every image.
 RUN pip wheel --wheel-dir /wheels --find-links /wheels --constraint /constraints.txt \

@@ -15,14 +15,10 @@ import pytest
 import redis
 
 from ling.demo import Trainer
+from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
 from ling.launcher import FleetPlan, Launcher, free_port, router
-from ling.v1 import (
-    common_pb2,
-    knowledge_pb2,
-    knowledge_pb2_grpc,
-    learner_pb2,
-    learner_pb2_grpc,
-)
+from ling.learner.v1 import learner_pb2, learner_pb2_grpc
+from ling.robot.v1 import robot_pb2
 
 pytestmark = pytest.mark.slow
 REDIS = "redis://127.0.0.1:6379/0"
@@ -32,8 +28,8 @@ REDIS = "redis://127.0.0.1:6379/0"
 class Fleet:
     plan: FleetPlan
     launcher: Launcher
-    learner: learner_pb2_grpc.LearnerStub
-    knowledge: knowledge_pb2_grpc.KnowledgeStub
+    learner: learner_pb2_grpc.LearnerServiceStub
+    knowledge: knowledge_pb2_grpc.KnowledgeServiceStub
     logs: Path
 
 
@@ -65,8 +61,10 @@ def fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterato
             yield Fleet(
                 plan,
                 launcher,
-                learner_pb2_grpc.LearnerStub(grpc.insecure_channel(plan.address("learner"))),
-                knowledge_pb2_grpc.KnowledgeStub(grpc.insecure_channel(plan.address("knowledge"))),
+                learner_pb2_grpc.LearnerServiceStub(grpc.insecure_channel(plan.address("learner"))),
+                knowledge_pb2_grpc.KnowledgeServiceStub(
+                    grpc.insecure_channel(plan.address("knowledge"))
+                ),
                 var / "logs",
             )
         finally:
@@ -135,34 +133,39 @@ def test_a_taught_task_is_shared_and_used_by_another_robot_without_feedback(flee
 
 def test_a_learner_killed_mid_session_resumes_without_losing_feedback(fleet: Fleet) -> None:
     stub = fleet.learner
-    session = stub.StartTask(
-        learner_pb2.StartTaskRequest(
-            robot_id="kuri-1", command="go to the window", trainer="ann", step_seconds=0.1
-        )
+    request = learner_pb2.StartTaskRequest(
+        robot_id="kuri-1", command="go to the window", trainer="ann"
     )
+    request.step_pause.FromMilliseconds(100)
+    session = stub.StartTask(request).session
     sid = session.session_id
     for value in (1.0, -1.0, 1.0, 1.0):
-        session = stub.Feedback(learner_pb2.FeedbackRequest(session_id=sid, value=value))
+        session = stub.Feedback(learner_pb2.FeedbackRequest(session_id=sid, value=value)).session
     assert session.feedback_count == 4
     fleet.launcher.process("learner").kill()  # no chance to clean up
     fleet.launcher.process("learner").wait()
     learner = next(s for s in fleet.plan.services() if s.name == "learner")
     fleet.launcher.start(learner, timeout=60)
-    resumed = stub.GetSession(learner_pb2.GetSessionRequest(robot_id="kuri-1"))
+    resumed = stub.GetSession(learner_pb2.GetSessionRequest(robot_id="kuri-1")).session
     assert resumed.session_id == sid
     assert resumed.feedback_count == 4 and resumed.step >= session.step
     deadline = time.monotonic() + 30
-    while stub.GetSession(learner_pb2.GetSessionRequest(session_id=sid)).step <= resumed.step:
+    while (
+        stub.GetSession(learner_pb2.GetSessionRequest(session_id=sid)).session.step <= resumed.step
+    ):
         assert time.monotonic() < deadline, "the resumed session does not act"
         time.sleep(0.1)
     stub.Feedback(learner_pb2.FeedbackRequest(session_id=sid, value=1.0))
-    moved = stub.Replace(learner_pb2.ReplaceRequest(session_id=sid, cell=common_pb2.Cell(x=3, y=0)))
+    moved = stub.Replace(
+        learner_pb2.ReplaceRequest(session_id=sid, cell=robot_pb2.Cell(x=3, y=0))
+    ).session
     assert moved.feedback_count == 5 and moved.episode == resumed.episode + 1
     busy = learner_pb2.StartTaskRequest(robot_id="kuri-1", command="go to the oven", trainer="c")
     with pytest.raises(grpc.RpcError) as caught:
         stub.StartTask(busy)
     assert code_of(caught.value) == grpc.StatusCode.FAILED_PRECONDITION
-    finished = stub.Finish(learner_pb2.FinishRequest(session_id=sid), timeout=60)
+    finish = learner_pb2.FinishRequest(session_id=sid)
+    finished = stub.Finish(finish, timeout=60).session
     while finished.status == learner_pb2.SESSION_STATUS_RESTARTING:
-        finished = stub.Finish(learner_pb2.FinishRequest(session_id=sid), timeout=60)
+        finished = stub.Finish(finish, timeout=60).session
     assert finished.status == learner_pb2.SESSION_STATUS_FINISHED and finished.learned

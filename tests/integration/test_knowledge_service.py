@@ -18,20 +18,20 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
 
 from ling.bus import CHANGES_KEY, BusConfig, open_session
+from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
 from ling.launcher import free_port
-from ling.v1 import knowledge_pb2, knowledge_pb2_grpc
 
 from .conftest import start_service, stop_service, wait_serving
 from .test_knowledge_store import REDIS_URL, redis_prefix
 
 pytestmark = pytest.mark.slow
-SERVICE = "ling.v1.Knowledge"
+SERVICE = "ling.knowledge.v1.KnowledgeService"
 CHANGES = CHANGES_KEY
 
 
 @dataclass
 class Service:
-    stub: knowledge_pb2_grpc.KnowledgeStub
+    stub: knowledge_pb2_grpc.KnowledgeServiceStub
     channel: grpc.Channel
     session: zenoh.Session
     published: queue.Queue[bytes]
@@ -69,9 +69,11 @@ def service(
         try:
             wait_serving(address, process, log, SERVICE, deadline_s=30)
             yield Service(
-                knowledge_pb2_grpc.KnowledgeStub(channel), channel, session, published, log
+                knowledge_pb2_grpc.KnowledgeServiceStub(channel), channel, session, published, log
             )
-            watch = knowledge_pb2_grpc.KnowledgeStub(channel).Watch(knowledge_pb2.WatchRequest())
+            watch = knowledge_pb2_grpc.KnowledgeServiceStub(channel).Watch(
+                knowledge_pb2.WatchRequest()
+            )
             watch.initial_metadata()  # subscribed
         finally:
             code = stop_service(process)
@@ -147,12 +149,14 @@ def test_put_lookup_list_share_revoke_delete(service: Service) -> None:
     )
     assert len(page.entries) == len(rest.entries) == 1 and rest.next_page_token == ""
 
-    ask = knowledge_pb2.EntryRequest(id=put.entry.id, trainer=alice)
-    assert stub.Share(ask).entry.scope == knowledge_pb2.SCOPE_FLEET
+    shared = stub.Share(knowledge_pb2.ShareRequest(id=put.entry.id, trainer=alice))
+    assert shared.entry.scope == knowledge_pb2.SCOPE_FLEET
     assert listed(bob) == ["F fridge", "F table"]
-    assert stub.Revoke(ask).entry.scope == knowledge_pb2.SCOPE_PRIVATE
+    revoked = stub.Revoke(knowledge_pb2.RevokeRequest(id=put.entry.id, trainer=alice))
+    assert revoked.entry.scope == knowledge_pb2.SCOPE_PRIVATE
     assert listed(bob) == ["F fridge"]
-    assert stub.Delete(ask).entry.taught_count == 2  # as it was
+    deleted = stub.Delete(knowledge_pb2.DeleteRequest(id=put.entry.id, trainer=alice))
+    assert deleted.entry.taught_count == 2  # as it was
     assert listed(alice) == ["F fridge"]
 
 
@@ -192,10 +196,15 @@ def test_put_lookup_list_share_revoke_delete(service: Service) -> None:
         ),
         ("Lookup", knowledge_pb2.LookupRequest(command="go", k=5), "INVALID_ARGUMENT"),
         ("List", knowledge_pb2.ListRequest(trainer="alice", page_size=-1), "INVALID_ARGUMENT"),
-        ("Share", knowledge_pb2.EntryRequest(id="a/b", trainer="alice"), "INVALID_ARGUMENT"),
-        ("Share", knowledge_pb2.EntryRequest(id="nope", trainer=""), "INVALID_ARGUMENT"),
-        ("Share", knowledge_pb2.EntryRequest(id="nope", trainer="alice"), "NOT_FOUND"),
-        ("Delete", knowledge_pb2.EntryRequest(id="nope", trainer="alice"), "NOT_FOUND"),
+        (
+            "List",
+            knowledge_pb2.ListRequest(trainer="alice", page_token="an-entry-id"),
+            "INVALID_ARGUMENT",
+        ),
+        ("Share", knowledge_pb2.ShareRequest(id="a/b", trainer="alice"), "INVALID_ARGUMENT"),
+        ("Share", knowledge_pb2.ShareRequest(id="nope", trainer=""), "INVALID_ARGUMENT"),
+        ("Share", knowledge_pb2.ShareRequest(id="nope", trainer="alice"), "NOT_FOUND"),
+        ("Delete", knowledge_pb2.DeleteRequest(id="nope", trainer="alice"), "NOT_FOUND"),
     ],
 )
 def test_bad_requests_get_the_right_code_and_a_reason(
@@ -210,9 +219,14 @@ def test_bad_requests_get_the_right_code_and_a_reason(
 def test_only_the_trainer_may_share_revoke_or_delete(service: Service) -> None:
     alice, bob, fleet = names()
     put = service.stub.Put(knowledge_pb2.PutRequest(entry=entry("rest", "F charger", alice, fleet)))
-    for call in (service.stub.Share, service.stub.Revoke, service.stub.Delete):
+    calls = [
+        (service.stub.Share, knowledge_pb2.ShareRequest),
+        (service.stub.Revoke, knowledge_pb2.RevokeRequest),
+        (service.stub.Delete, knowledge_pb2.DeleteRequest),
+    ]
+    for call, request in calls:
         with pytest.raises(grpc.RpcError) as error:
-            call(knowledge_pb2.EntryRequest(id=put.entry.id, trainer=bob))
+            call(request(id=put.entry.id, trainer=bob))  # type: ignore[operator]
         assert error.value.code() == grpc.StatusCode.PERMISSION_DENIED
 
 
@@ -224,9 +238,9 @@ def test_watch_and_the_bus_see_every_change(service: Service) -> None:
     put = service.stub.Put(
         knowledge_pb2.PutRequest(entry=entry("patrol the window", "G F window", alice, fleet))
     )
-    service.stub.Share(knowledge_pb2.EntryRequest(id=put.entry.id, trainer=alice))
+    service.stub.Share(knowledge_pb2.ShareRequest(id=put.entry.id, trainer=alice))
     changes = iter(watch)
-    first, second = next(changes), next(changes)  # the other fleet's put is not streamed
+    first, second = next(changes).change, next(changes).change  # not the other fleet's put
     watch.cancel()  # type: ignore[no-untyped-call]  # grpc-stubs leave it untyped
     assert (first.kind, first.entry.id) == (knowledge_pb2.CHANGE_KIND_PUT, put.entry.id)
     assert (second.kind, second.entry.scope) == (

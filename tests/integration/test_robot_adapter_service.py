@@ -9,8 +9,8 @@ import pytest
 import zenoh
 
 from ling.bus import PROTOBUF, robot_key
+from ling.robot.v1 import robot_pb2
 from ling.robot_contract import check_robot
-from ling.v1 import common_pb2
 
 from .conftest import start_service, stop_service, wait_for_reply
 
@@ -35,7 +35,7 @@ def test_service_keeps_the_contract_and_stops_cleanly(
         log,
     )
     try:
-        env = common_pb2.Environment.FromString(
+        env = robot_pb2.Environment.FromString(
             wait_for_reply(client_session, robot_key("kuri-7", "env"), process, log)
         )
         assert env.name == "living_room" and env.width == 4
@@ -58,8 +58,8 @@ def test_service_keeps_the_contract_and_stops_cleanly(
         while (sample := results.handler.try_recv()) is None and time.monotonic() < deadline:
             time.sleep(0.02)
         assert sample is not None, "no result for a malformed command"
-        refused = common_pb2.ActionResult.FromString(sample.payload.to_bytes())
-        assert refused.status == common_pb2.ACTION_STATUS_REFUSED
+        refused = robot_pb2.ActionResult.FromString(sample.payload.to_bytes())
+        assert refused.status == robot_pb2.ACTION_STATUS_REFUSED
         assert "not an ActionCommand" in refused.reason
     finally:
         code = stop_service(process)

@@ -13,8 +13,8 @@ import pytest
 import zenoh
 
 from ling.env import LIVING_ROOM, Action, Cell
+from ling.robot.v1 import robot_pb2
 from ling.robot_contract import check_robot
-from ling.v1 import common_pb2
 from robot_adapter.body import Body, GridBody, Outcome, Status
 from robot_adapter.bridge import RobotBridge
 from robot_adapter.kuri import KuriSim
@@ -43,7 +43,7 @@ class Wraps(GridBody):
 class AcceptsDuplicates(RobotBridge):
     """Sequence numbers broken: only the robot id and the action are checked."""
 
-    def _check(self, command: common_pb2.ActionCommand, action: Action | None) -> str | None:
+    def _check(self, command: robot_pb2.ActionCommand, action: Action | None) -> str | None:
         reason = super()._check(command, action)
         return None if reason is not None and "sequence" in reason else reason
 
@@ -127,7 +127,7 @@ def collect(client: zenoh.Session, count: int) -> tuple[threading.Thread, list[o
                 if sample is None:
                     time.sleep(0.01)
                     continue
-                got.append(common_pb2.ActionResult.FromString(sample.payload.to_bytes()))
+                got.append(robot_pb2.ActionResult.FromString(sample.payload.to_bytes()))
         finally:
             subscriber.undeclare()
 
@@ -137,7 +137,7 @@ def collect(client: zenoh.Session, count: int) -> tuple[threading.Thread, list[o
 
 
 def send(client: zenoh.Session, action: int, sequence: int) -> None:
-    command = common_pb2.ActionCommand(robot_id="kuri-1", sequence=sequence)
+    command = robot_pb2.ActionCommand(robot_id="kuri-1", sequence=sequence)
     command.action = action  # type: ignore[assignment]
     client.put("ling/v1/robot/kuri-1/action", command.SerializeToString())
 
@@ -157,13 +157,13 @@ def test_commands_arriving_while_moving_run_in_order(
     try:
         reader, got = collect(client, 3)
         for sequence, action in enumerate(
-            [common_pb2.ACTION_UP, common_pb2.ACTION_RIGHT, common_pb2.ACTION_UP], start=1
+            [robot_pb2.ACTION_UP, robot_pb2.ACTION_RIGHT, robot_pb2.ACTION_UP], start=1
         ):
             send(client, action, sequence)
         reader.join()
-        results = [r for r in got if isinstance(r, common_pb2.ActionResult)]
+        results = [r for r in got if isinstance(r, robot_pb2.ActionResult)]
         assert [r.sequence for r in results] == [1, 2, 3]
-        assert all(r.status == common_pb2.ACTION_STATUS_DONE for r in results)
+        assert all(r.status == robot_pb2.ACTION_STATUS_DONE for r in results)
         assert (results[-1].state.cell.x, results[-1].state.cell.y) == (1, 2)
     finally:
         adapter.stop()
@@ -178,11 +178,11 @@ def test_a_full_queue_refuses_with_a_reason(
     try:
         reader, got = collect(client, 5)
         for sequence in range(1, 6):
-            send(client, common_pb2.ACTION_UP, sequence)
+            send(client, robot_pb2.ACTION_UP, sequence)
         reader.join()
-        results = [r for r in got if isinstance(r, common_pb2.ActionResult)]
+        results = [r for r in got if isinstance(r, robot_pb2.ActionResult)]
         assert len(results) == 5
-        refused = [r for r in results if r.status == common_pb2.ACTION_STATUS_REFUSED]
+        refused = [r for r in results if r.status == robot_pb2.ACTION_STATUS_REFUSED]
         assert refused and all("the limit is 1" in r.reason for r in refused)
     finally:
         adapter.stop()

@@ -12,8 +12,9 @@ import zenoh
 
 from ling.bus import PROTOBUF
 from ling.gltl.parser import parse
+from ling.knowledge.v1 import knowledge_pb2
 from ling.launcher import free_port
-from ling.v1 import knowledge_pb2, translator_pb2, translator_pb2_grpc
+from ling.translator.v1 import translator_pb2, translator_pb2_grpc
 
 from .conftest import start_service, stop_service, wait_serving
 
@@ -23,7 +24,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture
 def service(
     tiny_model: Path, endpoint: str, client_session: zenoh.Session, tmp_path: Path
-) -> Iterator[tuple[translator_pb2_grpc.TranslatorStub, Path]]:
+) -> Iterator[tuple[translator_pb2_grpc.TranslatorServiceStub, Path]]:
     address = f"127.0.0.1:{free_port()}"
     log = tmp_path / "translator.log"
     process = start_service(
@@ -38,14 +39,14 @@ def service(
     channel = grpc.insecure_channel(address)
     wait_serving(address, process, log)
     try:
-        yield translator_pb2_grpc.TranslatorStub(channel), log
+        yield translator_pb2_grpc.TranslatorServiceStub(channel), log
     finally:
         channel.close()
         assert stop_service(process) == 0, log.read_text()
         assert "Traceback" not in log.read_text()
 
 
-def wait_for_version(stub: translator_pb2_grpc.TranslatorStub, version: int) -> None:
+def wait_for_version(stub: translator_pb2_grpc.TranslatorServiceStub, version: int) -> None:
     deadline = time.monotonic() + 120
     while stub.ModelInfo(translator_pb2.ModelInfoRequest()).version < version:
         assert time.monotonic() < deadline, f"model version {version} never came"
@@ -53,7 +54,7 @@ def wait_for_version(stub: translator_pb2_grpc.TranslatorStub, version: int) -> 
 
 
 def test_translate_and_bad_requests(
-    service: tuple[translator_pb2_grpc.TranslatorStub, Path],
+    service: tuple[translator_pb2_grpc.TranslatorServiceStub, Path],
 ) -> None:
     stub, _ = service
     reply = stub.Translate(
@@ -77,7 +78,7 @@ def test_translate_and_bad_requests(
 
 
 def test_learn_over_grpc_and_from_the_fleet(
-    service: tuple[translator_pb2_grpc.TranslatorStub, Path],
+    service: tuple[translator_pb2_grpc.TranslatorServiceStub, Path],
     client_session: zenoh.Session,
 ) -> None:
     stub, log = service
@@ -109,7 +110,7 @@ def test_learn_over_grpc_and_from_the_fleet(
 
 
 def test_zenoh_queryable(
-    service: tuple[translator_pb2_grpc.TranslatorStub, Path],
+    service: tuple[translator_pb2_grpc.TranslatorServiceStub, Path],
     client_session: zenoh.Session,
 ) -> None:
     request = translator_pb2.TranslateRequest(text="never touch the oven", propositions=["oven"])

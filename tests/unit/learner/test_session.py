@@ -12,7 +12,7 @@ from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
 from ling.trainers import SimulatedTrainer
-from ling.v1 import translator_pb2
+from ling.translator.v1 import translator_pb2
 
 KNOWN = basic_knowledge(LIVING_ROOM.propositions)
 

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from ling.gltl.formula import MAX_DEPTH, normal_form
 from ling.gltl.parser import parse, parse_prefix
-from ling.v1 import knowledge_pb2
+from ling.knowledge.v1 import knowledge_pb2
 from translator.bus import shared_with_the_fleet
 from translator.corpus import corpus
 from translator.decode import ARITY, Grammar, Hypothesis, OpenMacro, beam_search

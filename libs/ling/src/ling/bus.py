@@ -20,7 +20,7 @@ from typing import TypeVar
 import zenoh
 
 from ling.env import Action, Cell, Environment
-from ling.v1 import common_pb2
+from ling.robot.v1 import robot_pb2
 
 PREFIX = "ling/v1"
 CHANGES_KEY = f"{PREFIX}/knowledge/changes"  # every KnowledgeChange, from the replica that wrote it
@@ -120,11 +120,11 @@ def serve_channel(
 # --- message conversions ---------------------------------------------------------------------
 
 _TO_PROTO: dict[Action, int] = {
-    Action.UP: common_pb2.ACTION_UP,
-    Action.RIGHT: common_pb2.ACTION_RIGHT,
-    Action.DOWN: common_pb2.ACTION_DOWN,
-    Action.LEFT: common_pb2.ACTION_LEFT,
-    Action.STAY: common_pb2.ACTION_STAY,
+    Action.UP: robot_pb2.ACTION_UP,
+    Action.RIGHT: robot_pb2.ACTION_RIGHT,
+    Action.DOWN: robot_pb2.ACTION_DOWN,
+    Action.LEFT: robot_pb2.ACTION_LEFT,
+    Action.STAY: robot_pb2.ACTION_STAY,
 }
 _FROM_PROTO: dict[int, Action] = {v: k for k, v in _TO_PROTO.items()}
 
@@ -138,12 +138,12 @@ def action_from_proto(value: int) -> Action | None:
     return _FROM_PROTO.get(value)
 
 
-def cell_to_proto(cell: Cell) -> common_pb2.Cell:
-    return common_pb2.Cell(x=cell[0], y=cell[1])
+def cell_to_proto(cell: Cell) -> robot_pb2.Cell:
+    return robot_pb2.Cell(x=cell[0], y=cell[1])
 
 
-def environment_to_proto(env: Environment) -> common_pb2.Environment:
-    return common_pb2.Environment(
+def environment_to_proto(env: Environment) -> robot_pb2.Environment:
+    return robot_pb2.Environment(
         name=env.name,
         width=env.width,
         height=env.height,
@@ -151,13 +151,13 @@ def environment_to_proto(env: Environment) -> common_pb2.Environment:
         cell_depth_m=env.cell_size[1],
         continuation=env.continuation,
         propositions=[
-            common_pb2.Proposition(name=name, cells=[cell_to_proto(c) for c in sorted(cells)])
+            robot_pb2.Proposition(name=name, cells=[cell_to_proto(c) for c in sorted(cells)])
             for name, cells in sorted(env.propositions.items())
         ],
     )
 
 
-def environment_from_proto(message: common_pb2.Environment) -> Environment:
+def environment_from_proto(message: robot_pb2.Environment) -> Environment:
     return Environment(
         name=message.name,
         width=message.width,

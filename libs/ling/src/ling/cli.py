@@ -27,6 +27,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
+from datetime import timedelta
 from pathlib import Path
 
 import grpc
@@ -42,8 +43,10 @@ from ling.bus import (
 )
 from ling.gridview import render
 from ling.healthcheck import grpc_problem
+from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
 from ling.launcher import DEFAULT_PORTS, DEFAULT_ZENOH, FleetPlan, Launcher, LaunchError, router
-from ling.v1 import common_pb2, knowledge_pb2, knowledge_pb2_grpc, learner_pb2, learner_pb2_grpc
+from ling.learner.v1 import learner_pb2, learner_pb2_grpc
+from ling.robot.v1 import robot_pb2
 
 LEARNER = os.environ.get("LING_LEARNER_ADDRESS", "127.0.0.1:50053")
 KNOWLEDGE = os.environ.get("LING_KNOWLEDGE_ADDRESS", "127.0.0.1:50052")
@@ -56,16 +59,17 @@ def bus() -> BusConfig:
     return config if config.connect or config.listen else BusConfig(connect=(DEFAULT_ZENOH,))
 
 
-def learner() -> learner_pb2_grpc.LearnerStub:
-    return learner_pb2_grpc.LearnerStub(grpc.insecure_channel(LEARNER))
+def learner() -> learner_pb2_grpc.LearnerServiceStub:
+    return learner_pb2_grpc.LearnerServiceStub(grpc.insecure_channel(LEARNER))
 
 
-def knowledge() -> knowledge_pb2_grpc.KnowledgeStub:
-    return knowledge_pb2_grpc.KnowledgeStub(grpc.insecure_channel(KNOWLEDGE))
+def knowledge() -> knowledge_pb2_grpc.KnowledgeServiceStub:
+    return knowledge_pb2_grpc.KnowledgeServiceStub(grpc.insecure_channel(KNOWLEDGE))
 
 
 def session_of(robot: str) -> learner_pb2.Session:
-    return learner().GetSession(learner_pb2.GetSessionRequest(robot_id=robot), timeout=10)
+    request = learner_pb2.GetSessionRequest(robot_id=robot)
+    return learner().GetSession(request, timeout=10).session
 
 
 def describe(session: learner_pb2.Session, hypotheses: int = 5) -> str:
@@ -81,7 +85,8 @@ def describe(session: learner_pb2.Session, hypotheses: int = 5) -> str:
     if session.learned:
         lines.append("  learned: " + " | ".join(session.learned))
     for h in session.hypotheses[:hypotheses]:
-        lines.append(f"  {h.weight:6.3f}  {h.formula}  ({h.source})")
+        source = learner_pb2.HypothesisSource.Name(h.source).removeprefix("HYPOTHESIS_SOURCE_")
+        lines.append(f"  {h.weight:6.3f}  {h.formula}  ({source.lower()})")
     return "\n".join(lines)
 
 
@@ -133,16 +138,17 @@ def cmd_teach(args: argparse.Namespace) -> int:
         training_mode=not args.execute,
         praise_examples=args.praise,
         blame_examples=args.blame,
-        step_seconds=args.step_seconds,
     )
-    print(describe(learner().StartTask(request, timeout=60)))
+    if args.step_seconds is not None:
+        request.step_pause.FromTimedelta(timedelta(seconds=args.step_seconds))
+    print(describe(learner().StartTask(request, timeout=60).session))
     return 0
 
 
 def feedback(robot: str, **given: float | str) -> int:
     session = session_of(robot)
     request = learner_pb2.FeedbackRequest(session_id=session.session_id, **given)  # type: ignore[arg-type]
-    print(describe(learner().Feedback(request, timeout=30)))
+    print(describe(learner().Feedback(request, timeout=30).session))
     return 0
 
 
@@ -153,16 +159,16 @@ def cmd_value(args: argparse.Namespace, value: float) -> int:
 def cmd_finish(args: argparse.Namespace) -> int:
     session = session_of(args.robot)
     request = learner_pb2.FinishRequest(session_id=session.session_id)
-    print(describe(learner().Finish(request, timeout=120)))
+    print(describe(learner().Finish(request, timeout=120).session))
     return 0
 
 
 def cmd_replace(args: argparse.Namespace) -> int:
     session = session_of(args.robot)
     request = learner_pb2.ReplaceRequest(
-        session_id=session.session_id, cell=common_pb2.Cell(x=args.x, y=args.y)
+        session_id=session.session_id, cell=robot_pb2.Cell(x=args.x, y=args.y)
     )
-    print(describe(learner().Replace(request, timeout=120)))
+    print(describe(learner().Replace(request, timeout=120).session))
     return 0
 
 
@@ -173,7 +179,7 @@ def cmd_watch(args: argparse.Namespace) -> int:
     if reply is None or reply.ok is None:
         print(f"ling watch: robot {args.robot} does not answer on the bus", file=sys.stderr)
         return 1
-    env = environment_from_proto(common_pb2.Environment.FromString(reply.ok.payload.to_bytes()))
+    env = environment_from_proto(robot_pb2.Environment.FromString(reply.ok.payload.to_bytes()))
     trail: list[tuple[int, int]] = []
     last = ""
     stream = learner().WatchSession(learner_pb2.WatchSessionRequest(session_id=session.session_id))
@@ -221,8 +227,12 @@ def cmd_knowledge(args: argparse.Namespace) -> int:
     if args.id is None:
         print(f"ling knowledge {args.action}: which entry? give its id", file=sys.stderr)
         return 2
-    change = stub.Share if args.action == "share" else stub.Revoke
-    entry = change(knowledge_pb2.EntryRequest(id=args.id, trainer=args.trainer), timeout=10).entry
+    if args.action == "share":
+        request = knowledge_pb2.ShareRequest(id=args.id, trainer=args.trainer)
+        entry = stub.Share(request, timeout=10).entry
+    else:
+        revoke = knowledge_pb2.RevokeRequest(id=args.id, trainer=args.trainer)
+        entry = stub.Revoke(revoke, timeout=10).entry
     scope = knowledge_pb2.Scope.Name(entry.scope).removeprefix("SCOPE_").lower()
     print(f"{entry.id} is now {scope}: {entry.command!r} -> {entry.formula}")
     return 0
@@ -302,7 +312,6 @@ def parser() -> argparse.ArgumentParser:
     teach.add_argument(
         "--step-seconds",
         type=float,
-        default=0.0,
         help="pause after each action, your time to judge it (default: the learner's, 1 s)",
     )
 

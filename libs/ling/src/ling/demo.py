@@ -22,6 +22,7 @@ import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from datetime import timedelta
 from pathlib import Path
 
 import grpc
@@ -31,9 +32,10 @@ from ling.env import LIVING_ROOM, Cell
 from ling.gltl.parser import parse
 from ling.gltl.solve import Solution, solve
 from ling.launcher import FleetPlan, Launcher, LaunchError, free_port, router
+from ling.learner.v1 import learner_pb2, learner_pb2_grpc
+from ling.robot.v1 import robot_pb2
 from ling.similarity import similarity
 from ling.trainers import SimulatedTrainer
-from ling.v1 import common_pb2, learner_pb2, learner_pb2_grpc
 
 THETA = 0.327
 PRAISE = ["Good job!", "Keep going!", "Yes!", "Great!"]
@@ -83,8 +85,8 @@ class RoundResult:
 class Watch:
     """A session's event stream, read on a thread of its own."""
 
-    def __init__(self, stub: learner_pb2_grpc.LearnerStub, session_id: str) -> None:
-        self.events: queue.Queue[learner_pb2.SessionEvent | None] = queue.Queue()
+    def __init__(self, stub: learner_pb2_grpc.LearnerServiceStub, session_id: str) -> None:
+        self.events: queue.Queue[learner_pb2.WatchSessionResponse | None] = queue.Queue()
         self.stream = stub.WatchSession(learner_pb2.WatchSessionRequest(session_id=session_id))
         threading.Thread(target=self._read, daemon=True).start()
 
@@ -123,7 +125,7 @@ class Trainer:
 
     def __init__(
         self,
-        stub: learner_pb2_grpc.LearnerStub,
+        stub: learner_pb2_grpc.LearnerServiceStub,
         name: str,
         seed: int,
         theta: float = THETA,
@@ -198,21 +200,22 @@ class Trainer:
     ) -> RoundResult:
         began = time.monotonic()
         target = solve(parse(target_text), LIVING_ROOM)
-        session = self.stub.StartTask(
-            learner_pb2.StartTaskRequest(
-                robot_id=robot,
-                command=command,
-                trainer=self.name,
-                share=share,
-                training_mode=training,
-                praise_examples=["Good job!"],
-                blame_examples=["No!"],
-                step_seconds=self.step_seconds,
-            ),
-            timeout=120,
+        request = learner_pb2.StartTaskRequest(
+            robot_id=robot,
+            command=command,
+            trainer=self.name,
+            share=share,
+            training_mode=training,
+            praise_examples=["Good job!"],
+            blame_examples=["No!"],
         )
+        request.step_pause.FromTimedelta(timedelta(seconds=self.step_seconds))
+        session = self.stub.StartTask(request, timeout=120).session
         sid = session.session_id
-        sources = {h.source for h in session.hypotheses[:5]}
+        sources = {
+            learner_pb2.HypothesisSource.Name(h.source).removeprefix("HYPOTHESIS_SOURCE_").lower()
+            for h in session.hypotheses[:5]
+        }
         print(
             f"  {self.name} to {robot}: {command!r}  [session {sid}, round {session.round}, "
             f"best guess {session.hypotheses[0].formula} from {', '.join(sorted(sources))}]"
@@ -231,16 +234,17 @@ class Trainer:
                 stats.episodes += 1
                 x, y = self.rng.choice(starts)
                 begun = self.stub.Replace(
-                    learner_pb2.ReplaceRequest(session_id=sid, cell=common_pb2.Cell(x=x, y=y)),
+                    learner_pb2.ReplaceRequest(session_id=sid, cell=robot_pb2.Cell(x=x, y=y)),
                     timeout=60,
-                )
+                ).session
                 if self.episode(sid, watch, simulated, begun, stats):
                     break
-            session = self.stub.Finish(learner_pb2.FinishRequest(session_id=sid), timeout=120)
+            finish = learner_pb2.FinishRequest(session_id=sid)
+            session = self.stub.Finish(finish, timeout=120).session
             while session.status == learner_pb2.SESSION_STATUS_RESTARTING:
                 stats.episodes += 1
                 self.episode(sid, watch, simulated, session, stats)
-                session = self.stub.Finish(learner_pb2.FinishRequest(session_id=sid), timeout=120)
+                session = self.stub.Finish(finish, timeout=120).session
         finally:
             watch.close()
         stats.learned = list(session.learned)
@@ -296,7 +300,7 @@ def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
 
 def _teach(plan: FleetPlan, state: Path, seed: int) -> int:
     began = time.monotonic()
-    stub = learner_pb2_grpc.LearnerStub(grpc.insecure_channel(plan.address("learner")))
+    stub = learner_pb2_grpc.LearnerServiceStub(grpc.insecure_channel(plan.address("learner")))
     ann = Trainer(stub, "ann", seed)
     results: list[tuple[str, RoundResult]] = []
     print("\n== kuri-1 learns the four missions of sec. 5.5, round by round ==")

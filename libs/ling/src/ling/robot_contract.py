@@ -30,7 +30,7 @@ import zenoh
 
 from ling.bus import PROTOBUF, action_to_proto, ask, environment_from_proto, robot_key
 from ling.env import Action, Cell, Environment
-from ling.v1 import common_pb2
+from ling.robot.v1 import robot_pb2
 
 
 @dataclass
@@ -38,7 +38,7 @@ class _Feed:
     """Messages of one key, read on a thread of our own (never in a Zenoh callback)."""
 
     subscriber: zenoh.Subscriber[zenoh.Handler[zenoh.Sample]]
-    kind: type[common_pb2.RobotState] | type[common_pb2.ActionResult]
+    kind: type[robot_pb2.RobotState] | type[robot_pb2.ActionResult]
     messages: queue.Queue[object] = field(default_factory=queue.Queue)
 
     def __post_init__(self) -> None:
@@ -71,10 +71,10 @@ class _Check:
         self.session, self.robot_id, self.timeout = session, robot_id, timeout
         self.problems: list[str] = []
         self.states = _Feed(
-            session.declare_subscriber(robot_key(robot_id, "state")), common_pb2.RobotState
+            session.declare_subscriber(robot_key(robot_id, "state")), robot_pb2.RobotState
         )
         self.results = _Feed(
-            session.declare_subscriber(robot_key(robot_id, "result")), common_pb2.ActionResult
+            session.declare_subscriber(robot_key(robot_id, "result")), robot_pb2.ActionResult
         )
         self.action_key = robot_key(robot_id, "action")
         self.sequence = 0
@@ -94,15 +94,15 @@ class _Check:
             self.problems.append(f"env query answered with an error: {reply.err}")
             return None
         try:
-            message = common_pb2.Environment.FromString(reply.ok.payload.to_bytes())
+            message = robot_pb2.Environment.FromString(reply.ok.payload.to_bytes())
             return environment_from_proto(message)
         except Exception as exc:
             self.problems.append(f"env query answered with no valid Environment: {exc}")
             return None
 
-    def first_state(self, env: Environment) -> common_pb2.RobotState | None:
+    def first_state(self, env: Environment) -> robot_pb2.RobotState | None:
         state = self.states.next(self.timeout)
-        if not isinstance(state, common_pb2.RobotState):
+        if not isinstance(state, robot_pb2.RobotState):
             self.problems.append(f"no valid RobotState within {self.timeout} s ({state!r})")
             return None
         self.check_state(env, state, None, "first state")
@@ -110,7 +110,7 @@ class _Check:
         return state
 
     def check_state(
-        self, env: Environment, state: common_pb2.RobotState, expected: Cell | None, what: str
+        self, env: Environment, state: robot_pb2.RobotState, expected: Cell | None, what: str
     ) -> None:
         cell = (state.cell.x, state.cell.y)
         if not (0 <= cell[0] < env.width and 0 <= cell[1] < env.height):
@@ -127,7 +127,7 @@ class _Check:
             self.problems.append(f"{what}: state names robot {state.robot_id!r}")
 
     def send(self, action: int, sequence: int, robot_id: str | None = None) -> None:
-        command = common_pb2.ActionCommand(
+        command = robot_pb2.ActionCommand(
             robot_id=robot_id or self.robot_id,
             action=cast(Any, action),  # any number: unknown actions are part of the check
             sequence=sequence,
@@ -135,11 +135,11 @@ class _Check:
         )
         self.session.put(self.action_key, command.SerializeToString(), encoding=PROTOBUF)
 
-    def result_for(self, sequence: int, what: str) -> common_pb2.ActionResult | None:
+    def result_for(self, sequence: int, what: str) -> robot_pb2.ActionResult | None:
         deadline = time.monotonic() + self.timeout
         while (left := deadline - time.monotonic()) > 0:
             result = self.results.next(left)
-            if isinstance(result, common_pb2.ActionResult) and result.sequence == sequence:
+            if isinstance(result, robot_pb2.ActionResult) and result.sequence == sequence:
                 return result
             if isinstance(result, Exception):
                 self.problems.append(f"{what}: malformed ActionResult: {result}")
@@ -148,11 +148,11 @@ class _Check:
         )
         return None
 
-    def state_after(self, sequence: int) -> common_pb2.RobotState | None:
+    def state_after(self, sequence: int) -> robot_pb2.RobotState | None:
         deadline = time.monotonic() + self.timeout
         while (left := deadline - time.monotonic()) > 0:
             state = self.states.next(left)
-            if isinstance(state, common_pb2.RobotState) and state.last_sequence >= sequence:
+            if isinstance(state, robot_pb2.RobotState) and state.last_sequence >= sequence:
                 return state
         return None
 
@@ -167,9 +167,9 @@ class _Check:
         if result is None:
             return cell
         at_edge = expected == cell and action != Action.STAY
-        allowed = {common_pb2.ACTION_STATUS_BLOCKED} if at_edge else {common_pb2.ACTION_STATUS_DONE}
+        allowed = {robot_pb2.ACTION_STATUS_BLOCKED} if at_edge else {robot_pb2.ACTION_STATUS_DONE}
         if result.status not in allowed:
-            name = common_pb2.ActionStatus.Name(result.status)
+            name = robot_pb2.ActionStatus.Name(result.status)
             self.problems.append(
                 f"{what}: status {name} ({result.reason!r}), expected "
                 f"{'BLOCKED' if at_edge else 'DONE'}"
@@ -196,14 +196,14 @@ class _Check:
             return None
         return replies[0]
 
-    def state_of(self, reply: zenoh.Reply | None, what: str) -> common_pb2.RobotState | None:
+    def state_of(self, reply: zenoh.Reply | None, what: str) -> robot_pb2.RobotState | None:
         if reply is None:
             return None
         if reply.ok is None:
             self.problems.append(f"{what}: answered with an error: {reply.err}")
             return None
         try:
-            return common_pb2.RobotState.FromString(reply.ok.payload.to_bytes())
+            return robot_pb2.RobotState.FromString(reply.ok.payload.to_bytes())
         except Exception as exc:
             self.problems.append(f"{what}: no valid RobotState: {exc}")
             return None
@@ -213,11 +213,11 @@ class _Check:
         if state is not None:
             self.check_state(env, state, cell, "state query")
         corner = (env.width - 1, env.height - 1)
-        placing = common_pb2.Cell(x=corner[0], y=corner[1]).SerializeToString()
+        placing = robot_pb2.Cell(x=corner[0], y=corner[1]).SerializeToString()
         state = self.state_of(self.ask("place", placing, "place"), f"place at {corner}")
         if state is not None:
             self.check_state(env, state, corner, f"place at {corner}")
-        outside = common_pb2.Cell(x=env.width, y=0).SerializeToString()
+        outside = robot_pb2.Cell(x=env.width, y=0).SerializeToString()
         reply = self.ask("place", outside, "place outside the grid")
         if reply is not None and reply.err is None:
             self.problems.append("place outside the grid: answered without an error")
@@ -235,8 +235,8 @@ class _Check:
         result = self.result_for(sequence, what)
         if result is None:
             return
-        if result.status != common_pb2.ACTION_STATUS_REFUSED or not result.reason:
-            name = common_pb2.ActionStatus.Name(result.status)
+        if result.status != robot_pb2.ACTION_STATUS_REFUSED or not result.reason:
+            name = robot_pb2.ActionStatus.Name(result.status)
             self.problems.append(
                 f"{what}: {name} ({result.reason!r}), expected REFUSED with a reason"
             )

@@ -1,7 +1,7 @@
 """``python -m knowledge``: the Learned Knowledge store (configuration: ``config.py``).
 
 Opens the store (Redis when REDIS_URL is set, else SQLite), loads the similarity index from it
-and follows its change feed, then serves gRPC ``Knowledge`` with health and reflection and
+and follows its change feed, then serves gRPC ``KnowledgeService`` with health and reflection and
 publishes every change it writes on Zenoh ``ling/v1/knowledge/changes``. See docs/knowledge.md.
 """
 
@@ -25,8 +25,8 @@ from knowledge.servicer import KnowledgeServicer
 from knowledge.sqlite_store import SqliteStore
 from knowledge.store import Store
 from ling.bus import open_session
+from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
 from ling.service import GrpcServer, configure, stop_signal
-from ling.v1 import knowledge_pb2, knowledge_pb2_grpc
 
 log = logging.getLogger("knowledge")
 #: Each Watch holds a worker thread while it streams.
@@ -65,9 +65,11 @@ def main() -> int:
 def serve(address: str, replica: Replica) -> int:
     """Serve gRPC until SIGINT or SIGTERM; 0, or 1 if the address cannot be bound."""
     grpc = GrpcServer(
-        knowledge_pb2.DESCRIPTOR.services_by_name["Knowledge"].full_name, address, WORKERS
+        knowledge_pb2.DESCRIPTOR.services_by_name["KnowledgeService"].full_name, address, WORKERS
     )
-    knowledge_pb2_grpc.add_KnowledgeServicer_to_server(KnowledgeServicer(replica), grpc.server)
+    knowledge_pb2_grpc.add_KnowledgeServiceServicer_to_server(
+        KnowledgeServicer(replica), grpc.server
+    )
     stop = stop_signal()
     try:
         grpc.start()

@@ -1,11 +1,28 @@
-"""Entries and changes to and from their protobuf messages (proto/ling/v1/knowledge.proto)."""
+"""Entries, changes and page tokens to and from their protobuf form.
+
+The contract is proto/ling/knowledge/v1/knowledge.proto.
+"""
 
 from __future__ import annotations
 
+import base64
+import binascii
+import json
+import re
+
 from google.protobuf.timestamp_pb2 import Timestamp
 
-from knowledge.entries import Change, ChangeKind, Draft, Entry, InvalidRequest, Scope, draft
-from ling.v1 import knowledge_pb2
+from knowledge.entries import (
+    Change,
+    ChangeKind,
+    Draft,
+    Entry,
+    InvalidRequest,
+    Scope,
+    check_id,
+    draft,
+)
+from ling.knowledge.v1 import knowledge_pb2
 
 _SCOPE_TO_PROTO = {
     Scope.PRIVATE: knowledge_pb2.SCOPE_PRIVATE,
@@ -69,3 +86,45 @@ def draft_from_proto(message: knowledge_pb2.KnowledgeEntry) -> Draft:
         fleet=message.fleet,
         scope=scope,
     )
+
+
+#: Bumped when the payload of a page token changes; tokens of another version are refused.
+PAGE_TOKEN_VERSION = 1
+_TOKEN = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def page_token(after: str) -> str:
+    """The opaque next_page_token of a page whose last entry is ``after`` ('' after the last).
+
+    Opaque so that the cursor (today the last id) can change without breaking clients: urlsafe
+    base64, unpadded, of a small versioned JSON payload.
+    """
+    if not after:
+        return ""
+    payload = json.dumps({"v": PAGE_TOKEN_VERSION, "after": after}, separators=(",", ":"))
+    return base64.urlsafe_b64encode(payload.encode()).decode().rstrip("=")
+
+
+def page_cursor(token: str) -> str:
+    """The entry id a page token continues after ('' for the first page).
+
+    InvalidRequest naming page_token for anything ``page_token`` did not make.
+    """
+    if not token:
+        return ""
+    refused = InvalidRequest("page_token is not one this server made: pass next_page_token as is")
+    if not _TOKEN.fullmatch(token):
+        raise refused
+    try:
+        payload = json.loads(base64.urlsafe_b64decode(token + "=" * (-len(token) % 4)))
+    except (binascii.Error, ValueError):  # not base64, not UTF-8 or not JSON
+        raise refused from None
+    if not isinstance(payload, dict) or payload.get("v") != PAGE_TOKEN_VERSION:
+        raise refused
+    after = payload.get("after")
+    if not isinstance(after, str):
+        raise refused
+    try:
+        return check_id(after)
+    except InvalidRequest:
+        raise refused from None

@@ -1,11 +1,11 @@
-"""gRPC ``Knowledge`` (proto/ling/v1/knowledge.proto) over one replica.
+"""gRPC ``KnowledgeService`` (proto/ling/knowledge/v1/knowledge.proto) over one replica.
 
 Domain errors map to status codes here and nowhere else (``_CODES``): a bad request (empty or
 over 1,000-character command, a formula that does not parse, k outside 1-50, an empty trainer,
-an id with '/', a negative page size) is INVALID_ARGUMENT with the reason; an unknown id is
-NOT_FOUND; sharing, revoking or deleting another trainer's entry is PERMISSION_DENIED; sharing
-an entry that has no fleet is FAILED_PRECONDITION; a watcher too slow to keep up is dropped with
-RESOURCE_EXHAUSTED.
+an id with '/', a negative page size, a page token the server did not make) is INVALID_ARGUMENT
+with the reason; an unknown id is NOT_FOUND; sharing, revoking or deleting another trainer's
+entry is PERMISSION_DENIED; sharing an entry that has no fleet is FAILED_PRECONDITION; a watcher
+too slow to keep up is dropped with RESOURCE_EXHAUSTED.
 """
 
 from __future__ import annotations
@@ -27,9 +27,20 @@ from knowledge.entries import (
     check_name,
     query,
 )
-from knowledge.messages import change_to_proto, draft_from_proto, entry_to_proto
+from knowledge.messages import (
+    change_to_proto,
+    draft_from_proto,
+    entry_to_proto,
+    page_cursor,
+    page_token,
+)
 from knowledge.replica import Replica
-from ling.v1 import knowledge_pb2, knowledge_pb2_grpc
+from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
+
+#: The requests that name one of the trainer's entries (id and trainer).
+EntryRequest = (
+    knowledge_pb2.ShareRequest | knowledge_pb2.RevokeRequest | knowledge_pb2.DeleteRequest
+)
 
 _CODES: dict[type[KnowledgeError], grpc.StatusCode] = {
     InvalidRequest: grpc.StatusCode.INVALID_ARGUMENT,
@@ -49,7 +60,7 @@ def _status(context: grpc.ServicerContext) -> Iterator[None]:
         context.abort(_CODES[type(exc)], str(exc))
 
 
-class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServicer):
+class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
     def __init__(self, replica: Replica) -> None:
         self.replica = replica
 
@@ -83,45 +94,47 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServicer):
             trainer = check_name("trainer", request.trainer, required=True)
             if request.page_size < 0:
                 raise InvalidRequest(f"page_size must not be negative, not {request.page_size}")
-            if request.page_token:
-                check_id(request.page_token, "page_token")
-            entries, token = self.replica.store.list_entries(
-                trainer, request.fleet, request.page_size, request.page_token
+            after = page_cursor(request.page_token)
+            entries, last = self.replica.store.list_entries(
+                trainer, request.fleet, request.page_size, after
             )
         return knowledge_pb2.ListResponse(
-            entries=[entry_to_proto(e) for e in entries], next_page_token=token
+            entries=[entry_to_proto(e) for e in entries], next_page_token=page_token(last)
         )
 
     def Share(
-        self, request: knowledge_pb2.EntryRequest, context: grpc.ServicerContext
-    ) -> knowledge_pb2.EntryResponse:
-        return self._on_entry(self.replica.share, request, context)
+        self, request: knowledge_pb2.ShareRequest, context: grpc.ServicerContext
+    ) -> knowledge_pb2.ShareResponse:
+        entry = self._on_entry(self.replica.share, request, context)
+        return knowledge_pb2.ShareResponse(entry=entry)
 
     def Revoke(
-        self, request: knowledge_pb2.EntryRequest, context: grpc.ServicerContext
-    ) -> knowledge_pb2.EntryResponse:
-        return self._on_entry(self.replica.revoke, request, context)
+        self, request: knowledge_pb2.RevokeRequest, context: grpc.ServicerContext
+    ) -> knowledge_pb2.RevokeResponse:
+        entry = self._on_entry(self.replica.revoke, request, context)
+        return knowledge_pb2.RevokeResponse(entry=entry)
 
     def Delete(
-        self, request: knowledge_pb2.EntryRequest, context: grpc.ServicerContext
-    ) -> knowledge_pb2.EntryResponse:
-        return self._on_entry(self.replica.delete, request, context)
+        self, request: knowledge_pb2.DeleteRequest, context: grpc.ServicerContext
+    ) -> knowledge_pb2.DeleteResponse:
+        entry = self._on_entry(self.replica.delete, request, context)
+        return knowledge_pb2.DeleteResponse(entry=entry)
 
     @staticmethod
     def _on_entry(
         action: Callable[[str, str], Entry],
-        request: knowledge_pb2.EntryRequest,
+        request: EntryRequest,
         context: grpc.ServicerContext,
-    ) -> knowledge_pb2.EntryResponse:
+    ) -> knowledge_pb2.KnowledgeEntry:
         """Share, Revoke and Delete: one of the trainer's entries, by id."""
         with _status(context):
             entry_id = check_id(request.id)
             entry = action(entry_id, check_name("trainer", request.trainer, required=True))
-        return knowledge_pb2.EntryResponse(entry=entry_to_proto(entry))
+        return entry_to_proto(entry)
 
     def Watch(
         self, request: knowledge_pb2.WatchRequest, context: grpc.ServicerContext
-    ) -> Iterator[knowledge_pb2.KnowledgeChange]:
+    ) -> Iterator[knowledge_pb2.WatchResponse]:
         """Changes from now on; the initial metadata says the subscription is in place.
 
         Ends when the client cancels (the RPC's callback closes the subscription) or the server
@@ -134,4 +147,4 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServicer):
         context.send_initial_metadata(())
         with _status(context):
             for change in subscription:
-                yield change_to_proto(change)
+                yield knowledge_pb2.WatchResponse(change=change_to_proto(change))

@@ -1,6 +1,6 @@
 """``python -m learner``: the learner service (configuration: ``config.py``).
 
-Serves gRPC ``Learner`` with health and reflection: teaching sessions, one per robot, acting
+Serves gRPC ``LearnerService`` with health and reflection: teaching sessions, one per robot, acting
 on the robots over Zenoh and asking the translator and the knowledge store over gRPC. Every
 session is checkpointed after every step and feedback signal; at start the service resumes the
 sessions its store marks active.
@@ -21,8 +21,8 @@ from learner.robots import Robots
 from learner.servicer import LearnerServicer
 from learner.store import open_store
 from ling.bus import alive_key, open_session
+from ling.learner.v1 import learner_pb2, learner_pb2_grpc
 from ling.service import GrpcServer, configure, stop_signal
-from ling.v1 import learner_pb2, learner_pb2_grpc
 
 log = logging.getLogger("learner")
 
@@ -42,13 +42,15 @@ def main() -> int:
     knowledge = KnowledgeClient(cfg.knowledge_address)
     # Each WatchSession holds a worker thread while it streams.
     grpc = GrpcServer(
-        learner_pb2.DESCRIPTOR.services_by_name["Learner"].full_name, cfg.grpc_address, workers=16
+        learner_pb2.DESCRIPTOR.services_by_name["LearnerService"].full_name,
+        cfg.grpc_address,
+        workers=16,
     )
     stop = stop_signal()
     with open_session(cfg.bus) as session:
         robots = Robots(session, cfg.teaching.robot_timeout)
         manager = SessionManager(store, robots, translator, knowledge, cfg.teaching)
-        learner_pb2_grpc.add_LearnerServicer_to_server(LearnerServicer(manager), grpc.server)
+        learner_pb2_grpc.add_LearnerServiceServicer_to_server(LearnerServicer(manager), grpc.server)
         token = session.liveliness().declare_token(
             alive_key("learner", f"{socket.gethostname()}-{os.getpid()}")
         )

@@ -2,7 +2,7 @@
 
 | variable | meaning | default |
 |---|---|---|
-| LING_GRPC_ADDRESS | where gRPC `Learner` listens | 127.0.0.1:50053 |
+| LING_GRPC_ADDRESS | where gRPC `LearnerService` listens | 127.0.0.1:50053 |
 | LING_TRANSLATOR_ADDRESS | gRPC address of the translator | 127.0.0.1:50051 |
 | LING_KNOWLEDGE_ADDRESS | gRPC address of the knowledge store | 127.0.0.1:50052 |
 | REDIS_URL | session checkpoints in Redis when set | (unset: SQLite) |

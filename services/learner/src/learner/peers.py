@@ -16,7 +16,8 @@ import grpc
 
 from ling.gltl.formula import Formula, FormulaError, check_limits, normal_form, to_infix
 from ling.gltl.parser import parse
-from ling.v1 import knowledge_pb2, knowledge_pb2_grpc, translator_pb2, translator_pb2_grpc
+from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
+from ling.translator.v1 import translator_pb2, translator_pb2_grpc
 
 log = logging.getLogger("learner")
 
@@ -90,7 +91,7 @@ def readable(texts: Iterable[str]) -> list[Formula]:
 class TranslatorClient:
     def __init__(self, address: str, timeout: float = 10.0) -> None:
         self._channel = grpc.insecure_channel(address)
-        self._stub = translator_pb2_grpc.TranslatorStub(self._channel)
+        self._stub = translator_pb2_grpc.TranslatorServiceStub(self._channel)
         self.timeout = timeout
 
     def close(self) -> None:
@@ -121,7 +122,7 @@ class TranslatorClient:
 class KnowledgeClient:
     def __init__(self, address: str, timeout: float = 10.0) -> None:
         self._channel = grpc.insecure_channel(address)
-        self._stub = knowledge_pb2_grpc.KnowledgeStub(self._channel)
+        self._stub = knowledge_pb2_grpc.KnowledgeServiceStub(self._channel)
         self.timeout = timeout
 
     def close(self) -> None:

@@ -27,7 +27,7 @@ from ling.bus import (
     serve_channel,
 )
 from ling.env import Action, Cell, Environment
-from ling.v1 import common_pb2
+from ling.robot.v1 import robot_pb2
 
 log = logging.getLogger("learner")
 
@@ -44,14 +44,14 @@ class _Results:
     """The result feed of one robot, matched to waiting commands by sequence number."""
 
     def __init__(self, session: zenoh.Session, robot_id: str) -> None:
-        self.waiting: dict[int, Future[common_pb2.ActionResult]] = {}
+        self.waiting: dict[int, Future[robot_pb2.ActionResult]] = {}
         self.lock = threading.Lock()
         self.subscriber = session.declare_subscriber(robot_key(robot_id, "result"))
         serve_channel(self.subscriber.handler, self._on_result, robot_key(robot_id, "result"), log)
 
     def _on_result(self, sample: zenoh.Sample) -> None:
         try:
-            result = common_pb2.ActionResult.FromString(sample.payload.to_bytes())
+            result = robot_pb2.ActionResult.FromString(sample.payload.to_bytes())
         except DecodeError:
             log.warning("malformed ActionResult on %s", sample.key_expr)
             return
@@ -60,8 +60,8 @@ class _Results:
         if future is not None:
             future.set_result(result)
 
-    def expect(self, sequence: int) -> Future[common_pb2.ActionResult]:
-        future: Future[common_pb2.ActionResult] = Future()
+    def expect(self, sequence: int) -> Future[robot_pb2.ActionResult]:
+        future: Future[robot_pb2.ActionResult] = Future()
         with self.lock:
             self.waiting[sequence] = future
         return future
@@ -99,23 +99,23 @@ class Robots:
 
     def environment(self, robot_id: str) -> Environment:
         self._feed(robot_id)  # subscribe before the first command can be sent
-        return environment_from_proto(common_pb2.Environment.FromString(self._ask(robot_id, "env")))
+        return environment_from_proto(robot_pb2.Environment.FromString(self._ask(robot_id, "env")))
 
-    def state(self, robot_id: str) -> common_pb2.RobotState:
-        return common_pb2.RobotState.FromString(self._ask(robot_id, "state"))
+    def state(self, robot_id: str) -> robot_pb2.RobotState:
+        return robot_pb2.RobotState.FromString(self._ask(robot_id, "state"))
 
     def place(self, robot_id: str, cell: Cell) -> Cell:
         data = self._ask(robot_id, "place", cell_to_proto(cell).SerializeToString())
-        state = common_pb2.RobotState.FromString(data)
+        state = robot_pb2.RobotState.FromString(data)
         return (state.cell.x, state.cell.y)
 
     def execute(
         self, robot_id: str, action: Action, sequence: int, session_id: str
-    ) -> common_pb2.ActionResult:
+    ) -> robot_pb2.ActionResult:
         """Send one command and wait for its result; BLOCKED and TIMED_OUT are results too."""
         feed = self._feed(robot_id)
         future = feed.expect(sequence)
-        command = common_pb2.ActionCommand(
+        command = robot_pb2.ActionCommand(
             robot_id=robot_id,
             action=action_to_proto(action),  # type: ignore[arg-type]
             sequence=sequence,
@@ -131,7 +131,7 @@ class Robots:
             raise RobotUnreachable(
                 f"robot {robot_id} gave no result for command {sequence} within {self.timeout:g} s"
             ) from None
-        if result.status == common_pb2.ACTION_STATUS_REFUSED:
+        if result.status == robot_pb2.ACTION_STATUS_REFUSED:
             raise RobotRefused(f"robot {robot_id} refused command {sequence}: {result.reason}")
         return result
 

@@ -1,4 +1,4 @@
-"""gRPC ``Learner`` (proto/ling/v1/learner.proto) over the session manager.
+"""gRPC ``LearnerService`` (proto/ling/learner/v1/learner.proto) over the session manager.
 
 Requests are checked here, and every domain error maps to a status code in ``_status`` and
 nowhere else: a bad request is INVALID_ARGUMENT with the reason, an unknown session or robot
@@ -23,7 +23,7 @@ from learner.peers import PeerUnavailable
 from learner.robots import RobotRefused, RobotUnreachable
 from learner.session import SessionError, Status, StepRecord, Task
 from ling.bus import action_to_proto, cell_to_proto, check_id
-from ling.v1 import learner_pb2, learner_pb2_grpc
+from ling.learner.v1 import learner_pb2, learner_pb2_grpc
 
 T = TypeVar("T")
 MAX_TEXT = 1_000
@@ -34,6 +34,13 @@ _STATUS = {
     Status.RESTARTING: learner_pb2.SESSION_STATUS_RESTARTING,
     Status.WAITING: learner_pb2.SESSION_STATUS_WAITING,
     Status.FINISHED: learner_pb2.SESSION_STATUS_FINISHED,
+}
+# The session's names for where a hypothesis came from (learner.session), as the enum says them.
+_SOURCES = {
+    "template": learner_pb2.HYPOTHESIS_SOURCE_TEMPLATE,
+    "translator": learner_pb2.HYPOTHESIS_SOURCE_TRANSLATOR,
+    "knowledge": learner_pb2.HYPOTHESIS_SOURCE_KNOWLEDGE,
+    "instruction": learner_pb2.HYPOTHESIS_SOURCE_INSTRUCTION,
 }
 
 
@@ -77,10 +84,15 @@ def _examples(values: list[str], what: str) -> tuple[str, ...]:
 
 
 def task_of(request: learner_pb2.StartTaskRequest, fleet: str, step_seconds: float) -> Task:
-    """The task a StartTask asks for; ValueError with the reason when it is not one."""
+    """The task a StartTask asks for; ValueError with the reason when it is not one.
+
+    ``step_seconds`` is the server's pause, taken when the request sets no step_pause.
+    """
     check_id(request.robot_id)
-    if not 0.0 <= request.step_seconds <= 60.0 or math.isnan(request.step_seconds):
-        raise ValueError(f"step_seconds must lie in [0, 60], not {request.step_seconds}")
+    if request.HasField("step_pause"):
+        step_seconds = request.step_pause.ToTimedelta().total_seconds()
+        if not 0.0 <= step_seconds <= 60.0:
+            raise ValueError(f"step_pause must lie in [0 s, 60 s], not {step_seconds} s")
     return Task(
         session_id=new_session_id(request.robot_id),
         robot_id=request.robot_id,
@@ -89,7 +101,7 @@ def task_of(request: learner_pb2.StartTaskRequest, fleet: str, step_seconds: flo
         fleet=fleet,
         share=request.share,
         training=request.training_mode,
-        step_seconds=request.step_seconds or step_seconds,
+        step_seconds=step_seconds,
         praise=_examples(list(request.praise_examples), "praise"),
         blame=_examples(list(request.blame_examples), "blame"),
     )
@@ -108,7 +120,8 @@ def session_to_proto(snapshot: Snapshot) -> learner_pb2.Session:
         round=task.round,
         step=snapshot.step,
         hypotheses=[
-            learner_pb2.Hypothesis(formula=f, weight=w, source=s) for f, w, s in snapshot.hypotheses
+            learner_pb2.Hypothesis(formula=f, weight=w, source=_SOURCES[s])
+            for f, w, s in snapshot.hypotheses
         ],
         learned=snapshot.learned,
         cell=cell_to_proto(snapshot.cell),
@@ -132,7 +145,7 @@ def step_to_proto(step: StepRecord) -> learner_pb2.Step:
     )
 
 
-class LearnerServicer(learner_pb2_grpc.LearnerServicer):
+class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
     def __init__(self, manager: SessionManager) -> None:
         self.manager = manager
 
@@ -145,16 +158,17 @@ class LearnerServicer(learner_pb2_grpc.LearnerServicer):
 
     def StartTask(
         self, request: learner_pb2.StartTaskRequest, context: grpc.ServicerContext
-    ) -> learner_pb2.Session:
+    ) -> learner_pb2.StartTaskResponse:
         teaching = self.manager.teaching
-        return self._session(
+        session = self._session(
             context,
             lambda: self.manager.start(task_of(request, teaching.fleet, teaching.step_seconds)),
         )
+        return learner_pb2.StartTaskResponse(session=session)
 
     def Feedback(
         self, request: learner_pb2.FeedbackRequest, context: grpc.ServicerContext
-    ) -> learner_pb2.Session:
+    ) -> learner_pb2.FeedbackResponse:
         def give() -> Snapshot:
             which = request.WhichOneof("feedback")
             if which is None:
@@ -165,42 +179,43 @@ class LearnerServicer(learner_pb2_grpc.LearnerServicer):
             value = request.value if which == "value" else None
             return self.manager.feedback(request.session_id, value, text, request.step)
 
-        return self._session(context, give)
+        return learner_pb2.FeedbackResponse(session=self._session(context, give))
 
     def Finish(
         self, request: learner_pb2.FinishRequest, context: grpc.ServicerContext
-    ) -> learner_pb2.Session:
-        return self._session(context, lambda: self.manager.finish(request.session_id))
+    ) -> learner_pb2.FinishResponse:
+        session = self._session(context, lambda: self.manager.finish(request.session_id))
+        return learner_pb2.FinishResponse(session=session)
 
     def Replace(
         self, request: learner_pb2.ReplaceRequest, context: grpc.ServicerContext
-    ) -> learner_pb2.Session:
+    ) -> learner_pb2.ReplaceResponse:
         def place() -> Snapshot:
             if not request.HasField("cell"):
                 raise ValueError("replace needs the cell to put the robot in")
             return self.manager.replace(request.session_id, (request.cell.x, request.cell.y))
 
-        return self._session(context, place)
+        return learner_pb2.ReplaceResponse(session=self._session(context, place))
 
     def GetSession(
         self, request: learner_pb2.GetSessionRequest, context: grpc.ServicerContext
-    ) -> learner_pb2.Session:
+    ) -> learner_pb2.GetSessionResponse:
         def read() -> Snapshot:
             if request.session_id:
                 return self.manager.get(request.session_id)
             check_id(request.robot_id)
             return self.manager.get(self.manager.latest(request.robot_id))
 
-        return self._session(context, read)
+        return learner_pb2.GetSessionResponse(session=self._session(context, read))
 
     def WatchSession(
         self, request: learner_pb2.WatchSessionRequest, context: grpc.ServicerContext
-    ) -> Iterator[learner_pb2.SessionEvent]:
+    ) -> Iterator[learner_pb2.WatchSessionResponse]:
         cancelled = threading.Event()
         context.add_callback(cancelled.set)
         with _answering(context):
             for event in self.manager.watch(request.session_id, cancelled):
                 if isinstance(event, StepRecord):
-                    yield learner_pb2.SessionEvent(step=step_to_proto(event))
+                    yield learner_pb2.WatchSessionResponse(step=step_to_proto(event))
                 else:
-                    yield learner_pb2.SessionEvent(session=session_to_proto(event))
+                    yield learner_pb2.WatchSessionResponse(session=session_to_proto(event))

@@ -40,21 +40,21 @@ from ling.bus import (
     serve_channel,
 )
 from ling.env import Action, Cell
-from ling.v1 import common_pb2
+from ling.robot.v1 import robot_pb2
 from robot_adapter.body import Body, NoCamera, Outcome, Status
 
 log = logging.getLogger("robot-adapter")
 
 _STATUS = {
-    Status.DONE: common_pb2.ACTION_STATUS_DONE,
-    Status.BLOCKED: common_pb2.ACTION_STATUS_BLOCKED,
-    Status.TIMED_OUT: common_pb2.ACTION_STATUS_TIMED_OUT,
+    Status.DONE: robot_pb2.ACTION_STATUS_DONE,
+    Status.BLOCKED: robot_pb2.ACTION_STATUS_BLOCKED,
+    Status.TIMED_OUT: robot_pb2.ACTION_STATUS_TIMED_OUT,
 }
 
 
 @dataclass(frozen=True)
 class _Work:
-    command: common_pb2.ActionCommand | None = None
+    command: robot_pb2.ActionCommand | None = None
     action: Action | None = None
     camera: zenoh.Query | None = None
     place: tuple[zenoh.Query, Cell] | None = None
@@ -82,7 +82,7 @@ class RobotBridge:
         self._last_sequence = 0  # highest sequence number accepted
         self._executed_sequence = 0  # sequence number of the last command executed
         self._steps = 0
-        self._state = common_pb2.RobotState()
+        self._state = robot_pb2.RobotState()
         self._threads: list[threading.Thread] = []
 
     def key(self, topic: str) -> str:
@@ -135,10 +135,10 @@ class RobotBridge:
 
     def _on_command(self, sample: zenoh.Sample) -> None:
         try:
-            command = common_pb2.ActionCommand.FromString(sample.payload.to_bytes())
+            command = robot_pb2.ActionCommand.FromString(sample.payload.to_bytes())
         except DecodeError as exc:
             self._refuse(
-                common_pb2.ActionCommand(robot_id=self.robot_id),
+                robot_pb2.ActionCommand(robot_id=self.robot_id),
                 f"payload is not an ActionCommand: {exc}",
             )
             return
@@ -152,7 +152,7 @@ class RobotBridge:
             return
         self._work.put(_Work(command=command, action=action))
 
-    def _check(self, command: common_pb2.ActionCommand, action: Action | None) -> str | None:
+    def _check(self, command: robot_pb2.ActionCommand, action: Action | None) -> str | None:
         if command.robot_id != self.robot_id:
             return f"command for robot {command.robot_id!r} reached robot {self.robot_id!r}"
         if action is None:
@@ -183,7 +183,7 @@ class RobotBridge:
 
     def _on_place_query(self, query: zenoh.Query) -> None:
         try:
-            message = common_pb2.Cell.FromString(
+            message = robot_pb2.Cell.FromString(
                 query.payload.to_bytes() if query.payload is not None else b""
             )
             cell = (message.x, message.y)
@@ -205,7 +205,7 @@ class RobotBridge:
             elif work.command is not None and work.action is not None:
                 self._execute(work.command, work.action)
 
-    def _execute(self, command: common_pb2.ActionCommand, action: Action) -> None:
+    def _execute(self, command: robot_pb2.ActionCommand, action: Action) -> None:
         before = self.body.cell()
         outcome = self.body.execute(action)
         with self._lock:
@@ -244,10 +244,10 @@ class RobotBridge:
 
     # --- publishing -------------------------------------------------------------------
 
-    def _refresh_state(self) -> common_pb2.RobotState:
+    def _refresh_state(self) -> robot_pb2.RobotState:
         pose, cell = self.body.pose(), self.body.cell()
         with self._lock:
-            self._state = common_pb2.RobotState(
+            self._state = robot_pb2.RobotState(
                 robot_id=self.robot_id,
                 cell=cell_to_proto(cell),
                 heading=pose.heading,
@@ -261,7 +261,7 @@ class RobotBridge:
 
     def _publish_state(self) -> None:
         with self._lock:
-            state = common_pb2.RobotState()
+            state = robot_pb2.RobotState()
             state.CopyFrom(self._state)
         now = Timestamp()
         now.GetCurrentTime()
@@ -269,9 +269,9 @@ class RobotBridge:
         self._state_pub.put(state.SerializeToString())
 
     def _publish_result(
-        self, command: common_pb2.ActionCommand, outcome: Outcome, state: common_pb2.RobotState
+        self, command: robot_pb2.ActionCommand, outcome: Outcome, state: robot_pb2.RobotState
     ) -> None:
-        result = common_pb2.ActionResult(
+        result = robot_pb2.ActionResult(
             robot_id=self.robot_id,
             sequence=command.sequence,
             status=_STATUS[outcome.status],
@@ -280,15 +280,15 @@ class RobotBridge:
         )
         self._result_pub.put(result.SerializeToString())
 
-    def _refuse(self, command: common_pb2.ActionCommand, reason: str) -> None:
+    def _refuse(self, command: robot_pb2.ActionCommand, reason: str) -> None:
         log.warning("robot %s refused seq %d: %s", self.robot_id, command.sequence, reason)
         with self._lock:
-            state = common_pb2.RobotState()
+            state = robot_pb2.RobotState()
             state.CopyFrom(self._state)
-        result = common_pb2.ActionResult(
+        result = robot_pb2.ActionResult(
             robot_id=self.robot_id,
             sequence=command.sequence,
-            status=common_pb2.ACTION_STATUS_REFUSED,
+            status=robot_pb2.ACTION_STATUS_REFUSED,
             reason=reason,
             state=state,
         )

@@ -1,7 +1,7 @@
 """``python -m translator``: the translator service (configuration: ``config.py``).
 
 Loads the checkpoint, or trains the bootstrap model first when there is none (progress is
-logged), then serves gRPC ``Translator`` with health and reflection, and the Zenoh queryable.
+logged), then serves gRPC ``TranslatorService`` with health and reflection, and the Zenoh queryable.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import torch
 
 from ling.bus import open_session
 from ling.service import GrpcServer, configure, stop_signal
-from ling.v1 import translator_pb2, translator_pb2_grpc
+from ling.translator.v1 import translator_pb2, translator_pb2_grpc
 from translator import bus, config
 from translator.bootstrap import bootstrap
 from translator.config import Config
@@ -42,9 +42,9 @@ def main() -> int:
     log.info("model version %d loaded from %s", served.version, cfg.checkpoint)
 
     grpc = GrpcServer(
-        translator_pb2.DESCRIPTOR.services_by_name["Translator"].full_name, cfg.grpc_address
+        translator_pb2.DESCRIPTOR.services_by_name["TranslatorService"].full_name, cfg.grpc_address
     )
-    translator_pb2_grpc.add_TranslatorServicer_to_server(
+    translator_pb2_grpc.add_TranslatorServiceServicer_to_server(
         TranslatorServicer(served, cfg.top_k), grpc.server
     )
     stop = stop_signal()

@@ -16,7 +16,8 @@ import zenoh
 from ling.bus import CHANGES_KEY, PREFIX, PROTOBUF, alive_key, serve_channel
 from ling.gltl.formula import FormulaError, propositions
 from ling.gltl.parser import parse
-from ling.v1 import knowledge_pb2, translator_pb2
+from ling.knowledge.v1 import knowledge_pb2
+from ling.translator.v1 import translator_pb2
 from translator.engine import TranslationError
 from translator.served import ServedModel
 from translator.servicer import translate

@@ -1,4 +1,4 @@
-"""gRPC ``Translator`` (proto/ling/v1/translator.proto) over the served model.
+"""gRPC ``TranslatorService`` (proto/ling/translator/v1/translator.proto) over the served model.
 
 Domain errors map to status codes here and nowhere else: a request that cannot be translated
 (empty, over 1,000 characters, k out of range, a formula that does not parse in Learn) is
@@ -11,7 +11,7 @@ import grpc
 
 from ling.gltl.formula import FormulaError, propositions
 from ling.gltl.parser import parse
-from ling.v1 import translator_pb2, translator_pb2_grpc
+from ling.translator.v1 import translator_pb2, translator_pb2_grpc
 from translator.engine import Candidate, TranslationError
 from translator.feedback import Kind, classify
 from translator.served import ServedModel
@@ -51,7 +51,7 @@ def translate(
     )
 
 
-class TranslatorServicer(translator_pb2_grpc.TranslatorServicer):
+class TranslatorServicer(translator_pb2_grpc.TranslatorServiceServicer):
     def __init__(self, served: ServedModel, default_k: int) -> None:
         self.served = served
         self.default_k = default_k

@@ -1,0 +1,1 @@
+"""Contracts of the knowledge service, by version (proto/ling/knowledge/)."""

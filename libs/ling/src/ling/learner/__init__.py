@@ -1,0 +1,1 @@
+"""Contracts of the learner service, by version (proto/ling/learner/)."""

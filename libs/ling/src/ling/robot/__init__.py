@@ -1,0 +1,1 @@
+"""Contracts of the robot adapters, by version (proto/ling/robot/)."""

@@ -1,0 +1,1 @@
+"""Contracts of the translator service, by version (proto/ling/translator/)."""
