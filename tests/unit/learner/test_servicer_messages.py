@@ -1,0 +1,57 @@
+"""The learner's messages: StartTask's step pause as a Duration, hypothesis sources as an enum."""
+
+from __future__ import annotations
+
+from datetime import timedelta
+
+import pytest
+
+from learner.manager import Snapshot
+from learner.servicer import session_to_proto, task_of
+from learner.session import Status
+from ling.learner.v1 import learner_pb2
+
+SERVER_PAUSE = 1.0
+
+
+def start(pause: timedelta | None = None) -> learner_pb2.StartTaskRequest:
+    request = learner_pb2.StartTaskRequest(robot_id="kuri-1", command="go", trainer="ann")
+    if pause is not None:
+        request.step_pause.FromTimedelta(pause)
+    return request
+
+
+@pytest.mark.parametrize(
+    ("pause", "seconds"),
+    [(None, SERVER_PAUSE), (timedelta(0), 0.0), (timedelta(milliseconds=250), 0.25)],
+)
+def test_an_unset_pause_is_the_servers_and_zero_is_a_pause(
+    pause: timedelta | None, seconds: float
+) -> None:
+    assert task_of(start(pause), "home", SERVER_PAUSE).step_seconds == seconds
+
+
+@pytest.mark.parametrize("pause", [timedelta(seconds=-1), timedelta(seconds=60, microseconds=1)])
+def test_a_pause_outside_zero_to_sixty_seconds_is_refused(pause: timedelta) -> None:
+    with pytest.raises(ValueError, match="step_pause"):
+        task_of(start(pause), "home", SERVER_PAUSE)
+
+
+def test_every_source_of_a_session_has_its_enum_value() -> None:
+    names = ("template", "translator", "knowledge", "instruction")
+    snapshot = Snapshot(
+        task=task_of(start(), "home", SERVER_PAUSE),
+        status=Status.RUNNING,
+        step=0,
+        episode=1,
+        feedback_count=0,
+        learned=(),
+        cell=(0, 0),
+        environment="living_room",
+        problem="",
+        hypotheses=tuple((f"F p{i}", 1.0, name) for i, name in enumerate(names)),
+    )
+    sources = [h.source for h in session_to_proto(snapshot).hypotheses]
+    assert [learner_pb2.HypothesisSource.Name(s) for s in sources] == [
+        f"HYPOTHESIS_SOURCE_{name.upper()}" for name in names
+    ]
