@@ -12,10 +12,12 @@ STAMP := $(VENV)/.installed
 # buf (lint, format, breaking) comes from npm: package.json pins it, package-lock.json locks it.
 BUF := node_modules/.bin/buf
 NPM_STAMP := node_modules/.installed
-# What `buf breaking` compares the contracts with. On a branch it is main, so the check reports
-# what the branch would break; on main itself it compares main with itself, which only fails for
-# uncommitted changes. Another baseline: make lint BUF_AGAINST='.git#tag=v1.2.0'.
-BUF_AGAINST ?= .git#branch=main
+# What `buf breaking` compares the contracts with: main. On a branch the check reports what the
+# branch would break; on main itself it compares main with itself, which only fails for
+# uncommitted changes. A clone of another branch (CI's) has main only as origin/main. Another
+# baseline: make lint BUF_AGAINST='.git#tag=v1.2.0'.
+BUF_MAIN = $(if $(shell git rev-parse --verify --quiet refs/heads/main),branch=main,ref=origin/main)
+BUF_AGAINST ?= .git\#$(BUF_MAIN)
 
 .PHONY: setup proto lint type test bench demo model clean
 
