@@ -4,14 +4,26 @@ VENV := .venv
 BIN := $(VENV)/bin
 PACKAGES := libs/ling services/translator services/learner services/knowledge services/robot-adapter
 GENERATED := libs/ling/src
-PROTOS := $(wildcard proto/ling/v1/*.proto)
+# One package per service, proto/ling/<service>/v1/<service>.proto, so each versions on its own.
+PROTOS := $(sort $(wildcard proto/ling/*/v1/*.proto))
+PROTO_STAMP := $(GENERATED)/ling/.generated
+API_DOC := docs/api.md
 STAMP := $(VENV)/.installed
 LOCK := requirements.lock
 LOCKVENV := .venv-lock
+# buf (lint, format, breaking) comes from npm: package.json pins it, package-lock.json locks it.
+BUF := node_modules/.bin/buf
+NPM_STAMP := node_modules/.installed
+# What `buf breaking` compares the contracts with: main. On a branch the check reports what the
+# branch would break; on main itself it compares main with itself, which only fails for
+# uncommitted changes. A clone of another branch (CI's) has main only as origin/main. Another
+# baseline: make lint BUF_AGAINST='.git#tag=v1.2.0'.
+BUF_MAIN = $(if $(shell git rev-parse --verify --quiet refs/heads/main),branch=main,ref=origin/main)
+BUF_AGAINST ?= .git\#$(BUF_MAIN)
 
 .PHONY: setup lock proto lint type test bench demo model clean
 
-setup: $(STAMP) proto
+setup: $(STAMP) $(NPM_STAMP) $(PROTO_STAMP)
 
 # Everything third-party comes from the lock, hash-checked (torch is pinned there to the CPU
 # build: any other spec pulls a CUDA one); then this repository's packages, editable, with no
@@ -36,9 +48,15 @@ lock:
 	  /^-e / {own=1; next} own && /^    #/ {next} {own=0; print}' $(LOCK) > $(LOCK).tmp
 	mv $(LOCK).tmp $(LOCK)
 
-proto: $(STAMP) $(GENERATED)/ling/v1/.generated
+$(NPM_STAMP): package.json package-lock.json
+	npm ci --no-audit --no-fund
+	touch $@
 
-$(GENERATED)/ling/v1/.generated: $(PROTOS)
+# The Python code (not in git) and the API reference (in git: `make lint` checks it is current).
+# Generated with grpc_tools.protoc rather than `buf generate`, whose remote plugins need the network.
+proto: $(STAMP) $(PROTO_STAMP) $(API_DOC)
+
+$(PROTO_STAMP): $(PROTOS)
 	$(BIN)/python -m grpc_tools.protoc -Iproto \
 	  --python_out=$(GENERATED) --pyi_out=$(GENERATED) \
 	  --grpc_python_out=$(GENERATED) \
@@ -46,7 +64,16 @@ $(GENERATED)/ling/v1/.generated: $(PROTOS)
 	  $(PROTOS)
 	touch $@
 
+$(API_DOC): $(PROTOS) proto/reference.py
+	$(BIN)/python proto/reference.py --out $@ $(PROTOS)
+
 lint: setup
+	$(BUF) lint
+	$(BUF) format --diff --exit-code
+	$(BUF) breaking --against "$(BUF_AGAINST)"
+	@tmp=$$(mktemp) && $(BIN)/python proto/reference.py --out $$tmp $(PROTOS) \
+	  && { diff -u $(API_DOC) $$tmp || { echo "$(API_DOC) is out of date: make proto"; rm $$tmp; exit 1; }; } \
+	  && rm $$tmp
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
@@ -66,7 +93,7 @@ bench: setup var/translator/model.pt
 	$(BIN)/python bench/instructions.py
 	$(BIN)/python bench/translator_service.py
 
-# The translator's bootstrap model (about 2 minutes on 2 cores), trained from the Lang2LTL corpus inside the translator package.
+# The translator's bootstrap model (about 2 minutes on 2 cores), from the corpus in its package.
 model: setup
 	$(BIN)/python -m translator.bootstrap --out var/translator/model.pt
 
@@ -79,4 +106,4 @@ demo: setup
 	$(BIN)/ling demo
 
 clean:
-	rm -rf $(VENV) $(LOCKVENV) $(GENERATED)/ling/v1/*_pb2*.py* $(GENERATED)/ling/v1/.generated
+	rm -rf $(VENV) $(LOCKVENV) node_modules $(GENERATED)/ling/*/v1/*_pb2*.py* $(PROTO_STAMP)

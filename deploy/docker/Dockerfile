@@ -28,7 +28,7 @@ RUN pip install --constraint /constraints.txt grpcio-tools
 COPY proto proto
 COPY libs/ling libs/ling
 RUN python -m grpc_tools.protoc -Iproto --python_out=libs/ling/src --pyi_out=libs/ling/src \
-        --grpc_python_out=libs/ling/src proto/ling/v1/*.proto
+        --grpc_python_out=libs/ling/src proto/ling/*/v1/*.proto
 COPY services/${SERVICE} services/${SERVICE}
 RUN pip wheel --wheel-dir /wheels --constraint /constraints.txt \
         --extra-index-url https://download.pytorch.org/whl/cpu ./libs/ling ./services/${SERVICE}
