@@ -18,6 +18,8 @@ import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
+from ling.status import ErrorInterceptor
+
 C = TypeVar("C")
 
 
@@ -54,7 +56,9 @@ class GrpcServer:
 
     def __init__(self, service: str, address: str, workers: int = 8) -> None:
         self.service, self.address = service, address
-        self.server = grpc.server(futures.ThreadPoolExecutor(max_workers=workers))
+        self.server = grpc.server(
+            futures.ThreadPoolExecutor(max_workers=workers), interceptors=[ErrorInterceptor()]
+        )
         self.health = health.HealthServicer()
         health_pb2_grpc.add_HealthServicer_to_server(self.health, self.server)
         names = (service, health.SERVICE_NAME, reflection.SERVICE_NAME)

@@ -1,0 +1,86 @@
+"""Every limit a request (and a setting with the same range) is held to, declared once.
+
+The servicers check requests with the functions below, which raise ``InvalidArgument`` naming
+the field and what it may be; the settings check their ranges against the same constants; the
+proto comments name the constant each field is held to. A limit changes here and nowhere else.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TypeVar
+
+from ling.errors import InvalidArgument, quote
+
+N = TypeVar("N", int, float)
+
+#: Characters of a command, a feedback text, a text to translate or to learn, one example.
+MAX_TEXT = 1_000
+#: Characters of a name or an id: trainer, robot, fleet, environment, entry, instance.
+MAX_NAME = 200
+#: Characters an id may not contain: each would change the Zenoh key expressions it is part of.
+ID_FORBIDDEN = "/*$?#"
+#: Praise examples, and blame examples, a trainer gives at the start of a session.
+MAX_EXAMPLES = 10
+#: Propositions one translation may use.
+MAX_PROPOSITIONS = 100
+#: Pairs one Learn request teaches.
+MAX_PAIRS = 100
+#: Formulas the translator proposes for one text (its top_k; the learner's top_p and top_q).
+MAX_CANDIDATES = 20
+#: Matches one knowledge lookup returns (its k; the learner's top_k).
+MAX_MATCHES = 50
+#: Entries of one page of a knowledge listing: when none is asked for, and at most.
+DEFAULT_PAGE = 100
+MAX_PAGE = 1_000
+#: Seconds a session pauses after each action, for the trainer to judge it.
+MAX_STEP_SECONDS = 60.0
+#: Characters of a formula's text; nodes and nesting depth of a formula.
+MAX_FORMULA_TEXT = 4_000
+MAX_NODES = 200
+MAX_DEPTH = 40
+
+
+def check_text(field: str, value: str) -> str:
+    """A text that says something, at most MAX_TEXT characters."""
+    if not value.strip():
+        raise InvalidArgument(field, "must not be empty")
+    if len(value) > MAX_TEXT:
+        raise InvalidArgument(
+            field, f"has {len(value):,} characters; at most {MAX_TEXT:,} are allowed"
+        )
+    return value
+
+
+def check_name(field: str, value: str, *, required: bool) -> str:
+    """A name of at most MAX_NAME characters; empty only when not ``required``."""
+    if required and not value.strip():
+        raise InvalidArgument(field, "must not be empty")
+    if len(value) > MAX_NAME:
+        raise InvalidArgument(
+            field, f"has {len(value):,} characters; at most {MAX_NAME} are allowed"
+        )
+    return value
+
+
+def check_id(value: str, field: str = "id") -> str:
+    """An id: a name that can be part of a Zenoh key (none of ID_FORBIDDEN)."""
+    check_name(field, value, required=True)
+    if any(c in value for c in ID_FORBIDDEN):
+        raise InvalidArgument(
+            field, f"must not contain any of {' '.join(ID_FORBIDDEN)}: {quote(value)}"
+        )
+    return value
+
+
+def check_range(field: str, value: N, low: N, high: N) -> N:
+    """A number in [low, high] (never NaN: it compares false)."""
+    if not low <= value <= high:
+        raise InvalidArgument(field, f"must lie in [{low:g}, {high:g}], not {value:g}")
+    return value
+
+
+def check_count(field: str, values: Sequence[object], limit: int) -> None:
+    """At most ``limit`` values in a repeated field."""
+    if len(values) > limit:
+        raise InvalidArgument(field, f"has {len(values):,} values; at most {limit} are allowed")

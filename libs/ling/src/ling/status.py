@@ -1,0 +1,148 @@
+"""Domain errors as gRPC statuses: the one mapping, applied by a server interceptor.
+
+Every service's ``GrpcServer`` installs ``ErrorInterceptor``: a handler raises a
+``ling.errors.DomainError`` and the client gets its class's code (``CODES``) with the error's
+message; INVALID_ARGUMENT also carries a ``google.rpc.BadRequest`` naming the field, which
+``field_violations`` reads back on the client. Any other exception is a bug: the client gets
+INTERNAL with a short message, the log one record with the traceback.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import grpc
+from google.protobuf import any_pb2
+from google.rpc import error_details_pb2, status_pb2
+from grpc_status import rpc_status
+
+from ling.errors import (
+    Aborted,
+    DeadlineExceeded,
+    DomainError,
+    FailedPrecondition,
+    InvalidArgument,
+    NotFound,
+    PermissionDenied,
+    ResourceExhausted,
+    Unavailable,
+)
+
+log = logging.getLogger(__name__)
+
+CODES: dict[type[DomainError], grpc.StatusCode] = {
+    InvalidArgument: grpc.StatusCode.INVALID_ARGUMENT,
+    NotFound: grpc.StatusCode.NOT_FOUND,
+    PermissionDenied: grpc.StatusCode.PERMISSION_DENIED,
+    FailedPrecondition: grpc.StatusCode.FAILED_PRECONDITION,
+    Aborted: grpc.StatusCode.ABORTED,
+    ResourceExhausted: grpc.StatusCode.RESOURCE_EXHAUSTED,
+    Unavailable: grpc.StatusCode.UNAVAILABLE,
+    DeadlineExceeded: grpc.StatusCode.DEADLINE_EXCEEDED,
+}
+
+Unary = Callable[[Any, grpc.ServicerContext], Any]
+Streaming = Callable[[Any, grpc.ServicerContext], Iterator[Any]]
+
+
+def code_of(error: DomainError) -> grpc.StatusCode:
+    """The code of the error's nearest class in CODES (a service's own subclasses inherit it)."""
+    for cls in type(error).__mro__:
+        if cls in CODES:
+            return CODES[cls]
+    return grpc.StatusCode.INTERNAL  # DomainError itself: a bug of the raiser
+
+
+def status_of(error: DomainError) -> grpc.Status:
+    """The status a client gets for ``error``: code, message, and BadRequest details."""
+    code = code_of(error)
+    details = []
+    if isinstance(error, InvalidArgument):
+        detail = any_pb2.Any()
+        detail.Pack(
+            error_details_pb2.BadRequest(
+                field_violations=[
+                    error_details_pb2.BadRequest.FieldViolation(
+                        field=error.field, description=error.description
+                    )
+                ]
+            )
+        )
+        details.append(detail)
+    message = status_pb2.Status(code=code.value[0], message=str(error), details=details)
+    return rpc_status.to_status(message)
+
+
+def field_violations(error: grpc.RpcError) -> dict[str, str]:
+    """The BadRequest field violations of a failed call: field path to description; empty
+    when the call carries none."""
+    if not isinstance(error, grpc.Call):
+        return {}
+    status = rpc_status.from_call(error)
+    if status is None:
+        return {}
+    violations: dict[str, str] = {}
+    for detail in status.details:
+        if detail.Is(error_details_pb2.BadRequest.DESCRIPTOR):
+            bad = error_details_pb2.BadRequest()
+            detail.Unpack(bad)
+            violations.update((v.field, v.description) for v in bad.field_violations)
+    return violations
+
+
+def _internal(method: str, context: grpc.ServicerContext) -> None:
+    log.exception("%s failed", method)
+    context.abort(grpc.StatusCode.INTERNAL, f"internal error in {method}; see the server's log")
+
+
+def _unary(behavior: Unary, method: str) -> Unary:
+    def handle(request: Any, context: grpc.ServicerContext) -> Any:
+        try:
+            return behavior(request, context)
+        except DomainError as exc:
+            context.abort_with_status(status_of(exc))
+        except Exception:
+            _internal(method, context)
+
+    return handle
+
+
+def _streaming(behavior: Streaming, method: str) -> Streaming:
+    def handle(request: Any, context: grpc.ServicerContext) -> Iterator[Any]:
+        try:
+            yield from behavior(request, context)
+        except DomainError as exc:
+            context.abort_with_status(status_of(exc))
+        except Exception:
+            _internal(method, context)
+
+    return handle
+
+
+class ErrorInterceptor(grpc.ServerInterceptor):  # type: ignore[type-arg]
+    """Maps what unary and server-streaming handlers raise to statuses; handlers never abort."""
+
+    def intercept_service(
+        self,
+        continuation: Callable[[grpc.HandlerCallDetails], grpc.RpcMethodHandler | None],  # type: ignore[type-arg]
+        handler_call_details: grpc.HandlerCallDetails,
+    ) -> grpc.RpcMethodHandler | None:  # type: ignore[type-arg]
+        handler = continuation(handler_call_details)
+        if handler is None:
+            return None
+        method = handler_call_details.method
+        if handler.unary_unary is not None:
+            return grpc.unary_unary_rpc_method_handler(
+                _unary(handler.unary_unary, method),
+                request_deserializer=handler.request_deserializer,
+                response_serializer=handler.response_serializer,
+            )
+        if handler.unary_stream is not None:
+            return grpc.unary_stream_rpc_method_handler(
+                _streaming(handler.unary_stream, method),
+                request_deserializer=handler.request_deserializer,
+                response_serializer=handler.response_serializer,
+            )
+        return handler  # client streaming: no service of ours has one
