@@ -5,14 +5,8 @@ from __future__ import annotations
 import pytest
 
 from knowledge.entries import (
-    MAX_COMMAND,
     Entry,
-    FailedPrecondition,
-    InvalidRequest,
-    NotFound,
-    PermissionDenied,
     Scope,
-    check_id,
     draft,
     entry_id,
     normalize,
@@ -20,6 +14,8 @@ from knowledge.entries import (
     revision_order,
 )
 from knowledge.store import rescoped, taught
+from ling.errors import FailedPrecondition, InvalidArgument, NotFound, PermissionDenied
+from ling.limits import MAX_TEXT
 
 
 def teach(
@@ -64,35 +60,32 @@ def test_the_id_is_the_teaching_normalized() -> None:
 
 
 @pytest.mark.parametrize(
-    ("command", "formula", "trainer", "fleet", "scope", "reason"),
+    ("command", "formula", "trainer", "fleet", "scope", "field", "reason"),
     [
-        ("", "F table", "alice", "", Scope.PRIVATE, "1 to 1,000"),
-        ("   ", "F table", "alice", "", Scope.PRIVATE, "1 to 1,000"),
-        ("x" * (MAX_COMMAND + 1), "F table", "alice", "", Scope.PRIVATE, "1 to 1,000"),
-        ("...", "F table", "alice", "", Scope.PRIVATE, "no words"),
-        ("go", "F (", "alice", "", Scope.PRIVATE, "does not parse"),
-        ("go", "F table", "", "", Scope.PRIVATE, "trainer"),
-        ("go", "F table", "alice", "", Scope.FLEET, "needs a fleet"),
+        ("", "F table", "alice", "", Scope.PRIVATE, "command", "empty"),
+        ("   ", "F table", "alice", "", Scope.PRIVATE, "command", "empty"),
+        ("x" * (MAX_TEXT + 1), "F table", "alice", "", Scope.PRIVATE, "command", "at most 1,000"),
+        ("...", "F table", "alice", "", Scope.PRIVATE, "command", "no words"),
+        ("go", "F (", "alice", "", Scope.PRIVATE, "formula", "does not parse"),
+        ("go", "F table", "", "", Scope.PRIVATE, "trainer", "empty"),
+        ("go", "F table", "alice", "", Scope.FLEET, "fleet", "shared with the fleet"),
     ],
 )
-def test_bad_teachings_are_refused_with_the_reason(
-    command: str, formula: str, trainer: str, fleet: str, scope: Scope, reason: str
+def test_bad_teachings_are_refused_naming_the_field_and_the_reason(
+    command: str, formula: str, trainer: str, fleet: str, scope: Scope, field: str, reason: str
 ) -> None:
-    with pytest.raises(InvalidRequest, match=reason):
+    with pytest.raises(InvalidArgument, match=reason) as refused:
         draft(command, formula, "living_room", trainer, "kuri-1", fleet, scope)
+    assert refused.value.field == field
 
 
-def test_query_and_id_validation() -> None:
+def test_query_validation() -> None:
     assert query("go home", "alice", "", "", 50).k == 50
     for k in (0, 51):
-        with pytest.raises(InvalidRequest, match="k must be"):
+        with pytest.raises(InvalidArgument, match=r"k: must lie in \[1, 50\]"):
             query("go home", "alice", "", "", k)
-    with pytest.raises(InvalidRequest, match="trainer"):
+    with pytest.raises(InvalidArgument, match="trainer"):
         query("go home", " ", "", "", 5)
-    with pytest.raises(InvalidRequest, match="'/'"):
-        check_id("a/b")
-    with pytest.raises(InvalidRequest, match="empty"):
-        check_id("")
 
 
 def test_a_put_again_counts_keeps_created_and_only_widens_the_scope() -> None:

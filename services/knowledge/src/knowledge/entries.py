@@ -2,8 +2,8 @@
 
 An entry's id is derived from (normalized command, canonical formula, environment, trainer), so
 teaching the same pair again finds the same entry and only counts. Every request is validated
-here, before any store sees it; the errors below are the domain's, mapped to gRPC status codes
-by the servicer alone.
+here, before any store sees it, against ``ling.limits``; what is refused raises a
+``ling.errors`` class, which the server's interceptor maps to a status code.
 """
 
 from __future__ import annotations
@@ -17,40 +17,18 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from ling.errors import InvalidArgument, ResourceExhausted, quote
 from ling.gltl.formula import FormulaError, normal_form
 from ling.gltl.parser import parse
+from ling.limits import MAX_MATCHES, check_name, check_range, check_text
 
-MAX_COMMAND = 1_000
-#: Longest trainer, robot, fleet, environment name or id.
-MAX_NAME = 200
-MAX_K = 50
 #: Hex digits of an id: 128 bits.
 ID_LENGTH = 32
 #: Words, keeping inner apostrophes ("don't"); punctuation and case do not change a command.
 _WORD = re.compile(r"[^\W_]+(?:'[^\W_]+)*")
 
 
-class KnowledgeError(Exception):
-    """A request the domain refuses; the message says why."""
-
-
-class InvalidRequest(KnowledgeError):
-    pass
-
-
-class NotFound(KnowledgeError):
-    pass
-
-
-class PermissionDenied(KnowledgeError):
-    pass
-
-
-class FailedPrecondition(KnowledgeError):
-    pass
-
-
-class Lagged(KnowledgeError):
+class Lagged(ResourceExhausted):
     """A watcher that fell too far behind the change feed and was dropped."""
 
 
@@ -152,30 +130,14 @@ def canonical_formula(text: str) -> str:
     try:
         return str(normal_form(parse(text)))
     except FormulaError as exc:
-        raise InvalidRequest(f"formula {text!r} does not parse: {exc}") from None
+        raise InvalidArgument("formula", f"does not parse: {exc}") from None
 
 
 def check_command(command: str) -> str:
-    if not command.strip() or len(command) > MAX_COMMAND:
-        raise InvalidRequest(f"command must be 1 to {MAX_COMMAND:,} characters")
+    check_text("command", command)
     if not normalize(command):
-        raise InvalidRequest(f"command {command!r} has no words")
+        raise InvalidArgument("command", f"{quote(command)} has no words")
     return command.strip()
-
-
-def check_name(what: str, value: str, *, required: bool) -> str:
-    if required and not value.strip():
-        raise InvalidRequest(f"{what} must not be empty")
-    if len(value) > MAX_NAME:
-        raise InvalidRequest(f"{what} must be at most {MAX_NAME} characters")
-    return value
-
-
-def check_id(value: str, what: str = "id") -> str:
-    check_name(what, value, required=True)
-    if "/" in value:
-        raise InvalidRequest(f"{what} must not contain '/': {value!r}")
-    return value
 
 
 def draft(
@@ -189,7 +151,7 @@ def draft(
 ) -> Draft:
     """A put's entry, validated, with the formula in its canonical printing."""
     if scope is Scope.FLEET and not fleet:
-        raise InvalidRequest("an entry shared with the fleet needs a fleet")
+        raise InvalidArgument("fleet", "must not be empty for an entry shared with the fleet")
     return Draft(
         command=check_command(command),
         formula=canonical_formula(formula),
@@ -202,8 +164,7 @@ def draft(
 
 
 def query(command: str, trainer: str, fleet: str, environment: str, k: int) -> Query:
-    if not 1 <= k <= MAX_K:
-        raise InvalidRequest(f"k must be 1 to {MAX_K}, not {k}")
+    check_range("k", k, 1, MAX_MATCHES)
     return Query(
         command=check_command(command),
         trainer=check_name("trainer", trainer, required=True),

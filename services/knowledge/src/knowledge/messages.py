@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from google.protobuf.timestamp_pb2 import Timestamp
 
-from knowledge.entries import Change, ChangeKind, Draft, Entry, InvalidRequest, Scope, draft
+from knowledge.entries import Change, ChangeKind, Draft, Entry, Scope, draft
+from ling.errors import InvalidArgument
 from ling.v1 import knowledge_pb2
 
 _SCOPE_TO_PROTO = {
@@ -59,7 +60,7 @@ def draft_from_proto(message: knowledge_pb2.KnowledgeEntry) -> Draft:
     """A put's entry, validated; id, counts and timestamps are ignored."""
     scope = _SCOPE_FROM_PROTO.get(message.scope)
     if scope is None:
-        raise InvalidRequest(f"unknown scope {message.scope}")
+        raise InvalidArgument("scope", f"{message.scope} is not a Scope")
     return draft(
         command=message.command,
         formula=message.formula,

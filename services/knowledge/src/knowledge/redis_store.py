@@ -26,6 +26,7 @@ from redis.typing import EncodableT, FieldT
 
 from knowledge.entries import Change, ChangeKind, Entry, Scope
 from knowledge.store import FEED_LENGTH, Decision, Store
+from ling.errors import Aborted
 
 _BATCH = 1_000
 _RETRIES = 20
@@ -77,7 +78,7 @@ class RedisStore(Store):
                     return before, Change(kind, entry, str(revision))
                 except redis.WatchError:
                     continue
-        raise RuntimeError(f"entry {entry_id} changed {_RETRIES} times while being written")
+        raise Aborted(f"entry {entry_id} changed {_RETRIES} times while being written")
 
     def _index(self, pipe: redis.client.Pipeline, kind: ChangeKind, entry: Entry) -> None:
         """Queue the writes of one change: the hash and the sorted sets that find it."""

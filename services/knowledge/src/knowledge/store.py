@@ -13,21 +13,11 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import fields, replace
 
-from knowledge.entries import (
-    Change,
-    ChangeKind,
-    Draft,
-    Entry,
-    FailedPrecondition,
-    NotFound,
-    PermissionDenied,
-    Scope,
-    entry_id,
-)
+from knowledge.entries import Change, ChangeKind, Draft, Entry, Scope, entry_id
+from ling.errors import FailedPrecondition, NotFound, PermissionDenied, quote
+from ling.limits import DEFAULT_PAGE, MAX_PAGE
 
 FEED_LENGTH = 1_000_000
-DEFAULT_PAGE = 100
-MAX_PAGE = 1_000
 
 #: Given the entry as stored (None if absent), what to write, or None to write nothing.
 Decision = Callable[[Entry | None], tuple[ChangeKind, Entry] | None]
@@ -67,9 +57,9 @@ def taught(existing: Entry | None, draft: Draft, now: int) -> Entry:
 def owned(existing: Entry | None, entry_id: str, trainer: str) -> Entry:
     """The entry if ``trainer`` taught it; only they may share, revoke or delete it."""
     if existing is None:
-        raise NotFound(f"no entry {entry_id}")
+        raise NotFound(f"no entry {quote(entry_id)}")
     if existing.trainer != trainer:
-        raise PermissionDenied(f"entry {entry_id} belongs to another trainer")
+        raise PermissionDenied(f"entry {quote(entry_id)} belongs to another trainer")
     return existing
 
 

@@ -15,11 +15,10 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, fields, replace
 
-#: Formulas larger than this many nodes are refused: the hypothesis space never needs them and
-#: the specification automaton of a formula can grow exponentially with its size.
-MAX_NODES = 200
-#: Formulas nested deeper than this are refused, long before Python's recursion limit.
-MAX_DEPTH = 40
+# Larger formulas are refused: the hypothesis space never needs them and the specification
+# automaton of a formula can grow exponentially with its size; deeper ones long before
+# Python's recursion limit.
+from ling.limits import MAX_DEPTH, MAX_NODES
 
 
 class FormulaError(ValueError):

@@ -1,7 +1,7 @@
 """Parsers for the infix and prefix forms of formulas, and the Lang2LTL prefix notation.
 
-Every parser is iterative or depth-bounded and checks the limits of ``formula.MAX_NODES`` and
-``formula.MAX_DEPTH``, so hostile input gives a ``FormulaError`` that says where and why, never a
+Every parser is iterative or depth-bounded and checks the limits of ``ling.limits.MAX_NODES`` and
+``MAX_DEPTH``, so hostile input gives a ``FormulaError`` that says where and why, never a
 ``RecursionError``.
 """
 
@@ -11,10 +11,9 @@ import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+from ling.errors import quote
 from ling.gltl.formula import (
     FALSE,
-    MAX_DEPTH,
-    MAX_NODES,
     TRUE,
     Always,
     And,
@@ -30,11 +29,10 @@ from ling.gltl.formula import (
     check_limits,
     check_probability,
 )
+from ling.limits import MAX_DEPTH, MAX_FORMULA_TEXT, MAX_NODES
 
 #: Proposition names: lowercase, digits and underscores, starting with a letter.
 PROPOSITION = re.compile(r"[a-z][a-z0-9_]*")
-#: Longest text the parsers read; longer input is refused before tokenizing.
-MAX_TEXT = 4_000
 
 _TOKEN = re.compile(
     r"\s*(?:(?P<op>->|[!&|()]|[XFGU](?![A-Za-z0-9_]))(?:\[(?P<p>[^\]]*)\])?"
@@ -60,14 +58,16 @@ class Token:
 
 
 def _error(text: str, position: int, reason: str) -> FormulaError:
-    return FormulaError(f"{reason} at column {position + 1}: {text!r}")
+    return FormulaError(f"{reason} at column {position + 1}: {quote(text)}")
 
 
 def _check_text(text: str) -> None:
     if not isinstance(text, str):
         raise FormulaError(f"a formula must be text, not {type(text).__name__}")
-    if len(text) > MAX_TEXT:
-        raise FormulaError(f"formula text is {len(text)} characters, more than {MAX_TEXT}")
+    if len(text) > MAX_FORMULA_TEXT:  # refused before tokenizing
+        raise FormulaError(
+            f"formula text is {len(text):,} characters, more than {MAX_FORMULA_TEXT:,}"
+        )
     if not text.strip():
         raise FormulaError("empty formula")
 
@@ -101,7 +101,9 @@ def _probability(text: str, position: int, raw: str) -> float:
     try:
         p = float(raw)
     except ValueError:
-        raise _error(text, position, f"continuation probability {raw!r} is not a number") from None
+        raise _error(
+            text, position, f"continuation probability {quote(raw)} is not a number"
+        ) from None
     try:
         check_probability(p)
     except FormulaError as exc:
@@ -117,11 +119,13 @@ def _atom(text: str, token: Token, allowed: frozenset[str] | None) -> Formula:
         return FALSE
     if not PROPOSITION.fullmatch(name):
         raise _error(
-            text, token.position, f"{name!r} is not a proposition (lowercase letters, digits, _)"
+            text,
+            token.position,
+            f"{quote(name)} is not a proposition (lowercase letters, digits, _)",
         )
     if allowed is not None and name not in allowed:
         known = ", ".join(sorted(allowed)) or "none"
-        raise _error(text, token.position, f"unknown proposition {name!r} (known: {known})")
+        raise _error(text, token.position, f"unknown proposition {quote(name)} (known: {known})")
     return Prop(name)
 
 
