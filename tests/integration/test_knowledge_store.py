@@ -19,9 +19,6 @@ import redis
 from knowledge.entries import (
     ChangeKind,
     Draft,
-    FailedPrecondition,
-    NotFound,
-    PermissionDenied,
     Scope,
     draft,
     entry_id,
@@ -32,6 +29,7 @@ from knowledge.redis_store import RedisStore
 from knowledge.replica import Replica
 from knowledge.sqlite_store import SqliteStore
 from knowledge.store import Store
+from ling.errors import FailedPrecondition, NotFound, PermissionDenied
 
 REDIS_URL = "redis://127.0.0.1:6379/0"
 OpenStore = Callable[[], Store]

@@ -10,7 +10,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ling.gltl.formula import (
-    MAX_DEPTH,
     Always,
     And,
     Const,
@@ -32,6 +31,7 @@ from ling.gltl.formula import (
     to_prefix,
 )
 from ling.gltl.parser import from_lang2ltl, parse, parse_prefix
+from ling.limits import MAX_DEPTH
 
 DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "lang2ltl"
 

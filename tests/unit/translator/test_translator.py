@@ -9,13 +9,15 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ling.gltl.formula import MAX_DEPTH, normal_form
+from ling.errors import InvalidArgument
+from ling.gltl.formula import normal_form
 from ling.gltl.parser import parse, parse_prefix
+from ling.limits import MAX_DEPTH
 from ling.v1 import knowledge_pb2
 from translator.bus import shared_with_the_fleet
 from translator.corpus import corpus
 from translator.decode import ARITY, Grammar, Hypothesis, OpenMacro, beam_search
-from translator.engine import TranslationError, Translator, learn
+from translator.engine import Translator, learn
 from translator.ensemble import Ensemble
 from translator.feedback import Kind, classify
 from translator.lifting import PLACEHOLDERS, lift
@@ -145,9 +147,16 @@ def test_translate_puts_propositions_back_and_refuses_bad_requests(tmp_path: Pat
     assert len({c.text for c in candidates}) == len(candidates)
     assert all("p0" not in c.text for c in candidates)
     assert translator.translate("xyzzy plugh", ["table"], k=2)  # nonsense: candidates anyway
-    for text, k in (("", 1), (" ", 1), ("a" * 1001, 1), ("go", 0), ("go", 99)):
-        with pytest.raises(TranslationError):
+    for text, k, field in (
+        ("", 1, "text"),
+        (" ", 1, "text"),
+        ("a" * 1001, 1, "text"),
+        ("go", 0, "top_k"),
+        ("go", 99, "top_k"),
+    ):
+        with pytest.raises(InvalidArgument) as refused:
             translator.translate(text, ["table"], k=k)
+        assert refused.value.field == field
 
 
 @pytest.mark.parametrize(

@@ -14,10 +14,10 @@ from collections.abc import Callable
 import zenoh
 
 from ling.bus import CHANGES_KEY, PREFIX, PROTOBUF, alive_key, serve_channel
+from ling.errors import InvalidArgument
 from ling.gltl.formula import FormulaError, propositions
 from ling.gltl.parser import parse
 from ling.v1 import knowledge_pb2, translator_pb2
-from translator.engine import TranslationError
 from translator.served import ServedModel
 from translator.servicer import translate
 
@@ -48,7 +48,7 @@ def attach(
                     query.payload.to_bytes() if query.payload is not None else b""
                 )
                 response = translate(served, request, default_k)
-            except (TranslationError, ValueError) as exc:
+            except InvalidArgument as exc:
                 query.reply_err(str(exc))
                 return
             query.reply(TRANSLATE_KEY, response.SerializeToString(), encoding=PROTOBUF)

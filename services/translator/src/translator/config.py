@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ling.bus import BusConfig
-from translator.engine import MAX_CANDIDATES
+from ling.limits import MAX_CANDIDATES
 
 
 @dataclass(frozen=True)

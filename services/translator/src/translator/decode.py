@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import torch
 
-from ling.gltl.formula import MAX_DEPTH
+from ling.limits import MAX_DEPTH
 from translator.ensemble import Ensemble
 from translator.lifting import PLACEHOLDERS
 from translator.macros import COUNTING, DEPTH, END, ITEMS, LENGTH, LISTS, expand

@@ -17,21 +17,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ling.errors import InvalidArgument, quote
 from ling.gltl.formula import Formula, FormulaError, check_limits, normal_form, to_infix, to_prefix
 from ling.gltl.parser import parse_prefix
+from ling.limits import MAX_CANDIDATES, check_range, check_text
 from translator.corpus import Pair, lifted_pair, rename
 from translator.decode import Grammar, beam_search
 from translator.ensemble import Ensemble
 from translator.lifting import SYNONYMS, lift
 from translator.model import UNK, Seq2Seq, Vocabulary, parameter_count
 from translator.training import fit, load, source_ids
-
-MAX_TEXT = 1_000
-MAX_CANDIDATES = 20
-
-
-class TranslationError(ValueError):
-    """The request cannot be translated (empty, too long, bad k)."""
 
 
 @dataclass(frozen=True)
@@ -78,12 +73,10 @@ class Translator:
         return cls(*load(path))
 
     def translate(self, text: str, propositions: Iterable[str], k: int = 5) -> list[Candidate]:
-        if not text or not text.strip():
-            raise TranslationError("empty text")
-        if len(text) > MAX_TEXT:
-            raise TranslationError(f"text of {len(text)} characters; at most {MAX_TEXT}")
-        if not 1 <= k <= MAX_CANDIDATES:
-            raise TranslationError(f"k = {k}; ask for 1 to {MAX_CANDIDATES} candidates")
+        """The k best candidates; InvalidArgument names the TranslateRequest field that is
+        wrong (``text``, ``top_k``)."""
+        check_text("text", text)
+        check_range("top_k", k, 1, MAX_CANDIDATES)
         lifted = lift(text, propositions)
         ids = source_ids(self.source, lifted.tokens) or [self.source.id(UNK)]
         atoms = set(lifted.placeholders) | {"true", "false"}
@@ -127,8 +120,9 @@ def learn(
             text, formula, propositions, "taught", synonyms=dict(SYNONYMS), plurals=True
         )
         if pair is None:
-            raise TranslationError(
-                f"{to_infix(formula)!r} uses a proposition that {text!r} never mentions"
+            raise InvalidArgument(
+                "formula",
+                f"{to_infix(formula)!r} uses a proposition that {quote(text)} never mentions",
             )
         lifted_pairs.append(pair)
     rng = random.Random(seed)

@@ -1,18 +1,28 @@
 """gRPC ``Translator`` (proto/ling/v1/translator.proto) over the served model.
 
-Domain errors map to status codes here and nowhere else: a request that cannot be translated
-(empty, over 1,000 characters, k out of range, a formula that does not parse in Learn) is
-INVALID_ARGUMENT with the reason.
+Requests are checked against ``ling.limits`` (here and in the engine); a request that cannot
+be translated or learned (empty or too long text, k out of range, too many propositions or
+examples, a formula that does not parse in Learn) raises ``InvalidArgument`` naming the field,
+which the server's interceptor turns into INVALID_ARGUMENT.
 """
 
 from __future__ import annotations
 
 import grpc
 
+from ling.errors import InvalidArgument, within
 from ling.gltl.formula import FormulaError, propositions
-from ling.gltl.parser import parse
+from ling.gltl.parser import PROPOSITION, parse
+from ling.limits import (
+    MAX_EXAMPLES,
+    MAX_NAME,
+    MAX_PAIRS,
+    MAX_PROPOSITIONS,
+    check_count,
+    check_text,
+)
 from ling.v1 import translator_pb2, translator_pb2_grpc
-from translator.engine import Candidate, TranslationError
+from translator.engine import Candidate
 from translator.feedback import Kind, classify
 from translator.served import ServedModel
 
@@ -29,10 +39,27 @@ def candidate_to_proto(candidate: Candidate) -> translator_pb2.Candidate:
     )
 
 
+def check_propositions(names: list[str]) -> None:
+    """Proposition names as formulas write them, few enough for lifting to stay cheap."""
+    check_count("propositions", names, MAX_PROPOSITIONS)
+    for i, name in enumerate(names):
+        if len(name) > MAX_NAME or not PROPOSITION.fullmatch(name):
+            raise InvalidArgument(
+                f"propositions[{i}]",
+                f"must be lowercase letters, digits and _ (at most {MAX_NAME} characters)",
+            )
+
+
 def translate(
     served: ServedModel, request: translator_pb2.TranslateRequest, default_k: int
 ) -> translator_pb2.TranslateResponse:
-    """Shared by gRPC and the Zenoh queryable; raises TranslationError on a bad request."""
+    """Shared by gRPC and the Zenoh queryable; raises InvalidArgument on a bad request."""
+    check_propositions(list(request.propositions))
+    for field in ("praise_examples", "blame_examples"):
+        examples = list(getattr(request, field))
+        check_count(field, examples, MAX_EXAMPLES)
+        for i, example in enumerate(examples):
+            check_text(f"{field}[{i}]", example)
     model = served.current
     candidates = model.translate(
         request.text, list(request.propositions), request.top_k or default_k
@@ -59,29 +86,22 @@ class TranslatorServicer(translator_pb2_grpc.TranslatorServicer):
     def Translate(
         self, request: translator_pb2.TranslateRequest, context: grpc.ServicerContext
     ) -> translator_pb2.TranslateResponse:
-        try:
-            return translate(self.served, request, self.default_k)
-        except TranslationError as exc:
-            context.abort(grpc.StatusCode.INVALID_ARGUMENT, str(exc))
-            raise  # abort raises; this line only satisfies the type checker
+        return translate(self.served, request, self.default_k)
 
     def Learn(
         self, request: translator_pb2.LearnRequest, context: grpc.ServicerContext
     ) -> translator_pb2.LearnResponse:
         if not request.pairs:
-            context.abort(grpc.StatusCode.INVALID_ARGUMENT, "no pairs to learn")
+            raise InvalidArgument("pairs", "must hold at least one pair to learn")
+        check_count("pairs", request.pairs, MAX_PAIRS)
         taught = []
         for i, pair in enumerate(request.pairs):
-            if not pair.text.strip() or len(pair.text) > 1_000:
-                context.abort(
-                    grpc.StatusCode.INVALID_ARGUMENT,
-                    f"pair {i}: text must be 1 to 1,000 characters",
-                )
-            try:
-                formula = parse(pair.formula)
-            except FormulaError as exc:
-                context.abort(grpc.StatusCode.INVALID_ARGUMENT, f"pair {i}: {exc}")
-                raise
+            with within(f"pairs[{i}]"):
+                check_text("text", pair.text)
+                try:
+                    formula = parse(pair.formula)
+                except FormulaError as exc:
+                    raise InvalidArgument("formula", f"does not parse: {exc}") from None
             taught.append((pair.text, formula, sorted(propositions(formula))))
         target, queued = self.served.learn(taught)
         return translator_pb2.LearnResponse(target_version=target, queued=queued)
