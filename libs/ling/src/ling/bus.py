@@ -20,6 +20,7 @@ from typing import TypeVar
 import zenoh
 
 from ling.env import Action, Cell, Environment
+from ling.limits import check_id as check_id  # keys hold ids; settings import it from here
 from ling.v1 import common_pb2
 
 PREFIX = "ling/v1"
@@ -38,11 +39,6 @@ def alive_key(service: str, instance: str) -> str:
     """The liveliness token of one service instance."""
     check_id(instance)
     return f"{PREFIX}/alive/{service}/{instance}"
-
-
-def check_id(identifier: str) -> None:
-    if not identifier or any(c in identifier for c in "/*$?#"):
-        raise ValueError(f"an id must be non-empty without '/', '*', '$', '?', '#': {identifier!r}")
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future
+from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass, replace
 from typing import Any, TypeVar
 
@@ -26,7 +27,8 @@ from learner.peers import Kind, KnowledgeClient, PeerRejected, PeerUnavailable, 
 from learner.robots import RobotRefused, Robots, RobotUnreachable
 from learner.session import SessionError, Status, StepRecord, Task, TeachingSession
 from learner.store import Store
-from ling.env import Cell, Environment
+from ling.env import Cell, Environment, EnvironmentSpecError
+from ling.errors import DeadlineExceeded, InvalidArgument, NotFound, quote
 from ling.gltl.formula import Formula, FormulaError, normal_form, propositions, size, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
@@ -40,11 +42,11 @@ RETRY_SECONDS = 5.0  # after a robot failed to act
 MAX_CANDIDATE_NODES = 20
 
 
-class UnknownSession(KeyError):
+class UnknownSession(NotFound):
     pass
 
 
-class UnknownRobot(LookupError):
+class UnknownRobot(NotFound):
     pass
 
 
@@ -103,7 +105,12 @@ class _Runner:
             raise SessionError(f"session {self.session.task.session_id} is finished")
         future: Future[T] = Future()
         self.inbox.put((change, future))
-        return future.result(timeout=timeout)
+        try:
+            return future.result(timeout=timeout)
+        except FutureTimeout:
+            raise DeadlineExceeded(
+                f"session {self.session.task.session_id} took no request within {timeout:g} s"
+            ) from None
 
     def publish(self, event: StepRecord | None = None) -> None:
         """Checkpoint, refresh the snapshot and tell the watchers."""
@@ -318,7 +325,7 @@ class SessionManager:
         with self._lock:
             runner = self._runners.get(session_id)
         if runner is None:
-            raise UnknownSession(f"no session {session_id!r} on this learner")
+            raise UnknownSession(f"no session {quote(session_id)} on this learner")
         return runner
 
     def latest(self, robot_id: str) -> str:
@@ -328,7 +335,7 @@ class SessionManager:
         if session_id is None:
             raw = self.store.get("latest", robot_id)
             if raw is None:
-                raise UnknownSession(f"robot {robot_id!r} has had no session")
+                raise UnknownSession(f"robot {quote(robot_id)} has had no session")
             session_id = raw.decode()
         return session_id
 
@@ -339,7 +346,7 @@ class SessionManager:
             return runner.snapshot
         raw = self.store.get("session", session_id)
         if raw is None:
-            raise UnknownSession(f"no session {session_id!r}")
+            raise UnknownSession(f"no session {quote(session_id)}")
         return Snapshot.of(TeachingSession.from_bytes(raw))
 
     def feedback(
@@ -381,7 +388,10 @@ class SessionManager:
 
     def replace(self, session_id: str, cell: Cell) -> Snapshot:
         runner = self._runner(session_id)
-        runner.session.env.check_cell(cell)
+        try:
+            runner.session.env.check_cell(cell)
+        except EnvironmentSpecError as exc:
+            raise InvalidArgument("cell", str(exc)) from None
         runner.call(lambda s: self._place(s, cell), self.teaching.robot_timeout * 2)
         return runner.snapshot
 

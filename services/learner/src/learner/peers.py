@@ -1,7 +1,8 @@
 """The services a session talks to over gRPC: the translator and the knowledge store.
 
-Their failures become two errors the servicer maps to status codes: ``PeerRejected`` (the peer
-said the request is invalid, with its reason) and ``PeerUnavailable`` (down, slow, or broken).
+Their failures become two errors: ``PeerUnavailable`` (down, slow, or broken; UNAVAILABLE to
+our client) and ``PeerRejected`` (the peer said our request is invalid: a bug of ours, since
+both check the same ``ling.limits``, so INTERNAL).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from dataclasses import dataclass
 
 import grpc
 
+from ling.errors import Unavailable
 from ling.gltl.formula import Formula, FormulaError, check_limits, normal_form, to_infix
 from ling.gltl.parser import parse
 from ling.v1 import knowledge_pb2, knowledge_pb2_grpc, translator_pb2, translator_pb2_grpc
@@ -21,7 +23,7 @@ from ling.v1 import knowledge_pb2, knowledge_pb2_grpc, translator_pb2, translato
 log = logging.getLogger("learner")
 
 
-class PeerUnavailable(RuntimeError):
+class PeerUnavailable(Unavailable):
     pass
 
 

@@ -27,16 +27,17 @@ from ling.bus import (
     serve_channel,
 )
 from ling.env import Action, Cell, Environment
+from ling.errors import FailedPrecondition, Unavailable
 from ling.v1 import common_pb2
 
 log = logging.getLogger("learner")
 
 
-class RobotUnreachable(RuntimeError):
+class RobotUnreachable(Unavailable):
     """The robot did not answer in time: it is not on the bus, or not routed yet."""
 
 
-class RobotRefused(RuntimeError):
+class RobotRefused(FailedPrecondition):
     """The robot answered with a refusal or an error."""
 
 

@@ -1,33 +1,36 @@
 """gRPC ``Learner`` (proto/ling/v1/learner.proto) over the session manager.
 
-Requests are checked here, and every domain error maps to a status code in ``_status`` and
-nowhere else: a bad request is INVALID_ARGUMENT with the reason, an unknown session or robot
-NOT_FOUND, a request the session cannot take now (busy robot, finished session, late feedback)
-FAILED_PRECONDITION, an unreachable robot or peer UNAVAILABLE.
+Requests are checked here against ``ling.limits``; what is refused raises a ``ling.errors``
+class (here, in the manager, the session, the robots and the peers) and the server's
+interceptor gives its code: a bad request is INVALID_ARGUMENT naming the field, an unknown
+session or robot NOT_FOUND, a request the session cannot take now (busy robot, finished
+session, late feedback) FAILED_PRECONDITION, an unreachable robot or peer UNAVAILABLE, a
+session that takes no request in time DEADLINE_EXCEEDED.
 """
 
 from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Callable, Iterator
-from concurrent.futures import TimeoutError as FutureTimeout
-from contextlib import contextmanager
-from typing import TypeVar
+from collections.abc import Iterator
 
 import grpc
 from google.protobuf.timestamp_pb2 import Timestamp
 
-from learner.manager import SessionManager, Snapshot, UnknownRobot, UnknownSession, new_session_id
-from learner.peers import PeerUnavailable
-from learner.robots import RobotRefused, RobotUnreachable
-from learner.session import SessionError, Status, StepRecord, Task
-from ling.bus import action_to_proto, cell_to_proto, check_id
+from learner.manager import SessionManager, Snapshot, new_session_id
+from learner.session import Status, StepRecord, Task
+from ling.bus import action_to_proto, cell_to_proto
+from ling.errors import InvalidArgument
+from ling.limits import (
+    MAX_EXAMPLES,
+    MAX_STEP_SECONDS,
+    check_count,
+    check_id,
+    check_name,
+    check_range,
+    check_text,
+)
 from ling.v1 import learner_pb2, learner_pb2_grpc
-
-T = TypeVar("T")
-MAX_TEXT = 1_000
-MAX_EXAMPLES = 10
 
 _STATUS = {
     Status.RUNNING: learner_pb2.SESSION_STATUS_RUNNING,
@@ -37,61 +40,26 @@ _STATUS = {
 }
 
 
-def _status(exc: Exception) -> grpc.StatusCode:
-    if isinstance(exc, UnknownSession | UnknownRobot):
-        return grpc.StatusCode.NOT_FOUND
-    if isinstance(exc, SessionError | RobotRefused):
-        return grpc.StatusCode.FAILED_PRECONDITION
-    if isinstance(exc, ValueError):
-        return grpc.StatusCode.INVALID_ARGUMENT
-    if isinstance(exc, RobotUnreachable | PeerUnavailable):
-        return grpc.StatusCode.UNAVAILABLE
-    if isinstance(exc, FutureTimeout):
-        return grpc.StatusCode.DEADLINE_EXCEEDED
-    return grpc.StatusCode.INTERNAL
-
-
-@contextmanager
-def _answering(context: grpc.ServicerContext) -> Iterator[None]:
-    try:
-        yield
-    except grpc.RpcError:
-        raise  # an abort already on its way
-    except (LookupError, ValueError, RuntimeError, FutureTimeout) as exc:
-        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
-        context.abort(_status(exc), str(message) or type(exc).__name__)
-
-
-def _text(value: str, what: str) -> str:
-    if not value.strip():
-        raise ValueError(f"{what} is empty")
-    if len(value) > MAX_TEXT:
-        raise ValueError(f"{what} has {len(value)} characters; at most {MAX_TEXT:,} are taken")
-    return value
-
-
-def _examples(values: list[str], what: str) -> tuple[str, ...]:
-    if len(values) > MAX_EXAMPLES:
-        raise ValueError(f"at most {MAX_EXAMPLES} {what} examples, not {len(values)}")
-    return tuple(_text(v, f"a {what} example") for v in values)
+def _examples(values: list[str], field: str) -> tuple[str, ...]:
+    check_count(field, values, MAX_EXAMPLES)
+    return tuple(check_text(f"{field}[{i}]", v) for i, v in enumerate(values))
 
 
 def task_of(request: learner_pb2.StartTaskRequest, fleet: str, step_seconds: float) -> Task:
-    """The task a StartTask asks for; ValueError with the reason when it is not one."""
-    check_id(request.robot_id)
-    if not 0.0 <= request.step_seconds <= 60.0 or math.isnan(request.step_seconds):
-        raise ValueError(f"step_seconds must lie in [0, 60], not {request.step_seconds}")
+    """The task a StartTask asks for; InvalidArgument naming the field when it is not one."""
+    check_id(request.robot_id, "robot_id")
+    check_range("step_seconds", request.step_seconds, 0.0, MAX_STEP_SECONDS)
     return Task(
         session_id=new_session_id(request.robot_id),
         robot_id=request.robot_id,
-        command=_text(request.command, "the command"),
-        trainer=_text(request.trainer, "the trainer"),
+        command=check_text("command", request.command),
+        trainer=check_name("trainer", request.trainer, required=True),
         fleet=fleet,
         share=request.share,
         training=request.training_mode,
         step_seconds=request.step_seconds or step_seconds,
-        praise=_examples(list(request.praise_examples), "praise"),
-        blame=_examples(list(request.blame_examples), "blame"),
+        praise=_examples(list(request.praise_examples), "praise_examples"),
+        blame=_examples(list(request.blame_examples), "blame_examples"),
     )
 
 
@@ -136,71 +104,55 @@ class LearnerServicer(learner_pb2_grpc.LearnerServicer):
     def __init__(self, manager: SessionManager) -> None:
         self.manager = manager
 
-    def _session(
-        self, context: grpc.ServicerContext, work: Callable[[], Snapshot]
-    ) -> learner_pb2.Session:
-        with _answering(context):
-            return session_to_proto(work())
-        raise AssertionError("unreachable")  # abort raised
-
     def StartTask(
         self, request: learner_pb2.StartTaskRequest, context: grpc.ServicerContext
     ) -> learner_pb2.Session:
         teaching = self.manager.teaching
-        return self._session(
-            context,
-            lambda: self.manager.start(task_of(request, teaching.fleet, teaching.step_seconds)),
-        )
+        task = task_of(request, teaching.fleet, teaching.step_seconds)
+        return session_to_proto(self.manager.start(task))
 
     def Feedback(
         self, request: learner_pb2.FeedbackRequest, context: grpc.ServicerContext
     ) -> learner_pb2.Session:
-        def give() -> Snapshot:
-            which = request.WhichOneof("feedback")
-            if which is None:
-                raise ValueError("feedback needs a value or a text")
-            if which == "value" and not math.isfinite(request.value):
-                raise ValueError(f"feedback value must be a finite number, not {request.value}")
-            text = _text(request.text, "the feedback text") if which == "text" else None
-            value = request.value if which == "value" else None
-            return self.manager.feedback(request.session_id, value, text, request.step)
-
-        return self._session(context, give)
+        which = request.WhichOneof("feedback")
+        if which is None:
+            raise InvalidArgument("feedback", "needs a value or a text")
+        if which == "value" and not math.isfinite(request.value):
+            raise InvalidArgument("value", f"must be a finite number, not {request.value}")
+        text = check_text("text", request.text) if which == "text" else None
+        value = request.value if which == "value" else None
+        return session_to_proto(
+            self.manager.feedback(request.session_id, value, text, request.step)
+        )
 
     def Finish(
         self, request: learner_pb2.FinishRequest, context: grpc.ServicerContext
     ) -> learner_pb2.Session:
-        return self._session(context, lambda: self.manager.finish(request.session_id))
+        return session_to_proto(self.manager.finish(request.session_id))
 
     def Replace(
         self, request: learner_pb2.ReplaceRequest, context: grpc.ServicerContext
     ) -> learner_pb2.Session:
-        def place() -> Snapshot:
-            if not request.HasField("cell"):
-                raise ValueError("replace needs the cell to put the robot in")
-            return self.manager.replace(request.session_id, (request.cell.x, request.cell.y))
-
-        return self._session(context, place)
+        if not request.HasField("cell"):
+            raise InvalidArgument("cell", "must be set: the cell to put the robot in")
+        cell = (request.cell.x, request.cell.y)
+        return session_to_proto(self.manager.replace(request.session_id, cell))
 
     def GetSession(
         self, request: learner_pb2.GetSessionRequest, context: grpc.ServicerContext
     ) -> learner_pb2.Session:
-        def read() -> Snapshot:
-            if request.session_id:
-                return self.manager.get(request.session_id)
-            check_id(request.robot_id)
-            return self.manager.get(self.manager.latest(request.robot_id))
-
-        return self._session(context, read)
+        if request.session_id:
+            return session_to_proto(self.manager.get(request.session_id))
+        check_id(request.robot_id, "robot_id")  # without a session id, the robot's latest
+        return session_to_proto(self.manager.get(self.manager.latest(request.robot_id)))
 
     def WatchSession(
         self, request: learner_pb2.WatchSessionRequest, context: grpc.ServicerContext
     ) -> Iterator[learner_pb2.SessionEvent]:
         cancelled = threading.Event()
         context.add_callback(cancelled.set)
-        with _answering(context):
-            for event in self.manager.watch(request.session_id, cancelled):
-                if isinstance(event, StepRecord):
-                    yield learner_pb2.SessionEvent(step=step_to_proto(event))
-                else:
-                    yield learner_pb2.SessionEvent(session=session_to_proto(event))
+        for event in self.manager.watch(request.session_id, cancelled):
+            if isinstance(event, StepRecord):
+                yield learner_pb2.SessionEvent(step=step_to_proto(event))
+            else:
+                yield learner_pb2.SessionEvent(session=session_to_proto(event))

@@ -32,6 +32,7 @@ import numpy as np
 from learner.algorithms.base import cell_of
 from learner.algorithms.language import Language
 from ling.env import Action, Cell, Environment
+from ling.errors import FailedPrecondition
 from ling.gltl.formula import Formula, normal_form, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.templates import hypotheses
@@ -47,8 +48,8 @@ class Status(enum.Enum):
     FINISHED = "finished"
 
 
-class SessionError(ValueError):
-    """A request this session cannot take in its state (FAILED_PRECONDITION)."""
+class SessionError(FailedPrecondition):
+    """A request this session cannot take in its state."""
 
 
 @dataclass(frozen=True)
