@@ -16,6 +16,7 @@ import redis
 
 from ling.demo import Trainer
 from ling.launcher import FleetPlan, Launcher, free_port, router
+from ling.status import field_violations
 from ling.v1 import (
     common_pb2,
     knowledge_pb2,
@@ -85,31 +86,44 @@ def code_of(call: object) -> grpc.StatusCode:
 
 
 def test_bad_requests_get_the_right_codes(fleet: Fleet) -> None:
-    def fails(call: object, request: object) -> tuple[grpc.StatusCode, str]:
+    def fails(call: object, request: object) -> tuple[grpc.StatusCode, str, list[str]]:
         with pytest.raises(grpc.RpcError) as caught:
             call(request, timeout=30)  # type: ignore[operator]
         error = caught.value
         assert isinstance(error, grpc.Call)
-        return error.code(), str(error.details())
+        return error.code(), str(error.details()), list(field_violations(error))
 
     start = learner_pb2.StartTaskRequest
-    code, why = fails(fleet.learner.StartTask, start(robot_id="kuri-9", command="go", trainer="a"))
+    code, why, _ = fails(
+        fleet.learner.StartTask, start(robot_id="kuri-9", command="go", trainer="a")
+    )
     assert code == grpc.StatusCode.NOT_FOUND and "kuri-9" in why
-    code, why = fails(fleet.learner.GetSession, learner_pb2.GetSessionRequest(session_id="nope"))
+    code, why, _ = fails(fleet.learner.GetSession, learner_pb2.GetSessionRequest(session_id="nope"))
     assert code == grpc.StatusCode.NOT_FOUND and "nope" in why
-    code, why = fails(
+    code, why, fields = fails(
         fleet.learner.StartTask, start(robot_id="kuri-1", command="go " * 400, trainer="a")
     )
-    assert code == grpc.StatusCode.INVALID_ARGUMENT and "1,000" in why
-    code, why = fails(fleet.learner.StartTask, start(robot_id="kuri/1", command="go", trainer="a"))
-    assert code == grpc.StatusCode.INVALID_ARGUMENT
-    code, why = fails(
+    assert code == grpc.StatusCode.INVALID_ARGUMENT and "1,000" in why and fields == ["command"]
+    code, why, fields = fails(
+        fleet.learner.StartTask, start(robot_id="kuri/1", command="go", trainer="a")
+    )
+    assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["robot_id"]
+    code, why, fields = fails(
+        fleet.learner.StartTask,
+        start(robot_id="kuri-1", command="go", trainer="a", praise_examples=["yes"] * 11),
+    )
+    assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["praise_examples"]
+    code, why, _ = fails(
         fleet.learner.Feedback, learner_pb2.FeedbackRequest(session_id="nope", value=1.0)
     )
     assert code == grpc.StatusCode.NOT_FOUND
+    code, why, fields = fails(fleet.learner.Feedback, learner_pb2.FeedbackRequest(session_id="x"))
+    assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["feedback"]
+    code, why, fields = fails(fleet.learner.Replace, learner_pb2.ReplaceRequest(session_id="x"))
+    assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["cell"]
     entry = knowledge_pb2.KnowledgeEntry(command="go", formula="F (", trainer="a")
-    code, why = fails(fleet.knowledge.Put, knowledge_pb2.PutRequest(entry=entry))
-    assert code == grpc.StatusCode.INVALID_ARGUMENT
+    code, why, fields = fails(fleet.knowledge.Put, knowledge_pb2.PutRequest(entry=entry))
+    assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["entry.formula"]
 
 
 def test_a_taught_task_is_shared_and_used_by_another_robot_without_feedback(fleet: Fleet) -> None:
@@ -158,6 +172,11 @@ def test_a_learner_killed_mid_session_resumes_without_losing_feedback(fleet: Fle
     stub.Feedback(learner_pb2.FeedbackRequest(session_id=sid, value=1.0))
     moved = stub.Replace(learner_pb2.ReplaceRequest(session_id=sid, cell=common_pb2.Cell(x=3, y=0)))
     assert moved.feedback_count == 5 and moved.episode == resumed.episode + 1
+    outside = learner_pb2.ReplaceRequest(session_id=sid, cell=common_pb2.Cell(x=99, y=0))
+    with pytest.raises(grpc.RpcError) as caught:
+        stub.Replace(outside)
+    assert code_of(caught.value) == grpc.StatusCode.INVALID_ARGUMENT
+    assert list(field_violations(caught.value)) == ["cell"]
     busy = learner_pb2.StartTaskRequest(robot_id="kuri-1", command="go to the oven", trainer="c")
     with pytest.raises(grpc.RpcError) as caught:
         stub.StartTask(busy)

@@ -19,6 +19,7 @@ from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
 
 from ling.bus import CHANGES_KEY, BusConfig, open_session
 from ling.launcher import free_port
+from ling.status import field_violations
 from ling.v1 import knowledge_pb2, knowledge_pb2_grpc
 
 from .conftest import start_service, stop_service, wait_serving
@@ -26,6 +27,7 @@ from .test_knowledge_store import REDIS_URL, redis_prefix
 
 pytestmark = pytest.mark.slow
 SERVICE = "ling.v1.Knowledge"
+INVALID = "INVALID_ARGUMENT"
 CHANGES = CHANGES_KEY
 
 
@@ -157,54 +159,62 @@ def test_put_lookup_list_share_revoke_delete(service: Service) -> None:
 
 
 @pytest.mark.parametrize(
-    ("call", "message", "code"),
+    ("call", "message", "code", "field"),
     [
         (
             "Put",
             knowledge_pb2.PutRequest(entry=entry("", "F table", "alice", "")),
-            "INVALID_ARGUMENT",
+            INVALID,
+            "entry.command",
         ),
         (
             "Put",
             knowledge_pb2.PutRequest(entry=entry("x" * 1001, "F table", "alice", "")),
-            "INVALID_ARGUMENT",
+            INVALID,
+            "entry.command",
         ),
         (
             "Put",
             knowledge_pb2.PutRequest(entry=entry("go", "F (", "alice", "")),
-            "INVALID_ARGUMENT",
+            INVALID,
+            "entry.formula",
         ),
-        ("Put", knowledge_pb2.PutRequest(entry=entry("go", "F table", "", "")), "INVALID_ARGUMENT"),
+        (
+            "Put",
+            knowledge_pb2.PutRequest(entry=entry("go", "F table", "", "")),
+            INVALID,
+            "entry.trainer",
+        ),
         (
             "Put",
             knowledge_pb2.PutRequest(entry=entry("go", "F table", "alice", "", True)),
-            "INVALID_ARGUMENT",
+            INVALID,
+            "entry.fleet",
         ),
+        ("Lookup", knowledge_pb2.LookupRequest(command="go", trainer="alice", k=0), INVALID, "k"),
+        ("Lookup", knowledge_pb2.LookupRequest(command="go", trainer="alice", k=51), INVALID, "k"),
+        ("Lookup", knowledge_pb2.LookupRequest(command="go", k=5), INVALID, "trainer"),
+        ("List", knowledge_pb2.ListRequest(trainer="alice", page_size=-1), INVALID, "page_size"),
         (
-            "Lookup",
-            knowledge_pb2.LookupRequest(command="go", trainer="alice", k=0),
-            "INVALID_ARGUMENT",
+            "List",
+            knowledge_pb2.ListRequest(trainer="alice", page_token="a*"),
+            INVALID,
+            "page_token",
         ),
-        (
-            "Lookup",
-            knowledge_pb2.LookupRequest(command="go", trainer="alice", k=51),
-            "INVALID_ARGUMENT",
-        ),
-        ("Lookup", knowledge_pb2.LookupRequest(command="go", k=5), "INVALID_ARGUMENT"),
-        ("List", knowledge_pb2.ListRequest(trainer="alice", page_size=-1), "INVALID_ARGUMENT"),
-        ("Share", knowledge_pb2.EntryRequest(id="a/b", trainer="alice"), "INVALID_ARGUMENT"),
-        ("Share", knowledge_pb2.EntryRequest(id="nope", trainer=""), "INVALID_ARGUMENT"),
-        ("Share", knowledge_pb2.EntryRequest(id="nope", trainer="alice"), "NOT_FOUND"),
-        ("Delete", knowledge_pb2.EntryRequest(id="nope", trainer="alice"), "NOT_FOUND"),
+        ("Share", knowledge_pb2.EntryRequest(id="a/b", trainer="alice"), INVALID, "id"),
+        ("Share", knowledge_pb2.EntryRequest(id="nope", trainer=""), INVALID, "trainer"),
+        ("Share", knowledge_pb2.EntryRequest(id="nope", trainer="alice"), "NOT_FOUND", None),
+        ("Delete", knowledge_pb2.EntryRequest(id="nope", trainer="alice"), "NOT_FOUND", None),
     ],
 )
 def test_bad_requests_get_the_right_code_and_a_reason(
-    service: Service, call: str, message: object, code: str
+    service: Service, call: str, message: object, code: str, field: str | None
 ) -> None:
     with pytest.raises(grpc.RpcError) as error:
         getattr(service.stub, call)(message)
     assert error.value.code() == getattr(grpc.StatusCode, code)
     assert error.value.details()
+    assert list(field_violations(error.value)) == ([field] if field else [])
 
 
 def test_only_the_trainer_may_share_revoke_or_delete(service: Service) -> None:

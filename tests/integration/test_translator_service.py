@@ -13,6 +13,7 @@ import zenoh
 from ling.bus import PROTOBUF
 from ling.gltl.parser import parse
 from ling.launcher import free_port
+from ling.status import field_violations
 from ling.v1 import knowledge_pb2, translator_pb2, translator_pb2_grpc
 
 from .conftest import start_service, stop_service, wait_serving
@@ -67,10 +68,24 @@ def test_translate_and_bad_requests(
     assert reply.kind == translator_pb2.UTTERANCE_KIND_INSTRUCTION
     praise = stub.Translate(translator_pb2.TranslateRequest(text="good job!"))
     assert praise.kind == translator_pb2.UTTERANCE_KIND_PRAISE
-    for text, k in (("", 0), ("x" * 1001, 0), ("go", 99)):
+    for bad, field in (
+        (translator_pb2.TranslateRequest(text=""), "text"),
+        (translator_pb2.TranslateRequest(text="x" * 1001), "text"),
+        (translator_pb2.TranslateRequest(text="go", top_k=99), "top_k"),
+        (
+            translator_pb2.TranslateRequest(text="go", propositions=["Kitchen Island"]),
+            "propositions[0]",
+        ),
+        (
+            translator_pb2.TranslateRequest(text="go", praise_examples=["yes", " "]),
+            "praise_examples[1]",
+        ),
+        (translator_pb2.TranslateRequest(text="go", blame_examples=["no"] * 11), "blame_examples"),
+    ):
         with pytest.raises(grpc.RpcError) as error:
-            stub.Translate(translator_pb2.TranslateRequest(text=text, top_k=k))
+            stub.Translate(bad)
         assert error.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+        assert list(field_violations(error.value)) == [field]
         assert error.value.details()
     info = stub.ModelInfo(translator_pb2.ModelInfoRequest())
     assert info.version == 1 and info.parameters > 0
@@ -88,6 +103,7 @@ def test_learn_over_grpc_and_from_the_fleet(
             )
         )
     assert error.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+    assert list(field_violations(error.value)) == ["pairs[0].formula"]
     response = stub.Learn(
         translator_pb2.LearnRequest(
             pairs=[translator_pb2.TrainingPair(text="visit the charger", formula="F charger")]

@@ -16,6 +16,7 @@ from ling.limits import (
     check_name,
     check_range,
     check_text,
+    check_texts,
 )
 
 
@@ -63,6 +64,9 @@ def test_a_repeated_field_holds_at_most_its_limit() -> None:
     check_count("praise_examples", ["a"] * 10, 10)
     error = refused(check_count, "praise_examples", ["a"] * 11, 10)
     assert str(error) == "praise_examples: has 11 values; at most 10 are allowed"
+    assert check_texts("blame_examples", ["no!", "wrong"], 10) == ("no!", "wrong")
+    assert refused(check_texts, "blame_examples", ["no", ""], 10).field == "blame_examples[1]"
+    assert refused(check_texts, "blame_examples", ["no"] * 11, 10).field == "blame_examples"
 
 
 def test_within_names_the_field_inside_its_message() -> None:

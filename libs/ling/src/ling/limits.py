@@ -84,3 +84,10 @@ def check_count(field: str, values: Sequence[object], limit: int) -> None:
     """At most ``limit`` values in a repeated field."""
     if len(values) > limit:
         raise InvalidArgument(field, f"has {len(values):,} values; at most {limit} are allowed")
+
+
+def check_texts(field: str, values: Sequence[str], limit: int) -> tuple[str, ...]:
+    """A repeated text field (praise or blame examples): at most ``limit`` texts, each one
+    ``check_text``."""
+    check_count(field, values, limit)
+    return tuple(check_text(f"{field}[{i}]", value) for i, value in enumerate(values))

@@ -24,11 +24,11 @@ from ling.errors import InvalidArgument
 from ling.limits import (
     MAX_EXAMPLES,
     MAX_STEP_SECONDS,
-    check_count,
     check_id,
     check_name,
     check_range,
     check_text,
+    check_texts,
 )
 from ling.v1 import learner_pb2, learner_pb2_grpc
 
@@ -38,11 +38,6 @@ _STATUS = {
     Status.WAITING: learner_pb2.SESSION_STATUS_WAITING,
     Status.FINISHED: learner_pb2.SESSION_STATUS_FINISHED,
 }
-
-
-def _examples(values: list[str], field: str) -> tuple[str, ...]:
-    check_count(field, values, MAX_EXAMPLES)
-    return tuple(check_text(f"{field}[{i}]", v) for i, v in enumerate(values))
 
 
 def task_of(request: learner_pb2.StartTaskRequest, fleet: str, step_seconds: float) -> Task:
@@ -58,8 +53,8 @@ def task_of(request: learner_pb2.StartTaskRequest, fleet: str, step_seconds: flo
         share=request.share,
         training=request.training_mode,
         step_seconds=request.step_seconds or step_seconds,
-        praise=_examples(list(request.praise_examples), "praise_examples"),
-        blame=_examples(list(request.blame_examples), "blame_examples"),
+        praise=check_texts("praise_examples", request.praise_examples, MAX_EXAMPLES),
+        blame=check_texts("blame_examples", request.blame_examples, MAX_EXAMPLES),
     )
 
 

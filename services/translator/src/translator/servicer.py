@@ -19,7 +19,9 @@ from ling.limits import (
     MAX_PAIRS,
     MAX_PROPOSITIONS,
     check_count,
+    check_name,
     check_text,
+    check_texts,
 )
 from ling.v1 import translator_pb2, translator_pb2_grpc
 from translator.engine import Candidate
@@ -55,11 +57,9 @@ def translate(
 ) -> translator_pb2.TranslateResponse:
     """Shared by gRPC and the Zenoh queryable; raises InvalidArgument on a bad request."""
     check_propositions(list(request.propositions))
-    for field in ("praise_examples", "blame_examples"):
-        examples = list(getattr(request, field))
-        check_count(field, examples, MAX_EXAMPLES)
-        for i, example in enumerate(examples):
-            check_text(f"{field}[{i}]", example)
+    check_name("environment", request.environment, required=False)
+    check_texts("praise_examples", request.praise_examples, MAX_EXAMPLES)
+    check_texts("blame_examples", request.blame_examples, MAX_EXAMPLES)
     model = served.current
     candidates = model.translate(
         request.text, list(request.propositions), request.top_k or default_k
