@@ -20,7 +20,7 @@ from typing import TypeVar
 import zenoh
 
 from ling.env import Action, Cell, Environment
-from ling.limits import check_id as check_id  # keys hold ids; settings import it from here
+from ling.limits import check_id as check_id  # keys hold ids; re-exported for the settings
 from ling.v1 import common_pb2
 
 PREFIX = "ling/v1"
