@@ -9,7 +9,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ling.gltl.formula import (
-    MAX_DEPTH,
     Always,
     And,
     Const,
@@ -31,6 +30,7 @@ from ling.gltl.formula import (
     to_prefix,
 )
 from ling.gltl.parser import from_lang2ltl, parse, parse_prefix
+from ling.limits import MAX_DEPTH
 from translator.corpus import data_dir
 
 DATA = data_dir()

@@ -8,8 +8,8 @@ import re
 
 import pytest
 
-from knowledge.entries import InvalidRequest
 from knowledge.messages import page_cursor, page_token
+from ling.errors import InvalidArgument
 
 
 def encoded(payload: object) -> str:
@@ -44,5 +44,6 @@ def test_the_first_and_the_last_page_have_no_token() -> None:
     ],
 )
 def test_a_token_the_server_did_not_make_is_refused_naming_page_token(token: str) -> None:
-    with pytest.raises(InvalidRequest, match="page_token"):
+    with pytest.raises(InvalidArgument) as refused:
         page_cursor(token)
+    assert refused.value.field == "page_token"

@@ -12,17 +12,10 @@ import re
 
 from google.protobuf.timestamp_pb2 import Timestamp
 
-from knowledge.entries import (
-    Change,
-    ChangeKind,
-    Draft,
-    Entry,
-    InvalidRequest,
-    Scope,
-    check_id,
-    draft,
-)
+from knowledge.entries import Change, ChangeKind, Draft, Entry, Scope, draft
+from ling.errors import InvalidArgument
 from ling.knowledge.v1 import knowledge_pb2
+from ling.limits import check_id
 
 _SCOPE_TO_PROTO = {
     Scope.PRIVATE: knowledge_pb2.SCOPE_PRIVATE,
@@ -76,7 +69,7 @@ def draft_from_proto(message: knowledge_pb2.KnowledgeEntry) -> Draft:
     """A put's entry, validated; id, counts and timestamps are ignored."""
     scope = _SCOPE_FROM_PROTO.get(message.scope)
     if scope is None:
-        raise InvalidRequest(f"unknown scope {message.scope}")
+        raise InvalidArgument("scope", f"{message.scope} is not a Scope")
     return draft(
         command=message.command,
         formula=message.formula,
@@ -108,11 +101,13 @@ def page_token(after: str) -> str:
 def page_cursor(token: str) -> str:
     """The entry id a page token continues after ('' for the first page).
 
-    InvalidRequest naming page_token for anything ``page_token`` did not make.
+    InvalidArgument naming page_token for anything ``page_token`` did not make.
     """
     if not token:
         return ""
-    refused = InvalidRequest("page_token is not one this server made: pass next_page_token as is")
+    refused = InvalidArgument(
+        "page_token", "is not one this server made: pass next_page_token as is"
+    )
     if not _TOKEN.fullmatch(token):
         raise refused
     try:
@@ -126,5 +121,5 @@ def page_cursor(token: str) -> str:
         raise refused
     try:
         return check_id(after)
-    except InvalidRequest:
+    except InvalidArgument:
         raise refused from None

@@ -29,6 +29,7 @@ from redis.typing import EncodableT, FieldT
 
 from knowledge.entries import Change, ChangeKind, Entry, Scope
 from knowledge.store import FEED_LENGTH, Decision, Store
+from ling.errors import Aborted
 
 _BATCH = 1_000
 _RETRIES = 30
@@ -82,7 +83,7 @@ class RedisStore(Store):
                     return before, Change(kind, entry, str(revision))
                 except redis.WatchError:
                     time.sleep(random.uniform(0, min(_BACKOFF[1], _BACKOFF[0] * 2**attempt)))
-        raise RuntimeError(f"entry {entry_id} changed {_RETRIES} times while being written")
+        raise Aborted(f"entry {entry_id} changed {_RETRIES} times while being written")
 
     def _index(self, pipe: redis.client.Pipeline, kind: ChangeKind, entry: Entry) -> None:
         """Queue the writes of one change: the hash and the sorted sets that find it."""
