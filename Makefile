@@ -2,7 +2,7 @@
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-PACKAGES := libs/ling services/translator services/learner services/knowledge services/robot-adapter
+PACKAGES := libs/ling libs/client tools services/translator services/learner services/knowledge services/robot-adapter
 GENERATED := libs/ling/src
 PROTOS := $(wildcard proto/ling/v1/*.proto)
 STAMP := $(VENV)/.installed

@@ -29,15 +29,15 @@ from learner.algorithms.base import Learner
 from learner.algorithms.coach import Coach
 from learner.algorithms.curriculum import Curriculum
 from learner.algorithms.hypothesis_learner import HypothesisLearner
-from learner.algorithms.simulation import run_episode
 from learner.algorithms.tamer import Tamer
 from learner.algorithms.votes import Votes
 from ling.env import GRID5, Cell
 from ling.gltl.parser import parse
 from ling.gltl.solve import Solution, solve
 from ling.gltl.templates import basic_knowledge, hypotheses
-from ling.similarity import similarity
-from ling.trainers import SimulatedTrainer
+from ling_tools.similarity import similarity
+from ling_tools.simulation import run_episode
+from ling_tools.trainers import SimulatedTrainer
 
 OUT = Path(__file__).parent / "out"
 EPISODE_STEPS = 20

@@ -1,6 +1,6 @@
 """Instructions in a teaching session: the seed's raise against the likelihood-weighted one.
 
-Replays the teaching demo's rounds for kuri-1 (``ling.demo.MISSIONS``) offline, without the
+Replays the teaching demo's rounds for kuri-1 (``ling_tools.demo.MISSIONS``) offline, without the
 services: each round's session is built as the learner service builds it
 (``TeachingSession.create`` over basic knowledge and what the robot learned in the earlier
 rounds, the bootstrap translator's top 5 translations of the command, in process, and the
@@ -22,15 +22,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from learner.algorithms.simulation import finish_lesson, run_episode
 from learner.session import Task, TeachingSession
-from ling.demo import EPISODE_STEPS, INSTRUCT, MAX_EPISODES, MISSIONS, THETA, undecided_starts
 from ling.env import LIVING_ROOM
 from ling.gltl.formula import Formula, normal_form
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
-from ling.trainers import SimulatedTrainer
+from ling_tools.demo import EPISODE_STEPS, INSTRUCT, MAX_EPISODES, MISSIONS, THETA, undecided_starts
+from ling_tools.simulation import finish_lesson, run_episode
+from ling_tools.trainers import SimulatedTrainer
 from translator.bootstrap import DEFAULT_CHECKPOINT
 from translator.engine import Translator
 

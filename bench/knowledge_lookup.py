@@ -35,6 +35,7 @@ from knowledge.servicer import KnowledgeServicer
 from knowledge.sqlite_store import SqliteStore
 from knowledge.store import Store
 from ling.v1 import knowledge_pb2, knowledge_pb2_grpc
+from ling_client import KnowledgeClient
 
 REDIS_URL = "redis://127.0.0.1:6379/0"
 PLACES = {
@@ -154,11 +155,10 @@ def grpc_lookup(replica: Replica) -> tuple[Callable[[Query], object], Callable[[
     knowledge_pb2_grpc.add_KnowledgeServicer_to_server(KnowledgeServicer(replica), server)
     port = server.add_insecure_port("127.0.0.1:0")
     server.start()
-    channel = grpc.insecure_channel(f"127.0.0.1:{port}")
-    stub = knowledge_pb2_grpc.KnowledgeStub(channel)
+    client = KnowledgeClient(f"127.0.0.1:{port}")
 
     def lookup(q: Query) -> object:
-        return stub.Lookup(
+        return client.lookup(
             knowledge_pb2.LookupRequest(
                 command=q.command,
                 trainer=q.trainer,
@@ -169,7 +169,7 @@ def grpc_lookup(replica: Replica) -> tuple[Callable[[Query], object], Callable[[
         )
 
     def stop() -> None:
-        channel.close()
+        client.close()
         server.stop(grace=None).wait()
 
     return lookup, stop

@@ -23,7 +23,6 @@ import time
 import uuid
 from pathlib import Path
 
-import grpc
 import redis
 import zenoh
 from latency import row
@@ -39,8 +38,9 @@ from ling.bus import (
     serve_channel,
 )
 from ling.env import LIVING_ROOM, Cell
-from ling.launcher import Launcher, Service, free_port, router
-from ling.v1 import common_pb2, learner_pb2, learner_pb2_grpc
+from ling.v1 import common_pb2, learner_pb2
+from ling_client import LearnerClient
+from ling_tools.launcher import Launcher, Service, free_port, router
 
 ROBOT = "bench-1"
 log = logging.getLogger("bench")
@@ -172,15 +172,15 @@ def session_latencies(
     launcher.start(service, timeout=60)
     robot = PlayedRobot(session, n)
     try:
-        stub = learner_pb2_grpc.LearnerStub(grpc.insecure_channel(address))
-        stub.StartTask(
-            learner_pb2.StartTaskRequest(
-                robot_id=ROBOT, command="go to the window", trainer="bench", training_mode=True
-            ),
-            timeout=60,
-        )
-        if not robot.done.wait(timeout=600):
-            raise RuntimeError(f"only {len(robot.latencies)} steps in 600 s")
+        with LearnerClient(address) as client:
+            client.start_task(
+                learner_pb2.StartTaskRequest(
+                    robot_id=ROBOT, command="go to the window", trainer="bench", training_mode=True
+                ),
+                timeout=60,
+            )
+            if not robot.done.wait(timeout=600):
+                raise RuntimeError(f"only {len(robot.latencies)} steps in 600 s")
         return robot.latencies[10:]
     finally:
         launcher.stop()

@@ -15,7 +15,7 @@ from ling.gltl.formula import to_infix
 from ling.gltl.parser import parse
 from ling.gltl.solve import Solution, solve
 from ling.gltl.templates import basic_knowledge, hypotheses
-from ling.similarity import similarity
+from ling_tools.similarity import similarity
 
 EXAMPLES = [
     ("G fridge", "F charger", 0.0),

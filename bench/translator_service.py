@@ -20,12 +20,12 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import grpc
 import torch
 from latency import row
 
-from ling.launcher import Launcher, Service, free_port, router
-from ling.v1 import translator_pb2, translator_pb2_grpc
+from ling.v1 import translator_pb2
+from ling_client import TranslatorClient
+from ling_tools.launcher import Launcher, Service, free_port, router
 from translator.bootstrap import DEFAULT_CHECKPOINT
 from translator.engine import Translator
 from translator.ensemble import Ensemble, Memory, State
@@ -121,14 +121,13 @@ def main() -> None:
         )
         launcher.start(service, timeout=120)
         try:
-            with grpc.insecure_channel(address) as channel:
-                stub = translator_pb2_grpc.TranslatorStub(channel)
+            with TranslatorClient(address) as client:
 
                 def translate(text: str) -> object:
                     request = translator_pb2.TranslateRequest(
                         text=text, propositions=PROPOSITIONS, top_k=5
                     )
-                    return stub.Translate(request, timeout=10)
+                    return client.translate(request)
 
                 served = timed(translate, args.rounds)
             rss = resident_mib(launcher.process("translator").pid)

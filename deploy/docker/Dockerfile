@@ -32,12 +32,13 @@ RUN pip install grpcio-tools==1.86.0
 WORKDIR /src
 COPY proto proto
 COPY libs/ling libs/ling
+COPY libs/client libs/client
 RUN python -m grpc_tools.protoc -Iproto --python_out=libs/ling/src --pyi_out=libs/ling/src \
         --grpc_python_out=libs/ling/src proto/ling/v1/*.proto
 COPY services/${SERVICE} services/${SERVICE}
 # grpcio-health-checking: ling.healthcheck's grpc command uses it in every image.
 RUN pip wheel --wheel-dir /wheels --find-links /wheels --constraint /constraints.txt \
-        ./libs/ling ./services/${SERVICE} "grpcio-health-checking>=1.85"
+        ./libs/ling ./libs/client ./services/${SERVICE} "grpcio-health-checking>=1.85"
 
 # --- runtime: the wheels installed (not kept), a non-root user, a writable var/ --------------
 FROM ${PYTHON_IMAGE} AS runtime

@@ -7,13 +7,13 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from ling.launcher import free_port
+from ling.waiting import wait_until
+from ling_tools.launcher import free_port
 
 pytestmark = pytest.mark.slow
 
@@ -24,7 +24,7 @@ class Up:
     def __init__(self, args: list[str], environ: dict[str, str]) -> None:
         self.lines: list[str] = []
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "ling.cli", "up", *args],
+            [sys.executable, "-m", "ling_tools.cli", "up", *args],
             env=environ,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
@@ -38,11 +38,13 @@ class Up:
             self.lines.append(line)
 
     def wait_for(self, text: str, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
-        while not any(text in line for line in self.lines):
-            if self.process.poll() is not None or time.monotonic() > deadline:
-                pytest.fail("ling up did not get ready:\n" + "".join(self.lines))
-            time.sleep(0.1)
+        def ready() -> bool:
+            if self.process.poll() is not None:
+                pytest.fail("ling up exited:\n" + "".join(self.lines))
+            return any(text in line for line in self.lines)
+
+        if not wait_until(ready, timeout):
+            pytest.fail("ling up did not get ready:\n" + "".join(self.lines))
 
 
 @pytest.fixture
@@ -84,7 +86,7 @@ def up(tiny_model: Path, tmp_path: Path) -> Iterator[dict[str, str]]:
 
 def ling(environ: dict[str, str], *args: str, code: int = 0) -> str:
     done = subprocess.run(
-        [sys.executable, "-m", "ling.cli", *args],
+        [sys.executable, "-m", "ling_tools.cli", *args],
         env=environ,
         capture_output=True,
         text=True,
@@ -104,7 +106,7 @@ def test_every_command_against_a_running_fleet(up: dict[str, str]) -> None:
     assert "2 feedback signals" in ling(up, "say", "kuri-5", "no!")
     assert "at (3, 0)" in ling(up, "replace", "kuri-5", "3", "0")
     watch = subprocess.Popen(
-        [sys.executable, "-m", "ling.cli", "watch", "kuri-5", "--plain"],
+        [sys.executable, "-m", "ling_tools.cli", "watch", "kuri-5", "--plain"],
         env=up,
         stdout=subprocess.PIPE,
         text=True,

@@ -4,9 +4,8 @@ is killed mid-session and resumes, and bad requests get the right status codes."
 
 from __future__ import annotations
 
-import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,15 +13,11 @@ import grpc
 import pytest
 import redis
 
-from ling.demo import Trainer
-from ling.launcher import FleetPlan, Launcher, free_port, router
-from ling.v1 import (
-    common_pb2,
-    knowledge_pb2,
-    knowledge_pb2_grpc,
-    learner_pb2,
-    learner_pb2_grpc,
-)
+from ling.v1 import knowledge_pb2, learner_pb2
+from ling.waiting import wait_until
+from ling_client import KnowledgeClient, LearnerClient
+from ling_tools.demo import Trainer
+from ling_tools.launcher import FleetPlan, Launcher, free_port, router
 
 pytestmark = pytest.mark.slow
 REDIS = "redis://127.0.0.1:6379/0"
@@ -32,8 +27,8 @@ REDIS = "redis://127.0.0.1:6379/0"
 class Fleet:
     plan: FleetPlan
     launcher: Launcher
-    learner: learner_pb2_grpc.LearnerStub
-    knowledge: knowledge_pb2_grpc.KnowledgeStub
+    learner: LearnerClient
+    knowledge: KnowledgeClient
     logs: Path
 
 
@@ -59,17 +54,15 @@ def fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterato
     )
     with router(plan.zenoh) as bus:
         launcher = Launcher(var / "logs", bus)
+        learner = LearnerClient(plan.address("learner"))
+        knowledge = KnowledgeClient(plan.address("knowledge"))
         try:
             for service in plan.services():
                 launcher.start(service, timeout=120)
-            yield Fleet(
-                plan,
-                launcher,
-                learner_pb2_grpc.LearnerStub(grpc.insecure_channel(plan.address("learner"))),
-                knowledge_pb2_grpc.KnowledgeStub(grpc.insecure_channel(plan.address("knowledge"))),
-                var / "logs",
-            )
+            yield Fleet(plan, launcher, learner, knowledge, var / "logs")
         finally:
+            learner.close()
+            knowledge.close()
             codes = launcher.stop()
             client = redis.Redis.from_url(REDIS)
             for key in client.scan_iter(f"*{prefix}:*"):  # knowledge braces its prefix
@@ -85,30 +78,29 @@ def code_of(call: object) -> grpc.StatusCode:
 
 
 def test_bad_requests_get_the_right_codes(fleet: Fleet) -> None:
-    def fails(call: object, request: object) -> tuple[grpc.StatusCode, str]:
+    def fails(call: Callable[[], object]) -> tuple[grpc.StatusCode, str]:
         with pytest.raises(grpc.RpcError) as caught:
-            call(request, timeout=30)  # type: ignore[operator]
+            call()
         error = caught.value
         assert isinstance(error, grpc.Call)
         return error.code(), str(error.details())
 
-    start = learner_pb2.StartTaskRequest
-    code, why = fails(fleet.learner.StartTask, start(robot_id="kuri-9", command="go", trainer="a"))
+    def start(robot_id: str, command: str) -> Callable[[], object]:
+        request = learner_pb2.StartTaskRequest(robot_id=robot_id, command=command, trainer="a")
+        return lambda: fleet.learner.start_task(request, timeout=30)
+
+    code, why = fails(start("kuri-9", "go"))
     assert code == grpc.StatusCode.NOT_FOUND and "kuri-9" in why
-    code, why = fails(fleet.learner.GetSession, learner_pb2.GetSessionRequest(session_id="nope"))
+    code, why = fails(lambda: fleet.learner.get_session(session_id="nope"))
     assert code == grpc.StatusCode.NOT_FOUND and "nope" in why
-    code, why = fails(
-        fleet.learner.StartTask, start(robot_id="kuri-1", command="go " * 400, trainer="a")
-    )
+    code, why = fails(start("kuri-1", "go " * 400))
     assert code == grpc.StatusCode.INVALID_ARGUMENT and "1,000" in why
-    code, why = fails(fleet.learner.StartTask, start(robot_id="kuri/1", command="go", trainer="a"))
+    code, why = fails(start("kuri/1", "go"))
     assert code == grpc.StatusCode.INVALID_ARGUMENT
-    code, why = fails(
-        fleet.learner.Feedback, learner_pb2.FeedbackRequest(session_id="nope", value=1.0)
-    )
+    code, why = fails(lambda: fleet.learner.feedback("nope", value=1.0))
     assert code == grpc.StatusCode.NOT_FOUND
     entry = knowledge_pb2.KnowledgeEntry(command="go", formula="F (", trainer="a")
-    code, why = fails(fleet.knowledge.Put, knowledge_pb2.PutRequest(entry=entry))
+    code, why = fails(lambda: fleet.knowledge.put(entry))
     assert code == grpc.StatusCode.INVALID_ARGUMENT
 
 
@@ -117,8 +109,8 @@ def test_a_taught_task_is_shared_and_used_by_another_robot_without_feedback(flee
     taught = ann.teach("kuri-1", "go to the fridge", "F fridge", share=True, training=True)
     assert taught.learned == ["F fridge"], taught
     assert taught.feedback > 0
-    listed = fleet.knowledge.List(knowledge_pb2.ListRequest(trainer="bob", fleet="home"))
-    assert [(e.command, e.formula, e.scope) for e in listed.entries] == [
+    listed = list(fleet.knowledge.entries(trainer="bob", fleet="home"))
+    assert [(e.command, e.formula, e.scope) for e in listed] == [
         ("go to the fridge", "F fridge", knowledge_pb2.SCOPE_FLEET)
     ]
     bob = Trainer(fleet.learner, "bob", seed=2, theta=0.0, step_seconds=0.2)
@@ -126,43 +118,39 @@ def test_a_taught_task_is_shared_and_used_by_another_robot_without_feedback(flee
     assert used.feedback == 0 and used.learned == ["F fridge"], used
     assert used.shown[-1] == (0, 0)  # it went to the fridge, untaught
     # The translator heard the shared pair on the bus and learns it.
-    deadline = time.monotonic() + 30
     log = fleet.logs / "translator.log"
-    while "learning the fleet's 'go to the fridge'" not in log.read_text():
-        assert time.monotonic() < deadline, log.read_text()
-        time.sleep(0.2)
+    heard = "learning the fleet's 'go to the fridge'"
+    assert wait_until(lambda: heard in log.read_text(), 30, interval=0.2), log.read_text()
 
 
 def test_a_learner_killed_mid_session_resumes_without_losing_feedback(fleet: Fleet) -> None:
-    stub = fleet.learner
-    session = stub.StartTask(
+    client = fleet.learner
+    session = client.start_task(
         learner_pb2.StartTaskRequest(
             robot_id="kuri-1", command="go to the window", trainer="ann", step_seconds=0.1
         )
     )
     sid = session.session_id
     for value in (1.0, -1.0, 1.0, 1.0):
-        session = stub.Feedback(learner_pb2.FeedbackRequest(session_id=sid, value=value))
+        session = client.feedback(sid, value=value)
     assert session.feedback_count == 4
     fleet.launcher.process("learner").kill()  # no chance to clean up
     fleet.launcher.process("learner").wait()
     learner = next(s for s in fleet.plan.services() if s.name == "learner")
     fleet.launcher.start(learner, timeout=60)
-    resumed = stub.GetSession(learner_pb2.GetSessionRequest(robot_id="kuri-1"))
+    resumed = client.get_session(robot_id="kuri-1")
     assert resumed.session_id == sid
     assert resumed.feedback_count == 4 and resumed.step >= session.step
-    deadline = time.monotonic() + 30
-    while stub.GetSession(learner_pb2.GetSessionRequest(session_id=sid)).step <= resumed.step:
-        assert time.monotonic() < deadline, "the resumed session does not act"
-        time.sleep(0.1)
-    stub.Feedback(learner_pb2.FeedbackRequest(session_id=sid, value=1.0))
-    moved = stub.Replace(learner_pb2.ReplaceRequest(session_id=sid, cell=common_pb2.Cell(x=3, y=0)))
+    acts = wait_until(lambda: client.get_session(session_id=sid).step > resumed.step, 30)
+    assert acts, "the resumed session does not act"
+    client.feedback(sid, value=1.0)
+    moved = client.replace(sid, (3, 0))
     assert moved.feedback_count == 5 and moved.episode == resumed.episode + 1
     busy = learner_pb2.StartTaskRequest(robot_id="kuri-1", command="go to the oven", trainer="c")
     with pytest.raises(grpc.RpcError) as caught:
-        stub.StartTask(busy)
+        client.start_task(busy)
     assert code_of(caught.value) == grpc.StatusCode.FAILED_PRECONDITION
-    finished = stub.Finish(learner_pb2.FinishRequest(session_id=sid), timeout=60)
+    finished = client.finish(sid, timeout=60)
     while finished.status == learner_pb2.SESSION_STATUS_RESTARTING:
-        finished = stub.Finish(learner_pb2.FinishRequest(session_id=sid), timeout=60)
+        finished = client.finish(sid, timeout=60)
     assert finished.status == learner_pb2.SESSION_STATUS_FINISHED and finished.learned

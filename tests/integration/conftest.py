@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 
@@ -14,7 +13,8 @@ import zenoh
 
 from ling.bus import BusConfig, open_session
 from ling.healthcheck import grpc_problem
-from ling.launcher import free_port
+from ling.waiting import poll
+from ling_tools.launcher import free_port
 
 
 @pytest.fixture
@@ -53,14 +53,18 @@ def wait_for_reply(
     deadline_s: float = 60.0,
 ) -> bytes:
     """Query ``key`` until it answers (the service is ready); fail if the process dies."""
-    deadline = time.monotonic() + deadline_s
-    while time.monotonic() < deadline:
-        if process.poll() is not None:
-            pytest.fail(f"service exited with {process.returncode}:\n{log.read_text()}")
-        for reply in session.get(key, timeout=1.0):
+
+    def answer(left: float) -> bytes | None:
+        alive(process, log)
+        for reply in session.get(key, timeout=min(1.0, max(left, 0.01))):
             if reply.ok is not None:
-                return reply.ok.payload.to_bytes()
-    pytest.fail(f"no answer on {key} within {deadline_s} s:\n{log.read_text()}")
+                return bytes(reply.ok.payload.to_bytes())
+        return None
+
+    found = poll(answer, deadline_s)
+    if found is None:
+        pytest.fail(f"no answer on {key} within {deadline_s} s:\n{log.read_text()}")
+    return found
 
 
 def wait_serving(
@@ -71,13 +75,22 @@ def wait_serving(
     deadline_s: float = 60.0,
 ) -> None:
     """Ask grpc.health.v1 until ``service`` serves; fail if the process dies or time runs out."""
-    deadline = time.monotonic() + deadline_s
-    while (problem := grpc_problem(address, service, timeout=1.0)) is not None:
-        if process.poll() is not None:
-            pytest.fail(f"service exited with {process.returncode}:\n{log.read_text()}")
-        if time.monotonic() > deadline:
-            pytest.fail(f"not serving within {deadline_s} s ({problem}):\n{log.read_text()}")
-        time.sleep(0.1)
+    problem: str | None = None
+
+    def serving(_: float) -> bool | None:
+        nonlocal problem
+        alive(process, log)
+        problem = grpc_problem(address, service, timeout=1.0)
+        return True if problem is None else None
+
+    if poll(serving, deadline_s) is None:
+        pytest.fail(f"not serving within {deadline_s} s ({problem}):\n{log.read_text()}")
+
+
+def alive(process: subprocess.Popen[bytes], log: Path) -> None:
+    """Fail the test, with the service's log, if the service has exited."""
+    if process.poll() is not None:
+        pytest.fail(f"service exited with {process.returncode}:\n{log.read_text()}")
 
 
 def stop_service(process: subprocess.Popen[bytes], timeout: float = 20.0) -> int:

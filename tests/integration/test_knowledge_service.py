@@ -5,7 +5,6 @@ from __future__ import annotations
 import queue
 import subprocess
 import sys
-import time
 import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -18,8 +17,10 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
 
 from ling.bus import CHANGES_KEY, BusConfig, open_session
-from ling.launcher import free_port
 from ling.v1 import knowledge_pb2, knowledge_pb2_grpc
+from ling.waiting import poll
+from ling_client import KnowledgeClient
+from ling_tools.launcher import free_port
 
 from .conftest import start_service, stop_service, wait_serving
 from .test_knowledge_store import REDIS_URL, redis_prefix
@@ -65,17 +66,15 @@ def service(
             {"LING_GRPC_ADDRESS": address, "LING_ZENOH_CONNECT": endpoint, **backend},
             log,
         )
-        channel = grpc.insecure_channel(address)
+        client = KnowledgeClient(address)
         try:
             wait_serving(address, process, log, SERVICE, deadline_s=30)
-            yield Service(
-                knowledge_pb2_grpc.KnowledgeStub(channel), channel, session, published, log
-            )
-            watch = knowledge_pb2_grpc.KnowledgeStub(channel).Watch(knowledge_pb2.WatchRequest())
+            yield Service(client.stub, client.channel, session, published, log)
+            watch = client.watch()
             watch.initial_metadata()  # subscribed
         finally:
             code = stop_service(process)
-            channel.close()
+            client.close()
             subscriber.undeclare()
         assert code == 0, log.read_text()
         assert list(watch) == []  # the stream ended cleanly when the server stopped
@@ -235,20 +234,17 @@ def test_watch_and_the_bus_see_every_change(service: Service) -> None:
     )
     assert int(second.revision.split("-")[0]) >= int(first.revision.split("-")[0])
 
-    deadline = time.monotonic() + 20
-    while True:  # a freshly started peer takes a moment to be routed: teach until it is heard
+    def heard(_: float) -> knowledge_pb2.KnowledgeChange | None:
         try:
             change = knowledge_pb2.KnowledgeChange.FromString(service.published.get(timeout=1))
-        except queue.Empty:
-            assert time.monotonic() < deadline, "no KnowledgeChange on the bus"
-            service.stub.Put(
-                knowledge_pb2.PutRequest(
-                    entry=entry("patrol the window", "G F window", alice, fleet)
-                )
-            )
-            continue
-        if change.entry.id == put.entry.id:
-            break
+        except queue.Empty:  # a freshly started peer takes a moment to be routed: teach again
+            again = entry("patrol the window", "G F window", alice, fleet)
+            service.stub.Put(knowledge_pb2.PutRequest(entry=again))
+            return None
+        return change if change.entry.id == put.entry.id else None
+
+    change = poll(heard, 20, interval=0.0)
+    assert change is not None, "no KnowledgeChange on the bus"
     assert change.kind in (knowledge_pb2.CHANGE_KIND_PUT, knowledge_pb2.CHANGE_KIND_SCOPE)
     assert change.entry.command == "patrol the window" and change.revision
     alive = [r for r in service.session.liveliness().get("ling/v1/alive/knowledge/*", timeout=5)]

@@ -32,6 +32,7 @@ from knowledge.redis_store import RedisStore
 from knowledge.replica import Replica
 from knowledge.sqlite_store import SqliteStore
 from knowledge.store import Store
+from ling.waiting import wait_until
 
 REDIS_URL = "redis://127.0.0.1:6379/0"
 OpenStore = Callable[[], Store]
@@ -215,15 +216,16 @@ def test_a_second_replica_sees_the_first_ones_changes(open_store: OpenStore) -> 
         entry = first.put(teaching())[0]
         first.share(entry.id, "alice")
         asked = query("go to the kitchen", "bob", "home", "", 5)
-        deadline = time.monotonic() + 5
-        while (found := [m.entry.id for m in second.lookup(asked)])[:1] != [entry.id]:
-            assert time.monotonic() < deadline, f"the second replica sees only {found}"
-            time.sleep(0.02)
+
+        def first_match() -> list[str]:
+            return [m.entry.id for m in second.lookup(asked)][:1]
+
+        sees = wait_until(lambda: first_match() == [entry.id], 5, interval=0.02)
+        assert sees, f"the second replica sees only {first_match()}"
         assert second.index.get(early.id) is not None
         first.delete(entry.id, "alice")
-        while second.index.get(entry.id) is not None:
-            assert time.monotonic() < deadline, "the second replica never saw the delete"
-            time.sleep(0.02)
+        gone = wait_until(lambda: second.index.get(entry.id) is None, 5, interval=0.02)
+        assert gone, "the second replica never saw the delete"
         second.end_watches()
         kinds = [change.kind for change in watch]
         assert kinds == [ChangeKind.PUT, ChangeKind.SCOPE, ChangeKind.DELETE]

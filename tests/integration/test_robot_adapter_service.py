@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
 import zenoh
 
 from ling.bus import PROTOBUF, robot_key
-from ling.robot_contract import check_robot
 from ling.v1 import common_pb2
+from ling.waiting import poll
+from ling_tools.robot_contract import check_robot
 
 from .conftest import start_service, stop_service, wait_for_reply
 
@@ -54,9 +54,7 @@ def test_service_keeps_the_contract_and_stops_cleanly(
         client_session.put(
             robot_key("kuri-7", "action"), b"\xff\xff not protobuf", encoding=PROTOBUF
         )
-        deadline = time.monotonic() + 10
-        while (sample := results.handler.try_recv()) is None and time.monotonic() < deadline:
-            time.sleep(0.02)
+        sample = poll(lambda _: results.handler.try_recv(), 10, interval=0.02)
         assert sample is not None, "no result for a malformed command"
         refused = common_pb2.ActionResult.FromString(sample.payload.to_bytes())
         assert refused.status == common_pb2.ACTION_STATUS_REFUSED

@@ -6,15 +6,15 @@ Real Zenoh sessions on loopback; each adapter runs in this process behind its ow
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Iterator
 
 import pytest
 import zenoh
 
 from ling.env import LIVING_ROOM, Action, Cell
-from ling.robot_contract import check_robot
 from ling.v1 import common_pb2
+from ling.waiting import wait_until
+from ling_tools.robot_contract import check_robot
 from robot_adapter.body import Body, GridBody, Outcome, Status
 from robot_adapter.bridge import RobotBridge
 from robot_adapter.kuri import KuriSim
@@ -119,15 +119,15 @@ def collect(client: zenoh.Session, count: int) -> tuple[threading.Thread, list[o
     subscriber = client.declare_subscriber("ling/v1/robot/kuri-1/result")
     got: list[object] = []
 
+    def gathered() -> bool:
+        sample = subscriber.handler.try_recv()
+        if sample is not None:
+            got.append(common_pb2.ActionResult.FromString(sample.payload.to_bytes()))
+        return len(got) >= count
+
     def read() -> None:
-        deadline = time.monotonic() + 30
         try:
-            while len(got) < count and time.monotonic() < deadline:
-                sample = subscriber.handler.try_recv()
-                if sample is None:
-                    time.sleep(0.01)
-                    continue
-                got.append(common_pb2.ActionResult.FromString(sample.payload.to_bytes()))
+            wait_until(gathered, 30, interval=0.01)
         finally:
             subscriber.undeclare()
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -12,8 +11,10 @@ import zenoh
 
 from ling.bus import PROTOBUF
 from ling.gltl.parser import parse
-from ling.launcher import free_port
-from ling.v1 import knowledge_pb2, translator_pb2, translator_pb2_grpc
+from ling.v1 import knowledge_pb2, translator_pb2
+from ling.waiting import poll, wait_until
+from ling_client import TranslatorClient
+from ling_tools.launcher import free_port
 
 from .conftest import start_service, stop_service, wait_serving
 
@@ -23,7 +24,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture
 def service(
     tiny_model: Path, endpoint: str, client_session: zenoh.Session, tmp_path: Path
-) -> Iterator[tuple[translator_pb2_grpc.TranslatorStub, Path]]:
+) -> Iterator[tuple[TranslatorClient, Path]]:
     address = f"127.0.0.1:{free_port()}"
     log = tmp_path / "translator.log"
     process = start_service(
@@ -35,28 +36,26 @@ def service(
         },
         log,
     )
-    channel = grpc.insecure_channel(address)
+    client = TranslatorClient(address)
     wait_serving(address, process, log)
     try:
-        yield translator_pb2_grpc.TranslatorStub(channel), log
+        yield client, log
     finally:
-        channel.close()
+        client.close()
         assert stop_service(process) == 0, log.read_text()
         assert "Traceback" not in log.read_text()
 
 
-def wait_for_version(stub: translator_pb2_grpc.TranslatorStub, version: int) -> None:
-    deadline = time.monotonic() + 120
-    while stub.ModelInfo(translator_pb2.ModelInfoRequest()).version < version:
-        assert time.monotonic() < deadline, f"model version {version} never came"
-        time.sleep(0.2)
+def wait_for_version(client: TranslatorClient, version: int) -> None:
+    came = wait_until(lambda: client.model_info().version >= version, 120, interval=0.2)
+    assert came, f"model version {version} never came"
 
 
 def test_translate_and_bad_requests(
-    service: tuple[translator_pb2_grpc.TranslatorStub, Path],
+    service: tuple[TranslatorClient, Path],
 ) -> None:
-    stub, _ = service
-    reply = stub.Translate(
+    client, _ = service
+    reply = client.translate(
         translator_pb2.TranslateRequest(
             text="go to the kitchen island", propositions=["table", "fridge"], top_k=3
         )
@@ -65,36 +64,28 @@ def test_translate_and_bad_requests(
     for candidate in reply.candidates:
         parse(candidate.formula)
     assert reply.kind == translator_pb2.UTTERANCE_KIND_INSTRUCTION
-    praise = stub.Translate(translator_pb2.TranslateRequest(text="good job!"))
+    praise = client.translate(translator_pb2.TranslateRequest(text="good job!"))
     assert praise.kind == translator_pb2.UTTERANCE_KIND_PRAISE
     for text, k in (("", 0), ("x" * 1001, 0), ("go", 99)):
         with pytest.raises(grpc.RpcError) as error:
-            stub.Translate(translator_pb2.TranslateRequest(text=text, top_k=k))
+            client.translate(translator_pb2.TranslateRequest(text=text, top_k=k))
         assert error.value.code() == grpc.StatusCode.INVALID_ARGUMENT
         assert error.value.details()
-    info = stub.ModelInfo(translator_pb2.ModelInfoRequest())
+    info = client.model_info()
     assert info.version == 1 and info.parameters > 0
 
 
 def test_learn_over_grpc_and_from_the_fleet(
-    service: tuple[translator_pb2_grpc.TranslatorStub, Path],
+    service: tuple[TranslatorClient, Path],
     client_session: zenoh.Session,
 ) -> None:
-    stub, log = service
+    client, log = service
     with pytest.raises(grpc.RpcError) as error:
-        stub.Learn(
-            translator_pb2.LearnRequest(
-                pairs=[translator_pb2.TrainingPair(text="go", formula="F (")]
-            )
-        )
+        client.learn([("go", "F (")])
     assert error.value.code() == grpc.StatusCode.INVALID_ARGUMENT
-    response = stub.Learn(
-        translator_pb2.LearnRequest(
-            pairs=[translator_pb2.TrainingPair(text="visit the charger", formula="F charger")]
-        )
-    )
+    response = client.learn([("visit the charger", "F charger")])
     assert response.target_version == 2
-    wait_for_version(stub, 2)
+    wait_for_version(client, 2)
     change = knowledge_pb2.KnowledgeChange(
         kind=knowledge_pb2.CHANGE_KIND_PUT,
         entry=(
@@ -104,23 +95,23 @@ def test_learn_over_grpc_and_from_the_fleet(
         ),
     )
     client_session.put("ling/v1/knowledge/changes", change.SerializeToString(), encoding=PROTOBUF)
-    wait_for_version(stub, 3)
+    wait_for_version(client, 3)
     assert "learning the fleet's 'patrol the window'" in log.read_text()
 
 
 def test_zenoh_queryable(
-    service: tuple[translator_pb2_grpc.TranslatorStub, Path],
+    service: tuple[TranslatorClient, Path],
     client_session: zenoh.Session,
 ) -> None:
     request = translator_pb2.TranslateRequest(text="never touch the oven", propositions=["oven"])
-    deadline = time.monotonic() + 20
-    replies: list[zenoh.Reply] = []
-    while not replies and time.monotonic() < deadline:  # routing to a new peer takes a moment
-        replies = list(
-            client_session.get(
-                "ling/v1/translator/translate", payload=request.SerializeToString(), timeout=1
-            )
+
+    def answered(_: float) -> list[zenoh.Reply] | None:
+        replies = client_session.get(
+            "ling/v1/translator/translate", payload=request.SerializeToString(), timeout=1
         )
+        return list(replies) or None  # routing to a new peer takes a moment
+
+    replies = poll(answered, 20) or []
     assert len(replies) == 1 and replies[0].ok is not None
     response = translator_pb2.TranslateResponse.FromString(replies[0].ok.payload.to_bytes())
     assert response.candidates

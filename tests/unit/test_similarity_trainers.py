@@ -7,8 +7,8 @@ import pytest
 from ling.env import GRID5, Action
 from ling.gltl.parser import parse
 from ling.gltl.solve import Solution, solve
-from ling.similarity import similarity
-from ling.trainers import SimulatedTrainer
+from ling_tools.similarity import similarity
+from ling_tools.trainers import SimulatedTrainer
 
 
 def sol(text: str) -> Solution:

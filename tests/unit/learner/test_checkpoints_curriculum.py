@@ -12,7 +12,6 @@ from learner.algorithms.coach import Coach
 from learner.algorithms.curriculum import Curriculum
 from learner.algorithms.language import Language
 from learner.algorithms.qlearning import QLearning
-from learner.algorithms.simulation import finish_lesson, run_episode
 from learner.algorithms.strikes import Strikes
 from learner.algorithms.tamer import Tamer
 from learner.algorithms.votes import Votes
@@ -20,7 +19,8 @@ from ling.env import GRID5, LIVING_ROOM, Action
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge, hypotheses
-from ling.trainers import SimulatedTrainer
+from ling_tools.simulation import finish_lesson, run_episode
+from ling_tools.trainers import SimulatedTrainer
 
 H0 = hypotheses(basic_knowledge(GRID5.propositions))
 CANDIDATES = [parse("F (window & F fridge)"), parse("!oven U window")]

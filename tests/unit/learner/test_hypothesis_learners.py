@@ -9,7 +9,6 @@ import pytest
 
 from learner.algorithms.hypothesis_learner import HypothesisLearner
 from learner.algorithms.language import Language, subtree_filter
-from learner.algorithms.simulation import finish_lesson, run_episode
 from learner.algorithms.strikes import Strikes
 from learner.algorithms.votes import Votes
 from ling.env import GRID5, LIVING_ROOM, Action, Cell
@@ -17,7 +16,8 @@ from ling.gltl.formula import Formula
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge, hypotheses
-from ling.trainers import SimulatedTrainer
+from ling_tools.simulation import finish_lesson, run_episode
+from ling_tools.trainers import SimulatedTrainer
 
 H0 = hypotheses(basic_knowledge(GRID5.propositions))
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from concurrent import futures
+
+import grpc
 import pytest
 
 from learner.peers import Kind, TranslatorClient, readable
@@ -11,8 +14,8 @@ from ling.gltl.formula import normal_form, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
-from ling.trainers import SimulatedTrainer
 from ling.v1 import translator_pb2
+from ling_tools.trainers import SimulatedTrainer
 
 KNOWN = basic_knowledge(LIVING_ROOM.propositions)
 
@@ -168,23 +171,36 @@ def test_peer_formulas_are_read_in_normal_form_and_within_the_limits() -> None:
 
 
 def test_a_translation_keeps_its_log_probability_when_another_is_unreadable() -> None:
-    class Stub:
-        def Translate(self, request: object, timeout: float) -> translator_pb2.TranslateResponse:
-            return translator_pb2.TranslateResponse(
-                kind=translator_pb2.UTTERANCE_KIND_INSTRUCTION,
-                candidates=[
-                    translator_pb2.Candidate(formula="G !oven & F window", log_probability=-0.5),
-                    translator_pb2.Candidate(formula="F (", log_probability=-2.0),
-                    translator_pb2.Candidate(formula="F fridge", log_probability=-3.0),
-                ],
-            )
+    def translate(
+        request: translator_pb2.TranslateRequest, context: grpc.ServicerContext
+    ) -> translator_pb2.TranslateResponse:
+        return translator_pb2.TranslateResponse(
+            kind=translator_pb2.UTTERANCE_KIND_INSTRUCTION,
+            candidates=[
+                translator_pb2.Candidate(formula="G !oven & F window", log_probability=-0.5),
+                translator_pb2.Candidate(formula="F (", log_probability=-2.0),
+                translator_pb2.Candidate(formula="F fridge", log_probability=-3.0),
+            ],
+        )
 
-    client = TranslatorClient("127.0.0.1:1")  # never dialled: the stub answers
-    client._stub = Stub()  # type: ignore[assignment]
+    service = translator_pb2.DESCRIPTOR.services_by_name["Translator"].full_name
+    handler = grpc.unary_unary_rpc_method_handler(
+        translate,
+        request_deserializer=translator_pb2.TranslateRequest.FromString,
+        response_serializer=translator_pb2.TranslateResponse.SerializeToString,
+    )
+    server = grpc.server(futures.ThreadPoolExecutor(max_workers=1))
+    server.add_generic_rpc_handlers(
+        (grpc.method_handlers_generic_handler(service, {"Translate": handler}),)
+    )
+    port = server.add_insecure_port("127.0.0.1:0")
+    server.start()
+    client = TranslatorClient(f"127.0.0.1:{port}")
     try:
         understood = client.translate("go to the window", ["window", "oven", "fridge"], 3)
     finally:
         client.close()
+        server.stop(grace=None)
     assert understood.kind == Kind.INSTRUCTION
     assert understood.formulas == [parse("F window & G !oven"), parse("F fridge")]
     assert understood.log_probabilities == [-0.5, -3.0]

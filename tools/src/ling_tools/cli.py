@@ -10,6 +10,7 @@
     ling knowledge list|share|revoke    the Learned Knowledge a trainer can see and share
     ling status                     which services and robots are up
     ling demo                       the full teaching demo (what `make demo` runs)
+    ling gltl solve|hypotheses|demo the GLTL core alone: policies, first hypotheses, examples
 
 A robot is named by its id; the commands act on its latest session. Where the services are:
 LING_LEARNER_ADDRESS (127.0.0.1:50053), LING_KNOWLEDGE_ADDRESS (127.0.0.1:50052),
@@ -32,18 +33,20 @@ from pathlib import Path
 import grpc
 import zenoh
 
-from ling.bus import (
-    BusConfig,
-    action_from_proto,
-    ask,
-    environment_from_proto,
-    open_session,
-    robot_key,
+from ling.bus import PREFIX, BusConfig, action_from_proto, open_session
+from ling.healthcheck import Alive, grpc_problem
+from ling.v1 import knowledge_pb2, learner_pb2
+from ling_client import KnowledgeClient, LearnerClient, RobotClient, RobotRefused, RobotUnreachable
+from ling_tools import gltl
+from ling_tools.gridview import render
+from ling_tools.launcher import (
+    DEFAULT_PORTS,
+    DEFAULT_ZENOH,
+    FleetPlan,
+    Launcher,
+    LaunchError,
+    router,
 )
-from ling.gridview import render
-from ling.healthcheck import grpc_problem
-from ling.launcher import DEFAULT_PORTS, DEFAULT_ZENOH, FleetPlan, Launcher, LaunchError, router
-from ling.v1 import common_pb2, knowledge_pb2, knowledge_pb2_grpc, learner_pb2, learner_pb2_grpc
 
 LEARNER = os.environ.get("LING_LEARNER_ADDRESS", "127.0.0.1:50053")
 KNOWLEDGE = os.environ.get("LING_KNOWLEDGE_ADDRESS", "127.0.0.1:50052")
@@ -56,16 +59,12 @@ def bus() -> BusConfig:
     return config if config.connect or config.listen else BusConfig(connect=(DEFAULT_ZENOH,))
 
 
-def learner() -> learner_pb2_grpc.LearnerStub:
-    return learner_pb2_grpc.LearnerStub(grpc.insecure_channel(LEARNER))
+def learner() -> LearnerClient:
+    return LearnerClient(LEARNER)
 
 
-def knowledge() -> knowledge_pb2_grpc.KnowledgeStub:
-    return knowledge_pb2_grpc.KnowledgeStub(grpc.insecure_channel(KNOWLEDGE))
-
-
-def session_of(robot: str) -> learner_pb2.Session:
-    return learner().GetSession(learner_pb2.GetSessionRequest(robot_id=robot), timeout=10)
+def session_of(client: LearnerClient, robot: str) -> learner_pb2.Session:
+    return client.get_session(robot_id=robot)
 
 
 def describe(session: learner_pb2.Session, hypotheses: int = 5) -> str:
@@ -135,14 +134,15 @@ def cmd_teach(args: argparse.Namespace) -> int:
         blame_examples=args.blame,
         step_seconds=args.step_seconds,
     )
-    print(describe(learner().StartTask(request, timeout=60)))
+    with learner() as client:
+        print(describe(client.start_task(request)))
     return 0
 
 
-def feedback(robot: str, **given: float | str) -> int:
-    session = session_of(robot)
-    request = learner_pb2.FeedbackRequest(session_id=session.session_id, **given)  # type: ignore[arg-type]
-    print(describe(learner().Feedback(request, timeout=30)))
+def feedback(robot: str, value: float | None = None, text: str | None = None) -> int:
+    with learner() as client:
+        session = session_of(client, robot)
+        print(describe(client.feedback(session.session_id, value=value, text=text)))
     return 0
 
 
@@ -151,32 +151,34 @@ def cmd_value(args: argparse.Namespace, value: float) -> int:
 
 
 def cmd_finish(args: argparse.Namespace) -> int:
-    session = session_of(args.robot)
-    request = learner_pb2.FinishRequest(session_id=session.session_id)
-    print(describe(learner().Finish(request, timeout=120)))
+    with learner() as client:
+        print(describe(client.finish(session_of(client, args.robot).session_id)))
     return 0
 
 
 def cmd_replace(args: argparse.Namespace) -> int:
-    session = session_of(args.robot)
-    request = learner_pb2.ReplaceRequest(
-        session_id=session.session_id, cell=common_pb2.Cell(x=args.x, y=args.y)
-    )
-    print(describe(learner().Replace(request, timeout=120)))
+    with learner() as client:
+        session = session_of(client, args.robot)
+        print(describe(client.replace(session.session_id, (args.x, args.y))))
     return 0
 
 
 def cmd_watch(args: argparse.Namespace) -> int:
-    session = session_of(args.robot)
-    with open_session(bus()) as zsession:
-        reply = ask(zsession, robot_key(args.robot, "env"))
-    if reply is None or reply.ok is None:
-        print(f"ling watch: robot {args.robot} does not answer on the bus", file=sys.stderr)
+    with learner() as client:
+        return watch(client, args.robot, args.plain)
+
+
+def watch(client: LearnerClient, robot: str, plain: bool) -> int:
+    session = session_of(client, robot)
+    try:
+        with open_session(bus()) as zsession, RobotClient(zsession, robot) as robot_client:
+            env = robot_client.environment()
+    except (RobotUnreachable, RobotRefused) as exc:
+        print(f"ling watch: {exc}", file=sys.stderr)
         return 1
-    env = environment_from_proto(common_pb2.Environment.FromString(reply.ok.payload.to_bytes()))
     trail: list[tuple[int, int]] = []
     last = ""
-    stream = learner().WatchSession(learner_pb2.WatchSessionRequest(session_id=session.session_id))
+    stream = client.watch_session(session.session_id)
     try:
         for event in stream:
             if event.HasField("step"):
@@ -189,7 +191,7 @@ def cmd_watch(args: argparse.Namespace) -> int:
                 )
                 continue
             current = event.session
-            if args.plain:
+            if plain:
                 print(describe(current), last, sep="\n", flush=True)
             else:
                 cell = (current.cell.x, current.cell.y)
@@ -201,28 +203,20 @@ def cmd_watch(args: argparse.Namespace) -> int:
 
 
 def cmd_knowledge(args: argparse.Namespace) -> int:
-    stub = knowledge()
-    if args.action == "list":
-        token = ""
-        while True:
-            page = stub.List(
-                knowledge_pb2.ListRequest(trainer=args.trainer, fleet=args.fleet, page_token=token),
-                timeout=10,
-            )
-            for e in page.entries:
+    if args.action != "list" and args.id is None:
+        print(f"ling knowledge {args.action}: which entry? give its id", file=sys.stderr)
+        return 2
+    with KnowledgeClient(KNOWLEDGE) as client:
+        if args.action == "list":
+            for e in client.entries(args.trainer, args.fleet):
                 scope = knowledge_pb2.Scope.Name(e.scope).removeprefix("SCOPE_").lower()
                 print(
                     f"{e.id}  {scope:7}  {e.command!r} -> {e.formula}  "
                     f"({e.environment}, by {e.trainer} on {e.robot}, taught {e.taught_count}x)"
                 )
-            token = page.next_page_token
-            if not token:
-                return 0
-    if args.id is None:
-        print(f"ling knowledge {args.action}: which entry? give its id", file=sys.stderr)
-        return 2
-    change = stub.Share if args.action == "share" else stub.Revoke
-    entry = change(knowledge_pb2.EntryRequest(id=args.id, trainer=args.trainer), timeout=10).entry
+            return 0
+        change = client.share if args.action == "share" else client.revoke
+        entry = change(args.id, args.trainer)
     scope = knowledge_pb2.Scope.Name(entry.scope).removeprefix("SCOPE_").lower()
     print(f"{entry.id} is now {scope}: {entry.command!r} -> {entry.formula}")
     return 0
@@ -245,18 +239,18 @@ def cmd_status(args: argparse.Namespace) -> int:
 
 
 def alive_tokens(session: zenoh.Session, timeout: float) -> list[str]:
-    """Every liveliness token on the bus (``service/instance``), gathered for ``timeout`` s:
-    a session opened a moment ago hears the tokens of some peers before others'."""
-    found: set[str] = set()
-    deadline = time.monotonic() + timeout
-    while (left := deadline - time.monotonic()) > 0:
-        replies = session.liveliness().get("ling/v1/alive/**", timeout=min(0.5, left))
-        found |= {str(r.ok.key_expr).removeprefix("ling/v1/alive/") for r in replies if r.ok}
-    return sorted(found)
+    """Every liveliness token on the bus (``service/instance``), heard for ``timeout`` s: a
+    session opened a moment ago hears the tokens of some peers before others'."""
+    heard = Alive(session, f"{PREFIX}/alive/**")
+    try:
+        time.sleep(timeout)  # no answer says "that is all": listen for the whole window
+        return [key.removeprefix(f"{PREFIX}/alive/") for key in heard.tokens()]
+    finally:
+        heard.close()
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from ling.demo import run
+    from ling_tools.demo import run
 
     return run(Path(args.var), seed=args.seed, body=args.body)
 
@@ -337,6 +331,8 @@ def parser() -> argparse.ArgumentParser:
     demo.add_argument("--var", default="var", help="state and logs folder (default var)")
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--body", choices=("pybullet", "grid"), default="pybullet")
+
+    gltl.add_commands(command("gltl", gltl.run, gltl.DESCRIPTION))
     return top
 
 

@@ -30,10 +30,11 @@ from ling.bus import action_from_proto
 from ling.env import LIVING_ROOM, Cell
 from ling.gltl.parser import parse
 from ling.gltl.solve import Solution, solve
-from ling.launcher import FleetPlan, Launcher, LaunchError, free_port, router
-from ling.similarity import similarity
-from ling.trainers import SimulatedTrainer
-from ling.v1 import common_pb2, learner_pb2, learner_pb2_grpc
+from ling.v1 import learner_pb2
+from ling_client import LearnerClient
+from ling_tools.launcher import FleetPlan, Launcher, LaunchError, free_port, router
+from ling_tools.similarity import similarity
+from ling_tools.trainers import SimulatedTrainer
 
 THETA = 0.327
 PRAISE = ["Good job!", "Keep going!", "Yes!", "Great!"]
@@ -83,9 +84,9 @@ class RoundResult:
 class Watch:
     """A session's event stream, read on a thread of its own."""
 
-    def __init__(self, stub: learner_pb2_grpc.LearnerStub, session_id: str) -> None:
+    def __init__(self, client: LearnerClient, session_id: str) -> None:
         self.events: queue.Queue[learner_pb2.SessionEvent | None] = queue.Queue()
-        self.stream = stub.WatchSession(learner_pb2.WatchSessionRequest(session_id=session_id))
+        self.stream = client.watch_session(session_id)
         threading.Thread(target=self._read, daemon=True).start()
 
     def _read(self) -> None:
@@ -123,13 +124,13 @@ class Trainer:
 
     def __init__(
         self,
-        stub: learner_pb2_grpc.LearnerStub,
+        client: LearnerClient,
         name: str,
         seed: int,
         theta: float = THETA,
         step_seconds: float = STEP_SECONDS,
     ) -> None:
-        self.stub, self.name = stub, name
+        self.client, self.name = client, name
         self.rng = random.Random(seed)
         self.theta, self.step_seconds = theta, step_seconds
         self.instructions = 0  # spoken so far
@@ -143,10 +144,7 @@ class Trainer:
 
     def utter(self, session_id: str, text: str, step: int) -> bool:
         try:
-            self.stub.Feedback(
-                learner_pb2.FeedbackRequest(session_id=session_id, text=text, step=step),
-                timeout=30,
-            )
+            self.client.feedback(session_id, text=text, step=step, timeout=30)
         except grpc.RpcError as exc:
             if exc.code() == grpc.StatusCode.FAILED_PRECONDITION:
                 return False  # too late: the robot had moved on
@@ -198,7 +196,7 @@ class Trainer:
     ) -> RoundResult:
         began = time.monotonic()
         target = solve(parse(target_text), LIVING_ROOM)
-        session = self.stub.StartTask(
+        session = self.client.start_task(
             learner_pb2.StartTaskRequest(
                 robot_id=robot,
                 command=command,
@@ -208,8 +206,7 @@ class Trainer:
                 praise_examples=["Good job!"],
                 blame_examples=["No!"],
                 step_seconds=self.step_seconds,
-            ),
-            timeout=120,
+            )
         )
         sid = session.session_id
         sources = {h.source for h in session.hypotheses[:5]}
@@ -219,7 +216,7 @@ class Trainer:
         )
         stats = RoundResult(command, target_text, [], 0, 0, 0, 0, 0.0)
         instructed = self.instructions
-        watch = Watch(self.stub, sid)
+        watch = Watch(self.client, sid)
         simulated = (
             SimulatedTrainer(target, theta=self.theta, seed=self.rng.randrange(1 << 30))
             if training
@@ -230,17 +227,14 @@ class Trainer:
             while stats.episodes < MAX_EPISODES:
                 stats.episodes += 1
                 x, y = self.rng.choice(starts)
-                begun = self.stub.Replace(
-                    learner_pb2.ReplaceRequest(session_id=sid, cell=common_pb2.Cell(x=x, y=y)),
-                    timeout=60,
-                )
+                begun = self.client.replace(sid, (x, y))
                 if self.episode(sid, watch, simulated, begun, stats):
                     break
-            session = self.stub.Finish(learner_pb2.FinishRequest(session_id=sid), timeout=120)
+            session = self.client.finish(sid)
             while session.status == learner_pb2.SESSION_STATUS_RESTARTING:
                 stats.episodes += 1
                 self.episode(sid, watch, simulated, session, stats)
-                session = self.stub.Finish(learner_pb2.FinishRequest(session_id=sid), timeout=120)
+                session = self.client.finish(sid)
         finally:
             watch.close()
         stats.learned = list(session.learned)
@@ -296,8 +290,12 @@ def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
 
 def _teach(plan: FleetPlan, state: Path, seed: int) -> int:
     began = time.monotonic()
-    stub = learner_pb2_grpc.LearnerStub(grpc.insecure_channel(plan.address("learner")))
-    ann = Trainer(stub, "ann", seed)
+    with LearnerClient(plan.address("learner")) as client:
+        return _rounds(client, state, began, seed)
+
+
+def _rounds(client: LearnerClient, state: Path, began: float, seed: int) -> int:
+    ann = Trainer(client, "ann", seed)
     results: list[tuple[str, RoundResult]] = []
     print("\n== kuri-1 learns the four missions of sec. 5.5, round by round ==")
     for mission, rounds in MISSIONS:
@@ -305,7 +303,7 @@ def _teach(plan: FleetPlan, state: Path, seed: int) -> int:
         for command, target in rounds:
             results.append((mission, ann.teach("kuri-1", command, target, True, True)))
     print("\n== kuri-2 is told a mission by bob, and gets no feedback ==")
-    bob = Trainer(stub, "bob", seed + 1)
+    bob = Trainer(client, "bob", seed + 1)
     mission, rounds = MISSIONS[0]
     shared = bob.teach("kuri-2", mission, rounds[-1][1], share=False, training=False)
     print("\n== summary ==")

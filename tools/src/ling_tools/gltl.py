@@ -1,8 +1,8 @@
-"""Command line for the GLTL core: solve a formula, list hypotheses, run the foundation demo.
+"""``ling gltl``: the GLTL core alone: solve a formula, list hypotheses, the foundation demo.
 
-python -m ling.gltl solve living_room "F (window & F fridge)" --start 3,0
-python -m ling.gltl hypotheses grid5
-python -m ling.gltl demo
+ling gltl solve living_room "F (window & F fridge)" --start 3,0
+ling gltl hypotheses grid5
+ling gltl demo
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from ling.gltl.formula import FormulaError, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.solve import Solution, solve
 from ling.gltl.templates import basic_knowledge, hypotheses
-from ling.similarity import similarity
+from ling_tools.similarity import similarity
 
 ARROWS = {"UP": "^", "RIGHT": ">", "DOWN": "v", "LEFT": "<", "STAY": "o"}
 
@@ -105,13 +105,13 @@ def demo() -> None:
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m ling.gltl",
-        description="Solve GLTL task formulas on grid environments (seed ch. 2 and 4).",
-        epilog="Environments: living_room, grid5, cliff, or a JSON file (see docs/gltl.md).",
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
+DESCRIPTION = "solve GLTL task formulas on grid environments (seed ch. 2 and 4)"
+
+
+def add_commands(parser: argparse.ArgumentParser) -> None:
+    """``solve``, ``hypotheses`` and ``demo`` under ``parser`` (``ling gltl``)."""
+    parser.epilog = "Environments: living_room, grid5, cliff, or a JSON file (see docs/gltl.md)."
+    sub = parser.add_subparsers(dest="gltl_command", required=True, metavar="COMMAND")
     p_solve = sub.add_parser("solve", help="show a formula's spec states and optimal actions")
     p_solve.add_argument("environment", help="environment name or JSON file")
     p_solve.add_argument("formula", help='infix formula, e.g. "F (window & F fridge)"')
@@ -119,21 +119,19 @@ def main(argv: list[str] | None = None) -> int:
     p_hyp = sub.add_parser("hypotheses", help="list H0 = tau(K0), the first-round hypotheses")
     p_hyp.add_argument("environment", help="environment name or JSON file")
     sub.add_parser("demo", help="the 1x3 example, the living-room missions, similarity examples")
-    args = parser.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
     try:
-        if args.command == "solve":
+        if args.gltl_command == "solve":
             start = tuple(int(v) for v in args.start.split(",")) if args.start else None
             show(args.formula, environment(args.environment), start)  # type: ignore[arg-type]
-        elif args.command == "hypotheses":
+        elif args.gltl_command == "hypotheses":
             for h in hypotheses(basic_knowledge(environment(args.environment).propositions)):
                 print(to_infix(h))
         else:
             demo()
     except (FormulaError, EnvironmentSpecError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"ling gltl: {exc}", file=sys.stderr)
         return 2
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

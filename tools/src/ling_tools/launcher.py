@@ -4,8 +4,9 @@ the end-to-end tests).
 The launcher holds the Zenoh router itself (a Python session in router mode: no zenohd needed,
 DESIGN.md, Platform notes); services join it as peers. Each process gets the same environment
 variables a container would (docs/deploy.md), its output in ``<logs>/<name>.log``. A service
-counts as up when its gRPC health says SERVING, or, for a robot, when its liveliness token is
-on the bus; a process that exits while starting fails the start with the end of its log.
+counts as up when its gRPC health says SERVING, or, for a robot, when the liveliness
+subscriber declared before it started hears its token; a process that exits while starting
+fails the start with the end of its log.
 ``stop()`` sends SIGTERM to all, newest first, and kills what has not stopped in time.
 """
 
@@ -25,7 +26,8 @@ from pathlib import Path
 import zenoh
 
 from ling.bus import alive_key, check_id
-from ling.healthcheck import alive, grpc_serving
+from ling.healthcheck import Alive, grpc_serving
+from ling.waiting import poll
 
 DEFAULT_ZENOH = "tcp/127.0.0.1:7447"
 DEFAULT_PORTS = {"translator": 50051, "knowledge": 50052, "learner": 50053}
@@ -172,37 +174,44 @@ class Launcher:
             raise LaunchError(f"{service.name} is running already")
         self.running = [r for r in self.running if r.service.name != service.name]
         log = self.logs / service.log_name
-        with log.open("ab") as out:  # a restarted service's log goes on
-            process = subprocess.Popen(
-                [sys.executable, "-m", service.module],
-                env={**os.environ, **service.environ},
-                stdout=out,
-                stderr=subprocess.STDOUT,
-                start_new_session=True,  # Ctrl-C reaches the launcher, which stops them in order
-            )
-        self.running.append(_Running(service, process, log))
-        deadline = time.monotonic() + timeout
-        told = time.monotonic()
-        while not self._up(service):
-            if process.poll() is not None:
-                raise LaunchError(
-                    f"{service.name} exited with {process.returncode} while starting:\n" + tail(log)
+        heard = Alive(self.session, service.alive) if service.alive is not None else None
+        try:
+            with log.open("ab") as out:  # a restarted service's log goes on
+                process = subprocess.Popen(
+                    [sys.executable, "-m", service.module],
+                    env={**os.environ, **service.environ},
+                    stdout=out,
+                    stderr=subprocess.STDOUT,
+                    start_new_session=True,  # Ctrl-C reaches the launcher: it stops them in order
                 )
-            if time.monotonic() > deadline:
-                raise LaunchError(f"{service.name} not up within {timeout:g} s:\n" + tail(log))
-            if progress is not None and time.monotonic() - told > 5:
-                told = time.monotonic()
-                last = tail(log, 1).strip()
-                if last:
-                    progress(f"{service.name}: {last}")
-            time.sleep(0.1)
+            self.running.append(_Running(service, process, log))
+            told = time.monotonic()
 
-    def _up(self, service: Service) -> bool:
-        if service.grpc is not None:
-            return grpc_serving(service.grpc, timeout=0.5)
-        if service.alive is not None:
-            return alive(self.session, service.alive, timeout=0.5)
-        return True
+            def up(_: float) -> bool | None:
+                nonlocal told
+                if process.poll() is not None:
+                    raise LaunchError(
+                        f"{service.name} exited with {process.returncode} while starting:\n"
+                        + tail(log)
+                    )
+                if progress is not None and time.monotonic() - told > 5:
+                    told = time.monotonic()
+                    last = tail(log, 1).strip()
+                    if last:
+                        progress(f"{service.name}: {last}")
+                if heard is not None:
+                    return True if heard.wait(0.1) else None
+                return (
+                    True
+                    if service.grpc is None or grpc_serving(service.grpc, timeout=0.5)
+                    else None
+                )
+
+            if poll(up, timeout) is None:
+                raise LaunchError(f"{service.name} not up within {timeout:g} s:\n" + tail(log))
+        finally:
+            if heard is not None:
+                heard.close()
 
     def stop(self, timeout: float = 20.0) -> dict[str, int]:
         """Stop every process, newest first; their exit codes by name (-9: killed)."""

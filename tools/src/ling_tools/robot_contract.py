@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import queue
 import threading
-import time
 from dataclasses import dataclass, field
 from typing import Any, cast
 
@@ -31,6 +30,7 @@ import zenoh
 from ling.bus import PROTOBUF, action_to_proto, ask, environment_from_proto, robot_key
 from ling.env import Action, Cell, Environment
 from ling.v1 import common_pb2
+from ling.waiting import poll
 
 
 @dataclass
@@ -136,25 +136,29 @@ class _Check:
         self.session.put(self.action_key, command.SerializeToString(), encoding=PROTOBUF)
 
     def result_for(self, sequence: int, what: str) -> common_pb2.ActionResult | None:
-        deadline = time.monotonic() + self.timeout
-        while (left := deadline - time.monotonic()) > 0:
+        def matching(left: float) -> common_pb2.ActionResult | None:
             result = self.results.next(left)
-            if isinstance(result, common_pb2.ActionResult) and result.sequence == sequence:
-                return result
             if isinstance(result, Exception):
                 self.problems.append(f"{what}: malformed ActionResult: {result}")
-        self.problems.append(
-            f"{what}: no ActionResult for sequence {sequence} within {self.timeout} s"
-        )
-        return None
+            if isinstance(result, common_pb2.ActionResult) and result.sequence == sequence:
+                return result
+            return None
+
+        found = poll(matching, self.timeout, interval=0.0)
+        if found is None:
+            self.problems.append(
+                f"{what}: no ActionResult for sequence {sequence} within {self.timeout} s"
+            )
+        return found
 
     def state_after(self, sequence: int) -> common_pb2.RobotState | None:
-        deadline = time.monotonic() + self.timeout
-        while (left := deadline - time.monotonic()) > 0:
+        def matching(left: float) -> common_pb2.RobotState | None:
             state = self.states.next(left)
             if isinstance(state, common_pb2.RobotState) and state.last_sequence >= sequence:
                 return state
-        return None
+            return None
+
+        return poll(matching, self.timeout, interval=0.0)
 
     def act(self, env: Environment, cell: Cell, action: Action) -> Cell:
         """Execute one action; check the result and the state after it; return the cell."""

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from learner.algorithms.base import Finish, Learner
 from ling.env import Cell
-from ling.trainers import SimulatedTrainer
+from ling_tools.trainers import SimulatedTrainer
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,6 @@ import json
 import logging
 import os
 import threading
-import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TypeVar
@@ -21,6 +20,7 @@ import zenoh
 
 from ling.env import Action, Cell, Environment
 from ling.v1 import common_pb2
+from ling.waiting import poll
 
 PREFIX = "ling/v1"
 CHANGES_KEY = f"{PREFIX}/knowledge/changes"  # every KnowledgeChange, from the replica that wrote it
@@ -81,15 +81,17 @@ def ask(
     """The first reply to a query on ``key``, or None after ``timeout`` s.
 
     Asks again until the deadline: a peer that just joined, or a session opened a moment ago,
-    may not be routed yet, and a query then gets no reply at all.
+    may not be routed yet, and a query then gets no reply at all (at once, when no route).
     """
-    deadline = time.monotonic() + timeout
-    while (left := deadline - time.monotonic()) > 0:
-        for reply in session.get(key, payload=payload, timeout=min(1.0, left)):
+
+    def attempt(left: float) -> zenoh.Reply | None:
+        for reply in session.get(key, payload=payload, timeout=min(1.0, max(left, 0.01))):
             if reply.err is not None and reply.err.payload.to_bytes() == b"Timeout":
                 continue  # Zenoh's own: a route that led to no answer in time
             return reply
-    return None
+        return None
+
+    return poll(attempt, timeout, interval=0.05)
 
 
 def serve_channel(

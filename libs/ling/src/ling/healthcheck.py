@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
+import threading
 from typing import NoReturn
 
 import grpc
@@ -57,19 +57,46 @@ def grpc_serving(address: str, service: str = "", timeout: float = DEFAULT_TIMEO
     return grpc_problem(address, service, timeout) is None
 
 
-def alive(session: zenoh.Session, key: str, timeout: float = DEFAULT_TIMEOUT) -> bool:
-    """Whether a liveliness token matches the key expression ``key`` within ``timeout`` s.
+class Alive:
+    """Whether a liveliness token matches a key expression, heard rather than asked for: a
+    liveliness subscriber with history hears the tokens there now and those declared later,
+    also those that reach a session opened a moment ago only once it is routed."""
 
-    Asks again until the deadline: a session opened a moment ago may not be routed yet, and
-    then a question gets no answer although the token exists.
-    """
-    deadline = time.monotonic() + timeout
-    while (left := deadline - time.monotonic()) > 0:
-        for reply in session.liveliness().get(key, timeout=min(0.5, left)):
-            if reply.ok is not None:
-                return True
-        time.sleep(min(0.1, max(0.0, deadline - time.monotonic())))
-    return False
+    def __init__(self, session: zenoh.Session, key: str) -> None:
+        self._present: set[str] = set()
+        self._lock = threading.Lock()
+        self._changed = threading.Condition(self._lock)
+        self._subscriber = session.liveliness().declare_subscriber(key, self._heard, history=True)
+
+    def _heard(self, sample: zenoh.Sample) -> None:  # a Zenoh callback: it must not block
+        with self._changed:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._present.add(str(sample.key_expr))
+            else:
+                self._present.discard(str(sample.key_expr))
+            self._changed.notify_all()
+
+    def tokens(self) -> list[str]:
+        """The keys of the tokens alive now, sorted."""
+        with self._lock:
+            return sorted(self._present)
+
+    def wait(self, timeout: float) -> bool:
+        """Whether a token is alive within ``timeout`` s."""
+        with self._changed:
+            return self._changed.wait_for(lambda: bool(self._present), timeout)
+
+    def close(self) -> None:
+        self._subscriber.undeclare()
+
+
+def alive(session: zenoh.Session, key: str, timeout: float = DEFAULT_TIMEOUT) -> bool:
+    """Whether a liveliness token matches the key expression ``key`` within ``timeout`` s."""
+    watch = Alive(session, key)
+    try:
+        return watch.wait(timeout)
+    finally:
+        watch.close()
 
 
 class _Parser(argparse.ArgumentParser):

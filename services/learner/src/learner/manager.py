@@ -23,7 +23,7 @@ from typing import Any, TypeVar
 
 from learner.config import Teaching
 from learner.peers import Kind, KnowledgeClient, PeerRejected, PeerUnavailable, TranslatorClient
-from learner.robots import RobotRefused, Robots, RobotUnreachable
+from learner.robots import Robots
 from learner.session import SessionError, Status, StepRecord, Task, TeachingSession
 from learner.store import Store
 from ling.env import Cell, Environment
@@ -31,6 +31,7 @@ from ling.gltl.formula import Formula, FormulaError, normal_form, propositions, 
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
+from ling_client import RobotRefused, RobotUnreachable
 
 log = logging.getLogger("learner")
 T = TypeVar("T")

@@ -1,4 +1,5 @@
-"""The services a session talks to over gRPC: the translator and the knowledge store.
+"""The services a session talks to over gRPC: the translator and the knowledge store, through
+the SDK's clients (``ling_client``: deadlines, retries on UNAVAILABLE, keepalive).
 
 Their failures become two errors the servicer maps to status codes: ``PeerRejected`` (the peer
 said the request is invalid, with its reason) and ``PeerUnavailable`` (down, slow, or broken).
@@ -16,7 +17,10 @@ import grpc
 
 from ling.gltl.formula import Formula, FormulaError, check_limits, normal_form, to_infix
 from ling.gltl.parser import parse
-from ling.v1 import knowledge_pb2, knowledge_pb2_grpc, translator_pb2, translator_pb2_grpc
+from ling.v1 import knowledge_pb2, translator_pb2
+from ling_client import ChannelSettings
+from ling_client import KnowledgeClient as KnowledgeSDK
+from ling_client import TranslatorClient as TranslatorSDK
 
 log = logging.getLogger("learner")
 
@@ -88,13 +92,13 @@ def readable(texts: Iterable[str]) -> list[Formula]:
 
 
 class TranslatorClient:
+    """What a session asks the translator, in its own terms (``Understood``, formulas)."""
+
     def __init__(self, address: str, timeout: float = 10.0) -> None:
-        self._channel = grpc.insecure_channel(address)
-        self._stub = translator_pb2_grpc.TranslatorStub(self._channel)
-        self.timeout = timeout
+        self.sdk = TranslatorSDK(address, ChannelSettings(timeout=timeout))
 
     def close(self) -> None:
-        self._channel.close()
+        self.sdk.close()
 
     def translate(
         self,
@@ -112,20 +116,20 @@ class TranslatorClient:
             blame_examples=list(blame),
         )
         with _calling("translator"):
-            response = self._stub.Translate(request, timeout=self.timeout)
+            response = self.sdk.translate(request)
         kind = _KINDS.get(response.kind, Kind.INSTRUCTION)
         kept = readable_scored((c.formula, c.log_probability) for c in response.candidates)
         return Understood(kind, [f for f, _ in kept], [score for _, score in kept])
 
 
 class KnowledgeClient:
+    """What a session asks the knowledge store: matches to a command, and what it learned."""
+
     def __init__(self, address: str, timeout: float = 10.0) -> None:
-        self._channel = grpc.insecure_channel(address)
-        self._stub = knowledge_pb2_grpc.KnowledgeStub(self._channel)
-        self.timeout = timeout
+        self.sdk = KnowledgeSDK(address, ChannelSettings(timeout=timeout))
 
     def close(self) -> None:
-        self._channel.close()
+        self.sdk.close()
 
     def lookup(
         self, command: str, trainer: str, fleet: str, environment: str, k: int
@@ -134,7 +138,7 @@ class KnowledgeClient:
             command=command, trainer=trainer, fleet=fleet, environment=environment, k=k
         )
         with _calling("knowledge"):
-            response = self._stub.Lookup(request, timeout=self.timeout)
+            response = self.sdk.lookup(request)
         found = readable_scored((m.entry.formula, m.score) for m in response.matches)
         return [Match(formula, score) for formula, score in found]
 
@@ -159,5 +163,5 @@ class KnowledgeClient:
             scope=knowledge_pb2.SCOPE_FLEET if share else knowledge_pb2.SCOPE_PRIVATE,
         )
         with _calling("knowledge"):
-            response = self._stub.Put(knowledge_pb2.PutRequest(entry=entry), timeout=self.timeout)
+            response = self.sdk.put(entry)
         return str(response.entry.id)

@@ -20,10 +20,10 @@ from google.protobuf.timestamp_pb2 import Timestamp
 
 from learner.manager import SessionManager, Snapshot, UnknownRobot, UnknownSession, new_session_id
 from learner.peers import PeerUnavailable
-from learner.robots import RobotRefused, RobotUnreachable
 from learner.session import SessionError, Status, StepRecord, Task
 from ling.bus import action_to_proto, cell_to_proto, check_id
 from ling.v1 import learner_pb2, learner_pb2_grpc
+from ling_client import RobotRefused, RobotUnreachable
 
 T = TypeVar("T")
 MAX_TEXT = 1_000

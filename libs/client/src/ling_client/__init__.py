@@ -1,0 +1,26 @@
+"""LING fleet's client SDK: typed clients of the four services' APIs.
+
+``TranslatorClient``, ``LearnerClient`` and ``KnowledgeClient`` speak gRPC through one channel
+factory (``ling_client.channel``: deadlines, retries on UNAVAILABLE, keepalive, credentials);
+their methods take and return the generated ``ling.v1`` messages and raise ``grpc.RpcError``
+as gRPC does. ``RobotClient`` speaks to one robot adapter over Zenoh.
+"""
+
+from ling_client.channel import ChannelSettings, Keepalive, Retry, open_channel
+from ling_client.knowledge import KnowledgeClient
+from ling_client.learner import LearnerClient
+from ling_client.robot import RobotClient, RobotRefused, RobotUnreachable
+from ling_client.translator import TranslatorClient
+
+__all__ = [
+    "ChannelSettings",
+    "Keepalive",
+    "KnowledgeClient",
+    "LearnerClient",
+    "Retry",
+    "RobotClient",
+    "RobotRefused",
+    "RobotUnreachable",
+    "TranslatorClient",
+    "open_channel",
+]

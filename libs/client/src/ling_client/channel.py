@@ -1,0 +1,124 @@
+"""The one place where a gRPC channel to a LING service is made.
+
+Every client of the SDK dials through ``open_channel``, so that deadlines, retries, keepalive
+and credentials are decided once for the fleet:
+
+- retries: a call that ends UNAVAILABLE (the service is starting, restarting or its connection
+  broke) is tried again with exponential backoff, by gRPC itself, from the retry policy in the
+  channel's service config; other codes reach the caller at once, as ``grpc.RpcError``;
+- keepalive: a long stream (WatchSession, Watch) pings its connection so that a peer that
+  vanished is noticed, no more often than a gRPC server accepts by default (every 5 minutes),
+  or the server would answer with GOAWAY ``too_many_pings``;
+- credentials: None dials in plaintext; any ``grpc.ChannelCredentials`` (TLS, mTLS) dials a
+  secure channel instead.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from types import TracebackType
+from typing import Self
+
+import grpc
+
+DEFAULT_TIMEOUT = 10.0
+
+
+@dataclass(frozen=True)
+class Retry:
+    """gRPC's retry policy for UNAVAILABLE (gRFC A6); ``attempts`` includes the first call and
+    gRPC caps it at 5. The n-th retry waits a random time up to
+    ``min(initial * multiplier ** (n - 1), maximum)`` seconds."""
+
+    attempts: int = 5
+    initial_backoff: float = 0.2
+    max_backoff: float = 5.0
+    multiplier: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not 2 <= self.attempts <= 5:
+            raise ValueError(f"retry attempts must lie in [2, 5], not {self.attempts}")
+        if self.initial_backoff <= 0 or self.max_backoff < self.initial_backoff:
+            raise ValueError("retry backoffs must be positive, the maximum not below the initial")
+        if self.multiplier < 1:
+            raise ValueError(f"the backoff multiplier must be at least 1, not {self.multiplier}")
+
+
+@dataclass(frozen=True)
+class Keepalive:
+    """HTTP/2 pings while calls are open: every ``interval`` s, the connection given up after
+    ``timeout`` s without an answer."""
+
+    interval: float = 300.0
+    timeout: float = 20.0
+
+
+@dataclass(frozen=True)
+class ChannelSettings:
+    """How a client reaches a service; the defaults suit a fleet on one network."""
+
+    timeout: float = DEFAULT_TIMEOUT  # default deadline of a unary call, seconds
+    retry: Retry | None = field(default_factory=Retry)  # None: no retries
+    keepalive: Keepalive = field(default_factory=Keepalive)
+    credentials: grpc.ChannelCredentials | None = None  # None: plaintext (insecure)
+
+
+def service_config(retry: Retry) -> str:
+    """The channel's service config (JSON): the retry policy for every method."""
+    policy = {
+        "maxAttempts": retry.attempts,
+        "initialBackoff": f"{retry.initial_backoff}s",
+        "maxBackoff": f"{retry.max_backoff}s",
+        "backoffMultiplier": retry.multiplier,
+        "retryableStatusCodes": ["UNAVAILABLE"],
+    }
+    return json.dumps({"methodConfig": [{"name": [{}], "retryPolicy": policy}]})
+
+
+def open_channel(address: str, settings: ChannelSettings | None = None) -> grpc.Channel:
+    """A channel to ``address`` (host:port) with the fleet's retries, keepalive and
+    credentials."""
+    settings = settings or ChannelSettings()
+    options: list[tuple[str, int | str]] = [
+        ("grpc.keepalive_time_ms", int(settings.keepalive.interval * 1000)),
+        ("grpc.keepalive_timeout_ms", int(settings.keepalive.timeout * 1000)),
+    ]
+    if settings.retry is None:
+        options.append(("grpc.enable_retries", 0))
+    else:
+        options.append(("grpc.service_config", service_config(settings.retry)))
+    if settings.credentials is None:
+        return grpc.insecure_channel(address, options=options)
+    return grpc.secure_channel(address, settings.credentials, options=options)
+
+
+class Client:
+    """A channel to one service and the default deadline of its calls; a context manager.
+
+    ``channel`` is public so that a caller can reach services the SDK does not wrap on the
+    same connection (grpc.health.v1, reflection).
+    """
+
+    def __init__(self, address: str, settings: ChannelSettings | None = None) -> None:
+        self.address = address
+        self.settings = settings or ChannelSettings()
+        self.channel = open_channel(address, self.settings)
+
+    def deadline(self, timeout: float | None) -> float:
+        """The deadline of one call: the caller's, else the client's default."""
+        return self.settings.timeout if timeout is None else timeout
+
+    def close(self) -> None:
+        self.channel.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        error: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self.close()

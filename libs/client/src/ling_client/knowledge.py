@@ -1,0 +1,73 @@
+"""The knowledge store's gRPC API: the Learned Knowledge a trainer and a fleet can see."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import grpc
+
+from ling.v1 import knowledge_pb2, knowledge_pb2_grpc
+from ling_client.channel import ChannelSettings, Client
+
+
+class KnowledgeClient(Client):
+    def __init__(self, address: str, settings: ChannelSettings | None = None) -> None:
+        super().__init__(address, settings)
+        self.stub = knowledge_pb2_grpc.KnowledgeStub(self.channel)
+
+    def put(
+        self, entry: knowledge_pb2.KnowledgeEntry, timeout: float | None = None
+    ) -> knowledge_pb2.PutResponse:
+        """Store a teaching; taught again, the existing entry counts it."""
+        request = knowledge_pb2.PutRequest(entry=entry)
+        return self.stub.Put(request, timeout=self.deadline(timeout))
+
+    def lookup(
+        self, request: knowledge_pb2.LookupRequest, timeout: float | None = None
+    ) -> knowledge_pb2.LookupResponse:
+        return self.stub.Lookup(request, timeout=self.deadline(timeout))
+
+    def list(
+        self, request: knowledge_pb2.ListRequest, timeout: float | None = None
+    ) -> knowledge_pb2.ListResponse:
+        """One page; ``entries`` reads them all."""
+        return self.stub.List(request, timeout=self.deadline(timeout))
+
+    def entries(
+        self, trainer: str, fleet: str, timeout: float | None = None
+    ) -> Iterator[knowledge_pb2.KnowledgeEntry]:
+        """Every entry ``trainer`` may see in ``fleet``, page after page (each its own call)."""
+        token = ""
+        while True:
+            request = knowledge_pb2.ListRequest(trainer=trainer, fleet=fleet, page_token=token)
+            page = self.list(request, timeout)
+            yield from page.entries
+            token = page.next_page_token
+            if not token:
+                return
+
+    def share(
+        self, entry_id: str, trainer: str, timeout: float | None = None
+    ) -> knowledge_pb2.KnowledgeEntry:
+        """Share the trainer's entry with the fleet; the entry as it is now."""
+        request = knowledge_pb2.EntryRequest(id=entry_id, trainer=trainer)
+        return self.stub.Share(request, timeout=self.deadline(timeout)).entry
+
+    def revoke(
+        self, entry_id: str, trainer: str, timeout: float | None = None
+    ) -> knowledge_pb2.KnowledgeEntry:
+        """Make the trainer's entry private again; the entry as it is now."""
+        request = knowledge_pb2.EntryRequest(id=entry_id, trainer=trainer)
+        return self.stub.Revoke(request, timeout=self.deadline(timeout)).entry
+
+    def delete(
+        self, entry_id: str, trainer: str, timeout: float | None = None
+    ) -> knowledge_pb2.KnowledgeEntry:
+        """Delete the trainer's entry; the entry as it was."""
+        request = knowledge_pb2.EntryRequest(id=entry_id, trainer=trainer)
+        return self.stub.Delete(request, timeout=self.deadline(timeout)).entry
+
+    def watch(self, fleet: str = "") -> grpc.CallIterator[knowledge_pb2.KnowledgeChange]:
+        """The changes of ``fleet``'s entries ("" every fleet's) as they happen, without a
+        deadline; ``cancel()`` ends the stream."""
+        return self.stub.Watch(knowledge_pb2.WatchRequest(fleet=fleet))

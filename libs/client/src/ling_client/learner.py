@@ -1,0 +1,76 @@
+"""The learner's gRPC API: teaching sessions, one per robot."""
+
+from __future__ import annotations
+
+import grpc
+
+from ling.v1 import common_pb2, learner_pb2, learner_pb2_grpc
+from ling_client.channel import ChannelSettings, Client
+
+# StartTask, Replace and Finish wait for the robot (each question up to the learner's
+# LING_ROBOT_TIMEOUT, 30 s by default), and Finish for the episodes it may restart.
+ROBOT_TIMEOUT = 120.0
+
+
+class LearnerClient(Client):
+    def __init__(
+        self,
+        address: str,
+        settings: ChannelSettings | None = None,
+        robot_timeout: float = ROBOT_TIMEOUT,
+    ) -> None:
+        super().__init__(address, settings)
+        self.stub = learner_pb2_grpc.LearnerStub(self.channel)
+        self.robot_timeout = robot_timeout
+
+    def _robot_deadline(self, timeout: float | None) -> float:
+        return self.robot_timeout if timeout is None else timeout
+
+    def start_task(
+        self, request: learner_pb2.StartTaskRequest, timeout: float | None = None
+    ) -> learner_pb2.Session:
+        """Start a task; the robot begins to act."""
+        return self.stub.StartTask(request, timeout=self._robot_deadline(timeout))
+
+    def feedback(
+        self,
+        session_id: str,
+        value: float | None = None,
+        text: str | None = None,
+        step: int = 0,
+        timeout: float | None = None,
+    ) -> learner_pb2.Session:
+        """Evaluative (``value``) or spoken (``text``) feedback, about ``step`` (0: the latest)."""
+        if (value is None) == (text is None):
+            raise ValueError("feedback is either a value or a text")
+        request = learner_pb2.FeedbackRequest(session_id=session_id, step=step)
+        if value is not None:
+            request.value = value
+        else:
+            request.text = str(text)
+        return self.stub.Feedback(request, timeout=self.deadline(timeout))
+
+    def finish(self, session_id: str, timeout: float | None = None) -> learner_pb2.Session:
+        """The trainer's finish signal; RESTARTING when the learner asks for another episode."""
+        request = learner_pb2.FinishRequest(session_id=session_id)
+        return self.stub.Finish(request, timeout=self._robot_deadline(timeout))
+
+    def replace(
+        self, session_id: str, cell: tuple[int, int], timeout: float | None = None
+    ) -> learner_pb2.Session:
+        """Pick the robot up and put it in ``cell``: a new episode begins there."""
+        request = learner_pb2.ReplaceRequest(
+            session_id=session_id, cell=common_pb2.Cell(x=cell[0], y=cell[1])
+        )
+        return self.stub.Replace(request, timeout=self._robot_deadline(timeout))
+
+    def get_session(
+        self, session_id: str = "", robot_id: str = "", timeout: float | None = None
+    ) -> learner_pb2.Session:
+        """A session by its id, or a robot's latest."""
+        request = learner_pb2.GetSessionRequest(session_id=session_id, robot_id=robot_id)
+        return self.stub.GetSession(request, timeout=self.deadline(timeout))
+
+    def watch_session(self, session_id: str) -> grpc.CallIterator[learner_pb2.SessionEvent]:
+        """The session's events as they happen, without a deadline; ``cancel()`` ends them."""
+        return self.stub.WatchSession(learner_pb2.WatchSessionRequest(session_id=session_id))

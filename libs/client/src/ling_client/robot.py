@@ -1,0 +1,133 @@
+"""A robot adapter's API on the bus (Zenoh): its environment, state, placing, and actions.
+
+``environment``, ``state`` and ``place`` ask the robot's queryables; ``execute`` publishes an
+ActionCommand and waits for the ActionResult of its sequence number. A robot that does not
+answer within the timeout raises ``RobotUnreachable``; one that refuses raises ``RobotRefused``
+with its reason. Results are read on a thread of the client's own (never in a Zenoh callback)
+and handed to the waiting caller.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from concurrent.futures import Future
+from concurrent.futures import TimeoutError as FutureTimeout
+from types import TracebackType
+from typing import Self
+
+import zenoh
+from google.protobuf.message import DecodeError
+
+from ling.bus import (
+    PROTOBUF,
+    action_to_proto,
+    ask,
+    cell_to_proto,
+    environment_from_proto,
+    robot_key,
+    serve_channel,
+)
+from ling.env import Action, Cell, Environment
+from ling.v1 import common_pb2
+
+log = logging.getLogger(__name__)
+
+
+class RobotUnreachable(RuntimeError):
+    """The robot did not answer in time: it is not on the bus, or not routed yet."""
+
+
+class RobotRefused(RuntimeError):
+    """The robot answered with a refusal or an error."""
+
+
+class RobotClient:
+    """One robot, through a Zenoh session the caller owns; ``close()`` ends the result feed."""
+
+    def __init__(self, session: zenoh.Session, robot_id: str, timeout: float = 10.0) -> None:
+        self.session, self.robot_id, self.timeout = session, robot_id, timeout
+        self._waiting: dict[int, Future[common_pb2.ActionResult]] = {}
+        self._lock = threading.Lock()
+        key = robot_key(robot_id, "result")
+        # Subscribed before the first command can be sent, so that no result is missed.
+        self._results = session.declare_subscriber(key)
+        serve_channel(self._results.handler, self._on_result, key, log)
+
+    def close(self) -> None:
+        self._results.undeclare()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        error: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def ask(self, topic: str, payload: bytes = b"") -> bytes:
+        """The robot's answer on ``topic`` (env, state, place, camera); asks until answered, for
+        a robot that just joined may not be routed yet."""
+        key = robot_key(self.robot_id, topic)
+        reply = ask(self.session, key, payload, self.timeout)
+        if reply is None:
+            raise RobotUnreachable(
+                f"robot {self.robot_id} did not answer on {key} within {self.timeout:g} s: "
+                "is it up?"
+            )
+        if reply.ok is not None:
+            return bytes(reply.ok.payload.to_bytes())
+        reason = reply.err.payload.to_string() if reply.err is not None else "no reason"
+        raise RobotRefused(f"robot {self.robot_id}: {reason}")
+
+    def environment(self) -> Environment:
+        return environment_from_proto(common_pb2.Environment.FromString(self.ask("env")))
+
+    def state(self) -> common_pb2.RobotState:
+        return common_pb2.RobotState.FromString(self.ask("state"))
+
+    def place(self, cell: Cell) -> common_pb2.RobotState:
+        """Pick the robot up and put it in ``cell``; its state there."""
+        return common_pb2.RobotState.FromString(
+            self.ask("place", cell_to_proto(cell).SerializeToString())
+        )
+
+    def execute(self, action: Action, sequence: int, session_id: str) -> common_pb2.ActionResult:
+        """Send one command and wait for its result; BLOCKED and TIMED_OUT are results too."""
+        future: Future[common_pb2.ActionResult] = Future()
+        with self._lock:
+            self._waiting[sequence] = future
+        command = common_pb2.ActionCommand(
+            robot_id=self.robot_id,
+            action=action_to_proto(action),  # type: ignore[arg-type]
+            sequence=sequence,
+            session_id=session_id,
+        )
+        key = robot_key(self.robot_id, "action")
+        self.session.put(key, command.SerializeToString(), encoding=PROTOBUF)
+        try:
+            result = future.result(timeout=self.timeout)
+        except FutureTimeout:
+            with self._lock:
+                self._waiting.pop(sequence, None)
+            raise RobotUnreachable(
+                f"robot {self.robot_id} gave no result for command {sequence} within "
+                f"{self.timeout:g} s"
+            ) from None
+        if result.status == common_pb2.ACTION_STATUS_REFUSED:
+            raise RobotRefused(f"robot {self.robot_id} refused command {sequence}: {result.reason}")
+        return result
+
+    def _on_result(self, sample: zenoh.Sample) -> None:
+        try:
+            result = common_pb2.ActionResult.FromString(sample.payload.to_bytes())
+        except DecodeError:
+            log.warning("malformed ActionResult on %s", sample.key_expr)
+            return
+        with self._lock:
+            future = self._waiting.pop(result.sequence, None)
+        if future is not None:
+            future.set_result(result)
