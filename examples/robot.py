@@ -1,0 +1,41 @@
+"""Ask a robot adapter where it is and move it, over the bus (Zenoh), with the robot client.
+
+python examples/robot.py --zenoh tcp/127.0.0.1:7447 kuri-1
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from ling.bus import BusConfig, open_session
+from ling.env import Action
+from ling.v1 import common_pb2
+from ling_client import RobotClient
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("robot", help="the robot's id")
+    parser.add_argument("--zenoh", default="tcp/127.0.0.1:7447", help="a router's endpoint")
+    args = parser.parse_args()
+
+    # The caller owns the Zenoh session; the client asks the robot's queryables through it and
+    # raises RobotUnreachable when the robot does not answer in time.
+    with (
+        open_session(BusConfig(connect=(args.zenoh,))) as session,
+        RobotClient(session, args.robot, timeout=20) as robot,
+    ):
+        env = robot.environment()
+        print(f"{args.robot} is in {env.name}, {env.width} x {env.height} cells")
+        state = robot.state()
+        print(f"at ({state.cell.x}, {state.cell.y}), step {state.step}")
+        placed = robot.place((0, 0))  # pick it up and put it in a corner
+        print(f"placed at ({placed.cell.x}, {placed.cell.y})")
+        # Commands carry increasing sequence numbers; the result answers that number.
+        result = robot.execute(Action.UP, placed.last_sequence + 1, session_id="example")
+        status = common_pb2.ActionStatus.Name(result.status)
+        print(f"UP: {status}, now at ({result.state.cell.x}, {result.state.cell.y})")
+
+
+if __name__ == "__main__":
+    main()

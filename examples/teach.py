@@ -1,0 +1,61 @@
+"""Teach a robot a task with the learner's gRPC API: start, watch, praise, finish.
+
+python examples/teach.py --learner 127.0.0.1:50053 kuri-1 "go to the fridge"
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import grpc
+
+from ling.v1 import learner_pb2
+from ling_client import LearnerClient
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("robot", help="the robot's id")
+    parser.add_argument("command", help="the task, in words")
+    parser.add_argument("--learner", default="127.0.0.1:50053", help="host:port")
+    parser.add_argument("--steps", type=int, default=3, help="steps to watch and praise")
+    args = parser.parse_args()
+
+    with LearnerClient(args.learner) as learner:
+        session = learner.start_task(
+            learner_pb2.StartTaskRequest(
+                robot_id=args.robot, command=args.command, trainer="example", step_seconds=0.2
+            )
+        )
+        print(f"session {session.session_id}, best guess {session.hypotheses[0].formula}")
+
+        # WatchSession streams the session, then every step; cancel() ends the stream.
+        events = learner.watch_session(session.session_id)
+        steps = 0
+        for event in events:
+            if not event.HasField("step"):
+                continue
+            step = event.step
+            print(f"step {step.step}: at ({step.arrived.x}, {step.arrived.y})")
+            # Feedback names the step it is about: praise that comes after the robot moved on
+            # is refused (FAILED_PRECONDITION) rather than credited to the wrong action.
+            try:
+                learner.feedback(session.session_id, text="good job!", step=step.step)
+            except grpc.RpcError as exc:
+                if exc.code() != grpc.StatusCode.FAILED_PRECONDITION:
+                    raise
+                print("  too late for that step")
+            steps += 1
+            if steps == args.steps:
+                break
+        events.cancel()  # type: ignore[no-untyped-call]  # grpc-stubs leave it untyped
+
+        # Finish may ask for more episodes (RESTARTING) before it settles on what was learned.
+        finished = learner.finish(session.session_id)
+        while finished.status == learner_pb2.SESSION_STATUS_RESTARTING:
+            finished = learner.finish(session.session_id)
+    print("learned:", " | ".join(finished.learned) or "nothing")
+
+
+if __name__ == "__main__":
+    main()
