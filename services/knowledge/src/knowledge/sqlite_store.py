@@ -13,12 +13,12 @@ from __future__ import annotations
 import json
 import sqlite3
 import threading
-import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from knowledge.entries import Change, ChangeKind, Entry, Scope
 from knowledge.store import FEED_LENGTH, Decision, Store
+from ling.waiting import poll
 
 POLL_S = 0.05
 _BATCH = 1_000
@@ -119,8 +119,7 @@ class SqliteStore(Store):
         return str(row[0])
 
     def changes(self, after: str, timeout: float) -> list[Change]:
-        deadline = time.monotonic() + timeout
-        while True:
+        def read(left: float) -> list[Change] | None:
             with self._written:
                 seen = self._writes
             with self._lock:
@@ -129,8 +128,7 @@ class SqliteStore(Store):
                     "ORDER BY revision LIMIT ?",
                     (int(after), _BATCH),
                 ).fetchall()
-            left = deadline - time.monotonic()
-            if rows or left <= 0:
+            if rows:
                 return [
                     Change(
                         ChangeKind(row["kind"]),
@@ -139,9 +137,12 @@ class SqliteStore(Store):
                     )
                     for row in rows
                 ]
-            with self._written:
+            with self._written:  # woken by a write here; another process's is seen by polling
                 if self._writes == seen:
                     self._written.wait(min(POLL_S, left))
+            return None
+
+        return poll(read, timeout, interval=0.0) or []
 
     def close(self) -> None:
         with self._lock:
