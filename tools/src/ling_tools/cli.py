@@ -63,10 +63,6 @@ def learner() -> LearnerClient:
     return LearnerClient(LEARNER)
 
 
-def session_of(client: LearnerClient, robot: str) -> learner_pb2.Session:
-    return client.get_session(robot_id=robot)
-
-
 def describe(session: learner_pb2.Session, hypotheses: int = 5) -> str:
     status = learner_pb2.SessionStatus.Name(session.status).removeprefix("SESSION_STATUS_")
     lines = [
@@ -141,7 +137,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
 
 def feedback(robot: str, value: float | None = None, text: str | None = None) -> int:
     with learner() as client:
-        session = session_of(client, robot)
+        session = client.get_session(robot_id=robot)
         print(describe(client.feedback(session.session_id, value=value, text=text)))
     return 0
 
@@ -152,13 +148,13 @@ def cmd_value(args: argparse.Namespace, value: float) -> int:
 
 def cmd_finish(args: argparse.Namespace) -> int:
     with learner() as client:
-        print(describe(client.finish(session_of(client, args.robot).session_id)))
+        print(describe(client.finish(client.get_session(robot_id=args.robot).session_id)))
     return 0
 
 
 def cmd_replace(args: argparse.Namespace) -> int:
     with learner() as client:
-        session = session_of(client, args.robot)
+        session = client.get_session(robot_id=args.robot)
         print(describe(client.replace(session.session_id, (args.x, args.y))))
     return 0
 
@@ -169,7 +165,7 @@ def cmd_watch(args: argparse.Namespace) -> int:
 
 
 def watch(client: LearnerClient, robot: str, plain: bool) -> int:
-    session = session_of(client, robot)
+    session = client.get_session(robot_id=robot)
     try:
         with open_session(bus()) as zsession, RobotClient(zsession, robot) as robot_client:
             env = robot_client.environment()

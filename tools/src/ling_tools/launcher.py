@@ -200,12 +200,10 @@ class Launcher:
                     if last:
                         progress(f"{service.name}: {last}")
                 if heard is not None:
-                    return True if heard.wait(0.1) else None
-                return (
-                    True
-                    if service.grpc is None or grpc_serving(service.grpc, timeout=0.5)
-                    else None
-                )
+                    serving = heard.wait(0.1)
+                else:
+                    serving = service.grpc is None or grpc_serving(service.grpc, timeout=0.5)
+                return True if serving else None
 
             if poll(up, timeout) is None:
                 raise LaunchError(f"{service.name} not up within {timeout:g} s:\n" + tail(log))

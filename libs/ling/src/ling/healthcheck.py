@@ -4,8 +4,8 @@
         asks grpc.health.v1 at ADDRESS (host:port) about SERVICE ("" = the whole server):
         up when the answer is SERVING.
     python -m ling.healthcheck alive SERVICE/INSTANCE [--timeout S]
-        asks the bus for the liveliness token ling/v1/alive/SERVICE/INSTANCE, for instance
-        robot-adapter/kuri-1: up when it exists. The bus is joined as LING_ZENOH_MODE,
+        listens on the bus for the liveliness token ling/v1/alive/SERVICE/INSTANCE, for
+        instance robot-adapter/kuri-1: up when it is heard. The bus is joined as LING_ZENOH_MODE,
         LING_ZENOH_LISTEN and LING_ZENOH_CONNECT say (``ling.bus``); in a deployment that is
         client mode towards the router the instance itself is connected to.
 
