@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 from collections.abc import Iterator, Mapping
 from concurrent import futures
 from pathlib import Path
@@ -16,7 +17,8 @@ import zenoh
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 
 from ling.bus import BusConfig, alive_key, open_session
-from ling.healthcheck import alive, grpc_serving
+from ling.healthcheck import Alive, alive, grpc_serving
+from ling.waiting import wait_until
 
 ROUTER_CONFIG = Path(__file__).resolve().parents[2] / "deploy" / "zenoh" / "router.json5"
 STOPPED = "ling.v1.Stopped"
@@ -96,6 +98,26 @@ def test_alive(server_session: zenoh.Session, client_session: zenoh.Session) -> 
         assert not alive(client_session, alive_key("robot-adapter", "kuri-8"), timeout=0.5)
     finally:
         token.undeclare()
+
+
+def test_a_token_declared_while_waiting_is_heard_and_its_end_too(
+    server_session: zenoh.Session, client_session: zenoh.Session
+) -> None:
+    key = alive_key("robot-adapter", "kuri-7")
+    tokens: list[zenoh.LivelinessToken] = []
+    heard = Alive(client_session, "ling/v1/alive/robot-adapter/*")
+    try:
+        assert not heard.wait(0.3)
+        later = threading.Timer(
+            0.3, lambda: tokens.append(server_session.liveliness().declare_token(key))
+        )
+        later.start()
+        assert heard.wait(10.0) and heard.tokens() == [key]
+        later.join()
+        tokens[0].undeclare()
+        assert wait_until(lambda: heard.tokens() == [], 10.0)
+    finally:
+        heard.close()
 
 
 def test_alive_command(server_session: zenoh.Session, endpoint: str) -> None:
