@@ -279,7 +279,8 @@ def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
             for service in plan.services():
                 print(f"starting {service.name}", flush=True)
                 launcher.start(service, timeout=900, progress=lambda line: print("  " + line))
-            return _teach(plan, state, seed)
+            with LearnerClient(plan.address("learner")) as client:
+                return _teach(client, state, seed)
         except LaunchError as exc:
             print(f"demo: {exc}")
             return 1
@@ -288,13 +289,8 @@ def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
             print("stopped: " + ", ".join(f"{n} ({c})" for n, c in codes.items()))
 
 
-def _teach(plan: FleetPlan, state: Path, seed: int) -> int:
+def _teach(client: LearnerClient, state: Path, seed: int) -> int:
     began = time.monotonic()
-    with LearnerClient(plan.address("learner")) as client:
-        return _rounds(client, state, began, seed)
-
-
-def _rounds(client: LearnerClient, state: Path, began: float, seed: int) -> int:
     ann = Trainer(client, "ann", seed)
     results: list[tuple[str, RoundResult]] = []
     print("\n== kuri-1 learns the four missions of sec. 5.5, round by round ==")
