@@ -27,11 +27,13 @@ RUN sed -E '/^ *(#|--hash)/d; s/ *\\$//' requirements.lock > /constraints.txt
 RUN pip install --constraint /constraints.txt grpcio-tools
 COPY proto proto
 COPY libs/ling libs/ling
+COPY libs/client libs/client
 RUN python -m grpc_tools.protoc -Iproto --python_out=libs/ling/src --pyi_out=libs/ling/src \
         --grpc_python_out=libs/ling/src proto/ling/*/v1/*.proto
 COPY services/${SERVICE} services/${SERVICE}
 RUN pip wheel --wheel-dir /wheels --constraint /constraints.txt \
-        --extra-index-url https://download.pytorch.org/whl/cpu ./libs/ling ./services/${SERVICE}
+        --extra-index-url https://download.pytorch.org/whl/cpu \
+        ./libs/ling ./libs/client ./services/${SERVICE}
 
 # --- runtime: the wheels installed (not kept), a non-root user, a writable var/ --------------
 FROM ${PYTHON_IMAGE} AS runtime

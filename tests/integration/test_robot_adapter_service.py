@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
@@ -10,7 +9,8 @@ import zenoh
 
 from ling.bus import PROTOBUF, robot_key
 from ling.robot.v1 import robot_pb2
-from ling.robot_contract import check_robot
+from ling.waiting import poll
+from ling_tools.robot_contract import check_robot
 
 from .conftest import start_service, stop_service, wait_for_reply
 
@@ -54,9 +54,7 @@ def test_service_keeps_the_contract_and_stops_cleanly(
         client_session.put(
             robot_key("kuri-7", "action"), b"\xff\xff not protobuf", encoding=PROTOBUF
         )
-        deadline = time.monotonic() + 10
-        while (sample := results.handler.try_recv()) is None and time.monotonic() < deadline:
-            time.sleep(0.02)
+        sample = poll(lambda _: results.handler.try_recv(), 10, interval=0.02)
         assert sample is not None, "no result for a malformed command"
         refused = robot_pb2.ActionResult.FromString(sample.payload.to_bytes())
         assert refused.status == robot_pb2.ACTION_STATUS_REFUSED

@@ -31,11 +31,11 @@ from ling.bus import action_from_proto
 from ling.env import LIVING_ROOM, Cell
 from ling.gltl.parser import parse
 from ling.gltl.solve import Solution, solve
-from ling.launcher import FleetPlan, Launcher, LaunchError, free_port, router
-from ling.learner.v1 import learner_pb2, learner_pb2_grpc
-from ling.robot.v1 import robot_pb2
-from ling.similarity import similarity
-from ling.trainers import SimulatedTrainer
+from ling.learner.v1 import learner_pb2
+from ling_client import LearnerClient
+from ling_tools.launcher import FleetPlan, Launcher, LaunchError, free_port, router
+from ling_tools.similarity import similarity
+from ling_tools.trainers import SimulatedTrainer
 
 THETA = 0.327
 PRAISE = ["Good job!", "Keep going!", "Yes!", "Great!"]
@@ -85,9 +85,9 @@ class RoundResult:
 class Watch:
     """A session's event stream, read on a thread of its own."""
 
-    def __init__(self, stub: learner_pb2_grpc.LearnerServiceStub, session_id: str) -> None:
+    def __init__(self, client: LearnerClient, session_id: str) -> None:
         self.events: queue.Queue[learner_pb2.WatchSessionResponse | None] = queue.Queue()
-        self.stream = stub.WatchSession(learner_pb2.WatchSessionRequest(session_id=session_id))
+        self.stream = client.watch_session(session_id)
         threading.Thread(target=self._read, daemon=True).start()
 
     def _read(self) -> None:
@@ -125,13 +125,13 @@ class Trainer:
 
     def __init__(
         self,
-        stub: learner_pb2_grpc.LearnerServiceStub,
+        client: LearnerClient,
         name: str,
         seed: int,
         theta: float = THETA,
         step_seconds: float = STEP_SECONDS,
     ) -> None:
-        self.stub, self.name = stub, name
+        self.client, self.name = client, name
         self.rng = random.Random(seed)
         self.theta, self.step_seconds = theta, step_seconds
         self.instructions = 0  # spoken so far
@@ -145,10 +145,7 @@ class Trainer:
 
     def utter(self, session_id: str, text: str, step: int) -> bool:
         try:
-            self.stub.Feedback(
-                learner_pb2.FeedbackRequest(session_id=session_id, text=text, step=step),
-                timeout=30,
-            )
+            self.client.feedback(session_id, text=text, step=step, timeout=30)
         except grpc.RpcError as exc:
             if exc.code() == grpc.StatusCode.FAILED_PRECONDITION:
                 return False  # too late: the robot had moved on
@@ -210,7 +207,7 @@ class Trainer:
             blame_examples=["No!"],
         )
         request.step_pause.FromTimedelta(timedelta(seconds=self.step_seconds))
-        session = self.stub.StartTask(request, timeout=120).session
+        session = self.client.start_task(request)
         sid = session.session_id
         sources = {
             learner_pb2.HypothesisSource.Name(h.source).removeprefix("HYPOTHESIS_SOURCE_").lower()
@@ -222,7 +219,7 @@ class Trainer:
         )
         stats = RoundResult(command, target_text, [], 0, 0, 0, 0, 0.0)
         instructed = self.instructions
-        watch = Watch(self.stub, sid)
+        watch = Watch(self.client, sid)
         simulated = (
             SimulatedTrainer(target, theta=self.theta, seed=self.rng.randrange(1 << 30))
             if training
@@ -233,18 +230,14 @@ class Trainer:
             while stats.episodes < MAX_EPISODES:
                 stats.episodes += 1
                 x, y = self.rng.choice(starts)
-                begun = self.stub.Replace(
-                    learner_pb2.ReplaceRequest(session_id=sid, cell=robot_pb2.Cell(x=x, y=y)),
-                    timeout=60,
-                ).session
+                begun = self.client.replace(sid, (x, y))
                 if self.episode(sid, watch, simulated, begun, stats):
                     break
-            finish = learner_pb2.FinishRequest(session_id=sid)
-            session = self.stub.Finish(finish, timeout=120).session
+            session = self.client.finish(sid)
             while session.status == learner_pb2.SESSION_STATUS_RESTARTING:
                 stats.episodes += 1
                 self.episode(sid, watch, simulated, session, stats)
-                session = self.stub.Finish(finish, timeout=120).session
+                session = self.client.finish(sid)
         finally:
             watch.close()
         stats.learned = list(session.learned)
@@ -289,7 +282,8 @@ def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
             for service in plan.services():
                 print(f"starting {service.name}", flush=True)
                 launcher.start(service, timeout=900, progress=lambda line: print("  " + line))
-            return _teach(plan, state, seed)
+            with LearnerClient(plan.address("learner")) as client:
+                return _teach(client, state, seed)
         except LaunchError as exc:
             print(f"demo: {exc}")
             return 1
@@ -298,10 +292,9 @@ def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
             print("stopped: " + ", ".join(f"{n} ({c})" for n, c in codes.items()))
 
 
-def _teach(plan: FleetPlan, state: Path, seed: int) -> int:
+def _teach(client: LearnerClient, state: Path, seed: int) -> int:
     began = time.monotonic()
-    stub = learner_pb2_grpc.LearnerServiceStub(grpc.insecure_channel(plan.address("learner")))
-    ann = Trainer(stub, "ann", seed)
+    ann = Trainer(client, "ann", seed)
     results: list[tuple[str, RoundResult]] = []
     print("\n== kuri-1 learns the four missions of sec. 5.5, round by round ==")
     for mission, rounds in MISSIONS:
@@ -309,7 +302,7 @@ def _teach(plan: FleetPlan, state: Path, seed: int) -> int:
         for command, target in rounds:
             results.append((mission, ann.teach("kuri-1", command, target, True, True)))
     print("\n== kuri-2 is told a mission by bob, and gets no feedback ==")
-    bob = Trainer(stub, "bob", seed + 1)
+    bob = Trainer(client, "bob", seed + 1)
     mission, rounds = MISSIONS[0]
     shared = bob.teach("kuri-2", mission, rounds[-1][1], share=False, training=False)
     print("\n== summary ==")
