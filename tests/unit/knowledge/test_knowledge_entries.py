@@ -79,6 +79,13 @@ def test_bad_teachings_are_refused_naming_the_field_and_the_reason(
     assert refused.value.field == field
 
 
+@pytest.mark.parametrize("robot", ["kuri/1", "kuri-*", "x" * 201])
+def test_a_robot_that_could_not_be_a_zenoh_key_part_is_refused(robot: str) -> None:
+    with pytest.raises(InvalidArgument) as refused:
+        draft("go to the kitchen", "F table", "living_room", "alice", robot, "", Scope.PRIVATE)
+    assert refused.value.field == "robot"
+
+
 def test_query_validation() -> None:
     assert query("go home", "alice", "", "", 50).k == 50
     for k in (0, 51):

@@ -20,7 +20,7 @@ from typing import Any
 from ling.errors import InvalidArgument, ResourceExhausted, quote
 from ling.gltl.formula import FormulaError, normal_form
 from ling.gltl.parser import parse
-from ling.limits import MAX_MATCHES, check_name, check_range, check_text
+from ling.limits import MAX_MATCHES, check_id, check_name, check_range, check_text
 
 #: Hex digits of an id: 128 bits.
 ID_LENGTH = 32
@@ -157,7 +157,7 @@ def draft(
         formula=canonical_formula(formula),
         environment=check_name("environment", environment, required=False),
         trainer=check_name("trainer", trainer, required=True),
-        robot=check_name("robot", robot, required=False),
+        robot=check_id(robot, "robot") if robot else "",  # robot ids are parts of Zenoh keys
         fleet=check_name("fleet", fleet, required=False),
         scope=scope,
     )
