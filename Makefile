@@ -64,7 +64,7 @@ $(PROTO_STAMP): $(PROTOS)
 	  $(PROTOS)
 	touch $@
 
-$(API_DOC): $(PROTOS) proto/reference.py
+$(API_DOC): $(PROTOS) proto/reference.py $(wildcard examples/*.py)
 	$(BIN)/python proto/reference.py --out $@ $(PROTOS)
 
 lint: setup

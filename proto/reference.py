@@ -4,6 +4,7 @@ The comments in the .proto files are the one description of every service, RPC, 
 and enum value; this renders them so that the page cannot drift from the contracts (``make proto``
 writes it, ``make lint`` fails when it is out of date). It reads a descriptor set that
 grpc_tools.protoc makes with ``--include_source_info``, so it needs nothing beyond the build.
+The page ends with the runnable examples of examples/, each named with its own docstring.
 
     python proto/reference.py --out docs/api.md proto/ling/*/v1/*.proto
 """
@@ -11,6 +12,7 @@ grpc_tools.protoc makes with ``--include_source_info``, so it needs nothing beyo
 from __future__ import annotations
 
 import argparse
+import ast
 import subprocess
 import sys
 import tempfile
@@ -20,6 +22,7 @@ from pathlib import Path
 from google.protobuf import descriptor_pb2
 
 ROOT = Path(__file__).resolve().parent
+EXAMPLES = ROOT.parent / "examples"
 # Field numbers of the descriptor messages, as used in SourceCodeInfo.Location.path.
 FILE_MESSAGE, FILE_ENUM, FILE_SERVICE = 4, 5, 6
 MESSAGE_FIELD, MESSAGE_NESTED, MESSAGE_ENUM = 2, 3, 4
@@ -33,7 +36,7 @@ comments, not this page. `make lint` fails when the page is out of date.
 Each service has its own package, which versions on its own (`ling.<service>.v1`); every gRPC
 server also serves `grpc.health.v1.Health`, under the service's full name, and server reflection.
 `ling.robot.v1` has no gRPC service: its messages travel on the Zenoh bus (docs/robot-adapter.md).
-Examples of calling each service with the client SDK will follow at the end of this page.
+[Examples](#examples) of calling each service with the client SDK (`ling_client`) end the page.
 """
 
 Comments = dict[tuple[int, ...], str]
@@ -165,11 +168,27 @@ def contents(files: descriptor_pb2.FileDescriptorSet) -> Iterator[str]:
     yield ""
 
 
+def examples(folder: Path = EXAMPLES) -> Iterator[str]:
+    """Each example script: its path, then its docstring (what it shows and how to run it)."""
+    yield "## Examples"
+    yield ""
+    yield "Scripts in `examples/`, run against a fleet (`ling up`) by `tests/e2e/test_examples.py`."
+    yield ""
+    for script in sorted(folder.glob("*.py")):
+        doc = ast.get_docstring(ast.parse(script.read_text(encoding="utf-8"))) or ""
+        summary, _, usage = doc.partition("\n\n")
+        yield f"- `examples/{script.name}`: {' '.join(summary.split())}"
+        if usage.strip():
+            yield f"  `{' '.join(usage.split())}`"
+    yield ""
+
+
 def reference(files: descriptor_pb2.FileDescriptorSet) -> str:
-    """The whole page; files in the order given, services first within each."""
+    """The whole page; files in the order given, services first within each; the examples."""
     lines = [*HEADER.splitlines(), "", *contents(files)]
     for file in files.file:
         lines.extend(render_file(file))
+    lines.extend(examples())
     return "\n".join(lines).rstrip() + "\n"
 
 
