@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from types import TracebackType
-from typing import Self
 
 import grpc
+
+from ling_client.closing import Closing
 
 DEFAULT_TIMEOUT = 10.0
 
@@ -93,7 +93,7 @@ def open_channel(address: str, settings: ChannelSettings | None = None) -> grpc.
     return grpc.secure_channel(address, settings.credentials, options=options)
 
 
-class Client:
+class Client(Closing):
     """A channel to one service and the default deadline of its calls; a context manager.
 
     ``channel`` is public so that a caller can reach services the SDK does not wrap on the
@@ -111,14 +111,3 @@ class Client:
 
     def close(self) -> None:
         self.channel.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        kind: type[BaseException] | None,
-        error: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        self.close()

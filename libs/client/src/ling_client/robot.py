@@ -13,8 +13,6 @@ import logging
 import threading
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
-from types import TracebackType
-from typing import Self
 
 import zenoh
 from google.protobuf.message import DecodeError
@@ -31,6 +29,7 @@ from ling.bus import (
 from ling.env import Action, Cell, Environment
 from ling.errors import FailedPrecondition, Unavailable
 from ling.robot.v1 import robot_pb2
+from ling_client.closing import Closing
 
 log = logging.getLogger(__name__)
 
@@ -43,7 +42,7 @@ class RobotRefused(FailedPrecondition):
     """The robot answered with a refusal or an error."""
 
 
-class RobotClient:
+class RobotClient(Closing):
     """One robot, through a Zenoh session the caller owns; ``close()`` ends the result feed."""
 
     def __init__(self, session: zenoh.Session, robot_id: str, timeout: float = 10.0) -> None:
@@ -57,17 +56,6 @@ class RobotClient:
 
     def close(self) -> None:
         self._results.undeclare()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        kind: type[BaseException] | None,
-        error: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def ask(self, topic: str, payload: bytes = b"") -> bytes:
         """The robot's answer on ``topic`` (env, state, place, camera); asks until answered, for
