@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -24,3 +26,17 @@ def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("model") / "model.pt"
     save(path, [model], source, target, {"version": 1, "pairs": 300})
     return path
+
+
+@pytest.fixture
+def ling_env(monkeypatch: pytest.MonkeyPatch) -> Callable[..., None]:
+    """Clears every ``LING_*`` variable; the returned function sets some (settings tests)."""
+    for name in list(os.environ):
+        if name.startswith("LING_"):
+            monkeypatch.delenv(name)
+
+    def set_env(**values: str) -> None:
+        for name, value in values.items():
+            monkeypatch.setenv(name, value)
+
+    return set_env

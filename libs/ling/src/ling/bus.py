@@ -1,25 +1,25 @@
 """The Zenoh side of the contracts (DESIGN.md, Messages): key expressions, sessions, messages.
 
 Every service builds its keys here, so that a key has one spelling in the whole fleet, and
-opens its session with ``open_session``: peer mode on loopback with multicast scouting off by
-default, or whatever ``LING_ZENOH_*`` says. Payloads are serialized protobuf
-(``application/protobuf``).
+opens its session with ``open_session``: peer mode with multicast scouting off by default, or
+whatever ``LING_ZENOH_*`` says (``ling.settings.BusConfig``: a Zenoh config file, overrides,
+mode and endpoints). Payloads are serialized protobuf (``application/protobuf``).
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import os
 import threading
 import time
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Callable
 from typing import TypeVar
 
 import zenoh
 
 from ling.env import Action, Cell, Environment
+from ling.settings import BusConfig as BusConfig
+from ling.settings import check_id as check_id
 from ling.v1 import common_pb2
 
 PREFIX = "ling/v1"
@@ -40,39 +40,29 @@ def alive_key(service: str, instance: str) -> str:
     return f"{PREFIX}/alive/{service}/{instance}"
 
 
-def check_id(identifier: str) -> None:
-    if not identifier or any(c in identifier for c in "/*$?#"):
-        raise ValueError(f"an id must be non-empty without '/', '*', '$', '?', '#': {identifier!r}")
+def zenoh_config(bus: BusConfig) -> zenoh.Config:
+    """The Zenoh config of ``bus``: the file or our defaults, the overrides, then the
+    mode and endpoints that were set (rmw_zenoh's config URI plus override, in our variables).
+    """
+    if bus.config is not None:
+        conf = zenoh.Config.from_file(bus.config)
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(bus.mode))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+    for key, value in bus.config_override:
+        conf.insert_json5(key, value)
+    if "mode" in bus.model_fields_set:
+        conf.insert_json5("mode", json.dumps(bus.mode))
+    if bus.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(bus.listen)))
+    if bus.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(bus.connect)))
+    return conf
 
 
-@dataclass(frozen=True)
-class BusConfig:
-    """How a service joins the bus (environment variables ``LING_ZENOH_*``)."""
-
-    mode: str = "peer"  # LING_ZENOH_MODE: peer, client or router
-    listen: tuple[str, ...] = ()  # LING_ZENOH_LISTEN: endpoints, comma-separated
-    connect: tuple[str, ...] = ()  # LING_ZENOH_CONNECT: endpoints, comma-separated
-
-    @classmethod
-    def from_env(cls, environ: Mapping[str, str] = os.environ) -> BusConfig:
-        def endpoints(name: str) -> tuple[str, ...]:
-            return tuple(e.strip() for e in environ.get(name, "").split(",") if e.strip())
-
-        mode = environ.get("LING_ZENOH_MODE", "peer")
-        if mode not in ("peer", "client", "router"):
-            raise ValueError(f"LING_ZENOH_MODE must be peer, client or router, not {mode!r}")
-        return cls(mode, endpoints("LING_ZENOH_LISTEN"), endpoints("LING_ZENOH_CONNECT"))
-
-
-def open_session(config: BusConfig) -> zenoh.Session:
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps(config.mode))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    if config.listen:
-        conf.insert_json5("listen/endpoints", json.dumps(list(config.listen)))
-    if config.connect:
-        conf.insert_json5("connect/endpoints", json.dumps(list(config.connect)))
-    return zenoh.open(conf)
+def open_session(bus: BusConfig) -> zenoh.Session:
+    return zenoh.open(zenoh_config(bus))
 
 
 def ask(

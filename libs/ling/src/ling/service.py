@@ -1,7 +1,11 @@
-"""What every service's ``__main__`` does the same way: --help, configuration, logging, stop,
-and a gRPC server with health and reflection.
+"""``run``: what every service's ``__main__`` does, one way.
 
-The log line format names the service, so that interleaved logs of a fleet stay readable.
+settings (``--help``; exit 2 on a bad value) -> logging -> the Zenoh session -> the service's
+parts (its ``build``) -> the gRPC server with health and reflection, for a service whose settings
+have a gRPC address -> the liveliness token -> SIGINT or SIGTERM -> ordered shutdown: NOT_SERVING
+and the token first, the service's stop hooks, the gRPC server with its grace, the parts in the
+reverse order of creation, the session. A failure to start (an address in use, a store out of
+reach) is logged on one line and exits 1, after closing what was opened.
 """
 
 from __future__ import annotations
@@ -10,58 +14,49 @@ import logging
 import signal
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent import futures
-from typing import TypeVar
+from contextlib import ExitStack
+from types import FrameType
+from typing import Generic, TypeVar
 
 import grpc
+import zenoh
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
-C = TypeVar("C")
+from ling.bus import alive_key, open_session
+from ling.logs import setup_logging
+from ling.settings import GrpcServiceSettings, ServiceSettings, SettingsError, help_text, load
+
+log = logging.getLogger(__name__)
+S = TypeVar("S", bound=ServiceSettings)
+T = TypeVar("T")
+GRACE_S = 5.0
 
 
-def configure(
-    name: str, doc: str, config_doc: str, load: Callable[[], C], level: Callable[[C], str]
-) -> C | int:
-    """The service's configuration, or the exit code: 0 after --help, 2 on bad settings."""
-    if len(sys.argv) > 1 and sys.argv[1] in ("-h", "--help"):
-        print(doc, "\n", config_doc, sep="")
-        return 0
-    try:
-        config = load()
-    except (ValueError, OSError) as exc:
-        print(f"{name}: bad configuration: {exc}", file=sys.stderr)
-        return 2
-    logging.basicConfig(level=level(config), format=f"%(asctime)s %(levelname)s {name} %(message)s")
-    return config
+class StartupError(RuntimeError):
+    """A service cannot start; the message says why, for the one line ``run`` logs."""
 
 
-def stop_signal() -> threading.Event:
-    """An event set by SIGINT or SIGTERM."""
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop
+class _Stopped(Exception):
+    """SIGINT or SIGTERM before the service was up: unwinds the start."""
 
 
-class GrpcServer:
-    """A service's gRPC server with grpc.health.v1 and reflection, the same in every service.
+class _GrpcServer:
+    """A gRPC server with grpc.health.v1 and reflection for the services added to it."""
 
-    ``add`` registers the servicer(s), ``start`` binds and says SERVING (for the server and the
-    named service), ``stop`` says NOT_SERVING first, then gives calls ``grace`` seconds.
-    """
-
-    def __init__(self, service: str, address: str, workers: int = 8) -> None:
-        self.service, self.address = service, address
+    def __init__(self, address: str, workers: int) -> None:
+        self.address = address
         self.server = grpc.server(futures.ThreadPoolExecutor(max_workers=workers))
         self.health = health.HealthServicer()
         health_pb2_grpc.add_HealthServicer_to_server(self.health, self.server)
-        names = (service, health.SERVICE_NAME, reflection.SERVICE_NAME)
-        reflection.enable_server_reflection(names, self.server)
+        self.names: list[str] = []
 
     def start(self) -> None:
-        """Bind and serve; OSError when the address cannot be bound."""
+        """Bind and serve, SERVING for the server and every service; OSError if it cannot bind."""
+        names = (*self.names, health.SERVICE_NAME, reflection.SERVICE_NAME)
+        reflection.enable_server_reflection(names, self.server)
         try:
             bound = self.server.add_insecure_port(self.address)
         except RuntimeError as exc:  # grpc raises on some failures, returns 0 on others
@@ -69,9 +64,101 @@ class GrpcServer:
         if bound == 0:
             raise OSError(f"cannot listen on {self.address}")
         self.server.start()
-        for name in ("", self.service):
+        for name in ("", *self.names):
             self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
 
-    def stop(self, grace: float = 5.0) -> None:
-        self.health.enter_graceful_shutdown()
-        self.server.stop(grace=grace).wait()
+
+class Parts(Generic[S]):
+    """What a service's ``build`` gets: its settings and session, and where to put its parts.
+
+    ``on_close`` registers a part's close (run in the reverse order of registration, after the
+    gRPC server stopped); ``on_stop`` a hook run once NOT_SERVING is said, before the server's
+    grace (to end long streams); ``serve`` adds a servicer to the gRPC server.
+    """
+
+    def __init__(
+        self, settings: S, session: zenoh.Session, stack: ExitStack, server: _GrpcServer | None
+    ) -> None:
+        self.settings = settings
+        self.session = session
+        self._stack = stack
+        self._server = server
+        self.stop_hooks: list[Callable[[], object]] = []
+
+    def on_close(self, close: Callable[[], object]) -> None:
+        self._stack.callback(close)
+
+    def on_stop(self, hook: Callable[[], object]) -> None:
+        self.stop_hooks.append(hook)
+
+    def serve(self, name: str, add: Callable[[T, grpc.Server], None], servicer: T) -> None:
+        """Serve ``servicer`` as the gRPC service ``name`` (its full name, for health)."""
+        if self._server is None:
+            raise TypeError(f"{type(self.settings).__name__} has no gRPC address to serve on")
+        add(servicer, self._server.server)
+        self._server.names.append(name)
+
+
+def run(
+    model: type[S],
+    build: Callable[[Parts[S]], None],
+    doc: str,
+    *,
+    workers: int = 8,
+    argv: Sequence[str] | None = None,
+) -> int:
+    """Run the service of settings ``model`` until a signal; the process's exit status.
+
+    ``doc`` (the ``__main__`` docstring) heads ``--help``; ``workers`` bounds the concurrent
+    gRPC calls (a stream holds one while it lasts).
+    """
+    args = sys.argv[1:] if argv is None else argv
+    if args and args[0] in ("-h", "--help"):
+        print(help_text(model, doc))
+        return 0
+    try:
+        settings = load(model)
+    except SettingsError as exc:
+        print(f"{model.SERVICE}: bad configuration: {exc}", file=sys.stderr)
+        return 2
+    setup_logging(model.SERVICE, settings.log_level, settings.log_format, settings.log_fields)
+    up = threading.Event()
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+        if not up.is_set():
+            raise _Stopped
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+    with ExitStack() as stack:
+        try:
+            session = stack.enter_context(open_session(settings.zenoh))
+            server = None
+            if isinstance(settings, GrpcServiceSettings):
+                server = _GrpcServer(settings.grpc_address, workers)
+            parts = Parts(settings, session, stack, server)
+            build(parts)
+            if server is not None:
+                server.start()
+                log.info("serving gRPC on %s", server.address)
+            token = session.liveliness().declare_token(alive_key(model.SERVICE, settings.instance))
+            up.set()
+        except _Stopped:
+            log.info("stopped while starting")
+            return 0
+        except Exception as exc:  # one line for the operator; the traceback in DEBUG
+            log.error("cannot start: %s", " ".join(str(exc).split()) or type(exc).__name__)
+            log.debug("the failure to start", exc_info=True)
+            return 1
+        stop.wait()
+        log.info("stopping")
+        if server is not None:
+            server.health.enter_graceful_shutdown()
+        token.undeclare()
+        for hook in parts.stop_hooks:
+            hook()
+        if server is not None:
+            server.server.stop(grace=GRACE_S).wait()
+    return 0

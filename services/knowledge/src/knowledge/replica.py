@@ -27,7 +27,7 @@ from knowledge.entries import (
 from knowledge.index import KnowledgeIndex, Match
 from knowledge.store import Store
 
-log = logging.getLogger("knowledge")
+log = logging.getLogger(__name__)
 #: How long one read of the feed waits; bounds how long stopping takes.
 FOLLOW_S = 0.25
 #: How long a write waits for the follower before it answers anyway.

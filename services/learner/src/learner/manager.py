@@ -32,7 +32,7 @@ from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
 
-log = logging.getLogger("learner")
+log = logging.getLogger(__name__)
 T = TypeVar("T")
 RETRY_SECONDS = 5.0  # after a robot failed to act
 # Candidates larger than this are not hypotheses: the seed's tasks have 2-12 nodes, and a

@@ -18,7 +18,7 @@ from ling.gltl.formula import Formula, FormulaError, check_limits, normal_form, 
 from ling.gltl.parser import parse
 from ling.v1 import knowledge_pb2, knowledge_pb2_grpc, translator_pb2, translator_pb2_grpc
 
-log = logging.getLogger("learner")
+log = logging.getLogger(__name__)
 
 
 class PeerUnavailable(RuntimeError):

@@ -29,7 +29,7 @@ from ling.bus import (
 from ling.env import Action, Cell, Environment
 from ling.v1 import common_pb2
 
-log = logging.getLogger("learner")
+log = logging.getLogger(__name__)
 
 
 class RobotUnreachable(RuntimeError):

@@ -9,7 +9,7 @@
 * ``.../place`` takes a Cell: the robot is picked up and put there (a trainer's hands in the
   simulation, sec. 4.3.7's restarts), answered with the RobotState after it, in order with the
   queued commands;
-* declares the liveliness token ``ling/v1/alive/robot-adapter/<id>``.
+* is alive on the bus as ``ling/v1/alive/robot-adapter/<id>`` (the token of ``ling.service``).
 
 Refused with a reason (status REFUSED, nothing moves): a payload that is not an ActionCommand,
 another robot's id, an unknown action, a sequence number not above the last one accepted
@@ -33,7 +33,6 @@ from google.protobuf.timestamp_pb2 import Timestamp
 from ling.bus import (
     PROTOBUF,
     action_from_proto,
-    alive_key,
     cell_to_proto,
     environment_to_proto,
     robot_key,
@@ -43,7 +42,7 @@ from ling.env import Action, Cell
 from ling.v1 import common_pb2
 from robot_adapter.body import Body, NoCamera, Outcome, Status
 
-log = logging.getLogger("robot-adapter")
+log = logging.getLogger(__name__)
 
 _STATUS = {
     Status.DONE: common_pb2.ACTION_STATUS_DONE,
@@ -105,7 +104,6 @@ class RobotBridge:
             state_queries.undeclare,
             place_queries.undeclare,
         ]
-        self._token = s.liveliness().declare_token(alive_key("robot-adapter", self.robot_id))
         self._threads = [
             serve_channel(actions.handler, self._on_command, self.key("action"), log),
             serve_channel(env_queries.handler, self._on_env_query, self.key("env"), log),
@@ -127,7 +125,6 @@ class RobotBridge:
         self._work.put(None)
         for undeclare in self._undeclare:
             undeclare()
-        self._token.undeclare()
         for thread in self._threads:
             thread.join(timeout=5)
 

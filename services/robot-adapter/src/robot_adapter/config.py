@@ -1,74 +1,77 @@
-"""Configuration of the robot-adapter service, read from environment variables.
-
-| variable | meaning | default |
-|---|---|---|
-| LING_ROBOT_ID | the robot's id (no "/") | kuri-1 |
-| LING_ENVIRONMENT | environment name (living_room, grid5, cliff) or JSON file | living_room |
-| LING_ROBOT_BODY | pybullet (simulated Kuri) or grid (no physics) | pybullet |
-| LING_START_CELL | start cell as x,y | the environment's start, else 0,0 |
-| LING_REAL_TIME_FACTOR | 1 real time, 2 twice as fast, 0 as fast as possible | 0 |
-| LING_STATE_PERIOD | seconds between unsolicited state messages | 1.0 |
-| LING_QUEUE_LIMIT | commands that may wait while the robot moves | 16 |
-| LING_LOG_LEVEL | logging level | INFO |
-| LING_ZENOH_MODE / _LISTEN / _CONNECT | how to join the bus (``ling.bus``) | peer, none, none |
-"""
+"""The robot adapter's settings (``LING_*``; ``python -m robot_adapter --help`` lists them)."""
 
 from __future__ import annotations
 
-import os
-from collections.abc import Mapping
-from dataclasses import dataclass
+from typing import Annotated, ClassVar, Literal
 
-from ling.bus import BusConfig, check_id
-from ling.env import Cell, Environment, environment
+from pydantic import Field, PlainValidator, ValidationInfo, field_validator
+from pydantic_settings import NoDecode
+
+from ling.env import BUILTIN, Cell, Environment, environment
+from ling.settings import Identifier, ServiceSettings, allowed
 
 
-@dataclass(frozen=True)
-class Config:
-    robot_id: str
-    environment: Environment
-    body: str
-    start: Cell
-    real_time_factor: float
-    state_period: float
-    queue_limit: int
-    log_level: str
-    bus: BusConfig
+def _environment(value: object) -> Environment:
+    return value if isinstance(value, Environment) else environment(str(value))
 
+
+class RobotAdapterSettings(ServiceSettings):
+    SERVICE: ClassVar[str] = "robot-adapter"
+
+    robot_id: Identifier = Field(
+        default="kuri-1",
+        description="the robot's id",
+        json_schema_extra=allowed("an id: no / * $ ? #"),
+    )
+    environment: Annotated[Environment, PlainValidator(_environment), NoDecode] = Field(
+        default="living_room",  # validated into an Environment
+        validate_default=True,
+        description="the environment: a built-in name or a JSON file",
+        json_schema_extra=allowed(f"{', '.join(sorted(BUILTIN))} or an environment JSON file"),
+    )
+    robot_body: Literal["pybullet", "grid"] = Field(
+        default="pybullet", description="pybullet (simulated Kuri) or grid (no physics)"
+    )
+    start_cell: Annotated[Cell | None, NoDecode] = Field(
+        default=None,
+        description="start cell; unset: the environment's start, else 0,0",
+        json_schema_extra=allowed("x,y inside the environment"),
+    )
+    real_time_factor: float = Field(
+        default=0.0, ge=0, description="1 real time, 2 twice as fast, 0 as fast as possible"
+    )
+    state_period: float = Field(default=1.0, gt=0, description="seconds between unsolicited states")
+    queue_limit: int = Field(
+        default=16, ge=1, description="commands that may wait while the robot moves"
+    )
+
+    @field_validator("start_cell", mode="before")
     @classmethod
-    def from_env(cls, environ: Mapping[str, str] = os.environ) -> Config:
-        robot_id = environ.get("LING_ROBOT_ID", "kuri-1")
-        check_id(robot_id)
-        env = environment(environ.get("LING_ENVIRONMENT", "living_room"))
-        body = environ.get("LING_ROBOT_BODY", "pybullet")
-        if body not in ("pybullet", "grid"):
-            raise ValueError(f"LING_ROBOT_BODY must be pybullet or grid, not {body!r}")
-        start_text = environ.get("LING_START_CELL")
-        if start_text:
+    def _cell(cls, value: object) -> object:
+        if isinstance(value, str):
             try:
-                x, y = (int(v) for v in start_text.split(","))
+                x, y = (int(v) for v in value.split(","))
             except ValueError:
-                raise ValueError(f"LING_START_CELL must be x,y, not {start_text!r}") from None
-            start = (x, y)
-        else:
-            start = env.start or (0, 0)
-        env.check_cell(start)
-        rtf = float(environ.get("LING_REAL_TIME_FACTOR", "0"))
-        period = float(environ.get("LING_STATE_PERIOD", "1.0"))
-        limit = int(environ.get("LING_QUEUE_LIMIT", "16"))
-        if rtf < 0 or period <= 0 or limit < 1:
-            raise ValueError(
-                "LING_REAL_TIME_FACTOR >= 0, LING_STATE_PERIOD > 0 and "
-                "LING_QUEUE_LIMIT >= 1 are required"
-            )
-        return cls(
-            robot_id,
-            env,
-            body,
-            start,
-            rtf,
-            period,
-            limit,
-            environ.get("LING_LOG_LEVEL", "INFO").upper(),
-            BusConfig.from_env(environ),
-        )
+                raise ValueError("must be x,y") from None
+            return (x, y)
+        return value
+
+    @field_validator("start_cell")
+    @classmethod
+    def _inside(cls, cell: Cell | None, info: ValidationInfo) -> Cell | None:
+        env = info.data.get("environment")
+        if cell is not None and isinstance(env, Environment):
+            env.check_cell(cell)
+        return cell
+
+    @property
+    def start(self) -> Cell:
+        return self.start_cell or self.environment.start or (0, 0)
+
+    @property
+    def instance(self) -> str:
+        return self.robot_id
+
+    @property
+    def log_fields(self) -> dict[str, str]:
+        return {"robot_id": self.robot_id}

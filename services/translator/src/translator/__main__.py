@@ -1,4 +1,4 @@
-"""``python -m translator``: the translator service (configuration: ``config.py``).
+"""``python -m translator``: the translator service.
 
 Loads the checkpoint, or trains the bootstrap model first when there is none (progress is
 logged), then serves gRPC ``Translator`` with health and reflection, and the Zenoh queryable.
@@ -7,63 +7,45 @@ logged), then serves gRPC ``Translator`` with health and reflection, and the Zen
 from __future__ import annotations
 
 import logging
-import os
-import socket
 import sys
 
 import torch
 
-from ling.bus import open_session
-from ling.service import GrpcServer, configure, stop_signal
+from ling.service import Parts, run
 from ling.v1 import translator_pb2, translator_pb2_grpc
-from translator import bus, config
+from translator import bus
 from translator.bootstrap import bootstrap
-from translator.config import Config
+from translator.config import TranslatorSettings
 from translator.engine import Translator
 from translator.served import ServedModel
 from translator.servicer import TranslatorServicer
 
-log = logging.getLogger("translator")
+log = logging.getLogger(__name__)
+SERVICE = translator_pb2.DESCRIPTOR.services_by_name["Translator"].full_name
 
 
-def main() -> int:
-    cfg = configure(
-        "translator", __doc__ or "", config.__doc__ or "", Config.from_env, lambda c: c.log_level
-    )
-    if isinstance(cfg, int):
-        return cfg
+def build(parts: Parts[TranslatorSettings]) -> None:
+    settings = parts.settings
     # One torch thread per request: the matrices are small, and a second intra-op thread only
     # contends with gRPC, Zenoh and the other requests (bench/translator_service.py).
     torch.set_num_threads(1)
-    if not cfg.checkpoint.exists():
-        log.info("no model at %s: training the bootstrap model first", cfg.checkpoint)
-        bootstrap(cfg.checkpoint, quiet=False)
-    served = ServedModel(Translator.load(cfg.checkpoint))
-    log.info("model version %d loaded from %s", served.version, cfg.checkpoint)
+    checkpoint = settings.translator_checkpoint
+    if not checkpoint.exists():
+        log.info("no model at %s: training the bootstrap model first", checkpoint)
+        bootstrap(checkpoint, quiet=False)
+    served = ServedModel(Translator.load(checkpoint))
+    parts.on_close(served.stop)
+    log.info("model version %d loaded from %s", served.version, checkpoint)
+    parts.on_close(bus.attach(parts.session, served, settings.translator_top_k))
+    parts.serve(
+        SERVICE,
+        translator_pb2_grpc.add_TranslatorServicer_to_server,
+        TranslatorServicer(served, settings.translator_top_k),
+    )
 
-    grpc = GrpcServer(
-        translator_pb2.DESCRIPTOR.services_by_name["Translator"].full_name, cfg.grpc_address
-    )
-    translator_pb2_grpc.add_TranslatorServicer_to_server(
-        TranslatorServicer(served, cfg.top_k), grpc.server
-    )
-    stop = stop_signal()
-    with open_session(cfg.bus) as session:
-        detach = bus.attach(session, served, cfg.top_k, f"{socket.gethostname()}-{os.getpid()}")
-        try:
-            grpc.start()
-        except OSError as exc:
-            log.error("%s", exc)
-            detach()
-            served.stop()
-            return 1
-        log.info("serving gRPC on %s", cfg.grpc_address)
-        stop.wait()
-        log.info("stopping")
-        grpc.stop()
-        detach()
-    served.stop()
-    return 0
+
+def main() -> int:
+    return run(TranslatorSettings, build, __doc__ or "")
 
 
 if __name__ == "__main__":

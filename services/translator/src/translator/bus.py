@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import zenoh
 
-from ling.bus import CHANGES_KEY, PREFIX, PROTOBUF, alive_key, serve_channel
+from ling.bus import CHANGES_KEY, PREFIX, PROTOBUF, serve_channel
 from ling.gltl.formula import FormulaError, propositions
 from ling.gltl.parser import parse
 from ling.v1 import knowledge_pb2, translator_pb2
@@ -21,7 +21,7 @@ from translator.engine import TranslationError
 from translator.served import ServedModel
 from translator.servicer import translate
 
-log = logging.getLogger("translator")
+log = logging.getLogger(__name__)
 TRANSLATE_KEY = f"{PREFIX}/translator/translate"
 
 
@@ -33,13 +33,10 @@ def shared_with_the_fleet(change: knowledge_pb2.KnowledgeChange) -> bool:
     )
 
 
-def attach(
-    session: zenoh.Session, served: ServedModel, default_k: int, instance: str
-) -> Callable[[], None]:
+def attach(session: zenoh.Session, served: ServedModel, default_k: int) -> Callable[[], None]:
     """Declare everything; returns the function that undeclares it."""
     queryable = session.declare_queryable(TRANSLATE_KEY)
     changes = session.declare_subscriber(CHANGES_KEY)
-    token = session.liveliness().declare_token(alive_key("translator", instance))
 
     def on_query(query: zenoh.Query) -> None:
         with query:
@@ -72,6 +69,5 @@ def attach(
     def detach() -> None:
         queryable.undeclare()
         changes.undeclare()
-        token.undeclare()
 
     return detach

@@ -1,43 +1,28 @@
-"""Configuration of the translator service, read from environment variables.
+"""The translator service's settings (``LING_*``; ``python -m translator --help`` lists them).
 
-| variable | meaning | default |
-|---|---|---|
-| LING_TRANSLATOR_CHECKPOINT | model checkpoint, trained first if absent | var/translator/model.pt |
-| LING_GRPC_ADDRESS | where gRPC listens | 127.0.0.1:50051 |
-| LING_TRANSLATOR_TOP_K | candidates when a request asks for 0 | 5 |
-| LING_DATA_DIR | the Lang2LTL corpus, to train the bootstrap model | ../shared/data/lang2ltl |
-| LING_LOG_LEVEL | logging level | INFO |
-| LING_ZENOH_MODE / _LISTEN / _CONNECT | how to join the bus (``ling.bus``) | peer, none, none |
+The Lang2LTL corpus it trains its bootstrap model from is ``LING_DATA_DIR``
+(``translator.corpus.data_dir``).
 """
 
 from __future__ import annotations
 
-import os
-from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
-from ling.bus import BusConfig
+from pydantic import Field
+
+from ling.settings import Address, GrpcServiceSettings
 from translator.engine import MAX_CANDIDATES
 
 
-@dataclass(frozen=True)
-class Config:
-    checkpoint: Path
-    grpc_address: str
-    top_k: int
-    log_level: str
-    bus: BusConfig
+class TranslatorSettings(GrpcServiceSettings):
+    SERVICE: ClassVar[str] = "translator"
 
-    @classmethod
-    def from_env(cls, environ: Mapping[str, str] = os.environ) -> Config:
-        top_k = int(environ.get("LING_TRANSLATOR_TOP_K", "5"))
-        if not 1 <= top_k <= MAX_CANDIDATES:
-            raise ValueError(f"LING_TRANSLATOR_TOP_K must be 1 to {MAX_CANDIDATES}")
-        return cls(
-            checkpoint=Path(environ.get("LING_TRANSLATOR_CHECKPOINT", "var/translator/model.pt")),
-            grpc_address=environ.get("LING_GRPC_ADDRESS", "127.0.0.1:50051"),
-            top_k=top_k,
-            log_level=environ.get("LING_LOG_LEVEL", "INFO").upper(),
-            bus=BusConfig.from_env(environ),
-        )
+    translator_checkpoint: Path = Field(
+        default=Path("var/translator/model.pt"),
+        description="model checkpoint, trained first if absent",
+    )
+    translator_top_k: int = Field(
+        default=5, ge=1, le=MAX_CANDIDATES, description="candidates when a request asks for 0"
+    )
+    grpc_address: Address = Field(default="127.0.0.1:50051", description="where gRPC listens")

@@ -16,7 +16,7 @@ from ling.gltl.formula import Formula
 from translator.corpus import Pair, corpus
 from translator.engine import Translator, learn
 
-log = logging.getLogger("translator")
+log = logging.getLogger(__name__)
 Taught = tuple[str, Formula, list[str]]
 
 

@@ -1,0 +1,311 @@
+"""Typed settings from ``LING_*`` environment variables: one base, one subclass per service.
+
+A field's variable is its name upper-cased after ``LING_`` (``grpc_address`` is
+``LING_GRPC_ADDRESS``); the bus is the nested ``zenoh`` model (``LING_ZENOH_MODE``, ...). Empty
+variables count as unset. Reading settings only reads: the environment and, for a
+``LING_ZENOH_CONFIG``, that file. ``variables`` describes every setting for ``--help``, the
+docs' tables (``ling.settings.docs``) and the deployment test, so that all say the same.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import socket
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, ClassVar, Literal, TypeVar, get_args, get_origin
+
+import annotated_types
+import zenoh
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic.fields import FieldInfo
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+from pydantic_settings import SettingsError as SourceError
+
+PREFIX = "LING_"
+REDIS_SCHEMES = ("redis://", "rediss://", "unix://")
+S = TypeVar("S", bound="Settings")
+
+
+def allowed(text: str) -> dict[str, Any]:
+    """``json_schema_extra`` for a field whose allowed values no type or bound says."""
+    return {"allowed": text}
+
+
+def _endpoints(value: object) -> object:
+    if isinstance(value, str):
+        return tuple(e.strip() for e in value.split(",") if e.strip())
+    return value
+
+
+def _zenoh_reason(exc: zenoh.ZError) -> str:
+    """Zenoh's message without the Rust source location it ends with."""
+    reason = re.sub(r" at \S+\.rs:\d+\.?$", "", str(exc)).strip()
+    return re.sub(r'^Str\("(.*)"\)$', r"\1", reason)
+
+
+def parse_overrides(text: str) -> tuple[tuple[str, str], ...]:
+    """``key/path=json5value`` pairs separated by ``;``, each checked against Zenoh's schema."""
+    pairs: list[tuple[str, str]] = []
+    for item in (i.strip() for i in text.split(";")):
+        if not item:
+            continue
+        key, equals, value = item.partition("=")
+        if not equals or not key.strip() or not value.strip():
+            raise ValueError(f"{item!r} is not key/path=json5value")
+        pairs.append((key.strip(), value.strip()))
+    probe = zenoh.Config()
+    for key, value in pairs:
+        try:
+            probe.insert_json5(key, value)
+        except zenoh.ZError as exc:
+            raise ValueError(f"{key}={value}: {_zenoh_reason(exc)}") from None
+    return tuple(pairs)
+
+
+Endpoints = Annotated[tuple[str, ...], NoDecode]
+
+
+class BusConfig(BaseModel):
+    """How a service joins the bus (``LING_ZENOH_*``; ``ling.bus.zenoh_config`` merges them).
+
+    A config file replaces the defaults (peer, multicast scouting off); the overrides apply on
+    top of it; then mode, listen and connect, where they are set.
+    """
+
+    model_config = ConfigDict(frozen=True)
+
+    mode: Literal["peer", "client", "router"] = Field(
+        default="peer", description="how the session joins the bus"
+    )
+    listen: Endpoints = Field(default=(), description="endpoints to listen on, comma-separated")
+    connect: Endpoints = Field(default=(), description="endpoints to connect to, comma-separated")
+    config: Path | None = Field(
+        default=None,
+        description="a full Zenoh JSON5 config file, in place of the defaults",
+        json_schema_extra=allowed("a readable Zenoh config file"),
+    )
+    config_override: Annotated[tuple[tuple[str, str], ...], NoDecode] = Field(
+        default=(),
+        description="Zenoh settings applied on top, like rmw_zenoh's ZENOH_CONFIG_OVERRIDE",
+        json_schema_extra=allowed("key/path=json5value pairs separated by ;"),
+    )
+
+    _split = field_validator("listen", "connect", mode="before")(_endpoints)
+
+    @field_validator("config")
+    @classmethod
+    def _readable(cls, path: Path | None) -> Path | None:
+        if path is not None:
+            try:
+                zenoh.Config.from_file(path)
+            except zenoh.ZError as exc:
+                raise ValueError(f"not a Zenoh config file: {_zenoh_reason(exc)}") from None
+        return path
+
+    @field_validator("config_override", mode="before")
+    @classmethod
+    def _pairs(cls, value: object) -> object:
+        return parse_overrides(value) if isinstance(value, str) else value
+
+    @classmethod
+    def from_env(cls) -> BusConfig:
+        """The bus settings alone, for tools that join the bus without being a service."""
+        return load(Settings).zenoh
+
+
+class Settings(BaseSettings):
+    """What every process of the fleet reads: the bus."""
+
+    model_config = SettingsConfigDict(
+        env_prefix=PREFIX,
+        env_nested_delimiter="_",
+        env_nested_max_split=1,
+        env_ignore_empty=True,
+        extra="ignore",
+        frozen=True,
+    )
+
+    zenoh: BusConfig = BusConfig()
+
+
+def _upper(value: object) -> object:
+    return value.upper() if isinstance(value, str) else value
+
+
+class ServiceSettings(Settings):
+    """The base of a service's settings: its name, logging and the bus."""
+
+    #: The service's name: in logs, its liveliness token and its messages.
+    SERVICE: ClassVar[str] = "service"
+
+    log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL"] = Field(
+        default="INFO", description="logging level"
+    )
+    log_format: Literal["text", "json"] = Field(
+        default="text", description="log lines: text, or one JSON object per line"
+    )
+
+    _level = field_validator("log_level", mode="before")(_upper)
+
+    @property
+    def instance(self) -> str:
+        """This process's name on the bus (its liveliness token)."""
+        return f"{socket.gethostname()}-{os.getpid()}"
+
+    @property
+    def log_fields(self) -> dict[str, str]:
+        """Fields every log line of the process carries besides ``service``."""
+        return {}
+
+
+def _address(address: str) -> str:
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError("must be host:port")
+    return address
+
+
+#: A gRPC address, host:port.
+Address = Annotated[str, AfterValidator(_address), Field(json_schema_extra=allowed("host:port"))]
+
+
+class GrpcServiceSettings(ServiceSettings):
+    """A service that serves gRPC (with health and reflection) besides joining the bus."""
+
+    grpc_address: Address = Field(default="127.0.0.1:50051", description="where gRPC listens")
+
+
+def _redis_url(url: str) -> str:
+    if not url.startswith(REDIS_SCHEMES):
+        raise ValueError(f"must start with {', '.join(REDIS_SCHEMES)}")
+    return url
+
+
+#: A Redis URL; None (unset) means the service's embedded SQLite store.
+RedisUrl = Annotated[str, AfterValidator(_redis_url)]
+
+
+def check_id(identifier: str) -> str:
+    """An id as keys and tokens take it: non-empty, without ``/ * $ ? #``."""
+    if not identifier or any(c in identifier for c in "/*$?#"):
+        raise ValueError(f"an id must be non-empty without '/', '*', '$', '?', '#': {identifier!r}")
+    return identifier
+
+
+#: An id of a robot or a fleet.
+Identifier = Annotated[str, AfterValidator(check_id)]
+
+
+# --- describing settings ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One environment variable of a settings model, as --help and the docs show it."""
+
+    name: str
+    meaning: str
+    default: str
+    allowed: str
+
+
+def _show(value: object) -> str:
+    if value is None:
+        return "unset"
+    if isinstance(value, tuple):
+        return ", ".join(str(v) for v in value) or "none"
+    return str(value)
+
+
+_KINDS: dict[type, str] = {int: "an integer", float: "a number", Path: "a path"}
+
+
+def _allowed(field: FieldInfo) -> str:
+    extra = field.json_schema_extra
+    if isinstance(extra, dict) and "allowed" in extra:
+        return str(extra["allowed"])
+    annotation = field.annotation
+    if get_origin(annotation) is Literal:
+        return " | ".join(str(a) for a in get_args(annotation))
+    bounds: dict[str, object] = {}
+    for item in field.metadata:
+        for name in ("ge", "gt", "le", "lt"):
+            if isinstance(item, getattr(annotated_types, name.title())):
+                bounds[name] = getattr(item, name)
+    kind = _KINDS.get(annotation, "text") if isinstance(annotation, type) else "text"
+    low = f">= {bounds['ge']}" if "ge" in bounds else f"> {bounds['gt']}" if "gt" in bounds else ""
+    high = f"<= {bounds['le']}" if "le" in bounds else f"< {bounds['lt']}" if "lt" in bounds else ""
+    if "ge" in bounds and "le" in bounds:
+        return f"{kind}, {bounds['ge']} to {bounds['le']}"
+    return ", ".join(p for p in (kind, low, high) if p)
+
+
+def _variable(name: str, field: FieldInfo) -> Variable:
+    return Variable(name, field.description or "", _show(field.default), _allowed(field))
+
+
+def variables(model: type[Settings]) -> list[Variable]:
+    """Every variable of ``model``: its own first, then the shared ones, the bus last."""
+    shared = set(GrpcServiceSettings.model_fields)
+    fields = sorted(model.model_fields.items(), key=lambda item: item[0] in shared)
+    found: list[Variable] = []
+    for name, field in fields:
+        if name == "zenoh":
+            continue
+        found.append(_variable(PREFIX + name.upper(), field))
+    for name, field in BusConfig.model_fields.items():
+        found.append(_variable(f"{PREFIX}ZENOH_{name.upper()}", field))
+    return found
+
+
+def table(model: type[Settings]) -> str:
+    """The markdown table of ``model``'s variables."""
+
+    def cell(text: str) -> str:
+        return text.replace("|", "\\|")
+
+    lines = ["| variable | meaning | default | allowed |", "|---|---|---|---|"]
+    lines += [
+        f"| `{v.name}` | {cell(v.meaning)} | `{cell(v.default)}` | {cell(v.allowed)} |"
+        for v in variables(model)
+    ]
+    return "\n".join(lines)
+
+
+def help_text(model: type[Settings], doc: str) -> str:
+    """``--help``: the program's docstring, then its settings."""
+    return f"{doc.strip()}\n\nSettings (environment variables):\n\n{table(model)}\n"
+
+
+# --- reading ----------------------------------------------------------------------------------
+
+
+class SettingsError(ValueError):
+    """A setting has a value it may not have; the message names the variable, on one line."""
+
+
+def _describe(model: type[Settings], error: Any) -> str:
+    loc = [str(part) for part in error["loc"]]
+    nested = bool(loc) and loc[0] == "zenoh" and len(loc) > 1
+    path = loc[:2] if nested else loc[:1]
+    name = PREFIX + "_".join(path).upper()
+    field = (BusConfig.model_fields if nested else model.model_fields).get(path[-1] if path else "")
+    reason = str(error["msg"]).removeprefix("Value error, ")
+    text = f"{name}={error['input']!r}: {reason}"
+    if field is not None:
+        text += f" (allowed: {_allowed(field)})"
+    return " ".join(text.split())
+
+
+def load(model: type[S]) -> S:
+    """``model`` read from the environment; SettingsError names what is wrong."""
+    try:
+        return model()
+    except ValidationError as exc:
+        raise SettingsError("; ".join(_describe(model, e) for e in exc.errors())) from None
+    except SourceError as exc:  # a value meant as JSON that is not
+        field = re.search(r'field "(\w+)"', str(exc))
+        name = PREFIX + field.group(1).upper() if field else "a LING_ variable"
+        raise SettingsError(f"{name}: {exc.__cause__ or exc}") from None
