@@ -7,7 +7,7 @@ GENERATED := libs/ling/src
 PROTOS := $(wildcard proto/ling/v1/*.proto)
 STAMP := $(VENV)/.installed
 
-.PHONY: setup proto lint type test bench demo model clean
+.PHONY: setup proto lint type test bench demo model settings-docs clean
 
 setup: $(STAMP) proto
 
@@ -35,6 +35,11 @@ lint: setup
 
 type: setup
 	$(BIN)/mypy
+
+# The settings tables of the docs, generated from the services' settings models
+# (tests/unit/test_settings.py fails when one is stale).
+settings-docs: setup
+	$(BIN)/python -m ling.settings.docs docs/*.md
 
 test: setup
 	$(BIN)/pytest

@@ -214,7 +214,7 @@ def main() -> None:
                 session,
                 launcher,
                 endpoint,
-                {"REDIS_URL": "redis://127.0.0.1:6379/0", "LING_LEARNER_REDIS_PREFIX": prefix},
+                {"LING_REDIS_URL": "redis://127.0.0.1:6379/0", "LING_LEARNER_REDIS_PREFIX": prefix},
                 args.steps,
             )
         client = redis.Redis.from_url("redis://127.0.0.1:6379/0")

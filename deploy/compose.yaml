@@ -86,7 +86,7 @@ services:
         SERVICE: knowledge
     environment:
       <<: *bus
-      REDIS_URL: redis://redis:6379/0
+      LING_REDIS_URL: redis://redis:6379/0
     depends_on:
       <<: *on-router
       redis:
@@ -103,7 +103,7 @@ services:
         SERVICE: learner
     environment:
       <<: *bus
-      REDIS_URL: redis://redis:6379/0
+      LING_REDIS_URL: redis://redis:6379/0
       LING_TRANSLATOR_ADDRESS: translator:50051
       LING_KNOWLEDGE_ADDRESS: knowledge:50052
       LING_FLEET: home

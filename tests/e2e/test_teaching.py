@@ -48,9 +48,12 @@ def fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterato
         body="grid",
         extra={
             "translator": {"LING_TRANSLATOR_CHECKPOINT": str(tiny_model)},
-            "knowledge": {"REDIS_URL": REDIS, "LING_KNOWLEDGE_REDIS_PREFIX": f"{prefix}:knowledge"},
+            "knowledge": {
+                "LING_REDIS_URL": REDIS,
+                "LING_KNOWLEDGE_REDIS_PREFIX": f"{prefix}:knowledge",
+            },
             "learner": {
-                "REDIS_URL": REDIS,
+                "LING_REDIS_URL": REDIS,
                 "LING_LEARNER_REDIS_PREFIX": f"{prefix}:learner",
                 "LING_LEARNER_EPISODE_STEPS": "25",
                 "LING_ROBOT_TIMEOUT": "10",

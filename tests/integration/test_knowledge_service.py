@@ -57,7 +57,7 @@ def service(
         backend = (
             {"LING_KNOWLEDGE_DB": str(folder / "knowledge.db")}
             if request.param == "sqlite"
-            else {"REDIS_URL": REDIS_URL, "LING_KNOWLEDGE_REDIS_PREFIX": prefix}
+            else {"LING_REDIS_URL": REDIS_URL, "LING_KNOWLEDGE_REDIS_PREFIX": prefix}
         )
         log = folder / "knowledge.log"
         process = start_service(
@@ -284,10 +284,10 @@ def test_help_and_bad_configuration(tmp_path: Path) -> None:
     assert (
         helped.returncode == 0
         and "LING_KNOWLEDGE_DB" in helped.stdout
-        and "REDIS_URL" in helped.stdout
+        and "LING_REDIS_URL" in helped.stdout
     )
     for bad in (
-        {"REDIS_URL": "http://127.0.0.1:6379"},
+        {"LING_REDIS_URL": "http://127.0.0.1:6379"},
         {"LING_KNOWLEDGE_REDIS_PREFIX": "a{b}"},
         {"LING_ZENOH_MODE": "x"},
     ):

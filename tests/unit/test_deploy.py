@@ -1,17 +1,16 @@
 """The deployment files agree with the services they start (deploy/, docs/deploy.md).
 
 Settings: every environment variable that deploy/compose.yaml, the Kubernetes base or the image
-sets for a service is one that service documents, in the settings table of its ``config``
-module's docstring (plus ``LING_ZENOH_*`` of ``ling.bus``). A service whose config module does
-not exist yet is skipped, by name. Images: one stage per service in deploy/docker/Dockerfile,
-non-root, with a health check, listening where its LING_GRPC_ADDRESS says. Compose and
-Kubernetes: ports, probes and addresses agree with the images; file lists are complete.
+sets for a service is one that service reads: a variable of its settings model
+(``ling.settings.variables``, the bus's ``LING_ZENOH_*`` included). Images: one stage per service
+in deploy/docker/Dockerfile, non-root, with a health check, listening where its
+LING_GRPC_ADDRESS says. Compose and Kubernetes: ports, probes and addresses agree with the
+images; file lists are complete.
 """
 
 from __future__ import annotations
 
 import importlib
-import inspect
 import json
 import re
 import shlex
@@ -25,7 +24,11 @@ from typing import Any
 import pytest
 import yaml  # type: ignore[import-untyped]
 
-from ling.bus import BusConfig
+from knowledge.config import KnowledgeSettings
+from learner.config import LearnerSettings
+from ling.settings import Settings, variables
+from robot_adapter.config import RobotAdapterSettings
+from translator.config import TranslatorSettings
 
 ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"
@@ -40,60 +43,34 @@ PACKAGES = {
     "knowledge": "knowledge",
     "robot-adapter": "robot_adapter",
 }
+SETTINGS: dict[str, type[Settings]] = {
+    "translator": TranslatorSettings,
+    "learner": LearnerSettings,
+    "knowledge": KnowledgeSettings,
+    "robot-adapter": RobotAdapterSettings,
+}
 GRPC = ("translator", "knowledge", "learner")
-# Settings read outside a service's config module, with the docstring that documents them.
+# Settings read outside a service's settings model, with the docstring that documents them.
 ELSEWHERE = {"translator": {"LING_DATA_DIR": "translator.corpus:data_dir"}}
 BUS_CONNECT = "tcp/zenohd:7447"
 
 
-# --- what the services document ---------------------------------------------------------------
-
-
-def settings_table(doc: str) -> dict[str, str]:
-    """The settings of a markdown table ``| variable | meaning | default |``: name -> default.
-
-    ``LING_ZENOH_MODE / _LISTEN / _CONNECT`` stands for three names.
-    """
-    settings: dict[str, str] = {}
-    for line in doc.splitlines():
-        cells = [c.strip().strip("`") for c in line.strip().strip("|").split("|")]
-        if not line.strip().startswith("|") or len(cells) < 3:
-            continue
-        parts = [p.strip() for p in cells[0].split("/")]
-        if not re.fullmatch(r"[A-Z][A-Z0-9_]*", parts[0]):
-            continue  # the header or the separator row
-        stem = parts[0].rsplit("_", 1)[0]
-        for part in parts:
-            settings[stem + part if part.startswith("_") else part] = cells[2]
-    return settings
+# --- what the services read -------------------------------------------------------------------
 
 
 def service_settings(service: str) -> dict[str, str]:
-    """The documented settings of a service and their defaults; skips a missing config module."""
-    package = PACKAGES[service]
-    try:
-        module = importlib.import_module(f"{package}.config")
-    except ModuleNotFoundError as exc:
-        if exc.name in (package, f"{package}.config"):
-            pytest.skip(f"services/{service}/src/{package}/config.py does not exist yet")
-        raise
-    table = settings_table(module.__doc__ or "")
-    assert table, f"{package}.config has no settings table in its docstring"
-    return table
+    """The variables of a service's settings model and their defaults."""
+    return {v.name: v.default for v in variables(SETTINGS[service])}
 
 
 def documented(service: str) -> set[str]:
-    names = set(service_settings(service)) | set(re.findall(r"LING_ZENOH_[A-Z]+", _bus_source()))
+    names = set(service_settings(service))
     for name, where in ELSEWHERE.get(service, {}).items():
         module, _, attribute = where.partition(":")
         doc = getattr(importlib.import_module(module), attribute).__doc__ or ""
         assert name in doc, f"{where} no longer documents {name}"
         names.add(name)
     return names
-
-
-def _bus_source() -> str:
-    return inspect.getsource(BusConfig)
 
 
 def port_of(address: str) -> int:
@@ -221,7 +198,7 @@ def test_image_listens_where_it_says(service: str) -> None:
 
 @pytest.mark.parametrize("service", PACKAGES)
 def test_image_sets_documented_settings_only(service: str) -> None:
-    names = {n for n in image(service).env if n.startswith("LING_") or n == "REDIS_URL"}
+    names = {n for n in image(service).env if n.startswith("LING_")}
     assert names <= documented(service), names - documented(service)
 
 

@@ -1,4 +1,4 @@
-# The shared Learned Knowledge store. Its data is in Redis (REDIS_URL) and pods keep nothing:
+# The shared Learned Knowledge store. Its data is in Redis (LING_REDIS_URL) and pods keep nothing:
 # replicas on one Redis follow its change feed and see each other's writes in the same order;
 # the writer publishes each change on the bus.
 apiVersion: apps/v1
@@ -30,7 +30,7 @@ spec:
             - configMapRef:
                 name: ling-bus
           env:
-            - name: REDIS_URL
+            - name: LING_REDIS_URL
               value: redis://redis:6379/0
           ports:
             - name: grpc

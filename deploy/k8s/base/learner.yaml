@@ -38,7 +38,7 @@ spec:
             - configMapRef:
                 name: ling-fleet
           env:
-            - name: REDIS_URL
+            - name: LING_REDIS_URL
               value: redis://redis:6379/0
             - name: LING_LEARNER_REDIS_PREFIX
               valueFrom:

@@ -18,6 +18,7 @@ import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, replace
 from typing import Any, TypeVar
 
@@ -31,6 +32,7 @@ from ling.gltl.formula import Formula, FormulaError, normal_form, propositions, 
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
+from ling.logs import log_context
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -120,16 +122,17 @@ class _Runner:
 
     def _run(self) -> None:
         session = self.session
-        self._recover()
-        while not self.stopping.is_set() and session.status != Status.FINISHED:
-            if not session.acting:
-                self._serve_inbox(None)
-            elif session.problem:  # the robot failed: try again a little later
-                self._serve_inbox(RETRY_SECONDS)
-                session.problem = ""
-            else:
-                self._act()
-                self._serve_inbox(session.task.step_seconds)
+        with logged(session.task):
+            self._recover()
+            while not self.stopping.is_set() and session.status != Status.FINISHED:
+                if not session.acting:
+                    self._serve_inbox(None)
+                elif session.problem:  # the robot failed: try again a little later
+                    self._serve_inbox(RETRY_SECONDS)
+                    session.problem = ""
+                else:
+                    self._act()
+                    self._serve_inbox(session.task.step_seconds)
 
     def _serve_inbox(self, wait: float | None) -> None:
         """Take the trainer's requests for ``wait`` seconds, or until one arrives (None)."""
@@ -164,13 +167,13 @@ class _Runner:
         except (RobotUnreachable, RobotRefused) as exc:
             session.abandon()
             session.problem = str(exc)
-            log.warning("session %s: %s", session.task.session_id, exc)
+            log.warning("%s", exc)
             self.publish()
             return
         step = session.arrived(
             (result.state.cell.x, result.state.cell.y), self.manager.teaching.episode_steps
         )
-        log.debug("session %s step %d: %s", session.task.session_id, step.step, step.action)
+        log.debug("step %d: %s", step.step, step.action)
         self.publish(step)
 
     def _recover(self) -> None:
@@ -219,12 +222,8 @@ class SessionManager:
         for session in sessions:
             session.problem = ""
             self._run(session)
-            log.info(
-                "resumed session %s of robot %s at step %d",
-                session.task.session_id,
-                session.task.robot_id,
-                session.step,
-            )
+            with logged(session.task):
+                log.info("session resumed at step %d", session.step)
         return len(sessions)
 
     def stop(self) -> None:
@@ -250,6 +249,10 @@ class SessionManager:
     # --- requests ------------------------------------------------------------------------
 
     def start(self, task: Task) -> Snapshot:
+        with logged(task):
+            return self._start(task)
+
+    def _start(self, task: Task) -> Snapshot:
         with self._lock:
             busy = self._by_robot.get(task.robot_id)
             if busy and self._runners[busy].snapshot.status != Status.FINISHED:
@@ -292,9 +295,7 @@ class SessionManager:
             matches,
         )
         log.info(
-            "session %s: robot %s learns %r from %d hypotheses (%d translated, %d known)",
-            task.session_id,
-            task.robot_id,
+            "the robot learns %r from %d hypotheses (%d translated, %d known)",
             task.command,
             len(session.learner.formulas),
             len(translated),
@@ -414,13 +415,11 @@ class SessionManager:
                 )
             except (PeerUnavailable, PeerRejected) as exc:
                 session.problem = f"the learned pair was not stored: {exc}"
-                log.error("session %s: %s", task.session_id, session.problem)
+                log.error("%s", session.problem)
         record = {"known": [to_infix(f) for f in known], "rounds": rounds + 1}
         self.store.put("robot", task.robot_id, json.dumps(record).encode())
         log.info(
-            "session %s: robot %s learned %r -> %s",
-            task.session_id,
-            task.robot_id,
+            "the robot learned %r -> %s",
             task.command,
             " | ".join(session.learned),
         )
@@ -470,6 +469,11 @@ def usable(formulas: Sequence[Formula], env: Environment) -> list[Formula]:
             continue
         kept.append(formula)
     return kept
+
+
+def logged(task: Task) -> AbstractContextManager[None]:
+    """The log context of a session: its robot, id and trainer on every line inside."""
+    return log_context(robot_id=task.robot_id, session_id=task.session_id, trainer=task.trainer)
 
 
 def new_session_id(robot_id: str) -> str:

@@ -64,7 +64,9 @@ def parse_overrides(text: str) -> tuple[tuple[str, str], ...]:
     return tuple(pairs)
 
 
-Endpoints = Annotated[tuple[str, ...], NoDecode]
+Endpoints = Annotated[
+    tuple[str, ...], NoDecode, Field(json_schema_extra=allowed("Zenoh endpoints: tcp/host:port"))
+]
 
 
 class BusConfig(BaseModel):
