@@ -67,9 +67,12 @@ def test_the_service_refuses_bad_settings_and_an_unreachable_store(tmp_path: Pat
         )
 
     bad = run(LING_LEARNER_STEP_SECONDS="soon")
-    assert bad.returncode == 2 and "LING_LEARNER_STEP_SECONDS must be a number" in bad.stderr
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1
+    assert "bad configuration: LING_LEARNER_STEP_SECONDS='soon'" in bad.stderr
+    assert "allowed: a number, 0 to 60" in bad.stderr
     down = run(LING_REDIS_URL="redis://127.0.0.1:1/0")
     assert down.returncode == 1 and "cannot open the session store" in down.stderr
+    assert "Traceback" not in down.stderr
     helped = subprocess.run(
         [sys.executable, "-m", "learner", "--help"], capture_output=True, text=True, check=True
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -66,7 +67,7 @@ def test_service_keeps_the_contract_and_stops_cleanly(
     assert code == 0, log.read_text()
     text = log.read_text()
     assert "robot kuri-7 ready in living_room at cell (1, 2)" in text
-    assert "stopping robot kuri-7" in text
+    assert "robot-adapter [robot_id=kuri-7] ling.service: stopping" in text
     assert "Traceback" not in text
 
 
@@ -75,3 +76,30 @@ def test_bad_configuration_exits_with_a_clear_message(tmp_path: Path) -> None:
     process = start_service("robot_adapter", {"LING_START_CELL": "9,9"}, log)
     assert process.wait(timeout=30) == 2
     assert "bad configuration" in log.read_text() and "outside" in log.read_text()
+
+
+def test_json_logs_carry_the_service_and_the_robot(
+    endpoint: str, client_session: zenoh.Session, tmp_path: Path
+) -> None:
+    log = tmp_path / "robot-adapter.log"
+    process = start_service(
+        "robot_adapter",
+        {
+            "LING_ROBOT_ID": "kuri-8",
+            "LING_ROBOT_BODY": "grid",
+            "LING_ZENOH_CONNECT": endpoint,
+            "LING_LOG_FORMAT": "json",
+        },
+        log,
+    )
+    try:
+        wait_for_reply(client_session, robot_key("kuri-8", "env"), process, log)
+    finally:
+        assert stop_service(process) == 0, log.read_text()
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    assert {"robot kuri-8 ready in living_room at cell (0, 0)", "stopping"} <= {
+        line["message"] for line in lines
+    }
+    for line in lines:
+        assert {"time", "level", "logger", "message"} <= set(line)
+        assert (line["service"], line["robot_id"]) == ("robot-adapter", "kuri-8")

@@ -48,7 +48,10 @@ class _GrpcServer:
 
     def __init__(self, address: str, workers: int) -> None:
         self.address = address
-        self.server = grpc.server(futures.ThreadPoolExecutor(max_workers=workers))
+        # Without SO_REUSEPORT a second process on the same port fails instead of sharing it.
+        self.server = grpc.server(
+            futures.ThreadPoolExecutor(max_workers=workers), options=[("grpc.so_reuseport", 0)]
+        )
         self.health = health.HealthServicer()
         health_pb2_grpc.add_HealthServicer_to_server(self.health, self.server)
         self.names: list[str] = []
@@ -66,6 +69,10 @@ class _GrpcServer:
         self.server.start()
         for name in ("", *self.names):
             self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
+
+    def stop(self) -> None:
+        """Calls in progress get ``GRACE_S`` seconds; new ones are refused."""
+        self.server.stop(grace=GRACE_S).wait()
 
 
 class Parts(Generic[S]):
@@ -130,8 +137,23 @@ def run(
         if not up.is_set():
             raise _Stopped
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, on_signal)
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _serve(model, settings, build, workers, up, stop)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _serve(
+    model: type[S],
+    settings: S,
+    build: Callable[[Parts[S]], None],
+    workers: int,
+    up: threading.Event,
+    stop: threading.Event,
+) -> int:
+    """From the session to the shutdown: 0, or 1 when the service cannot start."""
     with ExitStack() as stack:
         try:
             session = stack.enter_context(open_session(settings.zenoh))
@@ -142,6 +164,7 @@ def run(
             build(parts)
             if server is not None:
                 server.start()
+                stack.callback(server.stop)  # before the parts: they were made before it
                 log.info("serving gRPC on %s", server.address)
             token = session.liveliness().declare_token(alive_key(model.SERVICE, settings.instance))
             up.set()
@@ -159,6 +182,4 @@ def run(
         token.undeclare()
         for hook in parts.stop_hooks:
             hook()
-        if server is not None:
-            server.server.stop(grace=GRACE_S).wait()
     return 0

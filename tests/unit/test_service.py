@@ -1,0 +1,179 @@
+"""``ling.service.run`` in this process: the order of start and shutdown, and failures to start."""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import socket
+import threading
+from collections.abc import Callable, Iterator
+from typing import ClassVar
+
+import grpc
+import pytest
+
+from ling.bus import alive_key, open_session
+from ling.healthcheck import alive, grpc_problem
+from ling.launcher import free_port
+from ling.service import Parts, StartupError, run
+from ling.settings import BusConfig, GrpcServiceSettings, ServiceSettings
+
+Env = Callable[..., None]
+ECHO = "test.Echo"
+
+
+class EchoSettings(GrpcServiceSettings):
+    SERVICE: ClassVar[str] = "echo"
+
+
+class QuietSettings(ServiceSettings):
+    """A service without gRPC, as the robot adapter is."""
+
+    SERVICE: ClassVar[str] = "quiet"
+
+
+def add_echo(servicer: Callable[[bytes, grpc.ServicerContext], bytes], server: grpc.Server) -> None:
+    handler = grpc.unary_unary_rpc_method_handler(servicer)
+    server.add_generic_rpc_handlers((grpc.method_handlers_generic_handler(ECHO, {"Say": handler}),))
+
+
+def echo(request: bytes, context: grpc.ServicerContext) -> bytes:
+    return request
+
+
+@pytest.fixture(autouse=True)
+def root_logging() -> Iterator[None]:
+    """``run`` sets up the root logger; the tests after these keep pytest's."""
+    root = logging.getLogger()
+    handlers, level = list(root.handlers), root.level
+    yield
+    root.handlers[:] = handlers
+    root.setLevel(level)
+
+
+@pytest.fixture
+def bus(ling_env: Env) -> str:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    ling_env(LING_ZENOH_LISTEN=endpoint)
+    return endpoint
+
+
+def stop_when(ready: Callable[[], bool]) -> threading.Thread:
+    """SIGTERM this process once ``ready()`` holds (polled; gives up after 30 s)."""
+
+    def watch() -> None:
+        stopped = threading.Event()
+        for _ in range(300):
+            if ready():
+                break
+            stopped.wait(0.1)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    thread = threading.Thread(target=watch, daemon=True)
+    thread.start()
+    return thread
+
+
+def test_shutdown_says_not_serving_then_stops_grpc_then_closes_parts_in_reverse(
+    ling_env: Env, bus: str
+) -> None:
+    address = f"127.0.0.1:{free_port()}"
+    ling_env(LING_GRPC_ADDRESS=address)
+    seen: list[tuple[str, str]] = []
+
+    def said() -> str:
+        return grpc_problem(address, ECHO, timeout=2.0) or "SERVING"
+
+    def build(parts: Parts[EchoSettings]) -> None:
+        parts.on_close(lambda: seen.append(("first part closed", said())))
+        parts.on_close(lambda: seen.append(("second part closed", said())))
+        parts.on_stop(lambda: seen.append(("stop hook", said())))
+        parts.serve(ECHO, add_echo, echo)
+
+    watcher_bus = BusConfig(connect=(bus,))
+
+    def up() -> bool:
+        with open_session(watcher_bus) as session:
+            token = alive(session, alive_key("echo", f"{socket.gethostname()}-{os.getpid()}"))
+        return token and said() == "SERVING"
+
+    thread = stop_when(up)
+    assert run(EchoSettings, build, "echo", argv=[]) == 0
+    thread.join()
+    assert [event for event, _ in seen] == ["stop hook", "second part closed", "first part closed"]
+    assert seen[0][1] == f"{address} says {ECHO} is NOT_SERVING"
+    assert "UNAVAILABLE" in seen[1][1] and "UNAVAILABLE" in seen[2][1]
+
+
+def test_a_service_without_grpc_runs_and_cannot_serve(ling_env: Env, bus: str) -> None:
+    closed: list[str] = []
+
+    def build(parts: Parts[QuietSettings]) -> None:
+        parts.on_close(lambda: closed.append("part"))
+
+    watcher_bus = BusConfig(connect=(bus,))
+
+    def up() -> bool:
+        with open_session(watcher_bus) as session:
+            return alive(session, alive_key("quiet", f"{socket.gethostname()}-{os.getpid()}"))
+
+    thread = stop_when(up)
+    assert run(QuietSettings, build, "quiet", argv=[]) == 0
+    thread.join()
+    assert closed == ["part"]
+
+    def serving(parts: Parts[QuietSettings]) -> None:
+        parts.on_close(lambda: closed.append("opened before"))
+        parts.serve(ECHO, add_echo, echo)
+
+    assert run(QuietSettings, serving, "quiet", argv=[]) == 1
+    assert closed == ["part", "opened before"]
+
+
+def test_a_failure_to_start_is_one_line_and_closes_what_was_opened(
+    ling_env: Env, bus: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    closed: list[str] = []
+
+    def build(parts: Parts[EchoSettings]) -> None:
+        parts.on_close(lambda: closed.append("store"))
+        raise StartupError("cannot open the store: connection refused")
+
+    assert run(EchoSettings, build, "echo", argv=[]) == 1
+    assert closed == ["store"]
+    err = capsys.readouterr().err
+    assert "ERROR echo ling.service: cannot start: cannot open the store: connection refused" in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        address = f"127.0.0.1:{taken.getsockname()[1]}"
+        ling_env(LING_GRPC_ADDRESS=address)
+
+        def serving(parts: Parts[EchoSettings]) -> None:
+            parts.on_close(lambda: closed.append("servicer's part"))
+            parts.serve(ECHO, add_echo, echo)
+
+        assert run(EchoSettings, serving, "echo", argv=[]) == 1
+    assert closed == ["store", "servicer's part"]
+    assert f"cannot start: cannot listen on {address}" in capsys.readouterr().err
+
+
+def test_help_and_bad_settings_end_before_anything_starts(
+    ling_env: Env, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def build(parts: Parts[EchoSettings]) -> None:
+        raise AssertionError("nothing may start")
+
+    assert run(EchoSettings, build, "``python -m echo``: echoes.", argv=["--help"]) == 0
+    shown = capsys.readouterr().out
+    assert shown.startswith("``python -m echo``: echoes.") and "`LING_GRPC_ADDRESS`" in shown
+    ling_env(LING_GRPC_ADDRESS="nowhere")
+    assert run(EchoSettings, build, "echo", argv=[]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        "echo: bad configuration: LING_GRPC_ADDRESS='nowhere': must be host:port "
+        "(allowed: host:port)\n"
+    )

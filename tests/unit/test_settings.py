@@ -1,0 +1,184 @@
+"""Settings: every service reads its variables one way, says what is wrong, and documents them."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from knowledge.config import KnowledgeSettings
+from learner.config import LearnerSettings
+from ling.bus import zenoh_config
+from ling.settings import BusConfig, Settings, SettingsError, help_text, load, variables
+from ling.settings.docs import main as docs_main
+from ling.settings.docs import models_in, render
+from robot_adapter.config import RobotAdapterSettings
+from translator.config import TranslatorSettings
+
+ROOT = Path(__file__).resolve().parents[2]
+SERVICES: list[type[Settings]] = [
+    TranslatorSettings,
+    LearnerSettings,
+    KnowledgeSettings,
+    RobotAdapterSettings,
+]
+Env = Callable[..., None]
+
+
+def get(conf: zenoh.Config, key: str) -> object:
+    return json.loads(conf.get_json(key))
+
+
+def test_defaults_are_those_of_before(ling_env: Env) -> None:
+    learner = load(LearnerSettings)
+    assert learner.grpc_address == "127.0.0.1:50053" and learner.redis_url is None
+    assert learner.teaching.top_p == 5 and learner.teaching.robot_timeout == 30.0
+    assert load(KnowledgeSettings).knowledge_db == Path("var/knowledge/knowledge.db")
+    assert load(TranslatorSettings).translator_top_k == 5
+    bus = load(KnowledgeSettings).zenoh
+    assert (bus.mode, bus.listen, bus.connect, bus.config, bus.config_override) == (
+        "peer",
+        (),
+        (),
+        None,
+        (),
+    )
+
+
+def test_values_are_read_typed_and_empty_ones_count_as_unset(ling_env: Env) -> None:
+    ling_env(
+        LING_LEARNER_TOP_P="7",
+        LING_LEARNER_STEP_SECONDS="0.5",
+        LING_REDIS_URL="",
+        LING_LOG_LEVEL="debug",
+        LING_ZENOH_CONNECT="tcp/127.0.0.1:7447, tcp/[::1]:7448",
+    )
+    learner = load(LearnerSettings)
+    assert (learner.learner_top_p, learner.teaching.step_seconds) == (7, 0.5)
+    assert learner.redis_url is None and learner.log_level == "DEBUG"
+    assert learner.zenoh.connect == ("tcp/127.0.0.1:7447", "tcp/[::1]:7448")
+
+
+@pytest.mark.parametrize(
+    ("model", "variable", "value", "said"),
+    [
+        (LearnerSettings, "LING_LEARNER_TOP_P", "25", "allowed: an integer, 0 to 20"),
+        (LearnerSettings, "LING_LEARNER_STEP_SECONDS", "soon", "valid number"),
+        (LearnerSettings, "LING_FLEET", "a/b", "an id must be"),
+        (LearnerSettings, "LING_REDIS_URL", "http://x", "must start with redis://"),
+        (KnowledgeSettings, "LING_KNOWLEDGE_REDIS_PREFIX", "a{b}", "letters, digits"),
+        (TranslatorSettings, "LING_TRANSLATOR_TOP_K", "0", "1 to 20"),
+        (TranslatorSettings, "LING_GRPC_ADDRESS", "nowhere", "host:port"),
+        (TranslatorSettings, "LING_LOG_FORMAT", "xml", "text | json"),
+        (KnowledgeSettings, "LING_ZENOH_MODE", "mesh", "peer | client | router"),
+        (KnowledgeSettings, "LING_ZENOH_CONFIG", "/no/such.json5", "not a Zenoh config file"),
+        (KnowledgeSettings, "LING_ZENOH_CONFIG_OVERRIDE", "mode", "not key/path=json5value"),
+        (KnowledgeSettings, "LING_ZENOH_CONFIG_OVERRIDE", "no/such/key=1", "unknown key"),
+        (KnowledgeSettings, "LING_ZENOH_CONFIG_OVERRIDE", 'mode="mesh"', "mode="),
+    ],
+)
+def test_a_bad_value_is_named_with_what_is_allowed(
+    ling_env: Env, model: type[Settings], variable: str, value: str, said: str
+) -> None:
+    ling_env(**{variable: value})
+    with pytest.raises(SettingsError) as raised:
+        load(model)
+    message = str(raised.value)
+    assert message.startswith(f"{variable}={value!r}: ") and said in message
+    assert "\n" not in message
+
+
+def test_reading_settings_makes_nothing(
+    ling_env: Env, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    ling_env(LING_KNOWLEDGE_DB=str(tmp_path / "deep" / "knowledge.db"))
+    load(KnowledgeSettings)
+    load(LearnerSettings)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_every_variable_has_a_meaning_and_the_help_lists_them() -> None:
+    for model in SERVICES:
+        found = variables(model)
+        names = [v.name for v in found]
+        assert len(names) == len(set(names)) and all(n.startswith("LING_") for n in names)
+        assert all(v.meaning and v.allowed for v in found), model
+        assert {"LING_LOG_LEVEL", "LING_ZENOH_CONFIG", "LING_ZENOH_CONFIG_OVERRIDE"} <= set(names)
+        shown = help_text(model, "``python -m x``: a service.")
+        assert shown.startswith("``python -m x``: a service.")
+        assert all(f"`{name}`" in shown for name in names)
+    assert "LING_GRPC_ADDRESS" not in {v.name for v in variables(RobotAdapterSettings)}
+    top_p = next(v for v in variables(LearnerSettings) if v.name == "LING_LEARNER_TOP_P")
+    assert (top_p.default, top_p.allowed) == ("5", "an integer, 0 to 20")
+
+
+def test_the_docs_tables_are_those_of_the_models() -> None:
+    documented: set[str] = set()
+    for doc in sorted((ROOT / "docs").glob("*.md")):
+        text = doc.read_text(encoding="utf-8")
+        assert render(text) == text, f"{doc.name} is stale: run make settings-docs"
+        documented |= set(models_in(text))
+    wanted = {f"{m.__module__}:{m.__name__}" for m in SERVICES} | {"ling.settings:ServiceSettings"}
+    assert wanted <= documented
+
+
+def test_the_docs_command_rewrites_a_stale_table_and_check_says_so(tmp_path: Path) -> None:
+    doc = tmp_path / "page.md"
+    doc.write_text(
+        "# page\n<!-- settings: translator.config:TranslatorSettings -->\nold\n<!-- /settings -->\n"
+    )
+    assert docs_main(["--check", str(doc)]) == 1
+    assert "old" in doc.read_text()
+    assert docs_main([str(doc)]) == 0
+    assert "`LING_TRANSLATOR_TOP_K`" in doc.read_text() and "old" not in doc.read_text()
+    assert docs_main(["--check", str(doc)]) == 0
+
+
+# --- the Zenoh config: file, overrides, then mode and endpoints ------------------------------
+
+
+def test_without_a_file_the_defaults_are_peer_without_multicast(ling_env: Env) -> None:
+    conf = zenoh_config(BusConfig.from_env())
+    assert get(conf, "mode") == "peer"
+    assert get(conf, "scouting/multicast/enabled") is False
+
+
+def test_overrides_apply_on_the_file_and_mode_and_endpoints_last(
+    ling_env: Env, tmp_path: Path
+) -> None:
+    file = tmp_path / "zenoh.json5"
+    file.write_text(
+        "{ mode: 'router', // a comment, as JSON5 allows\n"
+        "  listen: { endpoints: ['tcp/127.0.0.1:7001'] },\n"
+        "  scouting: { multicast: { enabled: true } } }"
+    )
+    ling_env(LING_ZENOH_CONFIG=str(file))
+    conf = zenoh_config(BusConfig.from_env())
+    assert get(conf, "mode") == "router"  # the file's, not our default
+    assert get(conf, "scouting/multicast/enabled") is True
+    assert get(conf, "listen/endpoints") == ["tcp/127.0.0.1:7001"]
+    ling_env(
+        LING_ZENOH_CONFIG_OVERRIDE=(
+            "listen/endpoints=['tcp/127.0.0.1:7002'] ; scouting/multicast/enabled=false;"
+            "transport/link/tx/lease=20000"
+        )
+    )
+    conf = zenoh_config(BusConfig.from_env())
+    assert get(conf, "mode") == "router"
+    assert get(conf, "listen/endpoints") == ["tcp/127.0.0.1:7002"]
+    assert get(conf, "scouting/multicast/enabled") is False
+    assert get(conf, "transport/link/tx/lease") == 20000
+    ling_env(LING_ZENOH_MODE="client", LING_ZENOH_LISTEN="tcp/127.0.0.1:7003")
+    conf = zenoh_config(BusConfig.from_env())
+    assert get(conf, "mode") == "client"
+    assert get(conf, "listen/endpoints") == ["tcp/127.0.0.1:7003"]
+
+
+def test_a_bus_config_made_in_code_sets_only_what_it_names() -> None:
+    conf = zenoh_config(BusConfig(connect=("tcp/127.0.0.1:7004",)))
+    assert get(conf, "mode") == "peer"
+    assert get(conf, "connect/endpoints") == ["tcp/127.0.0.1:7004"]
