@@ -5,9 +5,9 @@
         up when the answer is SERVING.
     python -m ling.healthcheck alive SERVICE/INSTANCE [--timeout S]
         asks the bus for the liveliness token ling/v1/alive/SERVICE/INSTANCE, for instance
-        robot-adapter/kuri-1: up when it exists. The bus is joined as LING_ZENOH_MODE,
-        LING_ZENOH_LISTEN and LING_ZENOH_CONNECT say (``ling.bus``); in a deployment that is
-        client mode towards the router the instance itself is connected to.
+        robot-adapter/kuri-1: up when it exists. The bus is joined as the services join it
+        (``LING_ZENOH_*``, ``ling.settings.BusConfig``); in a deployment that is client mode
+        towards the router the instance itself is connected to.
 
 Exit status 0 when up; 1 otherwise (down, unreachable, timed out, bad arguments or settings),
 with a one-line reason on stderr. ``--timeout`` (seconds, default 2) bounds the question, not
