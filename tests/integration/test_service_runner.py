@@ -1,4 +1,4 @@
-"""``ling.service.run`` in this process: the order of start and shutdown, and failures to start."""
+"""``ling.service.run`` in the test process: the order of start and shutdown, failures to start."""
 
 from __future__ import annotations
 
@@ -7,17 +7,19 @@ import os
 import signal
 import socket
 import threading
+import time
 from collections.abc import Callable, Iterator
 from typing import ClassVar
 
 import grpc
 import pytest
+import zenoh
 
-from ling.bus import alive_key, open_session
+from ling.bus import alive_key
 from ling.healthcheck import alive, grpc_problem
 from ling.launcher import free_port
 from ling.service import Parts, StartupError, run
-from ling.settings import BusConfig, GrpcServiceSettings, ServiceSettings
+from ling.settings import GrpcServiceSettings, ServiceSettings
 
 Env = Callable[..., None]
 ECHO = "test.Echo"
@@ -53,30 +55,35 @@ def root_logging() -> Iterator[None]:
 
 
 @pytest.fixture
-def bus(ling_env: Env) -> str:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    ling_env(LING_ZENOH_LISTEN=endpoint)
-    return endpoint
+def bus(ling_env: Env, endpoint: str, server_session: zenoh.Session) -> zenoh.Session:
+    """The test's session, listening; the service under test connects to it."""
+    ling_env(LING_ZENOH_CONNECT=endpoint)
+    return server_session
 
 
-def stop_when(ready: Callable[[], bool]) -> threading.Thread:
-    """SIGTERM this process once ``ready()`` holds (polled; gives up after 30 s)."""
+class StopWhen(threading.Thread):
+    """SIGTERM this process once ``ready()`` holds, or after ``deadline_s`` (then ``late``)."""
 
-    def watch() -> None:
-        stopped = threading.Event()
-        for _ in range(300):
-            if ready():
+    def __init__(self, ready: Callable[[], bool], deadline_s: float = 30.0) -> None:
+        super().__init__(daemon=True)
+        self.ready, self.deadline_s, self.late = ready, deadline_s, False
+        self.start()
+
+    def run(self) -> None:
+        deadline = time.monotonic() + self.deadline_s
+        while not self.ready():
+            if time.monotonic() > deadline:
+                self.late = True
                 break
-            stopped.wait(0.1)
         os.kill(os.getpid(), signal.SIGTERM)
 
-    thread = threading.Thread(target=watch, daemon=True)
-    thread.start()
-    return thread
+
+def token_of(service: str) -> str:
+    return alive_key(service, f"{socket.gethostname()}-{os.getpid()}")
 
 
 def test_shutdown_says_not_serving_then_stops_grpc_then_closes_parts_in_reverse(
-    ling_env: Env, bus: str
+    ling_env: Env, bus: zenoh.Session
 ) -> None:
     address = f"127.0.0.1:{free_port()}"
     ling_env(LING_GRPC_ADDRESS=address)
@@ -91,37 +98,26 @@ def test_shutdown_says_not_serving_then_stops_grpc_then_closes_parts_in_reverse(
         parts.on_stop(lambda: seen.append(("stop hook", said())))
         parts.serve(ECHO, add_echo, echo)
 
-    watcher_bus = BusConfig(connect=(bus,))
-
-    def up() -> bool:
-        with open_session(watcher_bus) as session:
-            token = alive(session, alive_key("echo", f"{socket.gethostname()}-{os.getpid()}"))
-        return token and said() == "SERVING"
-
-    thread = stop_when(up)
+    watcher = StopWhen(lambda: alive(bus, token_of("echo"), 0.5) and said() == "SERVING")
     assert run(EchoSettings, build, "echo", argv=[]) == 0
-    thread.join()
+    watcher.join()
+    assert not watcher.late, "the service did not come up"
     assert [event for event, _ in seen] == ["stop hook", "second part closed", "first part closed"]
     assert seen[0][1] == f"{address} says {ECHO} is NOT_SERVING"
     assert "UNAVAILABLE" in seen[1][1] and "UNAVAILABLE" in seen[2][1]
 
 
-def test_a_service_without_grpc_runs_and_cannot_serve(ling_env: Env, bus: str) -> None:
+def test_a_service_without_grpc_runs_and_cannot_serve(ling_env: Env, bus: zenoh.Session) -> None:
     closed: list[str] = []
 
     def build(parts: Parts[QuietSettings]) -> None:
         parts.on_close(lambda: closed.append("part"))
 
-    watcher_bus = BusConfig(connect=(bus,))
-
-    def up() -> bool:
-        with open_session(watcher_bus) as session:
-            return alive(session, alive_key("quiet", f"{socket.gethostname()}-{os.getpid()}"))
-
-    thread = stop_when(up)
+    watcher = StopWhen(lambda: alive(bus, token_of("quiet"), 0.5))
     assert run(QuietSettings, build, "quiet", argv=[]) == 0
-    thread.join()
-    assert closed == ["part"]
+    watcher.join()
+    assert not watcher.late and closed == ["part"]
+    assert not alive(bus, token_of("quiet"), 0.5), "the token outlived the service"
 
     def serving(parts: Parts[QuietSettings]) -> None:
         parts.on_close(lambda: closed.append("opened before"))
@@ -132,7 +128,7 @@ def test_a_service_without_grpc_runs_and_cannot_serve(ling_env: Env, bus: str) -
 
 
 def test_a_failure_to_start_is_one_line_and_closes_what_was_opened(
-    ling_env: Env, bus: str, capsys: pytest.CaptureFixture[str]
+    ling_env: Env, bus: zenoh.Session, capsys: pytest.CaptureFixture[str]
 ) -> None:
     closed: list[str] = []
 
