@@ -173,3 +173,19 @@ def test_help_and_bad_settings_end_before_anything_starts(
         "echo: bad configuration: LING_GRPC_ADDRESS='nowhere': must be host:port "
         "(allowed: host:port)\n"
     )
+
+
+def test_a_bus_endpoint_in_use_is_one_line_without_zenoh_source_locations(
+    ling_env: Env, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def build(parts: Parts[QuietSettings]) -> None:
+        raise AssertionError("no session, no parts")
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        ling_env(LING_ZENOH_LISTEN=f"tcp/127.0.0.1:{taken.getsockname()[1]}")
+        assert run(QuietSettings, build, "quiet", argv=[]) == 1
+    err = capsys.readouterr().err
+    assert "cannot start: " in err and "Address already in use" in err
+    assert err.count("\n") == 1 and ".rs:" not in err

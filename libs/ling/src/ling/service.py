@@ -27,7 +27,14 @@ from grpc_reflection.v1alpha import reflection
 
 from ling.bus import alive_key, open_session
 from ling.logs import setup_logging
-from ling.settings import GrpcServiceSettings, ServiceSettings, SettingsError, help_text, load
+from ling.settings import (
+    GrpcServiceSettings,
+    ServiceSettings,
+    SettingsError,
+    help_text,
+    load,
+    zenoh_reason,
+)
 
 log = logging.getLogger(__name__)
 S = TypeVar("S", bound=ServiceSettings)
@@ -90,13 +97,13 @@ class Parts(Generic[S]):
         self.session = session
         self._stack = stack
         self._server = server
-        self.stop_hooks: list[Callable[[], object]] = []
+        self._stop_hooks: list[Callable[[], object]] = []
 
     def on_close(self, close: Callable[[], object]) -> None:
         self._stack.callback(close)
 
     def on_stop(self, hook: Callable[[], object]) -> None:
-        self.stop_hooks.append(hook)
+        self._stop_hooks.append(hook)
 
     def serve(self, name: str, add: Callable[[T, grpc.Server], None], servicer: T) -> None:
         """Serve ``servicer`` as the gRPC service ``name`` (its full name, for health)."""
@@ -172,7 +179,8 @@ def _serve(
             log.info("stopped while starting")
             return 0
         except Exception as exc:  # one line for the operator; the traceback in DEBUG
-            log.error("cannot start: %s", " ".join(str(exc).split()) or type(exc).__name__)
+            reason = zenoh_reason(exc) if isinstance(exc, zenoh.ZError) else str(exc)
+            log.error("cannot start: %s", " ".join(reason.split()) or type(exc).__name__)
             log.debug("the failure to start", exc_info=True)
             return 1
         stop.wait()
@@ -180,6 +188,6 @@ def _serve(
         if server is not None:
             server.health.enter_graceful_shutdown()
         token.undeclare()
-        for hook in parts.stop_hooks:
+        for hook in parts._stop_hooks:
             hook()
     return 0

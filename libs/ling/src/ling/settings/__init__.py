@@ -39,9 +39,9 @@ def _endpoints(value: object) -> object:
     return value
 
 
-def _zenoh_reason(exc: zenoh.ZError) -> str:
-    """Zenoh's message without the Rust source location it ends with."""
-    reason = re.sub(r" at \S+\.rs:\d+\.?$", "", str(exc)).strip()
+def zenoh_reason(exc: zenoh.ZError) -> str:
+    """Zenoh's message without the Rust source locations it carries."""
+    reason = re.sub(r" at \S+\.rs:\d+\.?", "", str(exc)).strip()
     return re.sub(r'^Str\("(.*)"\)$', r"\1", reason)
 
 
@@ -60,7 +60,7 @@ def parse_overrides(text: str) -> tuple[tuple[str, str], ...]:
         try:
             probe.insert_json5(key, value)
         except zenoh.ZError as exc:
-            raise ValueError(f"{key}={value}: {_zenoh_reason(exc)}") from None
+            raise ValueError(f"{key}={value}: {zenoh_reason(exc)}") from None
     return tuple(pairs)
 
 
@@ -103,7 +103,7 @@ class BusConfig(BaseModel):
             try:
                 zenoh.Config.from_file(path)
             except zenoh.ZError as exc:
-                raise ValueError(f"not a Zenoh config file: {_zenoh_reason(exc)}") from None
+                raise ValueError(f"not a Zenoh config file: {zenoh_reason(exc)}") from None
         return path
 
     @field_validator("config_override", mode="before")
