@@ -7,16 +7,15 @@ from typing import ClassVar
 
 from pydantic import Field
 
-from ling.settings import REDIS_SCHEMES, Address, GrpcServiceSettings, RedisUrl, allowed
+from ling.settings import Address, GrpcServiceSettings, RedisUrl, allowed
 
 
 class KnowledgeSettings(GrpcServiceSettings):
     SERVICE: ClassVar[str] = "knowledge"
 
-    redis_url: RedisUrl | None = Field(
+    redis_url: RedisUrl = Field(
         default=None,
         description="the Redis backend; SQLite when unset",
-        json_schema_extra=allowed(f"a URL starting {', '.join(REDIS_SCHEMES)}"),
     )
     # Braces would break the hash tag that keeps all keys in one Cluster slot.
     knowledge_redis_prefix: str = Field(

@@ -8,7 +8,7 @@ from typing import ClassVar
 
 from pydantic import Field
 
-from ling.settings import REDIS_SCHEMES, Address, GrpcServiceSettings, Identifier, RedisUrl, allowed
+from ling.settings import Address, GrpcServiceSettings, Identifier, RedisUrl
 
 
 @dataclass(frozen=True)
@@ -33,10 +33,9 @@ class LearnerSettings(GrpcServiceSettings):
     knowledge_address: Address = Field(
         default="127.0.0.1:50052", description="gRPC address of the knowledge store"
     )
-    redis_url: RedisUrl | None = Field(
+    redis_url: RedisUrl = Field(
         default=None,
         description="session checkpoints in Redis; SQLite when unset",
-        json_schema_extra=allowed(f"a URL starting {', '.join(REDIS_SCHEMES)}"),
     )
     learner_redis_prefix: str = Field(
         default="ling:learner", description="prefix of the learner's Redis keys"
@@ -48,7 +47,6 @@ class LearnerSettings(GrpcServiceSettings):
     fleet: Identifier = Field(
         default="home",
         description="fleet of the robots this learner teaches",
-        json_schema_extra=allowed("an id: no / * $ ? #"),
     )
     learner_step_seconds: float = Field(
         default=1.0, ge=0, le=60, description="pause after each action when a task asks for 0"

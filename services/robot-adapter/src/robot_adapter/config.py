@@ -21,7 +21,6 @@ class RobotAdapterSettings(ServiceSettings):
     robot_id: Identifier = Field(
         default="kuri-1",
         description="the robot's id",
-        json_schema_extra=allowed("an id: no / * $ ? #"),
     )
     environment: Annotated[Environment, PlainValidator(_environment), NoDecode] = Field(
         default="living_room",  # validated into an Environment

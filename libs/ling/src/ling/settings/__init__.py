@@ -179,14 +179,18 @@ class GrpcServiceSettings(ServiceSettings):
     grpc_address: Address = Field(default="127.0.0.1:50051", description="where gRPC listens")
 
 
-def _redis_url(url: str) -> str:
-    if not url.startswith(REDIS_SCHEMES):
+def _redis_url(url: str | None) -> str | None:
+    if url is not None and not url.startswith(REDIS_SCHEMES):
         raise ValueError(f"must start with {', '.join(REDIS_SCHEMES)}")
     return url
 
 
-#: A Redis URL; None (unset) means the service's embedded SQLite store.
-RedisUrl = Annotated[str, AfterValidator(_redis_url)]
+#: A Redis URL, or None (unset): the service's embedded SQLite store.
+RedisUrl = Annotated[
+    str | None,
+    AfterValidator(_redis_url),
+    Field(json_schema_extra=allowed(f"a URL starting {', '.join(REDIS_SCHEMES)}")),
+]
 
 
 def check_id(identifier: str) -> str:
@@ -197,7 +201,9 @@ def check_id(identifier: str) -> str:
 
 
 #: An id of a robot or a fleet.
-Identifier = Annotated[str, AfterValidator(check_id)]
+Identifier = Annotated[
+    str, AfterValidator(check_id), Field(json_schema_extra=allowed("an id: no / * $ ? #"))
+]
 
 
 # --- describing settings ----------------------------------------------------------------------
