@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from ling.bus import PROTOBUF, robot_key
+from ling.bus import PROTOBUF, alive_key, robot_key
+from ling.healthcheck import alive
 from ling.robot_contract import check_robot
 from ling.v1 import common_pb2
 
@@ -94,6 +95,8 @@ def test_json_logs_carry_the_service_and_the_robot(
     )
     try:
         wait_for_reply(client_session, robot_key("kuri-8", "env"), process, log)
+        # Up once its token is there: a signal before that stops the start instead.
+        assert alive(client_session, alive_key("robot-adapter", "kuri-8"), timeout=30)
     finally:
         assert stop_service(process) == 0, log.read_text()
     lines = [json.loads(line) for line in log.read_text().splitlines()]

@@ -91,6 +91,16 @@ def test_a_bad_value_is_named_with_what_is_allowed(
     assert "\n" not in message
 
 
+def test_a_misspelt_bus_variable_is_named_and_other_variables_are_ignored(
+    ling_env: Env,
+) -> None:
+    ling_env(LING_TRAINER="alice", LING_ZENOH_CONECT="tcp/127.0.0.1:7447")
+    with pytest.raises(SettingsError, match="LING_ZENOH_CONECT is not a setting; the bus's are"):
+        load(LearnerSettings)
+    ling_env(LING_ZENOH_CONECT="")
+    assert load(LearnerSettings).zenoh.connect == ()
+
+
 def test_reading_settings_makes_nothing(
     ling_env: Env, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

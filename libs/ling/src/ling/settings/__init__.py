@@ -76,7 +76,7 @@ class BusConfig(BaseModel):
     top of it; then mode, listen and connect, where they are set.
     """
 
-    model_config = ConfigDict(frozen=True)
+    model_config = ConfigDict(frozen=True, extra="forbid")
 
     mode: Literal["peer", "client", "router"] = Field(
         default="peer", description="how the session joins the bus"
@@ -125,7 +125,7 @@ class Settings(BaseSettings):
         env_nested_delimiter="_",
         env_nested_max_split=1,
         env_ignore_empty=True,
-        extra="ignore",
+        extra="forbid",
         frozen=True,
     )
 
@@ -300,6 +300,11 @@ def _describe(model: type[Settings], error: Any) -> str:
     path = loc[:2] if nested else loc[:1]
     name = PREFIX + "_".join(path).upper()
     field = (BusConfig.model_fields if nested else model.model_fields).get(path[-1] if path else "")
+    if error["type"] == "extra_forbidden":  # a misspelt LING_ZENOH_ variable, most likely
+        if not nested:
+            return f"{name} is not a setting"
+        bus = ", ".join(f"{PREFIX}ZENOH_{n.upper()}" for n in BusConfig.model_fields)
+        return f"{name} is not a setting; the bus's are {bus}"
     reason = str(error["msg"]).removeprefix("Value error, ")
     text = f"{name}={error['input']!r}: {reason}"
     if field is not None:
