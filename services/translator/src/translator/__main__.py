@@ -32,7 +32,7 @@ def build(parts: Parts[TranslatorSettings]) -> None:
     checkpoint = settings.translator_checkpoint
     if not checkpoint.exists():
         log.info("no model at %s: training the bootstrap model first", checkpoint)
-        bootstrap(checkpoint, quiet=False)
+        bootstrap(checkpoint, progress=log.info)
     served = ServedModel(Translator.load(checkpoint))
     parts.on_close(served.stop)
     log.info("model version %d loaded from %s", served.version, checkpoint)

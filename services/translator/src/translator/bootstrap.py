@@ -17,27 +17,32 @@ import torch
 
 from translator.corpus import corpus
 from translator.model import parameter_count
-from translator.training import MEMBERS, save, train_ensemble
+from translator.training import MEMBERS, Progress, save, train_ensemble
 
 DEFAULT_CHECKPOINT = Path("var/translator/model.pt")
 EPOCHS = 50
 
 
 def bootstrap(
-    out: Path, epochs: int = EPOCHS, seed: int = 0, quiet: bool = False, members: int = MEMBERS
+    out: Path,
+    epochs: int = EPOCHS,
+    seed: int = 0,
+    progress: Progress | None = print,
+    members: int = MEMBERS,
 ) -> Path:
+    """Train and save; ``progress`` gets a line per epoch and member, and the summary."""
     # One thread: the matrices are small, and a second thread only contends with the rest of
     # the machine (measured: 3 s an epoch alone against 8 s with two threads under load).
     torch.set_num_threads(1)
     pairs = corpus()
     started = time.perf_counter()
     models, source, target = train_ensemble(
-        pairs, members, epochs=epochs, seed=seed, progress=None if quiet else print
+        pairs, members, epochs=epochs, seed=seed, progress=progress
     )
     meta = {"version": 1, "pairs": len(pairs), "epochs": epochs, "seed": seed, "members": members}
     save(out, models, source, target, meta)
-    if not quiet:
-        print(
+    if progress is not None:
+        progress(
             f"trained {members} member(s) on {len(pairs)} pairs, "
             f"{sum(parameter_count(m) for m in models):,} parameters, "
             f"{time.perf_counter() - started:.0f} s; saved {out}"
