@@ -21,7 +21,7 @@ NPM_STAMP := node_modules/.installed
 BUF_MAIN = $(if $(shell git rev-parse --verify --quiet refs/heads/main),branch=main,ref=origin/main)
 BUF_AGAINST ?= .git\#$(BUF_MAIN)
 
-.PHONY: setup lock proto lint type test bench demo model clean
+.PHONY: setup lock proto docs lint type test bench demo model clean
 
 setup: $(STAMP) $(NPM_STAMP) $(PROTO_STAMP)
 
@@ -79,6 +79,13 @@ lint: setup
 
 type: setup
 	$(BIN)/mypy
+
+# The settings tables of the docs, generated from the services' settings models
+# (tests/unit/test_settings.py fails when one is stale).
+# The generated parts of docs/: the API reference and the settings tables (a test fails when
+# either is stale, so edit the protos' comments or the settings models, then run this).
+docs: proto
+	$(BIN)/python -m ling.settings.docs docs/*.md
 
 test: setup
 	$(BIN)/pytest

@@ -25,7 +25,7 @@ from ling_client import ChannelSettings
 from ling_client import KnowledgeClient as KnowledgeSDK
 from ling_client import TranslatorClient as TranslatorSDK
 
-log = logging.getLogger("learner")
+log = logging.getLogger(__name__)
 
 
 class PeerUnavailable(Unavailable):

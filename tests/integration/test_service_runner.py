@@ -1,0 +1,191 @@
+"""``ling.service.run`` in the test process: the order of start and shutdown, failures to start."""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator
+from typing import ClassVar
+
+import grpc
+import pytest
+import zenoh
+
+from ling.bus import alive_key
+from ling.healthcheck import alive, grpc_problem
+from ling.service import Parts, StartupError, run
+from ling.settings import GrpcServiceSettings, ServiceSettings
+from ling_tools.launcher import free_port
+
+Env = Callable[..., None]
+ECHO = "test.Echo"
+
+
+class EchoSettings(GrpcServiceSettings):
+    SERVICE: ClassVar[str] = "echo"
+
+
+class QuietSettings(ServiceSettings):
+    """A service without gRPC, as the robot adapter is."""
+
+    SERVICE: ClassVar[str] = "quiet"
+
+
+def add_echo(servicer: Callable[[bytes, grpc.ServicerContext], bytes], server: grpc.Server) -> None:
+    handler = grpc.unary_unary_rpc_method_handler(servicer)
+    server.add_generic_rpc_handlers((grpc.method_handlers_generic_handler(ECHO, {"Say": handler}),))
+
+
+def echo(request: bytes, context: grpc.ServicerContext) -> bytes:
+    return request
+
+
+@pytest.fixture(autouse=True)
+def root_logging() -> Iterator[None]:
+    """``run`` sets up the root logger; the tests after these keep pytest's."""
+    root = logging.getLogger()
+    handlers, level = list(root.handlers), root.level
+    yield
+    root.handlers[:] = handlers
+    root.setLevel(level)
+
+
+@pytest.fixture
+def bus(ling_env: Env, endpoint: str, server_session: zenoh.Session) -> zenoh.Session:
+    """The test's session, listening; the service under test connects to it."""
+    ling_env(LING_ZENOH_CONNECT=endpoint)
+    return server_session
+
+
+class StopWhen(threading.Thread):
+    """SIGTERM this process once ``ready()`` holds, or after ``deadline_s`` (then ``late``)."""
+
+    def __init__(self, ready: Callable[[], bool], deadline_s: float = 30.0) -> None:
+        super().__init__(daemon=True)
+        self.ready, self.deadline_s, self.late = ready, deadline_s, False
+        self.start()
+
+    def run(self) -> None:
+        deadline = time.monotonic() + self.deadline_s
+        while not self.ready():
+            if time.monotonic() > deadline:
+                self.late = True
+                break
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+def token_of(service: str) -> str:
+    return alive_key(service, f"{socket.gethostname()}-{os.getpid()}")
+
+
+def test_shutdown_says_not_serving_then_stops_grpc_then_closes_parts_in_reverse(
+    ling_env: Env, bus: zenoh.Session
+) -> None:
+    address = f"127.0.0.1:{free_port()}"
+    ling_env(LING_GRPC_ADDRESS=address)
+    seen: list[tuple[str, str]] = []
+
+    def said() -> str:
+        return grpc_problem(address, ECHO, timeout=2.0) or "SERVING"
+
+    def build(parts: Parts[EchoSettings]) -> None:
+        parts.on_close(lambda: seen.append(("first part closed", said())))
+        parts.on_close(lambda: seen.append(("second part closed", said())))
+        parts.on_stop(lambda: seen.append(("stop hook", said())))
+        parts.serve(ECHO, add_echo, echo)
+
+    watcher = StopWhen(lambda: alive(bus, token_of("echo"), 0.5) and said() == "SERVING")
+    assert run(EchoSettings, build, "echo", argv=[]) == 0
+    watcher.join()
+    assert not watcher.late, "the service did not come up"
+    assert [event for event, _ in seen] == ["stop hook", "second part closed", "first part closed"]
+    assert seen[0][1] == f"{address} says {ECHO} is NOT_SERVING"
+    assert "UNAVAILABLE" in seen[1][1] and "UNAVAILABLE" in seen[2][1]
+
+
+def test_a_service_without_grpc_runs_and_cannot_serve(ling_env: Env, bus: zenoh.Session) -> None:
+    closed: list[str] = []
+
+    def build(parts: Parts[QuietSettings]) -> None:
+        parts.on_close(lambda: closed.append("part"))
+
+    watcher = StopWhen(lambda: alive(bus, token_of("quiet"), 0.5))
+    assert run(QuietSettings, build, "quiet", argv=[]) == 0
+    watcher.join()
+    assert not watcher.late and closed == ["part"]
+    assert not alive(bus, token_of("quiet"), 0.5), "the token outlived the service"
+
+    def serving(parts: Parts[QuietSettings]) -> None:
+        parts.on_close(lambda: closed.append("opened before"))
+        parts.serve(ECHO, add_echo, echo)
+
+    assert run(QuietSettings, serving, "quiet", argv=[]) == 1
+    assert closed == ["part", "opened before"]
+
+
+def test_a_failure_to_start_is_one_line_and_closes_what_was_opened(
+    ling_env: Env, bus: zenoh.Session, capsys: pytest.CaptureFixture[str]
+) -> None:
+    closed: list[str] = []
+
+    def build(parts: Parts[EchoSettings]) -> None:
+        parts.on_close(lambda: closed.append("store"))
+        raise StartupError("cannot open the store: connection refused")
+
+    assert run(EchoSettings, build, "echo", argv=[]) == 1
+    assert closed == ["store"]
+    err = capsys.readouterr().err
+    assert "ERROR echo ling.service: cannot start: cannot open the store: connection refused" in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        address = f"127.0.0.1:{taken.getsockname()[1]}"
+        ling_env(LING_GRPC_ADDRESS=address)
+
+        def serving(parts: Parts[EchoSettings]) -> None:
+            parts.on_close(lambda: closed.append("servicer's part"))
+            parts.serve(ECHO, add_echo, echo)
+
+        assert run(EchoSettings, serving, "echo", argv=[]) == 1
+    assert closed == ["store", "servicer's part"]
+    assert f"cannot start: cannot listen on {address}" in capsys.readouterr().err
+
+
+def test_help_and_bad_settings_end_before_anything_starts(
+    ling_env: Env, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def build(parts: Parts[EchoSettings]) -> None:
+        raise AssertionError("nothing may start")
+
+    assert run(EchoSettings, build, "``python -m echo``: echoes.", argv=["--help"]) == 0
+    shown = capsys.readouterr().out
+    assert shown.startswith("``python -m echo``: echoes.") and "`LING_GRPC_ADDRESS`" in shown
+    ling_env(LING_GRPC_ADDRESS="nowhere")
+    assert run(EchoSettings, build, "echo", argv=[]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        "echo: bad configuration: LING_GRPC_ADDRESS='nowhere': must be host:port "
+        "(allowed: host:port)\n"
+    )
+
+
+def test_a_bus_endpoint_in_use_is_one_line_without_zenoh_source_locations(
+    ling_env: Env, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def build(parts: Parts[QuietSettings]) -> None:
+        raise AssertionError("no session, no parts")
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        ling_env(LING_ZENOH_LISTEN=f"tcp/127.0.0.1:{taken.getsockname()[1]}")
+        assert run(QuietSettings, build, "quiet", argv=[]) == 1
+    err = capsys.readouterr().err
+    assert "cannot start: " in err and "Address already in use" in err
+    assert err.count("\n") == 1 and ".rs:" not in err
