@@ -40,6 +40,13 @@ class Flaky:
             context.abort(self.code, f"failure {self.calls}")
         return translator_pb2.ModelInfoResponse(version=7)
 
+    def learn(
+        self, request: translator_pb2.LearnRequest, context: grpc.ServicerContext
+    ) -> translator_pb2.LearnResponse:
+        with self.lock:
+            self.calls += 1
+        context.abort(self.code, f"failure {self.calls}")
+
 
 @pytest.fixture
 def flaky() -> Iterator[tuple[Flaky, str]]:
@@ -49,10 +56,15 @@ def flaky() -> Iterator[tuple[Flaky, str]]:
         request_deserializer=translator_pb2.ModelInfoRequest.FromString,
         response_serializer=translator_pb2.ModelInfoResponse.SerializeToString,
     )
+    learn = grpc.unary_unary_rpc_method_handler(
+        behaviour.learn,
+        request_deserializer=translator_pb2.LearnRequest.FromString,
+        response_serializer=translator_pb2.LearnResponse.SerializeToString,
+    )
     service = translator_pb2.DESCRIPTOR.services_by_name["TranslatorService"].full_name
     server = grpc.server(futures.ThreadPoolExecutor(max_workers=2))
     server.add_generic_rpc_handlers(
-        (grpc.method_handlers_generic_handler(service, {"ModelInfo": handler}),)
+        (grpc.method_handlers_generic_handler(service, {"ModelInfo": handler, "Learn": learn}),)
     )
     port = server.add_insecure_port("127.0.0.1:0")
     server.start()
@@ -80,6 +92,17 @@ def test_retries_stop_after_the_attempts_and_the_caller_sees_the_rpc_error(
         client.model_info()
     assert caught.value.code() == grpc.StatusCode.UNAVAILABLE
     assert behaviour.calls == QUICK.attempts
+
+
+def test_a_call_that_must_not_run_twice_is_not_retried(flaky: tuple[Flaky, str]) -> None:
+    behaviour, address = flaky
+    with (
+        TranslatorClient(address, ChannelSettings(retry=QUICK)) as client,
+        pytest.raises(grpc.RpcError) as caught,
+    ):
+        client.learn([("go to the fridge", "F fridge")])
+    assert caught.value.code() == grpc.StatusCode.UNAVAILABLE
+    assert behaviour.calls == 1  # Learn queues its pairs: a second try would queue them again
 
 
 @pytest.mark.parametrize(

@@ -3,9 +3,12 @@
 Every client of the SDK dials through ``open_channel``, so that deadlines, retries, keepalive
 and credentials are decided once for the fleet:
 
-- retries: a call that ends UNAVAILABLE (the service is starting, restarting or its connection
-  broke) is tried again with exponential backoff, by gRPC itself, from the retry policy in the
-  channel's service config; other codes reach the caller at once, as ``grpc.RpcError``;
+- retries: a call of a method that is safe to repeat (each client names its own: reads, and
+  writes whose second try changes nothing) that ends UNAVAILABLE (the service is starting,
+  restarting or its connection broke) is tried again with exponential backoff, by gRPC itself,
+  from the retry policy in the channel's service config. Calls that must not run twice
+  (StartTask, Feedback, Put, Learn, ...) and other codes reach the caller at once, as
+  ``grpc.RpcError``;
 - keepalive: a long stream (WatchSession, Watch) pings its connection so that a peer that
   vanished is noticed, no more often than a gRPC server accepts by default (every 5 minutes),
   or the server would answer with GOAWAY ``too_many_pings``;
@@ -16,7 +19,9 @@ and credentials are decided once for the fleet:
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import grpc
 
@@ -64,8 +69,9 @@ class ChannelSettings:
     credentials: grpc.ChannelCredentials | None = None  # None: plaintext (insecure)
 
 
-def service_config(retry: Retry) -> str:
-    """The channel's service config (JSON): the retry policy for every method."""
+def service_config(retry: Retry, methods: Sequence[tuple[str, str]]) -> str:
+    """The channel's service config (JSON): the retry policy for ``methods``, each a full
+    service name and a method name."""
     policy = {
         "maxAttempts": retry.attempts,
         "initialBackoff": f"{retry.initial_backoff}s",
@@ -73,21 +79,26 @@ def service_config(retry: Retry) -> str:
         "backoffMultiplier": retry.multiplier,
         "retryableStatusCodes": ["UNAVAILABLE"],
     }
-    return json.dumps({"methodConfig": [{"name": [{}], "retryPolicy": policy}]})
+    names = [{"service": service, "method": method} for service, method in methods]
+    return json.dumps({"methodConfig": [{"name": names, "retryPolicy": policy}]})
 
 
-def open_channel(address: str, settings: ChannelSettings | None = None) -> grpc.Channel:
-    """A channel to ``address`` (host:port) with the fleet's retries, keepalive and
-    credentials."""
+def open_channel(
+    address: str,
+    settings: ChannelSettings | None = None,
+    retryable: Sequence[tuple[str, str]] = (),
+) -> grpc.Channel:
+    """A channel to ``address`` (host:port) with the fleet's keepalive and credentials, and
+    retries for the ``retryable`` (service, method) pairs."""
     settings = settings or ChannelSettings()
     options: list[tuple[str, int | str]] = [
         ("grpc.keepalive_time_ms", int(settings.keepalive.interval * 1000)),
         ("grpc.keepalive_timeout_ms", int(settings.keepalive.timeout * 1000)),
     ]
-    if settings.retry is None:
+    if settings.retry is None or not retryable:
         options.append(("grpc.enable_retries", 0))
     else:
-        options.append(("grpc.service_config", service_config(settings.retry)))
+        options.append(("grpc.service_config", service_config(settings.retry, retryable)))
     if settings.credentials is None:
         return grpc.insecure_channel(address, options=options)
     return grpc.secure_channel(address, settings.credentials, options=options)
@@ -100,10 +111,15 @@ class Client(Closing):
     same connection (grpc.health.v1, reflection).
     """
 
+    #: The service's full name, and the methods that may run twice with the effect of once.
+    SERVICE: ClassVar[str]
+    RETRYABLE: ClassVar[tuple[str, ...]]
+
     def __init__(self, address: str, settings: ChannelSettings | None = None) -> None:
         self.address = address
         self.settings = settings or ChannelSettings()
-        self.channel = open_channel(address, self.settings)
+        retryable = [(self.SERVICE, method) for method in self.RETRYABLE]
+        self.channel = open_channel(address, self.settings, retryable)
 
     def deadline(self, timeout: float | None) -> float:
         """The deadline of one call: the caller's, else the client's default."""

@@ -11,6 +11,15 @@ from ling_client.channel import ChannelSettings, Client
 
 
 class KnowledgeClient(Client):
+    SERVICE = knowledge_pb2.DESCRIPTOR.services_by_name["KnowledgeService"].full_name
+    RETRYABLE = (
+        "Lookup",
+        "List",
+        "Share",
+        "Revoke",
+        "Watch",
+    )
+
     def __init__(self, address: str, settings: ChannelSettings | None = None) -> None:
         super().__init__(address, settings)
         self.stub = knowledge_pb2_grpc.KnowledgeServiceStub(self.channel)

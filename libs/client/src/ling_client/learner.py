@@ -14,6 +14,12 @@ ROBOT_TIMEOUT = 120.0
 
 
 class LearnerClient(Client):
+    SERVICE = learner_pb2.DESCRIPTOR.services_by_name["LearnerService"].full_name
+    RETRYABLE = (
+        "GetSession",
+        "WatchSession",
+    )
+
     def __init__(
         self,
         address: str,

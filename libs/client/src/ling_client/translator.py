@@ -9,6 +9,12 @@ from ling_client.channel import ChannelSettings, Client
 
 
 class TranslatorClient(Client):
+    SERVICE = translator_pb2.DESCRIPTOR.services_by_name["TranslatorService"].full_name
+    RETRYABLE = (
+        "Translate",
+        "ModelInfo",
+    )
+
     def __init__(self, address: str, settings: ChannelSettings | None = None) -> None:
         super().__init__(address, settings)
         self.stub = translator_pb2_grpc.TranslatorServiceStub(self.channel)
