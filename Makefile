@@ -27,9 +27,10 @@ setup: $(STAMP) $(NPM_STAMP) $(PROTO_STAMP)
 
 # Everything third-party comes from the lock, hash-checked (torch is pinned there to the CPU
 # build: any other spec pulls a CUDA one); then this repository's packages, editable, with no
-# dependency resolution of their own; pip check proves the lock satisfies them.
+# dependency resolution of their own; pip check proves the lock satisfies them. The venv is made
+# anew, so that nothing a former lock or package installed stays behind.
 $(STAMP): $(LOCK) $(foreach p,$(PACKAGES),$(p)/pyproject.toml)
-	$(PYTHON) -m venv $(VENV)
+	$(PYTHON) -m venv --clear $(VENV)
 	$(BIN)/pip install --quiet --require-hashes --no-deps -r $(LOCK)
 	$(BIN)/pip install --quiet --no-deps --no-build-isolation $(foreach p,$(PACKAGES),-e $(p))
 	$(BIN)/pip check
@@ -80,10 +81,8 @@ lint: setup
 type: setup
 	$(BIN)/mypy
 
-# The settings tables of the docs, generated from the services' settings models
-# (tests/unit/test_settings.py fails when one is stale).
-# The generated parts of docs/: the API reference and the settings tables (a test fails when
-# either is stale, so edit the protos' comments or the settings models, then run this).
+# The generated parts of docs/: the API reference (from the protos' comments; `make lint` fails
+# when it is stale) and the settings tables (from the settings models; a test fails when one is).
 docs: proto
 	$(BIN)/python -m ling.settings.docs docs/*.md
 

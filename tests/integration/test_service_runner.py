@@ -166,6 +166,8 @@ def test_help_and_bad_settings_end_before_anything_starts(
     assert run(EchoSettings, build, "``python -m echo``: echoes.", argv=["--help"]) == 0
     shown = capsys.readouterr().out
     assert shown.startswith("``python -m echo``: echoes.") and "`LING_GRPC_ADDRESS`" in shown
+    assert run(EchoSettings, build, "echo", argv=["--hlep"]) == 2
+    assert "takes no arguments" in capsys.readouterr().err
     ling_env(LING_GRPC_ADDRESS="nowhere")
     assert run(EchoSettings, build, "echo", argv=[]) == 2
     err = capsys.readouterr().err

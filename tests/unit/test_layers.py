@@ -89,3 +89,14 @@ def test_only_tests_and_benchmarks_import_the_tooling() -> None:
         if TOOLING in imported(path.read_text()):
             found.append(str(path.relative_to(ROOT)))
     assert found == []
+
+
+def test_the_examples_use_the_sdk_and_the_library_only() -> None:
+    """What a user's script can do: no service's internals, no tooling."""
+    examples = ROOT / "examples"
+    found = [
+        f"{path.name} imports {name}"
+        for path in sorted(examples.glob("*.py"))
+        for name in sorted(imported(path.read_text()) & {TOOLING, *SERVICES})
+    ]
+    assert sorted(examples.glob("*.py")) and found == []

@@ -12,7 +12,6 @@ fails the start with the end of its log.
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import socket
@@ -25,8 +24,10 @@ from pathlib import Path
 
 import zenoh
 
-from ling.bus import alive_key, check_id
+from ling.bus import alive_key, open_session
 from ling.healthcheck import Alive, grpc_serving
+from ling.limits import check_id
+from ling.settings import BusConfig
 from ling.waiting import poll
 
 DEFAULT_ZENOH = "tcp/127.0.0.1:7447"
@@ -141,11 +142,7 @@ class FleetPlan:
 
 def router(endpoint: str) -> zenoh.Session:
     """The fleet's Zenoh router, listening on ``endpoint``."""
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps("router"))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("listen/endpoints", json.dumps([endpoint]))
-    return zenoh.open(conf)
+    return open_session(BusConfig(mode="router", listen=(endpoint,)))
 
 
 @dataclass

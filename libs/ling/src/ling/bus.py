@@ -17,9 +17,9 @@ from typing import TypeVar
 import zenoh
 
 from ling.env import Action, Cell, Environment
-from ling.limits import check_id as check_id  # keys hold ids; re-exported
+from ling.limits import check_id
 from ling.robot.v1 import robot_pb2
-from ling.settings import BusConfig as BusConfig
+from ling.settings import BusConfig as BusConfig  # open_session takes one: callers find it here
 from ling.waiting import poll
 
 PREFIX = "ling/v1"

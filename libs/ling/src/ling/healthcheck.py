@@ -24,7 +24,8 @@ from typing import NoReturn
 import grpc
 import zenoh
 
-from ling.bus import BusConfig, alive_key, check_id, open_session
+from ling.bus import BusConfig, alive_key, open_session
+from ling.limits import check_id
 
 DEFAULT_TIMEOUT = 2.0
 

@@ -130,9 +130,16 @@ def run(
     gRPC calls (a stream holds one while it lasts).
     """
     args = sys.argv[1:] if argv is None else argv
-    if args and args[0] in ("-h", "--help"):
+    if list(args) in (["-h"], ["--help"]):
         print(help_text(model, doc))
         return 0
+    if args:  # settings come from the environment only: a stray word is a mistake, say so
+        print(
+            f"{model.SERVICE}: takes no arguments, only -h/--help (settings are LING_* variables),"
+            f" not {' '.join(args)!r}",
+            file=sys.stderr,
+        )
+        return 2
     try:
         settings = load(model)
     except SettingsError as exc:

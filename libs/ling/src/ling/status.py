@@ -1,8 +1,8 @@
 """Domain errors as gRPC statuses: the one mapping, applied by a server interceptor.
 
-Every service's ``GrpcServer`` installs ``ErrorInterceptor``: a handler raises a
-``ling.errors.DomainError`` and the client gets its class's code (``CODES``) with the error's
-message; INVALID_ARGUMENT also carries a ``google.rpc.BadRequest`` naming the field, which
+Every gRPC server that ``ling.service.run`` starts installs ``ErrorInterceptor``: a handler
+raises a ``ling.errors.DomainError`` and the client gets its class's code (``CODES``) with the
+error's message; INVALID_ARGUMENT also carries a ``google.rpc.BadRequest`` naming the field, which
 ``field_violations`` reads back on the client. Any other exception is a bug: the client gets
 INTERNAL with a short message, the log one record with the traceback.
 """

@@ -8,20 +8,22 @@ from typing import ClassVar
 
 from pydantic import Field
 
+from ling.limits import MAX_CANDIDATES, MAX_MATCHES, MAX_STEP_SECONDS
 from ling.settings import Address, GrpcServiceSettings, Identifier, RedisUrl
 
 
 @dataclass(frozen=True)
 class Teaching:
-    """How sessions teach: the numbers of sec. 5.4.3 and the pacing of a robot."""
+    """How sessions teach: the numbers of sec. 5.4.3 and the pacing of a robot (their defaults
+    are the settings')."""
 
-    fleet: str = "home"
-    step_seconds: float = 1.0
-    episode_steps: int = 40
-    top_p: int = 5
-    top_k: int = 3
-    top_q: int = 3
-    robot_timeout: float = 30.0
+    fleet: str
+    step_seconds: float
+    episode_steps: int
+    top_p: int
+    top_k: int
+    top_q: int
+    robot_timeout: float
 
 
 class LearnerSettings(GrpcServiceSettings):
@@ -49,19 +51,28 @@ class LearnerSettings(GrpcServiceSettings):
         description="fleet of the robots this learner teaches",
     )
     learner_step_seconds: float = Field(
-        default=1.0, ge=0, le=60, description="pause after each action when a task asks for 0"
+        default=1.0,
+        ge=0,
+        le=MAX_STEP_SECONDS,
+        description="pause after each action when a task sets no step_pause",
     )
     learner_episode_steps: int = Field(
         default=40, ge=1, le=10_000, description="actions per episode before the robot waits"
     )
     learner_top_p: int = Field(
-        default=5, ge=0, le=20, description="formulas asked of the translator per command (p)"
+        default=5,
+        ge=0,
+        le=MAX_CANDIDATES,
+        description="formulas asked of the translator per command (p)",
     )
     learner_top_k: int = Field(
-        default=3, ge=0, le=50, description="formulas asked of knowledge per command (k)"
+        default=3, ge=0, le=MAX_MATCHES, description="formulas asked of knowledge per command (k)"
     )
     learner_top_q: int = Field(
-        default=3, ge=1, le=20, description="formulas per spoken instruction (q, Alg. 7)"
+        default=3,
+        ge=1,
+        le=MAX_CANDIDATES,
+        description="formulas per spoken instruction (q, Alg. 7)",
     )
     robot_timeout: float = Field(
         default=30.0, ge=0.1, le=3_600, description="seconds to wait for a robot's answer"
