@@ -15,9 +15,8 @@ import redis
 
 from ling.knowledge.v1 import knowledge_pb2
 from ling.learner.v1 import learner_pb2
-from ling.status import field_violations
 from ling.waiting import wait_until
-from ling_client import KnowledgeClient, LearnerClient
+from ling_client import KnowledgeClient, LearnerClient, field_violations
 from ling_tools.demo import Trainer
 from ling_tools.launcher import FleetPlan, Launcher, free_port, router
 

@@ -18,9 +18,8 @@ from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
 
 from ling.bus import CHANGES_KEY, BusConfig, open_session
 from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
-from ling.status import field_violations
 from ling.waiting import poll
-from ling_client import KnowledgeClient
+from ling_client import KnowledgeClient, field_violations
 from ling_tools.launcher import free_port
 
 from .conftest import start_service, stop_service, wait_serving

@@ -12,10 +12,9 @@ import zenoh
 from ling.bus import PROTOBUF
 from ling.gltl.parser import parse
 from ling.knowledge.v1 import knowledge_pb2
-from ling.status import field_violations
 from ling.translator.v1 import translator_pb2
 from ling.waiting import poll, wait_until
-from ling_client import TranslatorClient
+from ling_client import TranslatorClient, field_violations
 from ling_tools.launcher import free_port
 
 from .conftest import start_service, stop_service, wait_serving

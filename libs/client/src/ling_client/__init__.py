@@ -3,9 +3,11 @@
 ``TranslatorClient``, ``LearnerClient`` and ``KnowledgeClient`` speak gRPC through one channel
 factory (``ling_client.channel``: deadlines, retries on UNAVAILABLE, keepalive, credentials);
 their methods take and return the generated ``ling.<service>.v1`` messages and raise
-``grpc.RpcError`` as gRPC does. ``RobotClient`` speaks to one robot adapter over Zenoh.
+``grpc.RpcError`` as gRPC does; ``field_violations`` reads which request fields an
+INVALID_ARGUMENT names. ``RobotClient`` speaks to one robot adapter over Zenoh.
 """
 
+from ling.status import field_violations
 from ling_client.channel import ChannelSettings, Keepalive, Retry, open_channel
 from ling_client.knowledge import KnowledgeClient
 from ling_client.learner import LearnerClient
@@ -22,5 +24,6 @@ __all__ = [
     "RobotRefused",
     "RobotUnreachable",
     "TranslatorClient",
+    "field_violations",
     "open_channel",
 ]

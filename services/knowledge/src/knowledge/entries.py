@@ -18,8 +18,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from ling.errors import InvalidArgument, ResourceExhausted, quote
-from ling.gltl.formula import FormulaError, normal_form
-from ling.gltl.parser import parse
+from ling.gltl.formula import normal_form
+from ling.gltl.parser import parse_field
 from ling.limits import MAX_MATCHES, check_id, check_name, check_range, check_text
 
 #: Hex digits of an id: 128 bits.
@@ -127,10 +127,7 @@ def revision_order(revision: str) -> tuple[int, ...]:
 def canonical_formula(text: str) -> str:
     """The canonical printing of the formula's normal form: "F window & G !oven" and
     "G !oven & F window" are one teaching (``ling.gltl.formula.normal_form``)."""
-    try:
-        return str(normal_form(parse(text)))
-    except FormulaError as exc:
-        raise InvalidArgument("formula", f"does not parse: {exc}") from None
+    return str(normal_form(parse_field(text)))
 
 
 def check_command(command: str) -> str:

@@ -11,8 +11,8 @@ from __future__ import annotations
 import grpc
 
 from ling.errors import InvalidArgument, within
-from ling.gltl.formula import FormulaError, propositions
-from ling.gltl.parser import PROPOSITION, parse
+from ling.gltl.formula import propositions
+from ling.gltl.parser import PROPOSITION, parse_field
 from ling.limits import (
     MAX_EXAMPLES,
     MAX_NAME,
@@ -98,10 +98,7 @@ class TranslatorServicer(translator_pb2_grpc.TranslatorServiceServicer):
         for i, pair in enumerate(request.pairs):
             with within(f"pairs[{i}]"):
                 check_text("text", pair.text)
-                try:
-                    formula = parse(pair.formula)
-                except FormulaError as exc:
-                    raise InvalidArgument("formula", f"does not parse: {exc}") from None
+                formula = parse_field(pair.formula)
             taught.append((pair.text, formula, sorted(propositions(formula))))
         target, queued = self.served.learn(taught)
         return translator_pb2.LearnResponse(target_version=target, queued=queued)

@@ -11,7 +11,7 @@ import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from ling.errors import quote
+from ling.errors import InvalidArgument, quote
 from ling.gltl.formula import (
     FALSE,
     TRUE,
@@ -221,6 +221,15 @@ def parse(text: str, propositions: Iterable[str] | None = None) -> Formula:
     """
     allowed = frozenset(propositions) if propositions is not None else None
     return _InfixParser(text, allowed).parse()
+
+
+def parse_field(text: str, field: str = "formula") -> Formula:
+    """``parse`` for a request's field: a formula that does not parse is an InvalidArgument
+    naming the field, with the parser's reason."""
+    try:
+        return parse(text)
+    except FormulaError as exc:
+        raise InvalidArgument(field, f"does not parse: {exc}") from None
 
 
 def parse_prefix(text: str, propositions: Iterable[str] | None = None) -> Formula:
