@@ -35,6 +35,7 @@ from knowledge.servicer import KnowledgeServicer
 from knowledge.sqlite_store import SqliteStore
 from knowledge.store import Store
 from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
+from ling.status import ErrorInterceptor
 from ling_client import KnowledgeClient
 
 REDIS_URL = "redis://127.0.0.1:6379/0"
@@ -151,7 +152,10 @@ def _batches(keys: Iterator[bytes], size: int = 10_000) -> Iterator[list[bytes]]
 
 
 def grpc_lookup(replica: Replica) -> tuple[Callable[[Query], object], Callable[[], None]]:
-    server = grpc.server(futures.ThreadPoolExecutor(max_workers=4))
+    # As the service's server: its error interceptor wraps every call.
+    server = grpc.server(
+        futures.ThreadPoolExecutor(max_workers=4), interceptors=[ErrorInterceptor()]
+    )
     knowledge_pb2_grpc.add_KnowledgeServiceServicer_to_server(KnowledgeServicer(replica), server)
     port = server.add_insecure_port("127.0.0.1:0")
     server.start()

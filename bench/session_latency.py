@@ -40,6 +40,7 @@ from ling.bus import (
 from ling.env import LIVING_ROOM, Cell
 from ling.learner.v1 import learner_pb2
 from ling.robot.v1 import robot_pb2
+from ling.waiting import wait_until
 from ling_client import LearnerClient
 from ling_tools.launcher import Launcher, Service, free_port, router
 
@@ -131,11 +132,13 @@ def round_trips(session: zenoh.Session, endpoint: str, n: int) -> list[float]:
     try:
         pongs = session.declare_subscriber("bench/pong")
         payload = b"x" * 40  # about an ActionResult's size
-        while True:  # until routed both ways: the first pings may find no route yet
+
+        def routed() -> bool:  # both ways: the first pings may find no route yet
             session.put("bench/ping", payload)
-            time.sleep(0.05)
-            if pongs.handler.try_recv() is not None:
-                break
+            return pongs.handler.try_recv() is not None
+
+        if not wait_until(routed, 30, interval=0.05):
+            raise RuntimeError("the echo process never answered a ping in 30 s")
         while pongs.handler.try_recv() is not None:
             pass
         times = []

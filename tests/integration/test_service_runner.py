@@ -7,7 +7,6 @@ import os
 import signal
 import socket
 import threading
-import time
 from collections.abc import Callable, Iterator
 from typing import ClassVar
 
@@ -19,6 +18,7 @@ from ling.bus import alive_key
 from ling.healthcheck import alive, grpc_problem
 from ling.service import Parts, StartupError, run
 from ling.settings import GrpcServiceSettings, ServiceSettings
+from ling.waiting import wait_until
 from ling_tools.launcher import free_port
 
 Env = Callable[..., None]
@@ -70,11 +70,7 @@ class StopWhen(threading.Thread):
         self.start()
 
     def run(self) -> None:
-        deadline = time.monotonic() + self.deadline_s
-        while not self.ready():
-            if time.monotonic() > deadline:
-                self.late = True
-                break
+        self.late = not wait_until(self.ready, self.deadline_s, interval=0.01)
         os.kill(os.getpid(), signal.SIGTERM)
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from ling.bus import BusConfig, open_session, robot_key, serve_channel
+from ling.bus import BusConfig, ask, open_session, robot_key, serve_channel
 from ling_tools.launcher import free_port
 
 from .conftest import start_service, stop_service, wait_for_reply
@@ -45,14 +45,10 @@ def test_two_sessions_configured_by_files_only_talk(ling_env: Env, tmp_path: Pat
                 query.reply("test/config/echo", b"pong")
 
         serve_channel(queryable.handler, answer, "test/config/echo", logging.getLogger(__name__))
-        replies: list[zenoh.Reply] = []
-        for _ in range(20):  # the route may take a moment after the sessions open
-            replies = [r for r in client.get("test/config/echo", timeout=1.0) if r.ok]
-            if replies:
-                break
+        reply = ask(client, "test/config/echo", timeout=20)  # asks again until routed
         queryable.undeclare()
-    assert replies and replies[0].ok is not None
-    assert replies[0].ok.payload.to_bytes() == b"pong"
+    assert reply is not None and reply.ok is not None
+    assert reply.ok.payload.to_bytes() == b"pong"
 
 
 @pytest.mark.slow
