@@ -15,7 +15,9 @@
 A robot is named by its id; the commands act on its latest session. Where the services are:
 LING_LEARNER_ADDRESS (127.0.0.1:50053), LING_KNOWLEDGE_ADDRESS (127.0.0.1:50052),
 LING_TRANSLATOR_ADDRESS (127.0.0.1:50051), and the bus LING_ZENOH_CONNECT
-(tcp/127.0.0.1:7447, where `ling up` listens). The trainer is LING_TRAINER, else $USER.
+(tcp/127.0.0.1:7447, where `ling up` listens), or a Zenoh config file as the services take it
+(LING_ZENOH_CONFIG). The trainer is LING_TRAINER, else $USER; the fleet LING_FLEET (home). A
+bad value of any of them stops the command with exit status 2.
 """
 
 from __future__ import annotations
@@ -33,11 +35,14 @@ from pathlib import Path
 
 import grpc
 import zenoh
+from pydantic import Field
 
 from ling.bus import PREFIX, BusConfig, action_from_proto, open_session
 from ling.healthcheck import Alive, grpc_problem
 from ling.knowledge.v1 import knowledge_pb2
 from ling.learner.v1 import learner_pb2
+from ling.limits import MAX_NAME
+from ling.settings import Address, Identifier, Settings, SettingsError, load
 from ling_client import KnowledgeClient, LearnerClient, RobotClient, RobotRefused, RobotUnreachable
 from ling_tools import gltl
 from ling_tools.gridview import render
@@ -50,19 +55,35 @@ from ling_tools.launcher import (
     router,
 )
 
-LEARNER = os.environ.get("LING_LEARNER_ADDRESS", "127.0.0.1:50053")
-KNOWLEDGE = os.environ.get("LING_KNOWLEDGE_ADDRESS", "127.0.0.1:50052")
-TRANSLATOR = os.environ.get("LING_TRANSLATOR_ADDRESS", "127.0.0.1:50051")
-TRAINER = os.environ.get("LING_TRAINER") or os.environ.get("USER") or "trainer"
+
+class OperatorSettings(Settings):
+    """What ``ling`` reads: where the services and the bus are, and who the trainer is."""
+
+    learner_address: Address = Field(default="127.0.0.1:50053", description="the learner")
+    knowledge_address: Address = Field(default="127.0.0.1:50052", description="knowledge")
+    translator_address: Address = Field(default="127.0.0.1:50051", description="the translator")
+    trainer: str = Field(
+        default_factory=lambda: os.environ.get("USER") or "trainer",
+        min_length=1,
+        max_length=MAX_NAME,
+        description="who teaches, and whose knowledge is listed (default: $USER)",
+    )
+    fleet: Identifier = Field(default="home", description="the fleet whose knowledge is listed")
+
+
+@functools.cache
+def operator() -> OperatorSettings:
+    """The settings, read once; SettingsError names a bad variable (``main`` exits 2)."""
+    return load(OperatorSettings)
 
 
 def bus() -> BusConfig:
-    config = BusConfig.from_env()
+    config = operator().zenoh
     return config if config.connect or config.listen else BusConfig(connect=(DEFAULT_ZENOH,))
 
 
 def learner() -> LearnerClient:
-    return LearnerClient(LEARNER)
+    return LearnerClient(operator().learner_address)
 
 
 def describe(session: learner_pb2.Session, hypotheses: int = 5) -> str:
@@ -206,7 +227,7 @@ def cmd_knowledge(args: argparse.Namespace) -> int:
     if args.action != "list" and args.id is None:
         print(f"ling knowledge {args.action}: which entry? give its id", file=sys.stderr)
         return 2
-    with KnowledgeClient(KNOWLEDGE) as client:
+    with KnowledgeClient(operator().knowledge_address) as client:
         if args.action == "list":
             for e in client.entries(args.trainer, args.fleet):
                 scope = knowledge_pb2.Scope.Name(e.scope).removeprefix("SCOPE_").lower()
@@ -225,9 +246,9 @@ def cmd_knowledge(args: argparse.Namespace) -> int:
 def cmd_status(args: argparse.Namespace) -> int:
     down = 0
     for name, address in (
-        ("translator", TRANSLATOR),
-        ("knowledge", KNOWLEDGE),
-        ("learner", LEARNER),
+        ("translator", operator().translator_address),
+        ("knowledge", operator().knowledge_address),
+        ("learner", operator().learner_address),
     ):
         problem = grpc_problem(address, timeout=2.0)
         down += problem is not None
@@ -258,7 +279,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 # --- parsing -------------------------------------------------------------------------------
 
 
-def parser() -> argparse.ArgumentParser:
+def parser(settings: OperatorSettings) -> argparse.ArgumentParser:
+    trainer, fleet = settings.trainer, settings.fleet
     top = argparse.ArgumentParser(
         prog="ling", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -288,7 +310,9 @@ def parser() -> argparse.ArgumentParser:
     teach = command("teach", cmd_teach, "start teaching a robot a task")
     teach.add_argument("robot", help="the robot's id, e.g. kuri-1")
     teach.add_argument("command", help='e.g. "go to the window then go to the fridge"')
-    teach.add_argument("--trainer", default=TRAINER, help=f"who teaches (default {TRAINER})")
+    teach.add_argument(
+        "--trainer", default=trainer, help=f"who teaches (default {trainer}: LING_TRAINER)"
+    )
     teach.add_argument("--share", action="store_true", help="share what is learned with the fleet")
     teach.add_argument("--execute", action="store_true", help="execute the best hypothesis")
     teach.add_argument("--praise", action="append", default=[], help='your praise, e.g. "yes!"')
@@ -320,8 +344,12 @@ def parser() -> argparse.ArgumentParser:
     know = command("knowledge", cmd_knowledge, "list, share or revoke learned knowledge")
     know.add_argument("action", choices=("list", "share", "revoke"))
     know.add_argument("id", nargs="?", help="the entry (share, revoke)")
-    know.add_argument("--trainer", default=TRAINER, help=f"whose view (default {TRAINER})")
-    know.add_argument("--fleet", default=os.environ.get("LING_FLEET", "home"))
+    know.add_argument(
+        "--trainer", default=trainer, help=f"whose view (default {trainer}: LING_TRAINER)"
+    )
+    know.add_argument(
+        "--fleet", default=fleet, help=f"whose shared entries (default {fleet}: LING_FLEET)"
+    )
 
     status = command("status", cmd_status, "which services and robots are up")
     status.add_argument("--timeout", type=float, default=3.0, help="seconds to ask (default 3)")
@@ -336,7 +364,12 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    try:
+        settings = operator()
+    except SettingsError as exc:
+        print(f"ling: bad configuration: {exc}", file=sys.stderr)
+        return 2
+    args = parser(settings).parse_args(argv)
     # Ctrl-C is how `up`, `watch` and `demo` stop, even when started from a background job,
     # which starts its children with SIGINT ignored (Python then installs no handler).
     signal.signal(signal.SIGINT, signal.default_int_handler)

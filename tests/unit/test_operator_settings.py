@@ -1,0 +1,49 @@
+"""The `ling` command's settings: typed like the services', read once, a bad one is exit 2."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+
+import pytest
+
+from ling_tools import cli
+
+
+@pytest.fixture(autouse=True)
+def fresh(monkeypatch: pytest.MonkeyPatch) -> Iterator[pytest.MonkeyPatch]:
+    """No LING_ variable of the caller's shell, and settings read anew."""
+    for name in [n for n in os.environ if n.startswith("LING_")]:
+        monkeypatch.delenv(name)
+    cli.operator.cache_clear()
+    yield monkeypatch
+    cli.operator.cache_clear()
+
+
+def test_defaults_are_the_local_fleet_and_the_user(fresh: pytest.MonkeyPatch) -> None:
+    fresh.setenv("USER", "dana")
+    settings = cli.operator()
+    assert (settings.learner_address, settings.trainer, settings.fleet) == (
+        "127.0.0.1:50053",
+        "dana",
+        "home",
+    )
+
+
+def test_the_variables_override_and_reach_the_commands(fresh: pytest.MonkeyPatch) -> None:
+    fresh.setenv("LING_TRAINER", "alice")
+    fresh.setenv("LING_FLEET", "lab")
+    args = cli.parser(cli.operator()).parse_args(["knowledge", "list"])
+    assert (args.trainer, args.fleet) == ("alice", "lab")
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [("LING_LEARNER_ADDRESS", "nowhere"), ("LING_FLEET", "a/b"), ("LING_ZENOH_CONECT", "x")],
+)
+def test_a_bad_setting_stops_the_command_naming_it(
+    fresh: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], name: str, value: str
+) -> None:
+    fresh.setenv(name, value)
+    assert cli.main(["status"]) == 2
+    assert name in capsys.readouterr().err
