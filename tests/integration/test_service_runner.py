@@ -13,11 +13,12 @@ from typing import ClassVar
 import grpc
 import pytest
 import zenoh
+from pydantic import Field
 
 from ling.bus import alive_key
 from ling.healthcheck import alive, grpc_problem
 from ling.service import Parts, StartupError, run
-from ling.settings import GrpcServiceSettings, ServiceSettings
+from ling.settings import Address, GrpcServiceSettings, ServiceSettings
 from ling.waiting import wait_until
 from ling_tools.launcher import free_port
 
@@ -27,6 +28,8 @@ ECHO = "test.Echo"
 
 class EchoSettings(GrpcServiceSettings):
     SERVICE: ClassVar[str] = "echo"
+
+    grpc_address: Address = Field(default="127.0.0.1:0", description="where gRPC listens")
 
 
 class QuietSettings(ServiceSettings):

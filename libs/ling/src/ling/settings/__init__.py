@@ -179,7 +179,8 @@ Address = Annotated[str, AfterValidator(_address), Field(json_schema_extra=allow
 class GrpcServiceSettings(ServiceSettings):
     """A service that serves gRPC (with health and reflection) besides joining the bus."""
 
-    grpc_address: Address = Field(default="127.0.0.1:50051", description="where gRPC listens")
+    #: Each service sets its own default port; a subclass without one needs LING_GRPC_ADDRESS.
+    grpc_address: Address = Field(description="where gRPC listens")
 
 
 def _redis_url(url: str | None) -> str | None:
