@@ -20,17 +20,26 @@ The expected cells come from the grid model of the environment the robot itself 
 
 from __future__ import annotations
 
+import logging
 import queue
-import threading
 from dataclasses import dataclass, field
 from typing import Any, cast
 
 import zenoh
 
-from ling.bus import PROTOBUF, action_to_proto, ask, environment_from_proto, robot_key
+from ling.bus import (
+    PROTOBUF,
+    action_to_proto,
+    ask,
+    environment_from_proto,
+    robot_key,
+    serve_channel,
+)
 from ling.env import Action, Cell, Environment
 from ling.robot.v1 import robot_pb2
 from ling.waiting import poll
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -42,18 +51,14 @@ class _Feed:
     messages: queue.Queue[object] = field(default_factory=queue.Queue)
 
     def __post_init__(self) -> None:
-        threading.Thread(target=self._read, daemon=True).start()
+        where = str(self.subscriber.key_expr)
+        serve_channel(self.subscriber.handler, self._on_sample, where, log)
 
-    def _read(self) -> None:
-        while True:
-            try:
-                sample = self.subscriber.handler.recv()
-            except zenoh.ZError:
-                return
-            try:
-                self.messages.put(self.kind.FromString(sample.payload.to_bytes()))
-            except Exception as exc:  # a malformed message is itself a violation
-                self.messages.put(exc)
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        try:
+            self.messages.put(self.kind.FromString(sample.payload.to_bytes()))
+        except Exception as exc:  # a malformed message is itself a violation
+            self.messages.put(exc)
 
     def next(self, timeout: float) -> object | None:
         try:
