@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import logging
 import os
 import signal
 import socket
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import ClassVar
 
 import grpc
@@ -47,14 +46,7 @@ def echo(request: bytes, context: grpc.ServicerContext) -> bytes:
     return request
 
 
-@pytest.fixture(autouse=True)
-def root_logging() -> Iterator[None]:
-    """``run`` sets up the root logger; the tests after these keep pytest's."""
-    root = logging.getLogger()
-    handlers, level = list(root.handlers), root.level
-    yield
-    root.handlers[:] = handlers
-    root.setLevel(level)
+pytestmark = pytest.mark.usefixtures("keep_root_logging")
 
 
 @pytest.fixture

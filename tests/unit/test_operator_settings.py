@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import pytest
 
 from ling_tools import cli
 
 
-@pytest.fixture(autouse=True)
-def fresh(monkeypatch: pytest.MonkeyPatch) -> Iterator[pytest.MonkeyPatch]:
+@pytest.fixture
+def fresh(
+    ling_env: Callable[..., None], monkeypatch: pytest.MonkeyPatch
+) -> Iterator[pytest.MonkeyPatch]:
     """No LING_ variable of the caller's shell, and settings read anew."""
-    for name in [n for n in os.environ if n.startswith("LING_")]:
-        monkeypatch.delenv(name)
     cli.operator.cache_clear()
     yield monkeypatch
     cli.operator.cache_clear()
