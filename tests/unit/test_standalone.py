@@ -11,6 +11,9 @@ from translator.corpus import data_dir
 ROOT = Path(__file__).resolve().parents[2]
 #: docs/name.md, as code, configuration and other pages cite a page of the docs.
 DOC_PAGE = re.compile(r"\bdocs/[a-z0-9_-]+\.md\b")
+#: Places outside the repository that it once read; spelt in parts, so that this file does not
+#: name them itself.
+OUTSIDE = ("../" + "shared", "DESIGN" + ".md")
 
 
 def tracked_text_files() -> dict[Path, str]:
@@ -31,8 +34,7 @@ def test_nothing_names_a_place_outside_the_repository() -> None:
     outside = [
         f"{path.relative_to(ROOT)}: {word}"
         for path, text in tracked_text_files().items()
-        if path.name != "test_standalone.py"
-        for word in ("../shared", "DESIGN.md")
+        for word in OUTSIDE
         if word in text
     ]
     assert not outside
