@@ -8,12 +8,12 @@ from __future__ import annotations
 import argparse
 
 from ling.knowledge.v1 import knowledge_pb2
-from ling_client import KnowledgeClient
+from ling_client import KnowledgeClient, addresses
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--knowledge", default="127.0.0.1:50052", help="host:port")
+    parser.add_argument("--knowledge", default=addresses.KNOWLEDGE, help="host:port")
     parser.add_argument("--trainer", default="ann")
     parser.add_argument("--fleet", default="home")
     args = parser.parse_args()

@@ -11,14 +11,14 @@ from datetime import timedelta
 import grpc
 
 from ling.learner.v1 import learner_pb2
-from ling_client import LearnerClient
+from ling_client import LearnerClient, addresses
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("robot", help="the robot's id")
     parser.add_argument("command", help="the task, in words")
-    parser.add_argument("--learner", default="127.0.0.1:50053", help="host:port")
+    parser.add_argument("--learner", default=addresses.LEARNER, help="host:port")
     parser.add_argument("--steps", type=int, default=3, help="steps to watch and praise")
     args = parser.parse_args()
 

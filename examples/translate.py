@@ -8,13 +8,13 @@ from __future__ import annotations
 import argparse
 
 from ling.translator.v1 import translator_pb2
-from ling_client import TranslatorClient
+from ling_client import TranslatorClient, addresses
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("command", help="what a trainer would say")
-    parser.add_argument("--translator", default="127.0.0.1:50051", help="host:port")
+    parser.add_argument("--translator", default=addresses.TRANSLATOR, help="host:port")
     parser.add_argument("--propositions", default="window,fridge,oven,table,charger")
     parser.add_argument("-k", type=int, default=3, help="how many formulas")
     args = parser.parse_args()

@@ -13,8 +13,8 @@
     ling gltl solve|hypotheses|demo the GLTL core alone: policies, first hypotheses, examples
 
 A robot is named by its id; the commands act on its latest session. Where the services are:
-LING_LEARNER_ADDRESS (127.0.0.1:50053), LING_KNOWLEDGE_ADDRESS (127.0.0.1:50052),
-LING_TRANSLATOR_ADDRESS (127.0.0.1:50051), and the bus LING_ZENOH_CONNECT
+LING_LEARNER_ADDRESS, LING_KNOWLEDGE_ADDRESS and LING_TRANSLATOR_ADDRESS (by default the ports
+of `ling up` on 127.0.0.1: 50053, 50052, 50051), and the bus LING_ZENOH_CONNECT
 (tcp/127.0.0.1:7447, where `ling up` listens), or a Zenoh config file as the services take it
 (LING_ZENOH_CONFIG). The trainer is LING_TRAINER, else $USER; the fleet LING_FLEET (home). A
 bad value of any of them stops the command with exit status 2.
@@ -43,7 +43,14 @@ from ling.knowledge.v1 import knowledge_pb2
 from ling.learner.v1 import learner_pb2
 from ling.limits import MAX_NAME
 from ling.settings import Address, Identifier, Settings, SettingsError, load
-from ling_client import KnowledgeClient, LearnerClient, RobotClient, RobotRefused, RobotUnreachable
+from ling_client import (
+    KnowledgeClient,
+    LearnerClient,
+    RobotClient,
+    RobotRefused,
+    RobotUnreachable,
+    addresses,
+)
 from ling_tools import gltl
 from ling_tools.gridview import render
 from ling_tools.launcher import (
@@ -59,9 +66,9 @@ from ling_tools.launcher import (
 class OperatorSettings(Settings):
     """What ``ling`` reads: where the services and the bus are, and who the trainer is."""
 
-    learner_address: Address = Field(default="127.0.0.1:50053", description="the learner")
-    knowledge_address: Address = Field(default="127.0.0.1:50052", description="knowledge")
-    translator_address: Address = Field(default="127.0.0.1:50051", description="the translator")
+    learner_address: Address = Field(default=addresses.LEARNER, description="the learner")
+    knowledge_address: Address = Field(default=addresses.KNOWLEDGE, description="knowledge")
+    translator_address: Address = Field(default=addresses.TRANSLATOR, description="the translator")
     trainer: str = Field(
         default_factory=lambda: os.environ.get("USER") or "trainer",
         min_length=1,
@@ -303,7 +310,7 @@ def parser(settings: OperatorSettings) -> argparse.ArgumentParser:
         "--ports",
         type=lambda text: [int(p) for p in text.split(",")],
         default=[DEFAULT_PORTS[name] for name in ("translator", "knowledge", "learner")],
-        help="gRPC ports of translator, knowledge and learner (default 50051,50052,50053)",
+        help="gRPC ports of translator, knowledge and learner (default %(default)s)",
     )
     up.add_argument("--timeout", type=float, default=600, help="seconds per service to start")
 

@@ -29,9 +29,10 @@ from ling.healthcheck import Alive, grpc_serving
 from ling.limits import check_id
 from ling.settings import BusConfig
 from ling.waiting import poll
+from ling_client import addresses
 
 DEFAULT_ZENOH = "tcp/127.0.0.1:7447"
-DEFAULT_PORTS = {"translator": 50051, "knowledge": 50052, "learner": 50053}
+DEFAULT_PORTS = addresses.PORTS
 # Where the launcher puts state unless the environment says otherwise (as for a container).
 OVERRIDABLE = ("LING_TRANSLATOR_CHECKPOINT", "LING_KNOWLEDGE_DB", "LING_LEARNER_DB")
 

@@ -8,6 +8,7 @@ from typing import ClassVar
 from pydantic import Field
 
 from ling.settings import Address, GrpcServiceSettings, RedisUrl, allowed
+from ling_client import addresses
 
 
 class KnowledgeSettings(GrpcServiceSettings):
@@ -28,4 +29,4 @@ class KnowledgeSettings(GrpcServiceSettings):
         default=Path("var/knowledge/knowledge.db"),
         description="the SQLite file without LING_REDIS_URL (its folder is made on opening)",
     )
-    grpc_address: Address = Field(default="127.0.0.1:50052", description="where gRPC listens")
+    grpc_address: Address = Field(default=addresses.KNOWLEDGE, description="where gRPC listens")

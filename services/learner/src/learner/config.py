@@ -10,6 +10,7 @@ from pydantic import Field
 
 from ling.limits import MAX_CANDIDATES, MAX_MATCHES, MAX_STEP_SECONDS
 from ling.settings import Address, GrpcServiceSettings, Identifier, RedisUrl
+from ling_client import addresses
 
 
 @dataclass(frozen=True)
@@ -30,10 +31,10 @@ class LearnerSettings(GrpcServiceSettings):
     SERVICE: ClassVar[str] = "learner"
 
     translator_address: Address = Field(
-        default="127.0.0.1:50051", description="gRPC address of the translator"
+        default=addresses.TRANSLATOR, description="gRPC address of the translator"
     )
     knowledge_address: Address = Field(
-        default="127.0.0.1:50052", description="gRPC address of the knowledge store"
+        default=addresses.KNOWLEDGE, description="gRPC address of the knowledge store"
     )
     redis_url: RedisUrl = Field(
         default=None,
@@ -77,7 +78,7 @@ class LearnerSettings(GrpcServiceSettings):
     robot_timeout: float = Field(
         default=30.0, ge=0.1, le=3_600, description="seconds to wait for a robot's answer"
     )
-    grpc_address: Address = Field(default="127.0.0.1:50053", description="where gRPC listens")
+    grpc_address: Address = Field(default=addresses.LEARNER, description="where gRPC listens")
 
     @property
     def teaching(self) -> Teaching:

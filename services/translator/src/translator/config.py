@@ -9,6 +9,7 @@ from pydantic import Field
 
 from ling.limits import MAX_CANDIDATES
 from ling.settings import Address, GrpcServiceSettings
+from ling_client import addresses
 
 
 class TranslatorSettings(GrpcServiceSettings):
@@ -21,4 +22,4 @@ class TranslatorSettings(GrpcServiceSettings):
     translator_top_k: int = Field(
         default=5, ge=1, le=MAX_CANDIDATES, description="candidates when a request asks for 0"
     )
-    grpc_address: Address = Field(default="127.0.0.1:50051", description="where gRPC listens")
+    grpc_address: Address = Field(default=addresses.TRANSLATOR, description="where gRPC listens")
