@@ -52,6 +52,10 @@ class NotFound(DomainError):
     """What the request names does not exist (a session, an entry, a robot)."""
 
 
+class Unauthenticated(DomainError):
+    """The call carries no credential the service accepts (no token, an expired one)."""
+
+
 class PermissionDenied(DomainError):
     """The caller may not do this to what it names (another trainer's entry)."""
 

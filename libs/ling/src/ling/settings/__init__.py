@@ -25,6 +25,7 @@ from pydantic_settings import SettingsError as SourceError
 
 from ling.errors import InvalidArgument
 from ling.limits import ID_FORBIDDEN, MAX_NAME, check_id
+from ling.security import pki, tokens
 
 PREFIX = "LING_"
 REDIS_SCHEMES = ("redis://", "rediss://", "unix://")
@@ -140,10 +141,28 @@ def _upper(value: object) -> object:
 
 
 class ServiceSettings(Settings):
-    """The base of a service's settings: its name, logging and the bus."""
+    """The base of a service's settings: its name, logging, its credentials and the bus."""
 
     #: The service's name: in logs, its liveliness token and its messages.
     SERVICE: ClassVar[str] = "service"
+
+    insecure: bool = Field(
+        default=False,
+        description="DEVELOPMENT ONLY: plaintext gRPC and Zenoh, and no caller is authenticated",
+    )
+    pki_dir: Path = Field(
+        default=pki.DEFAULT_DIR,
+        description="folder of the fleet's CA and certificates (ling certs init makes one)",
+    )
+    tls_ca: Path | None = Field(
+        default=None, description="the CA that every peer's certificate must be signed by"
+    )
+    tls_cert: Path | None = Field(
+        default=None, description="this process's certificate; unset: <pki_dir>/<identity>.crt"
+    )
+    tls_key: Path | None = Field(
+        default=None, description="its private key; unset: <pki_dir>/<identity>.key"
+    )
 
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL"] = Field(
         default="INFO", description="logging level"
@@ -164,6 +183,21 @@ class ServiceSettings(Settings):
         """Fields every log line of the process carries besides ``service``."""
         return {}
 
+    @property
+    def identity(self) -> str:
+        """The common name of this process's certificate: the name access control knows."""
+        return self.SERVICE
+
+    @property
+    def credentials(self) -> pki.Credentials | None:
+        """The CA, certificate and key this process uses; None when it runs insecure."""
+        if self.insecure:
+            return None
+        found = pki.credentials(self.pki_dir, self.identity)
+        return pki.Credentials(
+            self.tls_ca or found.ca, self.tls_cert or found.cert, self.tls_key or found.key
+        )
+
 
 def _address(address: str) -> str:
     host, _, port = address.rpartition(":")
@@ -181,6 +215,18 @@ class GrpcServiceSettings(ServiceSettings):
 
     #: Each service sets its own default port; a subclass without one needs LING_GRPC_ADDRESS.
     grpc_address: Address = Field(description="where gRPC listens")
+    grpc_reflection: bool = Field(
+        default=False, description="serve gRPC reflection (lists every method to any caller)"
+    )
+    token_public_key: Path | None = Field(
+        default=None,
+        description="the fleet's key that trainers' tokens are checked with; unset: "
+        "<pki_dir>/token.pub",
+    )
+
+    @property
+    def token_key(self) -> Path:
+        return self.token_public_key or self.pki_dir / tokens.PUBLIC_KEY
 
 
 def _redis_url(url: str | None) -> str | None:
