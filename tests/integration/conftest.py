@@ -13,6 +13,7 @@ import zenoh
 
 from ling.bus import BusConfig, open_session
 from ling.healthcheck import grpc_problem
+from ling.security import pki
 from ling.waiting import poll
 from ling_tools.launcher import free_port
 
@@ -80,11 +81,16 @@ def wait_serving(
     def serving(_: float) -> bool | None:
         nonlocal problem
         alive(process, log)
-        problem = grpc_problem(address, service, timeout=1.0)
+        problem = grpc_problem(address, service, timeout=1.0, credentials=operator())
         return True if problem is None else None
 
     if poll(serving, deadline_s) is None:
         pytest.fail(f"not serving within {deadline_s} s ({problem}):\n{log.read_text()}")
+
+
+def operator() -> pki.Credentials:
+    """The test operator's credentials, from the run's PKI (tests/conftest.py)."""
+    return pki.credentials(Path(os.environ["LING_PKI_DIR"]), "operator")
 
 
 def alive(process: subprocess.Popen[bytes], log: Path) -> None:

@@ -6,7 +6,7 @@ import queue
 import subprocess
 import sys
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,7 +19,7 @@ from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
 from ling.bus import CHANGES_KEY, BusConfig, open_session
 from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
 from ling.waiting import poll
-from ling_client import KnowledgeClient, field_violations
+from ling_client import ChannelSettings, KnowledgeClient, field_violations
 from ling_tools.launcher import free_port
 
 from .conftest import start_service, stop_service, wait_serving
@@ -42,7 +42,9 @@ class Service:
 
 @pytest.fixture(scope="module", params=["sqlite", "redis"])
 def service(
-    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+    request: pytest.FixtureRequest,
+    tmp_path_factory: pytest.TempPathFactory,
+    channel: Callable[..., ChannelSettings],
 ) -> Iterator[Service]:
     """One service process per backend, joined to a Zenoh session of the test's own."""
     folder = tmp_path_factory.mktemp(f"knowledge-{request.param}")
@@ -64,10 +66,15 @@ def service(
         log = folder / "knowledge.log"
         process = start_service(
             "knowledge",
-            {"LING_GRPC_ADDRESS": address, "LING_ZENOH_CONNECT": endpoint, **backend},
+            {
+                "LING_GRPC_ADDRESS": address,
+                "LING_ZENOH_CONNECT": endpoint,
+                "LING_GRPC_REFLECTION": "true",
+                **backend,
+            },
             log,
         )
-        client = KnowledgeClient(address)
+        client = KnowledgeClient(address, channel(identity="learner"))  # acts for any trainer
         try:
             wait_serving(address, process, log, SERVICE, deadline_s=30)
             yield Service(client.stub, client.channel, session, published, log)
@@ -273,7 +280,7 @@ def test_watch_and_the_bus_see_every_change(service: Service) -> None:
     assert alive and alive[0].ok is not None
 
 
-def test_health_and_reflection(service: Service) -> None:
+def test_health_and_reflection_when_enabled(service: Service) -> None:
     health = health_pb2_grpc.HealthStub(service.channel)
     assert (
         health.Check(health_pb2.HealthCheckRequest(service=SERVICE)).status

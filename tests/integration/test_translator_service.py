@@ -2,19 +2,20 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import grpc
 import pytest
 import zenoh
+from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
 
 from ling.bus import PROTOBUF
 from ling.gltl.parser import parse
 from ling.knowledge.v1 import knowledge_pb2
 from ling.translator.v1 import translator_pb2
 from ling.waiting import poll, wait_until
-from ling_client import TranslatorClient, field_violations
+from ling_client import ChannelSettings, TranslatorClient, field_violations
 from ling_tools.launcher import free_port
 
 from .conftest import start_service, stop_service, wait_serving
@@ -24,7 +25,11 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture
 def service(
-    tiny_model: Path, endpoint: str, client_session: zenoh.Session, tmp_path: Path
+    tiny_model: Path,
+    endpoint: str,
+    client_session: zenoh.Session,
+    tmp_path: Path,
+    channel: Callable[..., ChannelSettings],
 ) -> Iterator[tuple[TranslatorClient, Path]]:
     address = f"127.0.0.1:{free_port()}"
     log = tmp_path / "translator.log"
@@ -37,7 +42,7 @@ def service(
         },
         log,
     )
-    client = TranslatorClient(address)
+    client = TranslatorClient(address, channel(identity="learner"))  # may Learn
     wait_serving(address, process, log)
     try:
         yield client, log
@@ -139,3 +144,14 @@ def test_zenoh_queryable(
         )
     )
     assert bad[0].err is not None and "empty" in bad[0].err.payload.to_string()
+
+
+def test_reflection_is_off_unless_enabled(service: tuple[TranslatorClient, Path]) -> None:
+    client, _ = service
+    reflection = reflection_pb2_grpc.ServerReflectionStub(client.channel)
+    replies = reflection.ServerReflectionInfo(
+        iter([reflection_pb2.ServerReflectionRequest(list_services="")])
+    )
+    with pytest.raises(grpc.RpcError) as caught:
+        next(replies)
+    assert caught.value.code() == grpc.StatusCode.UNIMPLEMENTED

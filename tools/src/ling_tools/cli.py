@@ -16,8 +16,14 @@ A robot is named by its id; the commands act on its latest session. Where the se
 LING_LEARNER_ADDRESS, LING_KNOWLEDGE_ADDRESS and LING_TRANSLATOR_ADDRESS (by default the ports
 of `ling up` on 127.0.0.1: 50053, 50052, 50051), and the bus LING_ZENOH_CONNECT
 (tcp/127.0.0.1:7447, where `ling up` listens), or a Zenoh config file as the services take it
-(LING_ZENOH_CONFIG). The trainer is LING_TRAINER, else $USER; the fleet LING_FLEET (home). A
+(LING_ZENOH_CONFIG). Calls go over mutual TLS with this machine's certificate (``operator`` in
+LING_PKI_DIR, var/pki by default, or LING_TLS_CA/CERT/KEY) as the trainer of LING_TOKEN (or
+LING_TOKEN_FILE): the trainer and fleet are the token's. Only on a fleet run with
+LING_INSECURE=true is the trainer LING_TRAINER, else $USER, and the fleet LING_FLEET (home). A
 bad value of any of them stops the command with exit status 2.
+
+    ling certs init|issue|rotate|list   the fleet's development CA and certificates
+    ling token issue TRAINER        a trainer's token, signed with the fleet's key
 """
 
 from __future__ import annotations
@@ -42,8 +48,9 @@ from ling.healthcheck import Alive, grpc_problem
 from ling.knowledge.v1 import knowledge_pb2
 from ling.learner.v1 import learner_pb2
 from ling.limits import MAX_NAME
-from ling.settings import Address, Identifier, Settings, SettingsError, load
+from ling.settings import Address, Identifier, SecureSettings, SettingsError, load
 from ling_client import (
+    ChannelSettings,
     KnowledgeClient,
     LearnerClient,
     RobotClient,
@@ -51,11 +58,12 @@ from ling_client import (
     RobotUnreachable,
     addresses,
 )
-from ling_tools import gltl
+from ling_tools import certs, gltl
 from ling_tools.gridview import render
 from ling_tools.launcher import (
     DEFAULT_PORTS,
     DEFAULT_ZENOH,
+    OPERATOR,
     FleetPlan,
     Launcher,
     LaunchError,
@@ -63,19 +71,59 @@ from ling_tools.launcher import (
 )
 
 
-class OperatorSettings(Settings):
-    """What ``ling`` reads: where the services and the bus are, and who the trainer is."""
+class OperatorSettings(SecureSettings):
+    """What ``ling`` reads: where the services and the bus are, its credentials, and whose
+    token it calls with."""
 
     learner_address: Address = Field(default=addresses.LEARNER, description="the learner")
     knowledge_address: Address = Field(default=addresses.KNOWLEDGE, description="knowledge")
     translator_address: Address = Field(default=addresses.TRANSLATOR, description="the translator")
-    trainer: str = Field(
-        default_factory=lambda: os.environ.get("USER") or "trainer",
+    token: str | None = Field(
+        default=None, description="the trainer's token (ling token issue); the trainer it names"
+    )
+    token_file: Path | None = Field(default=None, description="a file holding the token")
+    trainer: str | None = Field(
+        default=None,
         min_length=1,
         max_length=MAX_NAME,
-        description="who teaches, and whose knowledge is listed (default: $USER)",
+        description="with a token: another trainer, for an admin acting for them; insecure "
+        "fleet: who teaches (default $USER)",
     )
-    fleet: Identifier = Field(default="home", description="the fleet whose knowledge is listed")
+    fleet: Identifier | None = Field(
+        default=None,
+        description="with a token: the token's fleet; insecure fleet: the fleet (default home)",
+    )
+
+    @property
+    def identity(self) -> str:
+        return OPERATOR
+
+    def bearer(self) -> str | None:
+        """The token the calls carry; None on an insecure fleet, SettingsError if none is set."""
+        if self.insecure:
+            return None
+        if self.token is not None:
+            return self.token
+        if self.token_file is None:
+            raise SettingsError(
+                "a trainer's call needs a token: set LING_TOKEN or LING_TOKEN_FILE "
+                "(`ling token issue NAME` on the machine that holds the fleet's key)"
+            )
+        try:
+            return self.token_file.read_text().strip()
+        except OSError as exc:
+            raise SettingsError(f"LING_TOKEN_FILE={self.token_file}: {exc.strerror}") from None
+
+    def acting(self) -> tuple[str, str]:
+        """The trainer and fleet requests name: empty (the token's) unless set; an insecure
+        fleet's defaults otherwise."""
+        if not self.insecure:
+            return self.trainer or "", self.fleet or ""
+        return self.trainer or os.environ.get("USER") or "trainer", self.fleet or "home"
+
+    def channel(self) -> ChannelSettings:
+        """How ``ling`` calls a service: mutual TLS as this machine, as the token's trainer."""
+        return ChannelSettings.secured(self.credentials, self.bearer())
 
 
 @functools.cache
@@ -90,7 +138,7 @@ def bus() -> BusConfig:
 
 
 def learner() -> LearnerClient:
-    return LearnerClient(operator().learner_address)
+    return LearnerClient(operator().learner_address, operator().channel())
 
 
 def describe(session: learner_pb2.Session, hypotheses: int = 5) -> str:
@@ -123,17 +171,28 @@ def cmd_up(args: argparse.Namespace) -> int:
         robots=tuple(args.robots.split(",")),
         environment=args.environment,
         body=args.body,
+        insecure=args.insecure or operator().insecure,
     )
     logs = Path(args.var) / "logs"
     stop = threading.Event()
+    issued = plan.prepare()
+    if plan.insecure:
+        print("INSECURE: plaintext gRPC and Zenoh, and nobody is authenticated", flush=True)
+    elif issued:
+        print(f"development certificates made in {plan.pki_dir}: {', '.join(issued)}")
     with router(plan.zenoh) as session:
-        launcher = Launcher(logs, session)
+        launcher = Launcher(logs, session, plan.credentials())
         try:
             for service in plan.services():
                 print(f"starting {service.name} (log: {logs / service.log_name})", flush=True)
                 launcher.start(service, timeout=args.timeout, progress=print)
             print(f"every service is up; the bus is {plan.zenoh}. Ctrl-C stops them all.")
             first = plan.robots[0]
+            if not plan.insecure:
+                print(
+                    f"as a trainer: export LING_PKI_DIR={plan.pki_dir} "
+                    f'LING_TOKEN="$(ling token issue $USER)"'
+                )
             print(f'try: ling teach {first} "go to the window" && ling watch {first}')
             try:
                 stop.wait()
@@ -234,7 +293,7 @@ def cmd_knowledge(args: argparse.Namespace) -> int:
     if args.action != "list" and args.id is None:
         print(f"ling knowledge {args.action}: which entry? give its id", file=sys.stderr)
         return 2
-    with KnowledgeClient(operator().knowledge_address) as client:
+    with KnowledgeClient(operator().knowledge_address, operator().channel()) as client:
         if args.action == "list":
             for e in client.entries(args.trainer, args.fleet):
                 scope = knowledge_pb2.Scope.Name(e.scope).removeprefix("SCOPE_").lower()
@@ -257,7 +316,7 @@ def cmd_status(args: argparse.Namespace) -> int:
         ("knowledge", operator().knowledge_address),
         ("learner", operator().learner_address),
     ):
-        problem = grpc_problem(address, timeout=2.0)
+        problem = grpc_problem(address, timeout=2.0, credentials=operator().credentials)
         down += problem is not None
         print(f"{name:12} {address:22} {'up' if problem is None else 'DOWN: ' + problem}")
     with open_session(bus()) as session:
@@ -287,7 +346,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def parser(settings: OperatorSettings) -> argparse.ArgumentParser:
-    trainer, fleet = settings.trainer, settings.fleet
+    trainer, fleet = settings.acting()
     top = argparse.ArgumentParser(
         prog="ling", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -313,12 +372,19 @@ def parser(settings: OperatorSettings) -> argparse.ArgumentParser:
         help="gRPC ports of translator, knowledge and learner (default %(default)s)",
     )
     up.add_argument("--timeout", type=float, default=600, help="seconds per service to start")
+    up.add_argument(
+        "--insecure",
+        action="store_true",
+        help="DEVELOPMENT ONLY: plaintext, nobody authenticated (also LING_INSECURE=true)",
+    )
 
     teach = command("teach", cmd_teach, "start teaching a robot a task")
     teach.add_argument("robot", help="the robot's id, e.g. kuri-1")
     teach.add_argument("command", help='e.g. "go to the window then go to the fridge"')
     teach.add_argument(
-        "--trainer", default=trainer, help=f"who teaches (default {trainer}: LING_TRAINER)"
+        "--trainer",
+        default=trainer,
+        help=f"who teaches (default {trainer or 'the token'}'s: LING_TRAINER)",
     )
     teach.add_argument("--share", action="store_true", help="share what is learned with the fleet")
     teach.add_argument("--execute", action="store_true", help="execute the best hypothesis")
@@ -352,10 +418,14 @@ def parser(settings: OperatorSettings) -> argparse.ArgumentParser:
     know.add_argument("action", choices=("list", "share", "revoke"))
     know.add_argument("id", nargs="?", help="the entry (share, revoke)")
     know.add_argument(
-        "--trainer", default=trainer, help=f"whose view (default {trainer}: LING_TRAINER)"
+        "--trainer",
+        default=trainer,
+        help=f"whose view (default {trainer or 'the token'}'s: LING_TRAINER)",
     )
     know.add_argument(
-        "--fleet", default=fleet, help=f"whose shared entries (default {fleet}: LING_FLEET)"
+        "--fleet",
+        default=fleet,
+        help=f"whose shared entries (default {fleet or 'the token'}'s: LING_FLEET)",
     )
 
     status = command("status", cmd_status, "which services and robots are up")
@@ -367,6 +437,12 @@ def parser(settings: OperatorSettings) -> argparse.ArgumentParser:
     demo.add_argument("--body", choices=("pybullet", "grid"), default="pybullet")
 
     gltl.add_commands(command("gltl", gltl.run, gltl.DESCRIPTION))
+    certs.add_commands(
+        command(
+            "certs", lambda a: certs.run_certs(a, settings.pki_dir), "the fleet's certificates"
+        ),
+        command("token", lambda a: certs.run_token(a, settings.pki_dir), "a trainer's token"),
+    )
     return top
 
 
@@ -382,6 +458,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return int(args.run(args))
+    except SettingsError as exc:
+        print(f"ling {args.command_name}: {exc}", file=sys.stderr)
+        return 2
     except grpc.RpcError as exc:
         code = exc.code() if isinstance(exc, grpc.Call) else None
         details = exc.details() if isinstance(exc, grpc.Call) else str(exc)

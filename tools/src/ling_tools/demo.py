@@ -276,14 +276,14 @@ def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
         },
     )
     print(__doc__.split("\n\n")[0] if __doc__ else "", "\n")
+    plan.prepare()
     with router(plan.zenoh) as bus:
-        launcher = Launcher(state / "logs", bus)
+        launcher = Launcher(state / "logs", bus, plan.credentials())
         try:
             for service in plan.services():
                 print(f"starting {service.name}", flush=True)
                 launcher.start(service, timeout=900, progress=lambda line: print("  " + line))
-            with LearnerClient(plan.address("learner")) as client:
-                return _teach(client, state, seed)
+            return _teach(plan, state, seed)
         except LaunchError as exc:
             print(f"demo: {exc}")
             return 1
@@ -292,9 +292,18 @@ def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
             print("stopped: " + ", ".join(f"{n} ({c})" for n, c in codes.items()))
 
 
-def _teach(client: LearnerClient, state: Path, seed: int) -> int:
+def _teach(plan: FleetPlan, state: Path, seed: int) -> int:
+    """Ann teaches kuri-1, then bob tells kuri-2; each calls as themself (their own token)."""
+    with (
+        LearnerClient(plan.address("learner"), plan.channel("ann")) as as_ann,
+        LearnerClient(plan.address("learner"), plan.channel("bob")) as as_bob,
+    ):
+        return _rounds(as_ann, as_bob, state, seed)
+
+
+def _rounds(as_ann: LearnerClient, as_bob: LearnerClient, state: Path, seed: int) -> int:
     began = time.monotonic()
-    ann = Trainer(client, "ann", seed)
+    ann = Trainer(as_ann, "ann", seed)
     results: list[tuple[str, RoundResult]] = []
     print("\n== kuri-1 learns the four missions of sec. 5.5, round by round ==")
     for mission, rounds in MISSIONS:
@@ -302,7 +311,7 @@ def _teach(client: LearnerClient, state: Path, seed: int) -> int:
         for command, target in rounds:
             results.append((mission, ann.teach("kuri-1", command, target, True, True)))
     print("\n== kuri-2 is told a mission by bob, and gets no feedback ==")
-    bob = Trainer(client, "bob", seed + 1)
+    bob = Trainer(as_bob, "bob", seed + 1)
     mission, rounds = MISSIONS[0]
     shared = bob.teach("kuri-2", mission, rounds[-1][1], share=False, training=False)
     print("\n== summary ==")

@@ -2,7 +2,9 @@
 the end-to-end tests).
 
 The launcher holds the Zenoh router itself (a Python session in router mode: no zenohd needed,
-docs/design.md, Conventions); services join it as peers. Each process gets the same environment
+docs/design.md, Conventions); services join it as peers. The fleet runs secure unless the plan
+says insecure: ``prepare`` makes a development CA, a certificate per identity and the token key
+in ``<var>/pki`` on first run (docs/security.md). Each process gets the same environment
 variables a container would (docs/deploy.md), its output in ``<logs>/<name>.log``. A service
 counts as up when its gRPC health says SERVING, or, for a robot, when the liveliness
 subscriber declared before it started hears its token; a process that exits while starting
@@ -27,11 +29,15 @@ import zenoh
 from ling.bus import alive_key, open_session
 from ling.healthcheck import Alive, grpc_serving
 from ling.limits import check_id
+from ling.security import pki, tokens
 from ling.settings import BusConfig
 from ling.waiting import poll
-from ling_client import addresses
+from ling_client import ChannelSettings, addresses
 
 DEFAULT_ZENOH = "tcp/127.0.0.1:7447"
+SERVICES = ("translator", "knowledge", "learner")
+ROUTER = "router"
+OPERATOR = "operator"  # the identity of this machine's `ling`, the launcher and the demo
 DEFAULT_PORTS = addresses.PORTS
 # Where the launcher puts state unless the environment says otherwise (as for a container).
 OVERRIDABLE = ("LING_TRANSLATOR_CHECKPOINT", "LING_KNOWLEDGE_DB", "LING_LEARNER_DB")
@@ -65,15 +71,53 @@ class FleetPlan:
     environment: str = "living_room"
     body: str = "pybullet"
     extra: Mapping[str, Mapping[str, str]] = field(default_factory=dict)  # per module
+    insecure: bool = False  # plaintext and unauthenticated: an explicit choice, never a default
+    fleet: str = "home"
 
     def address(self, service: str) -> str:
         return f"127.0.0.1:{self.ports[service]}"
+
+    @property
+    def pki_dir(self) -> Path:
+        return (self.var / "pki").resolve()
+
+    def identities(self) -> list[str]:
+        """Every certificate the fleet needs: services, robots, the router, the operator."""
+        robots = [f"robot-adapter/{robot}" for robot in self.robots]
+        return [*SERVICES, *robots, ROUTER, OPERATOR]
+
+    def prepare(self) -> list[str]:
+        """The development CA, certificates and token key, made where missing (first run);
+        the names issued now. Nothing when insecure."""
+        if self.insecure:
+            return []
+        issued = pki.ensure(self.pki_dir, self.identities())
+        tokens.ensure_signing_key(self.pki_dir)
+        return issued
+
+    def token(self, trainer: str, admin: bool = False) -> str:
+        """A token for ``trainer`` of the plan's fleet, signed with the development key."""
+        role = "admin" if admin else "trainer"
+        return tokens.issue_token(self.pki_dir / tokens.PRIVATE_KEY, trainer, self.fleet, role)
+
+    def credentials(self) -> pki.Credentials | None:
+        """The operator's credentials (the launcher's and the demo's calls); None if insecure."""
+        return None if self.insecure else pki.credentials(self.pki_dir, OPERATOR)
+
+    def channel(self, trainer: str | None = None) -> ChannelSettings:
+        """How the operator calls the services: as ``trainer`` when given."""
+        token = self.token(trainer) if trainer is not None and not self.insecure else None
+        return ChannelSettings.secured(self.credentials(), token)
 
     def services(self) -> list[Service]:
         """In start order: the stores and the translator, the robots, then the learner."""
         for robot in self.robots:
             check_id(robot)
         bus = {"LING_ZENOH_MODE": "peer", "LING_ZENOH_CONNECT": self.zenoh}
+        if self.insecure:
+            bus["LING_INSECURE"] = "true"
+        else:
+            bus["LING_PKI_DIR"] = str(self.pki_dir)
 
         def env(module: str, own: Mapping[str, str]) -> dict[str, str]:
             given = {k: os.environ[k] for k in OVERRIDABLE if k in own and k in os.environ}
@@ -133,6 +177,7 @@ class FleetPlan:
                         "LING_TRANSLATOR_ADDRESS": self.address("translator"),
                         "LING_KNOWLEDGE_ADDRESS": self.address("knowledge"),
                         "LING_LEARNER_DB": str(var / "learner" / "sessions.db"),
+                        "LING_FLEET": self.fleet,
                     },
                 ),
                 grpc=self.address("learner"),
@@ -154,10 +199,13 @@ class _Running:
 
 
 class Launcher:
-    def __init__(self, logs: Path, session: zenoh.Session) -> None:
+    def __init__(
+        self, logs: Path, session: zenoh.Session, credentials: pki.Credentials | None = None
+    ) -> None:
         logs.mkdir(parents=True, exist_ok=True)
         self.logs = logs
         self.session = session
+        self.credentials = credentials  # shown to the services' health checks
         self.running: list[_Running] = []
 
     def start(
@@ -200,7 +248,9 @@ class Launcher:
                 if heard is not None:
                     serving = heard.wait(0.1)
                 else:
-                    serving = service.grpc is None or grpc_serving(service.grpc, timeout=0.5)
+                    serving = service.grpc is None or grpc_serving(
+                        service.grpc, timeout=0.5, credentials=self.credentials
+                    )
                 return True if serving else None
 
             if poll(up, timeout) is None:

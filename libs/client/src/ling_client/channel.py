@@ -12,8 +12,9 @@ and credentials are decided once for the fleet:
 - keepalive: a long stream (WatchSession, Watch) pings its connection so that a peer that
   vanished is noticed, no more often than a gRPC server accepts by default (every 5 minutes),
   or the server would answer with GOAWAY ``too_many_pings``;
-- credentials: None dials in plaintext; any ``grpc.ChannelCredentials`` (TLS, mTLS) dials a
-  secure channel instead.
+- credentials: the fleet's services accept only mutual TLS (``ChannelSettings.secured``: a
+  process's certificate, and a trainer's token for a trainer's calls); None dials in plaintext,
+  which only a fleet that runs with LING_INSECURE accepts.
 """
 
 from __future__ import annotations
@@ -21,10 +22,12 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import grpc
 
+from ling.security.pki import Credentials
+from ling.security.transport import channel_credentials
 from ling_client.closing import Closing
 
 DEFAULT_TIMEOUT = 10.0
@@ -67,6 +70,16 @@ class ChannelSettings:
     retry: Retry | None = field(default_factory=Retry)  # None: no retries
     keepalive: Keepalive = field(default_factory=Keepalive)
     credentials: grpc.ChannelCredentials | None = None  # None: plaintext (insecure)
+
+    @classmethod
+    def secured(
+        cls, credentials: Credentials | None, token: str | None = None, **given: Any
+    ) -> ChannelSettings:
+        """Mutual TLS with a process's ``credentials`` (a service's: calls as the service), and
+        calls as the trainer of ``token`` when given; None: plaintext, for an insecure fleet."""
+        if credentials is None:
+            return cls(**given)
+        return cls(credentials=channel_credentials(credentials, token), **given)
 
 
 def service_config(retry: Retry, methods: Sequence[tuple[str, str]]) -> str:

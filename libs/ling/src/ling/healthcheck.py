@@ -2,7 +2,9 @@
 
     python -m ling.healthcheck grpc ADDRESS [SERVICE] [--timeout S]
         asks grpc.health.v1 at ADDRESS (host:port) about SERVICE ("" = the whole server):
-        up when the answer is SERVING.
+        up when the answer is SERVING. It shows the certificate of LING_PROBE_IDENTITY
+        (default operator; in a service's container, the service's own) from LING_PKI_DIR, or
+        LING_TLS_CA/CERT/KEY; plaintext with LING_INSECURE=true.
     python -m ling.healthcheck alive SERVICE/INSTANCE [--timeout S]
         listens on the bus for the liveliness token ling/v1/alive/SERVICE/INSTANCE, for
         instance robot-adapter/kuri-1: up when it is heard. The bus is joined as the services
@@ -23,19 +25,36 @@ from typing import NoReturn
 
 import grpc
 import zenoh
+from pydantic import Field
 
 from ling.bus import BusConfig, alive_key, open_session
 from ling.limits import check_id
+from ling.security.pki import Credentials
+from ling.security.transport import channel_credentials
+from ling.settings import SecureSettings, load
 
 DEFAULT_TIMEOUT = 2.0
 
 
-def grpc_problem(address: str, service: str = "", timeout: float = DEFAULT_TIMEOUT) -> str | None:
-    """None when grpc.health.v1 at ``address`` says ``service`` is SERVING, else why not."""
+def _channel(address: str, credentials: Credentials | None) -> grpc.Channel:
+    # A health check talks to the service directly, never through an HTTP proxy of the host.
+    options = [("grpc.enable_http_proxy", 0)]
+    if credentials is None:
+        return grpc.insecure_channel(address, options=options)
+    return grpc.secure_channel(address, channel_credentials(credentials), options=options)
+
+
+def grpc_problem(
+    address: str,
+    service: str = "",
+    timeout: float = DEFAULT_TIMEOUT,
+    credentials: Credentials | None = None,
+) -> str | None:
+    """None when grpc.health.v1 at ``address`` says ``service`` is SERVING, else why not;
+    over mutual TLS with ``credentials`` (any fleet certificate may ask), else plaintext."""
     from grpc_health.v1 import health_pb2, health_pb2_grpc
 
-    # A health check talks to the service directly, never through an HTTP proxy of the host.
-    with grpc.insecure_channel(address, options=[("grpc.enable_http_proxy", 0)]) as channel:
+    with _channel(address, credentials) as channel:
         try:
             response = health_pb2_grpc.HealthStub(channel).Check(
                 health_pb2.HealthCheckRequest(service=service), timeout=timeout
@@ -53,9 +72,27 @@ def grpc_problem(address: str, service: str = "", timeout: float = DEFAULT_TIMEO
     return f"{address} says {service or 'the server'} is {status}"
 
 
-def grpc_serving(address: str, service: str = "", timeout: float = DEFAULT_TIMEOUT) -> bool:
+def grpc_serving(
+    address: str,
+    service: str = "",
+    timeout: float = DEFAULT_TIMEOUT,
+    credentials: Credentials | None = None,
+) -> bool:
     """Whether grpc.health.v1 at ``address`` says ``service`` ("" = the server) is SERVING."""
-    return grpc_problem(address, service, timeout) is None
+    return grpc_problem(address, service, timeout, credentials) is None
+
+
+class ProbeSettings(SecureSettings):
+    """The credentials of a health check: those of the identity it is run as."""
+
+    probe_identity: str = Field(
+        default="operator",
+        description="whose certificate a health check shows: the service's own in its container",
+    )
+
+    @property
+    def identity(self) -> str:
+        return self.probe_identity
 
 
 class Alive:
@@ -141,10 +178,11 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "grpc":
-            problem = grpc_problem(args.address, args.service, args.timeout)
+            credentials = load(ProbeSettings).credentials
+            problem = grpc_problem(args.address, args.service, args.timeout, credentials)
         else:
             problem = _alive_problem(args.instance, args.timeout)
-    except (ValueError, zenoh.ZError) as exc:
+    except (ValueError, zenoh.ZError, OSError) as exc:
         problem = str(exc)
     if problem is None:
         return 0

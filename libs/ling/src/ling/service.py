@@ -1,8 +1,9 @@
 """``run``: what every service's ``__main__`` does, one way.
 
 settings (``--help``; exit 2 on a bad value) -> logging -> the Zenoh session -> the service's
-parts (its ``build``) -> the gRPC server with health and reflection, for a service whose settings
-have a gRPC address -> the liveliness token -> SIGINT or SIGTERM -> ordered shutdown: NOT_SERVING
+parts (its ``build``) -> the gRPC server (mutual TLS and authenticated callers unless
+LING_INSECURE; health, and reflection when enabled), for a service whose settings have a gRPC
+address -> the liveliness token -> SIGINT or SIGTERM -> ordered shutdown: NOT_SERVING
 and the token first, the service's stop hooks, the gRPC server with its grace, the parts in the
 reverse order of creation, the session. A failure to start (an address in use, a store out of
 reach) is logged on one line and exits 1, after closing what was opened.
@@ -17,6 +18,7 @@ import threading
 from collections.abc import Callable, Sequence
 from concurrent import futures
 from contextlib import ExitStack
+from pathlib import Path
 from types import FrameType
 from typing import Generic, TypeVar
 
@@ -27,6 +29,9 @@ from grpc_reflection.v1alpha import reflection
 
 from ling.bus import alive_key, open_session
 from ling.logs import setup_logging
+from ling.security.pki import Credentials
+from ling.security.tokens import TokenVerifier
+from ling.security.transport import Authenticator, server_credentials
 from ling.settings import (
     GrpcServiceSettings,
     ServiceSettings,
@@ -52,14 +57,21 @@ class _Stopped(Exception):
 
 
 class _GrpcServer:
-    """A gRPC server with grpc.health.v1 and reflection for the services added to it."""
+    """A gRPC server with grpc.health.v1 (and reflection, when enabled) for the services added
+    to it; mutual TLS and authenticated callers unless the settings say insecure."""
 
-    def __init__(self, address: str, workers: int) -> None:
-        self.address = address
+    def __init__(self, settings: GrpcServiceSettings, workers: int) -> None:
+        self.address = settings.grpc_address
+        self.reflection = settings.grpc_reflection
+        self.credentials = settings.credentials
+        authenticate = None
+        if self.credentials is not None:
+            self.credentials = readable(self.credentials)
+            authenticate = Authenticator(TokenVerifier(readable_key(settings.token_key)))
         # Without SO_REUSEPORT a second process on the same port fails instead of sharing it.
         self.server = grpc.server(
             futures.ThreadPoolExecutor(max_workers=workers),
-            interceptors=[ErrorInterceptor()],
+            interceptors=[ErrorInterceptor(authenticate)],
             options=[("grpc.so_reuseport", 0)],
         )
         self.health = health.HealthServicer()
@@ -68,10 +80,16 @@ class _GrpcServer:
 
     def start(self) -> None:
         """Bind and serve, SERVING for the server and every service; OSError if it cannot bind."""
-        names = (*self.names, health.SERVICE_NAME, reflection.SERVICE_NAME)
-        reflection.enable_server_reflection(names, self.server)
+        if self.reflection:
+            names = (*self.names, health.SERVICE_NAME, reflection.SERVICE_NAME)
+            reflection.enable_server_reflection(names, self.server)
         try:
-            bound = self.server.add_insecure_port(self.address)
+            if self.credentials is None:
+                bound = self.server.add_insecure_port(self.address)
+            else:
+                bound = self.server.add_secure_port(
+                    self.address, server_credentials(self.credentials)
+                )
         except RuntimeError as exc:  # grpc raises on some failures, returns 0 on others
             raise OSError(f"cannot listen on {self.address}: {exc}") from None
         if bound == 0:
@@ -83,6 +101,25 @@ class _GrpcServer:
     def stop(self) -> None:
         """Calls in progress get ``GRACE_S`` seconds; new ones are refused."""
         self.server.stop(grace=GRACE_S).wait()
+
+
+def readable(credentials: Credentials) -> Credentials:
+    """``credentials`` if every file can be read; else StartupError saying how to get them."""
+    for path in (credentials.ca, credentials.cert, credentials.key):
+        readable_key(path)
+    return credentials
+
+
+def readable_key(path: Path) -> Path:
+    try:
+        path.read_bytes()
+    except OSError as exc:
+        raise StartupError(
+            f"cannot read {path} ({exc.strerror}): run `ling certs init` for a development "
+            "fleet, or set LING_TLS_CA, LING_TLS_CERT, LING_TLS_KEY and LING_TOKEN_PUBLIC_KEY "
+            "(or LING_INSECURE=true, development only)"
+        ) from None
+    return path
 
 
 class Parts(Generic[S]):
@@ -146,6 +183,11 @@ def run(
         print(f"{model.SERVICE}: bad configuration: {exc}", file=sys.stderr)
         return 2
     setup_logging(model.SERVICE, settings.log_level, settings.log_format, settings.log_fields)
+    if settings.insecure:
+        log.warning(
+            "INSECURE (LING_INSECURE): plaintext gRPC and Zenoh, and no caller is authenticated;"
+            " for a development machine only"
+        )
     up = threading.Event()
     stop = threading.Event()
 
@@ -176,13 +218,17 @@ def _serve(
             session = stack.enter_context(open_session(settings.zenoh))
             server = None
             if isinstance(settings, GrpcServiceSettings):
-                server = _GrpcServer(settings.grpc_address, workers)
+                server = _GrpcServer(settings, workers)
             parts = Parts(settings, session, stack, server)
             build(parts)
             if server is not None:
                 server.start()
                 stack.callback(server.stop)  # before the parts: they were made before it
-                log.info("serving gRPC on %s", server.address)
+                log.info(
+                    "serving gRPC on %s (%s)",
+                    server.address,
+                    "plaintext" if server.credentials is None else "mutual TLS",
+                )
             token = session.liveliness().declare_token(alive_key(model.SERVICE, settings.instance))
             up.set()
         except _Stopped:

@@ -1,6 +1,8 @@
 """Domain errors as gRPC statuses: the one mapping, applied by a server interceptor.
 
-Every gRPC server that ``ling.service.run`` starts installs ``ErrorInterceptor``: a handler
+Every gRPC server that ``ling.service.run`` starts installs ``ErrorInterceptor``: it first names
+the caller (``ling.security.transport.Authenticator``, when the fleet runs secure) and binds it
+for the handler (``ling.security.principal.current``); a handler
 raises a ``ling.errors.DomainError`` and the client gets its class's code (``CODES``) with the
 error's message; INVALID_ARGUMENT also carries a ``google.rpc.BadRequest`` naming the field, which
 ``field_violations`` reads back on the client. Any other exception is a bug: the client gets
@@ -30,6 +32,7 @@ from ling.errors import (
     Unauthenticated,
     Unavailable,
 )
+from ling.security.principal import Principal, bind
 
 log = logging.getLogger(__name__)
 
@@ -99,32 +102,49 @@ def _internal(method: str, context: grpc.ServicerContext) -> None:
     context.abort(grpc.StatusCode.INTERNAL, f"internal error in {method}; see the server's log")
 
 
-def _unary(behavior: Unary, method: str) -> Unary:
+#: Names the caller of a call (method, context); raises Unauthenticated when it cannot.
+Authenticate = Callable[[str, grpc.ServicerContext], Principal]
+
+
+def _unary(behavior: Unary, method: str, authenticate: Authenticate | None) -> Unary:
     def handle(request: Any, context: grpc.ServicerContext) -> Any:
         try:
+            bind(authenticate(method, context) if authenticate else None)
             return behavior(request, context)
         except DomainError as exc:
             context.abort_with_status(status_of(exc))
         except Exception:
             _internal(method, context)
+        finally:
+            bind(None)  # the worker thread serves other callers next
 
     return handle
 
 
-def _streaming(behavior: Streaming, method: str) -> Streaming:
+def _streaming(behavior: Streaming, method: str, authenticate: Authenticate | None) -> Streaming:
     def handle(request: Any, context: grpc.ServicerContext) -> Iterator[Any]:
         try:
+            bind(authenticate(method, context) if authenticate else None)
             yield from behavior(request, context)
         except DomainError as exc:
             context.abort_with_status(status_of(exc))
         except Exception:
             _internal(method, context)
+        finally:
+            bind(None)  # the worker thread serves other callers next
 
     return handle
 
 
 class ErrorInterceptor(grpc.ServerInterceptor):  # type: ignore[type-arg]
-    """Maps what unary and server-streaming handlers raise to statuses; handlers never abort."""
+    """Maps what unary and server-streaming handlers raise to statuses; handlers never abort.
+
+    With ``authenticate``, every call is refused UNAUTHENTICATED before its handler unless the
+    caller can be named, and the handler runs with that principal bound.
+    """
+
+    def __init__(self, authenticate: Authenticate | None = None) -> None:
+        self.authenticate = authenticate
 
     def intercept_service(
         self,
@@ -137,13 +157,13 @@ class ErrorInterceptor(grpc.ServerInterceptor):  # type: ignore[type-arg]
         method = handler_call_details.method
         if handler.unary_unary is not None:
             return grpc.unary_unary_rpc_method_handler(
-                _unary(handler.unary_unary, method),
+                _unary(handler.unary_unary, method, self.authenticate),
                 request_deserializer=handler.request_deserializer,
                 response_serializer=handler.response_serializer,
             )
         if handler.unary_stream is not None:
             return grpc.unary_stream_rpc_method_handler(
-                _streaming(handler.unary_stream, method),
+                _streaming(handler.unary_stream, method, self.authenticate),
                 request_deserializer=handler.request_deserializer,
                 response_serializer=handler.response_serializer,
             )

@@ -1,10 +1,16 @@
 """gRPC ``KnowledgeService`` (proto/ling/knowledge/v1/knowledge.proto) over one replica.
 
-Requests are checked against ``ling.limits`` (here and in ``entries``); what is refused raises
+Who calls is the verified principal (``ling.security.principal``): a trainer's calls act for
+them and their fleet whatever the request's trainer and fleet say, and they see their own
+entries and their fleet's shared ones, in List, Lookup and Watch alike; a service (the learner)
+acts for the trainer its request names. Requests are checked against ``ling.limits`` (here and
+in ``entries``); what is refused raises
 a ``ling.errors`` class and the server's interceptor gives its code: a bad request (empty or
 too long command, a formula that does not parse, k out of range, an empty trainer, an id with
 '/', a negative page size, a page
 token the server did not make) is INVALID_ARGUMENT naming the field; an unknown id NOT_FOUND;
+a call without a credential UNAUTHENTICATED (the interceptor); a trainer acting for another
+(unless an admin of that fleet) PERMISSION_DENIED, an entry they may not see NOT_FOUND;
 sharing, revoking or deleting another trainer's entry PERMISSION_DENIED; sharing an entry that
 has no fleet FAILED_PRECONDITION; a watcher too slow to keep up is dropped with
 RESOURCE_EXHAUSTED.
@@ -16,7 +22,7 @@ from collections.abc import Callable, Iterator
 
 import grpc
 
-from knowledge.entries import Entry, query
+from knowledge.entries import Entry, Scope, query
 from knowledge.messages import (
     change_to_proto,
     draft_from_proto,
@@ -25,9 +31,10 @@ from knowledge.messages import (
     page_token,
 )
 from knowledge.replica import Replica
-from ling.errors import InvalidArgument, within
+from ling.errors import InvalidArgument, NotFound, within
 from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
 from ling.limits import check_id, check_name
+from ling.security.principal import authorize, current, on_behalf, sees
 
 #: The requests that name one of the trainer's entries (id and trainer).
 EntryRequest = (
@@ -42,16 +49,20 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
     def Put(
         self, request: knowledge_pb2.PutRequest, context: grpc.ServicerContext
     ) -> knowledge_pb2.PutResponse:
+        given = knowledge_pb2.KnowledgeEntry()
+        given.CopyFrom(request.entry)
+        given.trainer, given.fleet = on_behalf(given.trainer, given.fleet, "put an entry")
         with within("entry"):
-            teaching = draft_from_proto(request.entry)
+            teaching = draft_from_proto(given)
         entry, created = self.replica.put(teaching)
         return knowledge_pb2.PutResponse(entry=entry_to_proto(entry), created=created)
 
     def Lookup(
         self, request: knowledge_pb2.LookupRequest, context: grpc.ServicerContext
     ) -> knowledge_pb2.LookupResponse:
+        trainer, fleet = on_behalf(request.trainer, request.fleet, "look up the knowledge")
         matches = self.replica.lookup(
-            query(request.command, request.trainer, request.fleet, request.environment, request.k)
+            query(request.command, trainer, fleet, request.environment, request.k)
         )
         return knowledge_pb2.LookupResponse(
             matches=[
@@ -63,10 +74,11 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
     def List(
         self, request: knowledge_pb2.ListRequest, context: grpc.ServicerContext
     ) -> knowledge_pb2.ListResponse:
-        trainer = check_name("trainer", request.trainer, required=True)
+        trainer, fleet = on_behalf(request.trainer, request.fleet, "list the entries")
+        trainer = check_name("trainer", trainer, required=True)
         if request.page_size < 0:
             raise InvalidArgument("page_size", f"must not be negative, not {request.page_size}")
-        fleet = check_name("fleet", request.fleet, required=False)
+        fleet = check_name("fleet", fleet, required=False)
         entries, last = self.replica.store.list_entries(
             trainer, fleet, request.page_size, page_cursor(request.page_token)
         )
@@ -92,15 +104,24 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
         entry = self._on_entry(self.replica.delete, request)
         return knowledge_pb2.DeleteResponse(entry=entry)
 
-    @staticmethod
     def _on_entry(
+        self,
         action: Callable[[str, str], Entry],
         request: EntryRequest,
     ) -> knowledge_pb2.KnowledgeEntry:
-        """Share, Revoke and Delete: one of the trainer's entries, by id."""
+        """Share, Revoke and Delete: one of the trainer's entries, by id. A trainer acts on
+        their own (an admin on their fleet's); a service for the trainer the request names."""
         entry_id = check_id(request.id)
-        entry = action(entry_id, check_name("trainer", request.trainer, required=True))
-        return entry_to_proto(entry)
+        caller = current()
+        if caller is None or caller.is_service:
+            trainer = check_name("trainer", request.trainer, required=True)
+        else:
+            found = self.replica.store.get(entry_id)
+            if found is None or not sees(caller, found.trainer, found.fleet, False):
+                raise NotFound(f"no entry {entry_id} of yours")
+            authorize(found.trainer, found.fleet, f"change entry {entry_id}")
+            trainer = found.trainer
+        return entry_to_proto(action(entry_id, trainer))
 
     def Watch(
         self, request: knowledge_pb2.WatchRequest, context: grpc.ServicerContext
@@ -110,10 +131,16 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
         Ends when the client cancels (the RPC's callback closes the subscription) or the server
         stops (``Replica.end_watches``).
         """
-        subscription = self.replica.subscribe(check_name("fleet", request.fleet, required=False))
+        caller = current()
+        fleet = check_name("fleet", request.fleet, required=False)
+        if caller is not None and not caller.is_service:
+            fleet = fleet or caller.fleet  # a trainer follows their own fleet only
+        subscription = self.replica.subscribe(fleet)
         if not context.add_callback(lambda: self.replica.unsubscribe(subscription)):
             self.replica.unsubscribe(subscription)  # the call has ended already
             return
         context.send_initial_metadata(())
         for change in subscription:  # Lagged ends the stream with RESOURCE_EXHAUSTED
-            yield knowledge_pb2.WatchResponse(change=change_to_proto(change))
+            entry = change.entry
+            if sees(caller, entry.trainer, entry.fleet, entry.scope is Scope.FLEET):
+                yield knowledge_pb2.WatchResponse(change=change_to_proto(change))

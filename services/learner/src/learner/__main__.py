@@ -19,6 +19,7 @@ from learner.servicer import LearnerServicer
 from learner.store import open_store
 from ling.learner.v1 import learner_pb2, learner_pb2_grpc
 from ling.service import Parts, StartupError, run
+from ling_client import ChannelSettings
 
 log = logging.getLogger(__name__)
 SERVICE = learner_pb2.DESCRIPTOR.services_by_name["LearnerService"].full_name
@@ -33,9 +34,10 @@ def build(parts: Parts[LearnerSettings]) -> None:
     except Exception as exc:  # any failure to reach the store stops the start
         raise StartupError(f"cannot open the session store: {exc}") from exc
     parts.on_close(store.close)
-    translator = TranslatorClient(settings.translator_address)
+    channel = ChannelSettings.secured(settings.credentials)  # calls as the learner itself
+    translator = TranslatorClient(settings.translator_address, channel)
     parts.on_close(translator.close)
-    knowledge = KnowledgeClient(settings.knowledge_address)
+    knowledge = KnowledgeClient(settings.knowledge_address, channel)
     parts.on_close(knowledge.close)
     robots = Robots(parts.session, settings.robot_timeout)
     parts.on_close(robots.close)

@@ -97,8 +97,8 @@ def readable(texts: Iterable[str]) -> list[Formula]:
 class TranslatorClient:
     """What a session asks the translator, in its own terms (``Understood``, formulas)."""
 
-    def __init__(self, address: str, timeout: float = 10.0) -> None:
-        self.sdk = TranslatorSDK(address, ChannelSettings(timeout=timeout))
+    def __init__(self, address: str, channel: ChannelSettings | None = None) -> None:
+        self.sdk = TranslatorSDK(address, channel)
 
     def close(self) -> None:
         self.sdk.close()
@@ -128,8 +128,8 @@ class TranslatorClient:
 class KnowledgeClient:
     """What a session asks the knowledge store: matches to a command, and what it learned."""
 
-    def __init__(self, address: str, timeout: float = 10.0) -> None:
-        self.sdk = KnowledgeSDK(address, ChannelSettings(timeout=timeout))
+    def __init__(self, address: str, channel: ChannelSettings | None = None) -> None:
+        self.sdk = KnowledgeSDK(address, channel)
 
     def close(self) -> None:
         self.sdk.close()

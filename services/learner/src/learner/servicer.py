@@ -1,11 +1,14 @@
 """gRPC ``LearnerService`` (proto/ling/learner/v1/learner.proto) over the session manager.
 
-Requests are checked here against ``ling.limits``; what is refused raises a ``ling.errors``
-class (here, in the manager, the session, the robots and the peers) and the server's
-interceptor gives its code: a bad request is INVALID_ARGUMENT naming the field, an unknown
-session or robot NOT_FOUND, a request the session cannot take now (busy robot, finished
-session, late feedback) FAILED_PRECONDITION, an unreachable robot or peer UNAVAILABLE, a
-session that takes no request in time DEADLINE_EXCEEDED.
+Who calls is the verified principal (``ling.security.principal``): a trainer starts sessions as
+themself, on the robots of their own fleet only, and only a session's trainer (or an admin of
+its fleet, or a service) reads it, watches it, or sends it Feedback, Replace and Finish;
+anything else is PERMISSION_DENIED. Requests are checked here against ``ling.limits``; what is
+refused raises a ``ling.errors`` class (here, in the manager, the session, the robots and the
+peers) and the server's interceptor gives its code: a bad request is INVALID_ARGUMENT naming the
+field, an unknown session or robot NOT_FOUND, a request the session cannot take now (busy robot,
+finished session, late feedback) FAILED_PRECONDITION, an unreachable robot or peer UNAVAILABLE,
+a session that takes no request in time DEADLINE_EXCEEDED.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from google.protobuf.timestamp_pb2 import Timestamp
 from learner.manager import SessionManager, Snapshot, new_session_id
 from learner.session import Status, StepRecord, Task
 from ling.bus import action_to_proto, cell_to_proto
-from ling.errors import InvalidArgument
+from ling.errors import InvalidArgument, PermissionDenied
 from ling.learner.v1 import learner_pb2, learner_pb2_grpc
 from ling.limits import (
     MAX_EXAMPLES,
@@ -31,6 +34,7 @@ from ling.limits import (
     check_text,
     check_texts,
 )
+from ling.security.principal import authorize, on_behalf
 
 _STATUS = {
     Status.RUNNING: learner_pb2.SESSION_STATUS_RUNNING,
@@ -50,9 +54,15 @@ _SOURCES = {
 def task_of(request: learner_pb2.StartTaskRequest, fleet: str, step_seconds: float) -> Task:
     """The task a StartTask asks for; InvalidArgument naming the field when it is not one.
 
+    ``fleet`` is the learner's: a trainer of another fleet may not teach its robots.
     ``step_seconds`` is the server's pause, taken when the request sets no step_pause.
     """
     check_id(request.robot_id, "robot_id")
+    trainer, theirs = on_behalf(request.trainer, fleet, f"teach robot {request.robot_id}")
+    if theirs != fleet:
+        raise PermissionDenied(
+            f"robot {request.robot_id} is taught by the learner of fleet {fleet}, not {theirs}"
+        )
     if request.HasField("step_pause"):
         pause = request.step_pause.ToTimedelta().total_seconds()
         step_seconds = check_range("step_pause", pause, 0.0, MAX_STEP_SECONDS)
@@ -60,7 +70,7 @@ def task_of(request: learner_pb2.StartTaskRequest, fleet: str, step_seconds: flo
         session_id=new_session_id(request.robot_id),
         robot_id=request.robot_id,
         command=check_text("command", request.command),
-        trainer=check_name("trainer", request.trainer, required=True),
+        trainer=check_name("trainer", trainer, required=True),
         fleet=fleet,
         share=request.share,
         training=request.training_mode,
@@ -112,6 +122,13 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
     def __init__(self, manager: SessionManager) -> None:
         self.manager = manager
 
+    def _theirs(self, session_id: str, what: str) -> str:
+        """``session_id`` if the caller may ``what`` in it: the session's trainer, an admin of
+        its fleet, or a service; PermissionDenied otherwise, NotFound for no such session."""
+        task = self.manager.get(session_id).task
+        authorize(task.trainer, task.fleet, f"{what} session {session_id}")
+        return session_id
+
     def StartTask(
         self, request: learner_pb2.StartTaskRequest, context: grpc.ServicerContext
     ) -> learner_pb2.StartTaskResponse:
@@ -129,15 +146,15 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
             raise InvalidArgument("value", f"must be a finite number, not {request.value}")
         text = check_text("text", request.text) if which == "text" else None
         value = request.value if which == "value" else None
-        snapshot = self.manager.feedback(request.session_id, value, text, request.step)
+        session_id = self._theirs(request.session_id, "give feedback in")
+        snapshot = self.manager.feedback(session_id, value, text, request.step)
         return learner_pb2.FeedbackResponse(session=session_to_proto(snapshot))
 
     def Finish(
         self, request: learner_pb2.FinishRequest, context: grpc.ServicerContext
     ) -> learner_pb2.FinishResponse:
-        return learner_pb2.FinishResponse(
-            session=session_to_proto(self.manager.finish(request.session_id))
-        )
+        session_id = self._theirs(request.session_id, "finish")
+        return learner_pb2.FinishResponse(session=session_to_proto(self.manager.finish(session_id)))
 
     def Replace(
         self, request: learner_pb2.ReplaceRequest, context: grpc.ServicerContext
@@ -145,7 +162,7 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
         if not request.HasField("cell"):
             raise InvalidArgument("cell", "must be set: the cell to put the robot in")
         cell = (request.cell.x, request.cell.y)
-        snapshot = self.manager.replace(request.session_id, cell)
+        snapshot = self.manager.replace(self._theirs(request.session_id, "move the robot of"), cell)
         return learner_pb2.ReplaceResponse(session=session_to_proto(snapshot))
 
     def GetSession(
@@ -154,6 +171,7 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
         session_id = request.session_id
         if not session_id:  # the robot's latest session
             session_id = self.manager.latest(check_id(request.robot_id, "robot_id"))
+        session_id = self._theirs(session_id, "read")
         return learner_pb2.GetSessionResponse(
             session=session_to_proto(self.manager.get(session_id))
         )
@@ -163,7 +181,8 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
     ) -> Iterator[learner_pb2.WatchSessionResponse]:
         cancelled = threading.Event()
         context.add_callback(cancelled.set)
-        for event in self.manager.watch(request.session_id, cancelled):
+        session_id = self._theirs(request.session_id, "watch")
+        for event in self.manager.watch(session_id, cancelled):
             if isinstance(event, StepRecord):
                 yield learner_pb2.WatchSessionResponse(step=step_to_proto(event))
             else:

@@ -67,10 +67,48 @@ def current() -> Principal | None:
     return _current.get()
 
 
-def bind(principal: Principal | None) -> contextvars.Token[Principal | None]:
-    """Make ``principal`` the current caller; ``unbind`` with the token when the call ends."""
-    return _current.set(principal)
+def bind(principal: Principal | None) -> None:
+    """Make ``principal`` the caller of what this thread handles now."""
+    _current.set(principal)
 
 
-def unbind(token: contextvars.Token[Principal | None]) -> None:
-    _current.reset(token)
+def on_behalf(trainer: str, fleet: str, what: str) -> tuple[str, str]:
+    """The trainer and fleet a call acts for, with the request's ``trainer`` and ``fleet``.
+
+    A trainer acts as themself in their own fleet (an empty field is theirs; another name is
+    PermissionDenied unless they are that fleet's admin); a service, and any caller of a fleet
+    that runs insecure, acts for whoever the request names.
+    """
+    caller = current()
+    if caller is None or caller.is_service:
+        return trainer, fleet
+    trainer, fleet = trainer or caller.name, fleet or caller.fleet
+    caller.check_acts_for(trainer, fleet, what)
+    return trainer, fleet
+
+
+def authorize(trainer: str, fleet: str, what: str) -> None:
+    """PermissionDenied unless the caller may act as ``trainer`` of ``fleet`` (a thing of
+    theirs: an entry, a session); anyone may on a fleet that runs insecure."""
+    caller = current()
+    if caller is not None:
+        caller.check_acts_for(trainer, fleet, what)
+
+
+def sees(caller: Principal | None, trainer: str, fleet: str, shared: bool) -> bool:
+    """Whether ``caller`` may see a thing of ``trainer`` of ``fleet`` (a knowledge entry):
+    their own, or one shared in their fleet; an admin sees the whole fleet; a service, and
+    anyone on an insecure fleet, sees everything."""
+    if caller is None or caller.is_service:
+        return True
+    if caller.fleet != fleet:
+        return False
+    return shared or caller.admin or caller.name == trainer
+
+
+def authorize_admin(what: str) -> None:
+    """PermissionDenied unless the caller is a service or an admin: for what changes the whole
+    fleet's behaviour (teaching the translator directly)."""
+    caller = current()
+    if caller is not None and not caller.is_service and not caller.admin:
+        raise PermissionDenied(f"{caller} may not {what}: only a service or an admin may")

@@ -10,6 +10,7 @@ UNAUTHENTICATED.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import grpc
 
@@ -41,7 +42,8 @@ def channel_credentials(
     return grpc.composite_channel_credentials(transport, grpc.access_token_call_credentials(token))
 
 
-def bearer(metadata: Sequence[tuple[str, str | bytes]] | None) -> str | None:
+def bearer(metadata: Sequence[Any] | None) -> str | None:
+    """The bearer token of a call's metadata ((key, value) pairs), if it carries one."""
     for key, value in metadata or ():
         if key == "authorization":
             text = value.decode() if isinstance(value, bytes) else value
@@ -59,11 +61,12 @@ class Authenticator:
         self.verifier = verifier
 
     def __call__(self, method: str, context: grpc.ServicerContext) -> Principal:
-        names = context.auth_context().get("x509_common_name") or []
+        found: bytes | list[bytes] = context.auth_context().get("x509_common_name") or []
+        names = [found] if isinstance(found, bytes) else list(found)
         if not names:
             raise Unauthenticated("the connection shows no client certificate")
         machine = names[0].decode(errors="replace")
-        token = bearer(context.invocation_metadata())  # type: ignore[arg-type]
+        token = bearer(context.invocation_metadata())
         if token is not None:
             return self.verifier.verify(token)
         if machine in SERVICES or method.startswith(OPEN_PREFIXES):

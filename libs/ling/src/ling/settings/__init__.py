@@ -140,11 +140,8 @@ def _upper(value: object) -> object:
     return value.upper() if isinstance(value, str) else value
 
 
-class ServiceSettings(Settings):
-    """The base of a service's settings: its name, logging, its credentials and the bus."""
-
-    #: The service's name: in logs, its liveliness token and its messages.
-    SERVICE: ClassVar[str] = "service"
+class SecureSettings(Settings):
+    """A process of the fleet with credentials: the CA it trusts, its certificate and key."""
 
     insecure: bool = Field(
         default=False,
@@ -163,6 +160,28 @@ class ServiceSettings(Settings):
     tls_key: Path | None = Field(
         default=None, description="its private key; unset: <pki_dir>/<identity>.key"
     )
+
+    @property
+    def identity(self) -> str:
+        """The common name of this process's certificate: the name access control knows."""
+        raise NotImplementedError
+
+    @property
+    def credentials(self) -> pki.Credentials | None:
+        """The CA, certificate and key this process uses; None when it runs insecure."""
+        if self.insecure:
+            return None
+        found = pki.credentials(self.pki_dir, self.identity)
+        return pki.Credentials(
+            self.tls_ca or found.ca, self.tls_cert or found.cert, self.tls_key or found.key
+        )
+
+
+class ServiceSettings(SecureSettings):
+    """The base of a service's settings: its name, logging, its credentials and the bus."""
+
+    #: The service's name: in logs, its liveliness token and its messages.
+    SERVICE: ClassVar[str] = "service"
 
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL"] = Field(
         default="INFO", description="logging level"
@@ -185,18 +204,7 @@ class ServiceSettings(Settings):
 
     @property
     def identity(self) -> str:
-        """The common name of this process's certificate: the name access control knows."""
         return self.SERVICE
-
-    @property
-    def credentials(self) -> pki.Credentials | None:
-        """The CA, certificate and key this process uses; None when it runs insecure."""
-        if self.insecure:
-            return None
-        found = pki.credentials(self.pki_dir, self.identity)
-        return pki.Credentials(
-            self.tls_ca or found.ca, self.tls_cert or found.cert, self.tls_key or found.key
-        )
 
 
 def _address(address: str) -> str:
