@@ -1,33 +1,47 @@
 """Store, find, share and delete Learned Knowledge with the knowledge store's gRPC API.
 
-python examples/knowledge.py --knowledge 127.0.0.1:50052 --trainer ann
+export LING_TOKEN="$(ling token issue ann)"
+python examples/knowledge.py --knowledge 127.0.0.1:50052
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
 
 from ling.knowledge.v1 import knowledge_pb2
-from ling_client import KnowledgeClient, addresses
+from ling.security import pki
+from ling_client import ChannelSettings, KnowledgeClient, addresses
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--knowledge", default=addresses.KNOWLEDGE, help="host:port")
-    parser.add_argument("--trainer", default="ann")
-    parser.add_argument("--fleet", default="home")
+    parser.add_argument(
+        "--pki",
+        type=Path,
+        default=Path(os.environ.get("LING_PKI_DIR", "var/pki")),
+        help="the fleet's certificates: this machine's is operator.crt (ling certs init)",
+    )
+    parser.add_argument(
+        "--token", default=os.environ.get("LING_TOKEN"), help="your token (ling token issue)"
+    )
+    parser.add_argument(
+        "--other-token", help="another trainer of the fleet, who sees what is shared"
+    )
     args = parser.parse_args()
+    # Mutual TLS with this machine's certificate; every call as the trainer of the token.
+    channel = ChannelSettings.secured(pki.credentials(args.pki, "operator"), args.token)
 
-    with KnowledgeClient(args.knowledge) as knowledge:
+    with KnowledgeClient(args.knowledge, channel) as knowledge:
         # A teaching: a command and the formula it meant, private to its trainer until shared.
         put = knowledge.put(
             knowledge_pb2.KnowledgeEntry(
                 command="patrol between the window and the fridge",
                 formula="G F (window & F fridge)",
                 environment="living_room",
-                trainer=args.trainer,
-                robot="kuri-1",
-                fleet=args.fleet,
+                robot="kuri-1",  # the trainer and fleet are the token's
                 scope=knowledge_pb2.SCOPE_PRIVATE,
             )
         )
@@ -38,8 +52,6 @@ def main() -> None:
         found = knowledge.lookup(
             knowledge_pb2.LookupRequest(
                 command="go back and forth from the window to the fridge",
-                trainer=args.trainer,
-                fleet=args.fleet,
                 k=3,
             )
         )
@@ -47,11 +59,14 @@ def main() -> None:
             print(f"{match.score:.2f}  {match.entry.command!r} -> {match.entry.formula}")
 
         # Sharing makes it the fleet's; entries() pages through what a trainer can see.
-        shared = knowledge.share(entry.id, args.trainer)
+        shared = knowledge.share(entry.id)
         print("now", knowledge_pb2.Scope.Name(shared.scope))
-        seen = [e.id for e in knowledge.entries(trainer="someone-else", fleet=args.fleet)]
-        print(f"another trainer sees it: {entry.id in seen}")
-        knowledge.delete(entry.id, args.trainer)
+        if args.other_token:
+            other = ChannelSettings.secured(pki.credentials(args.pki, "operator"), args.other_token)
+            with KnowledgeClient(args.knowledge, other) as theirs:
+                seen = [e.id for e in theirs.entries()]
+            print(f"another trainer sees it: {entry.id in seen}")
+        knowledge.delete(entry.id)
         print("deleted", entry.id)
 
 

@@ -1,17 +1,21 @@
 """Teach a robot a task with the learner's gRPC API: start, watch, praise, finish.
 
+export LING_TOKEN="$(ling token issue ann)"
 python examples/teach.py --learner 127.0.0.1:50053 kuri-1 "go to the fridge"
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 from datetime import timedelta
+from pathlib import Path
 
 import grpc
 
 from ling.learner.v1 import learner_pb2
-from ling_client import LearnerClient, addresses
+from ling.security import pki
+from ling_client import ChannelSettings, LearnerClient, addresses
 
 
 def main() -> None:
@@ -20,11 +24,23 @@ def main() -> None:
     parser.add_argument("command", help="the task, in words")
     parser.add_argument("--learner", default=addresses.LEARNER, help="host:port")
     parser.add_argument("--steps", type=int, default=3, help="steps to watch and praise")
+    parser.add_argument(
+        "--pki",
+        type=Path,
+        default=Path(os.environ.get("LING_PKI_DIR", "var/pki")),
+        help="the fleet's certificates: this machine's is operator.crt (ling certs init)",
+    )
+    parser.add_argument(
+        "--token", default=os.environ.get("LING_TOKEN"), help="your token (ling token issue)"
+    )
     args = parser.parse_args()
+    # Mutual TLS with this machine's certificate; every call as the trainer of the token.
+    channel = ChannelSettings.secured(pki.credentials(args.pki, "operator"), args.token)
 
-    with LearnerClient(args.learner) as learner:
+    with LearnerClient(args.learner, channel) as learner:
         request = learner_pb2.StartTaskRequest(
-            robot_id=args.robot, command=args.command, trainer="example"
+            robot_id=args.robot,
+            command=args.command,  # the trainer is the token's
         )
         request.step_pause.FromTimedelta(timedelta(seconds=0.2))  # time to judge each step
         session = learner.start_task(request)

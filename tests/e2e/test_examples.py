@@ -29,8 +29,9 @@ def plan(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator
             "learner": {"LING_LEARNER_EPISODE_STEPS": "10"},
         },
     )
+    plan.prepare()
     with router(plan.zenoh) as bus:
-        launcher = Launcher(var / "logs", bus)
+        launcher = Launcher(var / "logs", bus, plan.credentials())
         try:
             for service in plan.services():
                 launcher.start(service, timeout=120)
@@ -52,21 +53,29 @@ def example(name: str, *args: str) -> str:
     return done.stdout
 
 
+def as_ann(plan: FleetPlan) -> tuple[str, ...]:
+    """The arguments that make an example call as trainer ann, on this machine's certificate."""
+    return ("--pki", str(plan.pki_dir), "--token", plan.token("ann"))
+
+
 def test_translate(plan: FleetPlan) -> None:
-    out = example("translate.py", "--translator", plan.address("translator"), "go to the oven")
+    where = ("--translator", plan.address("translator"))
+    out = example("translate.py", *as_ann(plan), *where, "go to the oven")
     assert out.startswith("model version 1, ") and "kind: UTTERANCE_KIND_INSTRUCTION" in out
     assert len(out.splitlines()) == 5  # the model, the kind and three formulas
 
 
 def test_knowledge(plan: FleetPlan) -> None:
-    out = example("knowledge.py", "--knowledge", plan.address("knowledge"), "--trainer", "ann")
+    bea = ("--other-token", plan.token("bea"))
+    out = example("knowledge.py", *as_ann(plan), "--knowledge", plan.address("knowledge"), *bea)
     assert "(new)" in out and "-> G F (window & F fridge)" in out
     assert "now SCOPE_FLEET" in out and "another trainer sees it: True" in out
     assert "deleted" in out
 
 
 def test_teach(plan: FleetPlan) -> None:
-    out = example("teach.py", "--learner", plan.address("learner"), "kuri-1", "go to the fridge")
+    where = ("--learner", plan.address("learner"))
+    out = example("teach.py", *as_ann(plan), *where, "kuri-1", "go to the fridge")
     assert out.startswith("session kuri-1-") and out.count("\nstep ") == 3
     assert "learned: " in out and "learned: nothing" not in out
 

@@ -4,76 +4,20 @@ is killed mid-session and resumes, and bad requests get the right status codes."
 
 from __future__ import annotations
 
-import uuid
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
-from pathlib import Path
+from collections.abc import Callable
 
 import grpc
 import pytest
-import redis
 
 from ling.knowledge.v1 import knowledge_pb2
 from ling.learner.v1 import learner_pb2
 from ling.waiting import wait_until
-from ling_client import KnowledgeClient, LearnerClient, field_violations
+from ling_client import field_violations
 from ling_tools.demo import Trainer
-from ling_tools.launcher import FleetPlan, Launcher, free_port, router
+
+from .conftest import Fleet
 
 pytestmark = pytest.mark.slow
-REDIS = "redis://127.0.0.1:6379/0"
-
-
-@dataclass
-class Fleet:
-    plan: FleetPlan
-    launcher: Launcher
-    learner: LearnerClient
-    knowledge: KnowledgeClient
-    logs: Path
-
-
-@pytest.fixture(scope="module")
-def fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
-    var = tmp_path_factory.mktemp("fleet")
-    prefix = f"test:{uuid.uuid4().hex[:8]}"
-    plan = FleetPlan(
-        var=var,
-        zenoh=f"tcp/127.0.0.1:{free_port()}",
-        ports={name: free_port() for name in ("translator", "knowledge", "learner")},
-        body="grid",
-        extra={
-            "translator": {"LING_TRANSLATOR_CHECKPOINT": str(tiny_model)},
-            "knowledge": {
-                "LING_REDIS_URL": REDIS,
-                "LING_KNOWLEDGE_REDIS_PREFIX": f"{prefix}:knowledge",
-            },
-            "learner": {
-                "LING_REDIS_URL": REDIS,
-                "LING_LEARNER_REDIS_PREFIX": f"{prefix}:learner",
-                "LING_LEARNER_EPISODE_STEPS": "25",
-                "LING_ROBOT_TIMEOUT": "10",
-            },
-        },
-    )
-    with router(plan.zenoh) as bus:
-        launcher = Launcher(var / "logs", bus)
-        learner = LearnerClient(plan.address("learner"))
-        knowledge = KnowledgeClient(plan.address("knowledge"))
-        try:
-            for service in plan.services():
-                launcher.start(service, timeout=120)
-            yield Fleet(plan, launcher, learner, knowledge, var / "logs")
-        finally:
-            learner.close()
-            knowledge.close()
-            codes = launcher.stop()
-            client = redis.Redis.from_url(REDIS)
-            for key in client.scan_iter(f"*{prefix}:*"):  # knowledge braces its prefix
-                client.delete(key)
-    assert all(code == 0 for code in codes.values()), codes
-    for log in (var / "logs").glob("*.log"):
-        assert "Traceback" not in log.read_text(), log.name
 
 
 def code_of(call: object) -> grpc.StatusCode:
@@ -94,11 +38,11 @@ def test_bad_requests_get_the_right_codes(fleet: Fleet) -> None:
         request = learner_pb2.StartTaskRequest(
             robot_id=robot_id, command=command, trainer="a", praise_examples=praise
         )
-        return lambda: fleet.learner.start_task(request, timeout=30)
+        return lambda: fleet.learner("a").start_task(request, timeout=30)
 
     code, why, _ = fails(start("kuri-9", "go"))
     assert code == grpc.StatusCode.NOT_FOUND and "kuri-9" in why
-    code, why, _ = fails(lambda: fleet.learner.get_session(session_id="nope"))
+    code, why, _ = fails(lambda: fleet.learner("a").get_session(session_id="nope"))
     assert code == grpc.StatusCode.NOT_FOUND and "nope" in why
     code, why, fields = fails(start("kuri-1", "go " * 400))
     assert code == grpc.StatusCode.INVALID_ARGUMENT and "1,000" in why and fields == ["command"]
@@ -106,29 +50,29 @@ def test_bad_requests_get_the_right_codes(fleet: Fleet) -> None:
     assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["robot_id"]
     code, why, fields = fails(start("kuri-1", "go", ["yes"] * 11))
     assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["praise_examples"]
-    code, why, _ = fails(lambda: fleet.learner.feedback("nope", value=1.0))
+    code, why, _ = fails(lambda: fleet.learner("a").feedback("nope", value=1.0))
     assert code == grpc.StatusCode.NOT_FOUND
     no_feedback = learner_pb2.FeedbackRequest(session_id="x")
-    code, why, fields = fails(lambda: fleet.learner.stub.Feedback(no_feedback, timeout=10))
+    code, why, fields = fails(lambda: fleet.learner("a").stub.Feedback(no_feedback, timeout=10))
     assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["feedback"]
     no_cell = learner_pb2.ReplaceRequest(session_id="x")
-    code, why, fields = fails(lambda: fleet.learner.stub.Replace(no_cell, timeout=10))
+    code, why, fields = fails(lambda: fleet.learner("a").stub.Replace(no_cell, timeout=10))
     assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["cell"]
     entry = knowledge_pb2.KnowledgeEntry(command="go", formula="F (", trainer="a")
-    code, why, fields = fails(lambda: fleet.knowledge.put(entry))
+    code, why, fields = fails(lambda: fleet.knowledge("a").put(entry))
     assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["entry.formula"]
 
 
 def test_a_taught_task_is_shared_and_used_by_another_robot_without_feedback(fleet: Fleet) -> None:
-    ann = Trainer(fleet.learner, "ann", seed=1, theta=0.0, step_seconds=0.2)
+    ann = Trainer(fleet.learner("ann"), "ann", seed=1, theta=0.0, step_seconds=0.2)
     taught = ann.teach("kuri-1", "go to the fridge", "F fridge", share=True, training=True)
     assert taught.learned == ["F fridge"], taught
     assert taught.feedback > 0
-    listed = list(fleet.knowledge.entries(trainer="bob", fleet="home"))
+    listed = list(fleet.knowledge("bob").entries())
     assert [(e.command, e.formula, e.scope) for e in listed] == [
         ("go to the fridge", "F fridge", knowledge_pb2.SCOPE_FLEET)
     ]
-    bob = Trainer(fleet.learner, "bob", seed=2, theta=0.0, step_seconds=0.2)
+    bob = Trainer(fleet.learner("bob"), "bob", seed=2, theta=0.0, step_seconds=0.2)
     used = bob.teach("kuri-2", "go to the fridge", "F fridge", share=False, training=False)
     assert used.feedback == 0 and used.learned == ["F fridge"], used
     assert used.shown[-1] == (0, 0)  # it went to the fridge, untaught
@@ -139,7 +83,7 @@ def test_a_taught_task_is_shared_and_used_by_another_robot_without_feedback(flee
 
 
 def test_a_learner_killed_mid_session_resumes_without_losing_feedback(fleet: Fleet) -> None:
-    client = fleet.learner
+    client = fleet.learner("ann")
     request = learner_pb2.StartTaskRequest(
         robot_id="kuri-1", command="go to the window", trainer="ann"
     )
@@ -167,7 +111,7 @@ def test_a_learner_killed_mid_session_resumes_without_losing_feedback(fleet: Fle
     assert list(field_violations(caught.value)) == ["cell"]
     busy = learner_pb2.StartTaskRequest(robot_id="kuri-1", command="go to the oven", trainer="c")
     with pytest.raises(grpc.RpcError) as caught:
-        client.start_task(busy)
+        fleet.learner("c").start_task(busy)
     assert code_of(caught.value) == grpc.StatusCode.FAILED_PRECONDITION
     finished = client.finish(sid, timeout=60)
     while finished.status == learner_pb2.SESSION_STATUS_RESTARTING:

@@ -1,4 +1,8 @@
-"""The knowledge store's gRPC API: the Learned Knowledge a trainer and a fleet can see."""
+"""The knowledge store's gRPC API: the Learned Knowledge a trainer and a fleet can see.
+
+A trainer's calls act for the trainer of the channel's token: leave ``trainer`` and ``fleet``
+empty. A service (or an admin) names the trainer it acts for.
+"""
 
 from __future__ import annotations
 
@@ -43,9 +47,10 @@ class KnowledgeClient(Client):
         return self.stub.List(request, timeout=self.deadline(timeout))
 
     def entries(
-        self, trainer: str, fleet: str, timeout: float | None = None
+        self, trainer: str = "", fleet: str = "", timeout: float | None = None
     ) -> Iterator[knowledge_pb2.KnowledgeEntry]:
-        """Every entry ``trainer`` may see in ``fleet``, page after page (each its own call)."""
+        """Every entry ``trainer`` may see in ``fleet`` (empty: the caller's token's), page
+        after page (each its own call)."""
         token = ""
         while True:
             request = knowledge_pb2.ListRequest(trainer=trainer, fleet=fleet, page_token=token)
@@ -56,21 +61,21 @@ class KnowledgeClient(Client):
                 return
 
     def share(
-        self, entry_id: str, trainer: str, timeout: float | None = None
+        self, entry_id: str, trainer: str = "", timeout: float | None = None
     ) -> knowledge_pb2.KnowledgeEntry:
         """Share the trainer's entry with the fleet; the entry as it is now."""
         request = knowledge_pb2.ShareRequest(id=entry_id, trainer=trainer)
         return self.stub.Share(request, timeout=self.deadline(timeout)).entry
 
     def revoke(
-        self, entry_id: str, trainer: str, timeout: float | None = None
+        self, entry_id: str, trainer: str = "", timeout: float | None = None
     ) -> knowledge_pb2.KnowledgeEntry:
         """Make the trainer's entry private again; the entry as it is now."""
         request = knowledge_pb2.RevokeRequest(id=entry_id, trainer=trainer)
         return self.stub.Revoke(request, timeout=self.deadline(timeout)).entry
 
     def delete(
-        self, entry_id: str, trainer: str, timeout: float | None = None
+        self, entry_id: str, trainer: str = "", timeout: float | None = None
     ) -> knowledge_pb2.KnowledgeEntry:
         """Delete the trainer's entry; the entry as it was."""
         request = knowledge_pb2.DeleteRequest(id=entry_id, trainer=trainer)

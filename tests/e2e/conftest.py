@@ -1,0 +1,87 @@
+"""The end-to-end tier's fleet: every service its own process, on a bus and ports of its own,
+secure as ``ling up`` runs it, with Redis behind knowledge and learner."""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Iterator
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+import redis
+
+from ling_client import KnowledgeClient, LearnerClient
+from ling_tools.launcher import FleetPlan, Launcher, free_port, router
+
+REDIS = "redis://127.0.0.1:6379/0"
+
+
+@dataclass
+class Fleet:
+    plan: FleetPlan
+    launcher: Launcher
+    logs: Path
+    _clients: ExitStack = field(default_factory=ExitStack)
+    _learners: dict[str, LearnerClient] = field(default_factory=dict)
+    _knowledge: dict[str, KnowledgeClient] = field(default_factory=dict)
+
+    def learner(self, trainer: str) -> LearnerClient:
+        """The learner, called as ``trainer`` (with their own token)."""
+        if trainer not in self._learners:
+            client = LearnerClient(self.plan.address("learner"), self.plan.channel(trainer))
+            self._learners[trainer] = self._clients.enter_context(client)
+        return self._learners[trainer]
+
+    def knowledge(self, trainer: str) -> KnowledgeClient:
+        """Knowledge, called as ``trainer``."""
+        if trainer not in self._knowledge:
+            client = KnowledgeClient(self.plan.address("knowledge"), self.plan.channel(trainer))
+            self._knowledge[trainer] = self._clients.enter_context(client)
+        return self._knowledge[trainer]
+
+    def close(self) -> None:
+        self._clients.close()
+
+
+@pytest.fixture(scope="module")
+def fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
+    var = tmp_path_factory.mktemp("fleet")
+    prefix = f"test:{uuid.uuid4().hex[:8]}"
+    plan = FleetPlan(
+        var=var,
+        zenoh=f"tcp/127.0.0.1:{free_port()}",
+        ports={name: free_port() for name in ("translator", "knowledge", "learner")},
+        body="grid",
+        extra={
+            "translator": {"LING_TRANSLATOR_CHECKPOINT": str(tiny_model)},
+            "knowledge": {
+                "LING_REDIS_URL": REDIS,
+                "LING_KNOWLEDGE_REDIS_PREFIX": f"{prefix}:knowledge",
+            },
+            "learner": {
+                "LING_REDIS_URL": REDIS,
+                "LING_LEARNER_REDIS_PREFIX": f"{prefix}:learner",
+                "LING_LEARNER_EPISODE_STEPS": "25",
+                "LING_ROBOT_TIMEOUT": "10",
+            },
+        },
+    )
+    plan.prepare()
+    with router(plan.zenoh) as bus:
+        launcher = Launcher(var / "logs", bus, plan.credentials())
+        fleet = Fleet(plan, launcher, var / "logs")
+        try:
+            for service in plan.services():
+                launcher.start(service, timeout=120)
+            yield fleet
+        finally:
+            fleet.close()
+            codes = launcher.stop()
+            client = redis.Redis.from_url(REDIS)
+            for key in client.scan_iter(f"*{prefix}:*"):  # knowledge braces its prefix
+                client.delete(key)
+    assert all(code == 0 for code in codes.values()), codes
+    for log in (var / "logs").glob("*.log"):
+        assert "Traceback" not in log.read_text(), log.name
