@@ -51,7 +51,7 @@ class Up:
 def up(tiny_model: Path, tmp_path: Path) -> Iterator[dict[str, str]]:
     ports = [free_port() for _ in range(3)]
     zenoh = f"tcp/127.0.0.1:{free_port()}"
-    environ = {**os.environ, "LING_TRANSLATOR_CHECKPOINT": str(tiny_model), "LING_TRAINER": "cat"}
+    environ = {**os.environ, "LING_TRANSLATOR_CHECKPOINT": str(tiny_model)}
     fleet = Up(
         [
             "--body",
@@ -69,6 +69,9 @@ def up(tiny_model: Path, tmp_path: Path) -> Iterator[dict[str, str]]:
     )
     try:
         fleet.wait_for("every service is up", timeout=120)
+        environ["LING_PKI_DIR"] = str(tmp_path / "pki")  # ling up made it, and says so
+        assert f"LING_PKI_DIR={tmp_path / 'pki'}" in "".join(fleet.lines)
+        environ["LING_TOKEN"] = ling(environ, "token", "issue", "cat").strip()
         yield {
             **environ,
             "LING_TRANSLATOR_ADDRESS": f"127.0.0.1:{ports[0]}",

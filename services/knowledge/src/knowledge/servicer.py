@@ -116,8 +116,11 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
         if caller is None or caller.is_service:
             trainer = check_name("trainer", request.trainer, required=True)
         else:
+            on_behalf(request.trainer, "", "change the entries")  # naming another: denied
             found = self.replica.store.get(entry_id)
-            if found is None or not sees(caller, found.trainer, found.fleet, False):
+            if found is None or not sees(
+                caller, found.trainer, found.fleet, found.scope is Scope.FLEET
+            ):
                 raise NotFound(f"no entry {entry_id} of yours")
             authorize(found.trainer, found.fleet, f"change entry {entry_id}")
             trainer = found.trainer
