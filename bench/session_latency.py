@@ -42,7 +42,7 @@ from ling.learner.v1 import learner_pb2
 from ling.robot.v1 import robot_pb2
 from ling.waiting import wait_until
 from ling_client import LearnerClient
-from ling_tools.launcher import Launcher, Service, free_port, router
+from ling_tools.launcher import FleetPlan, Launcher, Service, free_port, router
 
 ROBOT = "bench-1"
 log = logging.getLogger("bench")
@@ -155,14 +155,15 @@ def round_trips(session: zenoh.Session, endpoint: str, n: int) -> list[float]:
 
 
 def session_latencies(
-    session: zenoh.Session, launcher: Launcher, endpoint: str, store: dict[str, str], n: int
+    session: zenoh.Session, launcher: Launcher, plan: FleetPlan, store: dict[str, str], n: int
 ) -> list[float]:
     address = f"127.0.0.1:{free_port()}"
     service = Service(
         "learner",
         "learner",
         {
-            "LING_ZENOH_CONNECT": endpoint,
+            "LING_ZENOH_CONNECT": plan.zenoh,
+            "LING_PKI_DIR": str(plan.pki_dir),
             "LING_GRPC_ADDRESS": address,
             "LING_LEARNER_TOP_P": "0",
             "LING_LEARNER_TOP_K": "0",
@@ -176,10 +177,10 @@ def session_latencies(
     launcher.start(service, timeout=60)
     robot = PlayedRobot(session, n)
     try:
-        with LearnerClient(address) as client:
+        with LearnerClient(address, plan.channel("bench")) as client:
             client.start_task(
                 learner_pb2.StartTaskRequest(
-                    robot_id=ROBOT, command="go to the window", trainer="bench", training_mode=True
+                    robot_id=ROBOT, command="go to the window", training_mode=True
                 ),
                 timeout=60,
             )
@@ -202,22 +203,24 @@ def main() -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     var = Path("bench/out/session_latency")
     shutil.rmtree(var, ignore_errors=True)  # a learner resumes what it finds: start empty
+    plan = FleetPlan(var=var, zenoh=endpoint)  # the bus, and a development PKI
+    plan.prepare()
     prefix = f"bench:{uuid.uuid4().hex[:8]}"
     with router(endpoint) as bus:
-        launcher = Launcher(var / "logs", bus)
+        launcher = Launcher(var / "logs", bus, plan.credentials())
         with open_session(BusConfig(connect=(endpoint,))) as session:
             bare = round_trips(session, endpoint, args.steps)
             sqlite = session_latencies(
                 session,
                 launcher,
-                endpoint,
+                plan,
                 {"LING_LEARNER_DB": str(var / "sessions.db")},
                 args.steps,
             )
             redis_rows = session_latencies(
                 session,
                 launcher,
-                endpoint,
+                plan,
                 {"LING_REDIS_URL": "redis://127.0.0.1:6379/0", "LING_LEARNER_REDIS_PREFIX": prefix},
                 args.steps,
             )

@@ -21,11 +21,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 import torch
+import zenoh
 from latency import row
 
 from ling.translator.v1 import translator_pb2
-from ling_client import TranslatorClient
-from ling_tools.launcher import Launcher, Service, free_port, router
+from ling_client import ChannelSettings, TranslatorClient
+from ling_tools.launcher import FleetPlan, Launcher, Service, free_port, router
 from translator.bootstrap import DEFAULT_CHECKPOINT
 from translator.engine import Translator
 from translator.ensemble import Ensemble, Memory, State
@@ -103,36 +104,15 @@ def main() -> None:
     in_turn.ensemble = SteppedInTurn(ensemble.models)
     stepped = timed(lambda text: in_turn.translate(text, PROPOSITIONS, k=5), args.rounds)
 
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    address = f"127.0.0.1:{free_port()}"
     var = Path("bench/out/translator_service")
-    with router(endpoint) as bus:
-        launcher = Launcher(var / "logs", bus)
-        service = Service(
-            "translator",
-            "translator",
-            {
-                "LING_TRANSLATOR_CHECKPOINT": str(args.checkpoint.resolve()),
-                "LING_GRPC_ADDRESS": address,
-                "LING_ZENOH_CONNECT": endpoint,
-                "LING_LOG_LEVEL": "WARNING",
-            },
-            grpc=address,
-        )
-        launcher.start(service, timeout=120)
-        try:
-            with TranslatorClient(address) as client:
-
-                def translate(text: str) -> object:
-                    request = translator_pb2.TranslateRequest(
-                        text=text, propositions=PROPOSITIONS, top_k=5
-                    )
-                    return client.translate(request)
-
-                served = timed(translate, args.rounds)
-            rss = resident_mib(launcher.process("translator").pid)
-        finally:
-            launcher.stop()
+    # The plan gives the bus and a development PKI: the secure service's credentials.
+    plan = FleetPlan(var=var, zenoh=f"tcp/127.0.0.1:{free_port()}")
+    plan.prepare()
+    served: dict[bool, list[float]] = {}
+    with router(plan.zenoh) as bus:
+        for secure in (False, True):
+            served[secure], rss = serve_and_time(args, bus, plan, secure, var)
+    reference = statistics.median(alone) * 1e3
     reference = statistics.median(alone) * 1e3
     members = len(ensemble.models)
     print(f"checkpoint {args.checkpoint}: {members} members, {ensemble.parameters:,} parameters")
@@ -141,8 +121,48 @@ def main() -> None:
     print(row("in process, one member", alone, reference))
     print(row(f"in process, ensemble of {members}, stacked", both, reference))
     print(row(f"in process, ensemble of {members}, members in turn", stepped, reference))
-    print(row("gRPC Translate to the service", served, reference))
-    print(f"service resident memory after {len(served)} requests: {rss:.0f} MiB")
+    print(row("gRPC Translate to the service, plaintext", served[False], reference))
+    print(row("gRPC Translate, mutual TLS and a token", served[True], reference))
+    tls = statistics.median(served[True]) / statistics.median(served[False])
+    print(f"mutual TLS + token vs plaintext, p50: {tls:.3f}x")
+    print(f"service resident memory after {len(served[True])} requests: {rss:.0f} MiB")
+
+
+def serve_and_time(
+    args: argparse.Namespace, bus: zenoh.Session, plan: FleetPlan, secure: bool, var: Path
+) -> tuple[list[float], float]:
+    """Start the service (secure, or with LING_INSECURE), time Translate through it, stop it;
+    the times and its resident memory."""
+    address = f"127.0.0.1:{free_port()}"
+    security = {"LING_PKI_DIR": str(plan.pki_dir)} if secure else {"LING_INSECURE": "true"}
+    launcher = Launcher(var / "logs", bus, plan.credentials() if secure else None)
+    service = Service(
+        "translator",
+        "translator",
+        {
+            "LING_TRANSLATOR_CHECKPOINT": str(args.checkpoint.resolve()),
+            "LING_GRPC_ADDRESS": address,
+            "LING_ZENOH_CONNECT": plan.zenoh,
+            "LING_LOG_LEVEL": "WARNING",
+            **security,
+        },
+        grpc=address,
+    )
+    launcher.start(service, timeout=120)
+    channel = plan.channel("bench") if secure else ChannelSettings()
+    try:
+        with TranslatorClient(address, channel) as client:
+
+            def translate(text: str) -> object:
+                request = translator_pb2.TranslateRequest(
+                    text=text, propositions=PROPOSITIONS, top_k=5
+                )
+                return client.translate(request)
+
+            times = timed(translate, args.rounds)
+        return times, resident_mib(launcher.process("translator").pid)
+    finally:
+        launcher.stop()
 
 
 if __name__ == "__main__":
