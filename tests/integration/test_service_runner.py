@@ -7,6 +7,7 @@ import signal
 import socket
 import threading
 from collections.abc import Callable
+from pathlib import Path
 from typing import ClassVar
 
 import grpc
@@ -16,9 +17,12 @@ from pydantic import Field
 
 from ling.bus import alive_key
 from ling.healthcheck import alive, grpc_problem
+from ling.security import pki
+from ling.security.principal import current
 from ling.service import Parts, StartupError, run
 from ling.settings import Address, GrpcServiceSettings, ServiceSettings
 from ling.waiting import wait_until
+from ling_client import ChannelSettings, open_channel
 from ling_tools.launcher import free_port
 
 Env = Callable[..., None]
@@ -51,8 +55,9 @@ pytestmark = pytest.mark.usefixtures("keep_root_logging")
 
 @pytest.fixture
 def bus(ling_env: Env, endpoint: str, server_session: zenoh.Session) -> zenoh.Session:
-    """The test's session, listening; the service under test connects to it."""
-    ling_env(LING_ZENOH_CONNECT=endpoint)
+    """The test's session, listening; the service under test connects to it. The lifecycle
+    tests run plaintext; the secure tests below give credentials."""
+    ling_env(LING_ZENOH_CONNECT=endpoint, LING_INSECURE="true")
     return server_session
 
 
@@ -131,7 +136,8 @@ def test_a_failure_to_start_is_one_line_and_closes_what_was_opened(
     assert closed == ["store"]
     err = capsys.readouterr().err
     assert "ERROR echo ling.service: cannot start: cannot open the store: connection refused" in err
-    assert err.count("\n") == 1 and "Traceback" not in err
+    said = [line for line in err.splitlines() if "INSECURE" not in line]  # the bus fixture's
+    assert len(said) == 1 and "Traceback" not in err
 
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
@@ -182,3 +188,65 @@ def test_a_bus_endpoint_in_use_is_one_line_without_zenoh_source_locations(
     err = capsys.readouterr().err
     assert "cannot start: " in err and "Address already in use" in err
     assert err.count("\n") == 1 and ".rs:" not in err
+
+
+def test_a_secure_service_refuses_plaintext_and_names_its_callers(
+    ling_env: Env, bus: zenoh.Session, fleet_pki: Path, channel: Callable[..., ChannelSettings]
+) -> None:
+    address = f"127.0.0.1:{free_port()}"
+    own = pki.credentials(fleet_pki, "knowledge")  # any service's certificate will do
+    ling_env(
+        LING_GRPC_ADDRESS=address,
+        LING_INSECURE="false",
+        LING_TLS_CERT=str(own.cert),
+        LING_TLS_KEY=str(own.key),
+    )
+    callers: list[str] = []
+
+    def who(request: bytes, context: grpc.ServicerContext) -> bytes:
+        caller = current()
+        callers.append(str(caller))
+        return request
+
+    def build(parts: Parts[EchoSettings]) -> None:
+        parts.serve(ECHO, add_echo, who)
+
+    def call(settings: ChannelSettings) -> bytes:
+        with open_channel(address, settings) as link:
+            say = link.unary_unary(
+                f"/{ECHO}/Say", request_serializer=None, response_deserializer=None
+            )
+            return bytes(say(b"hi", timeout=5))
+
+    served = threading.Event()
+
+    def calls() -> bool:
+        if grpc_problem(
+            address, ECHO, timeout=1.0, credentials=pki.credentials(fleet_pki, "operator")
+        ):
+            return False
+        with pytest.raises(grpc.RpcError) as plain:
+            call(ChannelSettings(retry=None))
+        assert plain.value.code() == grpc.StatusCode.UNAVAILABLE
+        with pytest.raises(grpc.RpcError) as anonymous:
+            call(channel(retry=None))  # the operator's machine, with no token
+        assert anonymous.value.code() == grpc.StatusCode.UNAUTHENTICATED
+        assert call(channel("ann")) == b"hi"
+        assert call(channel(identity="learner")) == b"hi"
+        served.set()
+        return True
+
+    watcher = StopWhen(calls)
+    assert run(EchoSettings, build, "echo", argv=[]) == 0
+    watcher.join()
+    assert served.is_set() and callers == ["trainer ann of fleet home", "service learner"]
+
+
+def test_a_service_without_its_certificate_says_how_to_get_one(
+    ling_env: Env, bus: zenoh.Session, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ling_env(LING_INSECURE="false", LING_PKI_DIR=str(tmp_path))
+    assert run(EchoSettings, lambda parts: None, "echo", argv=[]) == 1
+    err = capsys.readouterr().err
+    assert f"cannot read {tmp_path / 'ca.crt'}" in err and "ling certs init" in err
+    assert err.count("\n") == 1 and "Traceback" not in err
