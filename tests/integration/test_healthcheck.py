@@ -18,6 +18,8 @@ from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 
 from ling.bus import BusConfig, alive_key, open_session
 from ling.healthcheck import Alive, alive, grpc_serving
+from ling.security import pki
+from ling.security.transport import server_credentials
 from ling.waiting import wait_until
 
 ROUTER_CONFIG = Path(__file__).resolve().parents[2] / "deploy" / "zenoh" / "router.json5"
@@ -37,12 +39,14 @@ def healthcheck(*args: str, environ: Mapping[str, str] | None = None) -> tuple[i
 
 
 @pytest.fixture(scope="module")
-def health_server() -> Iterator[str]:
-    """A gRPC server whose whole is SERVING and whose service ``ling.v1.Stopped`` is not."""
+def health_server(fleet_pki: Path) -> Iterator[str]:
+    """A gRPC server whose whole is SERVING and whose service ``ling.v1.Stopped`` is not,
+    over mutual TLS with a service's certificate, as the fleet's servers are."""
     server = grpc.server(futures.ThreadPoolExecutor(max_workers=2))
     servicer = health.HealthServicer()
     health_pb2_grpc.add_HealthServicer_to_server(servicer, server)
-    port = server.add_insecure_port("127.0.0.1:0")
+    secure = server_credentials(pki.credentials(fleet_pki, "knowledge"))
+    port = server.add_secure_port("127.0.0.1:0", secure)
     servicer.set("", health_pb2.HealthCheckResponse.SERVING)
     servicer.set(STOPPED, health_pb2.HealthCheckResponse.NOT_SERVING)
     server.start()
@@ -56,15 +60,21 @@ def nothing_listening(endpoint: str) -> str:
     return endpoint.removeprefix("tcp/")
 
 
-def test_grpc_serving(health_server: str, nothing_listening: str) -> None:
-    assert grpc_serving(health_server)
-    assert not grpc_serving(health_server, STOPPED)
-    assert not grpc_serving(health_server, "ling.v1.Unknown")
-    assert not grpc_serving(nothing_listening, timeout=1.0)
+def test_grpc_serving(health_server: str, nothing_listening: str, fleet_pki: Path) -> None:
+    operator = pki.credentials(fleet_pki, "operator")
+    assert grpc_serving(health_server, credentials=operator)
+    assert not grpc_serving(health_server)  # plaintext: refused
+    assert not grpc_serving(health_server, STOPPED, credentials=operator)
+    assert not grpc_serving(health_server, "ling.v1.Unknown", credentials=operator)
+    assert not grpc_serving(nothing_listening, timeout=1.0, credentials=operator)
 
 
 def test_grpc_command(health_server: str, nothing_listening: str) -> None:
-    assert healthcheck("grpc", health_server) == (0, "")
+    assert healthcheck("grpc", health_server) == (0, "")  # as the operator, from LING_PKI_DIR
+    code, err = healthcheck("grpc", health_server, environ={"LING_INSECURE": "true"})
+    assert code == 1 and "UNAVAILABLE" in err  # a plaintext probe is refused
+    as_service = {"LING_PROBE_IDENTITY": "knowledge"}  # in a service's container
+    assert healthcheck("grpc", health_server, environ=as_service)[0] == 0
 
     code, err = healthcheck("grpc", health_server, STOPPED)
     assert code == 1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import uuid
@@ -70,7 +71,7 @@ def test_the_service_refuses_bad_settings_and_an_unreachable_store(tmp_path: Pat
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
     assert "bad configuration: LING_LEARNER_STEP_SECONDS='soon'" in bad.stderr
     assert "allowed: a number, 0 to 60" in bad.stderr
-    down = run(LING_REDIS_URL="redis://127.0.0.1:1/0")
+    down = run(LING_REDIS_URL="redis://127.0.0.1:1/0", LING_PKI_DIR=os.environ["LING_PKI_DIR"])
     assert down.returncode == 1 and "cannot open the session store" in down.stderr
     assert "Traceback" not in down.stderr
     helped = subprocess.run(

@@ -6,6 +6,7 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
+from ling.settings import SettingsError
 from ling_tools import cli
 
 
@@ -19,14 +20,24 @@ def fresh(
     cli.operator.cache_clear()
 
 
-def test_defaults_are_the_local_fleet_and_the_user(fresh: pytest.MonkeyPatch) -> None:
+def test_defaults_are_the_local_fleet_and_the_tokens_trainer(fresh: pytest.MonkeyPatch) -> None:
     fresh.setenv("USER", "dana")
     settings = cli.operator()
-    assert (settings.learner_address, settings.trainer, settings.fleet) == (
-        "127.0.0.1:50053",
-        "dana",
-        "home",
-    )
+    assert settings.learner_address == "127.0.0.1:50053"
+    assert settings.acting() == ("", "")  # secure: the trainer and fleet are the token's
+    with pytest.raises(SettingsError, match="LING_TOKEN"):
+        settings.bearer()
+    fresh.setenv("LING_TOKEN", "abc")
+    cli.operator.cache_clear()
+    assert cli.operator().bearer() == "abc"
+
+
+def test_an_insecure_fleet_takes_the_user_and_home(fresh: pytest.MonkeyPatch) -> None:
+    fresh.setenv("USER", "dana")
+    fresh.setenv("LING_INSECURE", "true")
+    settings = cli.operator()
+    assert settings.acting() == ("dana", "home") and settings.bearer() is None
+    assert settings.credentials is None
 
 
 def test_the_variables_override_and_reach_the_commands(fresh: pytest.MonkeyPatch) -> None:
