@@ -75,7 +75,6 @@ def teach(
         task,
         LIVING_ROOM,
         (0, 0),
-        0,
         known,
         translated.formulas,
         [(f, 0.0) for f in learned[-TOP_K:]],

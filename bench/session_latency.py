@@ -55,6 +55,7 @@ class PlayedRobot:
         self.session, self.steps = session, steps
         self.cell: Cell = (3, 0)
         self.sequence = 0
+        self.session_id = ""
         self.sent_at = 0.0
         self.latencies: list[float] = []
         self.done = threading.Event()
@@ -74,6 +75,7 @@ class PlayedRobot:
             cell=cell_to_proto(self.cell),
             propositions=sorted(LIVING_ROOM.label(self.cell)),
             last_sequence=self.sequence,
+            last_session_id=self.session_id,
         )
 
     def _answer(self, query: zenoh.Query) -> None:
@@ -96,10 +98,11 @@ class PlayedRobot:
         action = action_from_proto(command.action)
         if action is not None:
             self.cell = LIVING_ROOM.move(self.cell, action)
-        self.sequence = command.sequence
+        self.sequence, self.session_id = command.sequence, command.session_id
         result = robot_pb2.ActionResult(
             robot_id=ROBOT,
             sequence=command.sequence,
+            session_id=command.session_id,
             status=robot_pb2.ACTION_STATUS_DONE,
             state=self.state(),
         )

@@ -8,12 +8,20 @@ import grpc
 import pytest
 
 from learner.peers import Kind, TranslatorClient, readable
-from learner.session import KNOWLEDGE_PRIOR, SessionError, Status, Task, TeachingSession
+from learner.session import (
+    KNOWLEDGE_PRIOR,
+    OutOfNumbers,
+    SessionError,
+    Status,
+    Task,
+    TeachingSession,
+)
 from ling.env import LIVING_ROOM, Cell
 from ling.gltl.formula import normal_form, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
+from ling.limits import MAX_SEQUENCE
 from ling.translator.v1 import translator_pb2
 from ling_tools.trainers import SimulatedTrainer
 
@@ -38,7 +46,6 @@ def make(training: bool = True, matches: tuple[tuple[str, float], ...] = ()) -> 
         task(training),
         LIVING_ROOM,
         (3, 0),
-        last_sequence=7,
         known=KNOWN,
         translated=[parse("F window"), parse("F (window & F fridge)")],
         matches=[(parse(f), s) for f, s in matches],
@@ -67,7 +74,7 @@ def test_sources_sequence_and_the_knowledge_prior() -> None:
     assert session.learner.reward[i] == KNOWLEDGE_PRIOR
     assert session.sources["F oven"] == "knowledge"  # a less similar command: no head start
     assert session.learner.reward[session.learner.formulas.index(parse("F oven"))] == 0
-    assert session.next_action().sequence == 8  # above the robot's last sequence
+    assert session.next_action().sequence == 1  # a session counts its own commands
 
 
 def test_execution_mode_follows_a_known_task_without_feedback() -> None:
@@ -130,7 +137,6 @@ def test_one_formula_in_two_operand_orders_is_one_hypothesis() -> None:
         task(True),
         LIVING_ROOM,
         (3, 0),
-        last_sequence=0,
         known=[*KNOWN, parse("F window"), parse("G !oven")],  # templates: G !oven & F window
         translated=[parse("G !oven & F window")],
         matches=[(parse("F window & G !oven"), 1.0)],
@@ -163,6 +169,45 @@ def test_a_checkpoint_resumes_to_identical_next_actions() -> None:
         assert s.pending is not None
         s.arrived(LIVING_ROOM.move(s.cell, s.pending.action), episode_steps=40)
     assert walk(resumed, 8) == walk(session, 8)
+
+
+def test_the_robots_count_is_taken_up_only_for_this_session() -> None:
+    session = make()
+    walk(session, 3)
+    own = session.task.session_id
+    session.resync(own, 57)  # a command of ours the learner did not send: number on after it
+    assert session.next_action().sequence == 58
+    session.abandon()
+    session.resync(own, 12)  # lost commands: the robot's count is lower, and it refuses jumps
+    assert session.next_action().sequence == 13
+    session.abandon()
+    session.resync("mallory-1", 1_000)  # another session's number is never adopted
+    assert session.next_action().sequence == 1
+    session.abandon()
+    session.resync(own, MAX_SEQUENCE)  # the end of the range is no count to number on from
+    assert session.next_action().sequence == 2
+
+
+def test_a_pending_command_was_executed_only_if_the_robot_counted_it_for_this_session() -> None:
+    session = make()
+    walk(session, 2)
+    pending = session.next_action()
+    own = session.task.session_id
+    assert session.executed(own, pending.sequence)
+    assert session.executed(own, pending.sequence + 1)  # and a later one of ours after it
+    assert not session.executed(own, pending.sequence - 1)
+    assert not session.executed("mallory-1", MAX_SEQUENCE)
+    assert not session.executed("", 0)  # a robot that restarted counts nothing
+
+
+def test_no_command_is_numbered_past_the_range() -> None:
+    session = make()
+    session.sequence = MAX_SEQUENCE  # as a checkpoint of a learner that trusted a forged number
+    with pytest.raises(OutOfNumbers, match="no sequence number is left"):
+        session.next_action()
+    assert session.pending is None and session.acting  # nothing sent, the session goes on
+    session.resync("", 0)
+    assert session.next_action().sequence == 1
 
 
 def test_peer_formulas_are_read_in_normal_form_and_within_the_limits() -> None:

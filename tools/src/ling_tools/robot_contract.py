@@ -8,11 +8,15 @@ violations it found (an empty list when the robot keeps it):
 2. a RobotState arrives on ``.../state``, its cell inside the grid and its propositions those
    of the cell;
 3. every action, and a walk into a corner and against both edges, gives an ActionResult with
-   the command's sequence number, DONE and the expected cell, or BLOCKED and the same cell at
-   an edge; a RobotState follows with that cell, ``last_sequence`` and a step count one higher;
-4. a repeated sequence number, a lower one, an unknown action and another robot's id are each
-   REFUSED with a reason, and nothing moves;
-5. ``.../state`` answers the RobotState now; ``.../place`` with a Cell puts the robot there and
+   the command's session and sequence number, DONE and the expected cell, or BLOCKED and the
+   same cell at an edge; a RobotState follows with that cell, ``last_session_id`` and
+   ``last_sequence`` and a step count one higher;
+4. a repeated sequence number, a lower one, a jump of more than ``MAX_SEQUENCE_GAP``, the last
+   number of the range, an unknown action and another robot's id are each REFUSED with a
+   reason, and nothing moves;
+5. a command of another session is executed, and the checker's session, coming back after it,
+   counts anew from 1 (what a learner does after a forged command of another session);
+6. ``.../state`` answers the RobotState now; ``.../place`` with a Cell puts the robot there and
    answers the RobotState in that cell; a cell outside the grid is answered with an error.
 
 The expected cells come from the grid model of the environment the robot itself reports.
@@ -36,10 +40,13 @@ from ling.bus import (
     serve_channel,
 )
 from ling.env import Action, Cell, Environment
+from ling.limits import MAX_SEQUENCE, MAX_SEQUENCE_GAP
 from ling.robot.v1 import robot_pb2
 from ling.waiting import poll
 
 log = logging.getLogger(__name__)
+SESSION = "contract-check"
+OTHER_SESSION = "contract-check-other"
 
 
 @dataclass
@@ -131,48 +138,64 @@ class _Check:
         if state.robot_id != self.robot_id:
             self.problems.append(f"{what}: state names robot {state.robot_id!r}")
 
-    def send(self, action: int, sequence: int, robot_id: str | None = None) -> None:
+    def send(
+        self, action: int, sequence: int, robot_id: str | None = None, session_id: str = SESSION
+    ) -> None:
         command = robot_pb2.ActionCommand(
             robot_id=robot_id or self.robot_id,
             action=cast(Any, action),  # any number: unknown actions are part of the check
             sequence=sequence,
-            session_id="contract-check",
+            session_id=session_id,
         )
         self.session.put(self.action_key, command.SerializeToString(), encoding=PROTOBUF)
 
-    def result_for(self, sequence: int, what: str) -> robot_pb2.ActionResult | None:
+    def result_for(
+        self, sequence: int, what: str, session_id: str = SESSION
+    ) -> robot_pb2.ActionResult | None:
         def matching(left: float) -> robot_pb2.ActionResult | None:
             result = self.results.next(left)
             if isinstance(result, Exception):
                 self.problems.append(f"{what}: malformed ActionResult: {result}")
-            if isinstance(result, robot_pb2.ActionResult) and result.sequence == sequence:
+            if (
+                isinstance(result, robot_pb2.ActionResult)
+                and result.sequence == sequence
+                and result.session_id == session_id
+            ):
                 return result
             return None
 
         found = poll(matching, self.timeout, interval=0.0)
         if found is None:
             self.problems.append(
-                f"{what}: no ActionResult for sequence {sequence} within {self.timeout} s"
+                f"{what}: no ActionResult for sequence {sequence} of session {session_id!r} "
+                f"within {self.timeout} s"
             )
         return found
 
-    def state_after(self, sequence: int) -> robot_pb2.RobotState | None:
+    def state_after(self, sequence: int, session_id: str) -> robot_pb2.RobotState | None:
         def matching(left: float) -> robot_pb2.RobotState | None:
             state = self.states.next(left)
-            if isinstance(state, robot_pb2.RobotState) and state.last_sequence >= sequence:
+            if (
+                isinstance(state, robot_pb2.RobotState)
+                and state.last_session_id == session_id
+                and state.last_sequence >= sequence
+            ):
                 return state
             return None
 
         return poll(matching, self.timeout, interval=0.0)
 
-    def act(self, env: Environment, cell: Cell, action: Action) -> Cell:
-        """Execute one action; check the result and the state after it; return the cell."""
-        self.sequence += 1
-        what = f"{action.name} from {cell} (seq {self.sequence})"
+    def act(self, env: Environment, cell: Cell, action: Action, session_id: str = SESSION) -> Cell:
+        """Execute one action, the next of the check's count (the first of another session);
+        check the result and the state after it; return the cell."""
+        if session_id == SESSION:
+            self.sequence += 1
+        sequence = self.sequence if session_id == SESSION else 1
+        what = f"{action.name} from {cell} (seq {sequence} of session {session_id!r})"
         self.states.drain()
-        self.send(action_to_proto(action), self.sequence)
+        self.send(action_to_proto(action), sequence, session_id=session_id)
         expected = env.move(cell, action)
-        result = self.result_for(self.sequence, what)
+        result = self.result_for(sequence, what, session_id)
         if result is None:
             return cell
         at_edge = expected == cell and action != Action.STAY
@@ -186,9 +209,11 @@ class _Check:
         if at_edge and not result.reason:
             self.problems.append(f"{what}: BLOCKED without a reason")
         self.check_state(env, result.state, expected, f"{what}, result")
-        state = self.state_after(self.sequence)
+        state = self.state_after(sequence, session_id)
         if state is None:
-            self.problems.append(f"{what}: no RobotState with last_sequence {self.sequence}")
+            self.problems.append(
+                f"{what}: no RobotState with last_sequence {sequence} of that session"
+            )
             return (result.state.cell.x, result.state.cell.y)
         self.check_state(env, state, expected, f"{what}, state")
         if self.step is not None and state.step != self.step + 1:
@@ -272,12 +297,18 @@ def check_robot(session: zenoh.Session, robot_id: str, timeout: float = 10.0) ->
         if state is None:
             return check.problems
         cell = (state.cell.x, state.cell.y)
-        check.sequence = state.last_sequence
+        if state.last_session_id == SESSION:  # the robot counts our session from a former check
+            check.sequence = state.last_sequence
         for action in walk(env, cell):
             cell = check.act(env, cell, action)
         s = check.sequence
-        check.refused(env, cell, "a repeated sequence number", action_to_proto(Action.UP), s)
-        check.refused(env, cell, "a lower sequence number", action_to_proto(Action.UP), s - 1)
+        up = action_to_proto(Action.UP)
+        check.refused(env, cell, "a repeated sequence number", up, s)
+        check.refused(env, cell, "a lower sequence number", up, s - 1)
+        check.refused(
+            env, cell, f"a jump of more than {MAX_SEQUENCE_GAP}", up, s + 1 + MAX_SEQUENCE_GAP
+        )
+        check.refused(env, cell, "the last sequence number of the range", up, MAX_SEQUENCE)
         check.refused(env, cell, "an unknown action", 99, s + 1)
         check.refused(
             env,
@@ -287,6 +318,9 @@ def check_robot(session: zenoh.Session, robot_id: str, timeout: float = 10.0) ->
             s + 2,
             robot_id=f"not-{robot_id}",
         )
+        cell = check.act(env, cell, Action.STAY, OTHER_SESSION)
+        check.sequence = 0  # back after another session: our count starts anew
+        cell = check.act(env, cell, Action.STAY)
         check.queries(env, cell)
         return check.problems
     finally:

@@ -1,7 +1,8 @@
 """A robot adapter's API on the bus (Zenoh): its environment, state, placing, and actions.
 
 ``environment``, ``state`` and ``place`` ask the robot's queryables; ``execute`` publishes an
-ActionCommand and waits for the ActionResult of its sequence number. A robot that does not
+ActionCommand and waits for the ActionResult of its session and sequence number (another
+session's command of the same number, a forged one say, is not taken for it). A robot that does not
 answer within the timeout raises ``RobotUnreachable``; one that refuses raises ``RobotRefused``
 with its reason. Results are read on a thread of the client's own (never in a Zenoh callback)
 and handed to the waiting caller.
@@ -47,7 +48,7 @@ class RobotClient(Closing):
 
     def __init__(self, session: zenoh.Session, robot_id: str, timeout: float = 10.0) -> None:
         self.session, self.robot_id, self.timeout = session, robot_id, timeout
-        self._waiting: dict[int, Future[robot_pb2.ActionResult]] = {}
+        self._waiting: dict[tuple[str, int], Future[robot_pb2.ActionResult]] = {}
         self._lock = threading.Lock()
         key = robot_key(robot_id, "result")
         # Subscribed before the first command can be sent, so that no result is missed.
@@ -88,7 +89,7 @@ class RobotClient(Closing):
         """Send one command and wait for its result; BLOCKED and TIMED_OUT are results too."""
         future: Future[robot_pb2.ActionResult] = Future()
         with self._lock:
-            self._waiting[sequence] = future
+            self._waiting[session_id, sequence] = future
         command = robot_pb2.ActionCommand(
             robot_id=self.robot_id,
             action=action_to_proto(action),  # type: ignore[arg-type]
@@ -101,7 +102,7 @@ class RobotClient(Closing):
             result = future.result(timeout=self.timeout)
         except FutureTimeout:
             with self._lock:
-                self._waiting.pop(sequence, None)
+                self._waiting.pop((session_id, sequence), None)
             raise RobotUnreachable(
                 f"robot {self.robot_id} gave no result for command {sequence} within "
                 f"{self.timeout:g} s"
@@ -117,6 +118,6 @@ class RobotClient(Closing):
             log.warning("malformed ActionResult on %s", sample.key_expr)
             return
         with self._lock:
-            future = self._waiting.pop(result.sequence, None)
+            future = self._waiting.pop((result.session_id, result.sequence), None)
         if future is not None:
             future.set_result(result)

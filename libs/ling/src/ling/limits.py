@@ -39,6 +39,13 @@ MAX_STEP_SECONDS = 60.0
 MAX_FORMULA_TEXT = 4_000
 MAX_NODES = 200
 MAX_DEPTH = 40
+#: How far one action command's sequence number may jump past the last one a robot accepted of
+#: its session (from 0 for a session the robot does not count): a learner numbers its commands
+#: one by one, and skips a few only when commands are lost; a forged number can move the count
+#: by this much at most, never to the end of the range.
+MAX_SEQUENCE_GAP = 100
+#: The largest sequence number an ActionCommand can carry (a uint64).
+MAX_SEQUENCE = 2**64 - 1
 
 
 def check_text(field: str, value: str) -> str:

@@ -5,7 +5,10 @@ result, observe), checkpoints, tells the watchers, then waits ``step_seconds`` f
 trainer's requests, which reach it through an inbox and are answered once applied and
 checkpointed: an acknowledged feedback signal is never lost, and a learner killed at any point
 resumes every active session from the store (``resume``), observing the action that was in
-flight if the robot executed it.
+flight if the robot executed it. A robot that refuses a command (a forged one moved its count,
+it restarted, or it counts another session now) is asked for its state, and the session numbers
+its commands on from there (``TeachingSession.resync``): no number a robot gives or refuses ends
+a session's thread.
 """
 
 from __future__ import annotations
@@ -26,7 +29,14 @@ from typing import Any, TypeVar
 from learner.config import Teaching
 from learner.peers import Kind, KnowledgeClient, PeerRejected, PeerUnavailable, TranslatorClient
 from learner.robots import Robots
-from learner.session import SessionError, Status, StepRecord, Task, TeachingSession
+from learner.session import (
+    OutOfNumbers,
+    SessionError,
+    Status,
+    StepRecord,
+    Task,
+    TeachingSession,
+)
 from learner.store import Store
 from ling.env import Cell, Environment, EnvironmentSpecError
 from ling.errors import DeadlineExceeded, InvalidArgument, NotFound, quote
@@ -35,6 +45,7 @@ from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
 from ling.logs import log_context
+from ling.robot.v1 import robot_pb2
 from ling_client import RobotRefused, RobotUnreachable
 
 log = logging.getLogger(__name__)
@@ -131,13 +142,14 @@ class _Runner:
     def _run(self) -> None:
         session = self.session
         with logged(session.task):
-            self._recover()
             while not self.stopping.is_set() and session.status != Status.FINISHED:
                 if not session.acting:
                     self._serve_inbox(None)
                 elif session.problem:  # the robot failed: try again a little later
                     self._serve_inbox(RETRY_SECONDS)
                     session.problem = ""
+                elif session.pending is not None:  # sent before a restart
+                    self._recover()
                 else:
                     self._act()
                     self._serve_inbox(session.task.step_seconds)
@@ -166,42 +178,86 @@ class _Runner:
 
     def _act(self) -> None:
         session = self.session
-        pending = session.next_action()
+        try:
+            pending = session.next_action()
+        except OutOfNumbers as exc:
+            self._failed(str(exc), resync=True)
+            return
         self.manager.checkpoint(session)  # the command is about to leave: remember it
         try:
             result = self.manager.robots.execute(
                 session.task.robot_id, pending.action, pending.sequence, session.task.session_id
             )
-        except (RobotUnreachable, RobotRefused) as exc:
-            session.abandon()
-            session.problem = str(exc)
-            log.warning("%s", exc)
-            self.publish()
+        except RobotUnreachable as exc:
+            self._failed(str(exc), resync=False)
             return
-        step = session.arrived(
-            (result.state.cell.x, result.state.cell.y), self.manager.teaching.episode_steps
-        )
+        except RobotRefused as exc:  # perhaps of its number: take up the robot's count
+            self._failed(str(exc), resync=True)
+            return
+        self._arrive(result.state)
+
+    def _arrive(self, state: robot_pb2.RobotState) -> None:
+        """The pending action was executed and the robot is where ``state`` says."""
+        session = self.session
+        cell = (state.cell.x, state.cell.y)
+        try:
+            session.env.check_cell(cell)
+        except EnvironmentSpecError as exc:
+            problem = f"robot {session.task.robot_id} reported a cell off the grid: {exc}"
+            self._failed(problem, resync=False)
+            return
+        step = session.arrived(cell, self.manager.teaching.episode_steps)
         log.debug("step %d: %s", step.step, step.action)
         self.publish(step)
 
+    def _failed(self, problem: str, resync: bool) -> None:
+        """The pending action failed: the session says why, and tries again later."""
+        self.session.abandon()
+        self.session.problem = problem
+        log.warning("%s", problem)
+        if resync:
+            self._resync()
+        self.publish()
+
     def _recover(self) -> None:
-        """After a restart: the action in flight was executed if the robot counted it."""
+        """After a restart: the action in flight was executed if the robot counted it for this
+        session; if not, the session numbers on from the robot's count."""
         session = self.session
-        if session.pending is None:
+        state = self._robot_state()
+        if state is None:
             return
-        try:
-            state = self.manager.robots.state(session.task.robot_id)
-        except (RobotUnreachable, RobotRefused) as exc:
-            session.problem = str(exc)
+        if session.executed(state.last_session_id, state.last_sequence):
+            self._arrive(state)
             return
-        if state.last_sequence >= session.pending.sequence:
-            step = session.arrived(
-                (state.cell.x, state.cell.y), self.manager.teaching.episode_steps
+        session.abandon()
+        self._take_up(state)
+
+    def _resync(self) -> None:
+        """Take up the robot's count of this session's commands."""
+        state = self._robot_state()
+        if state is not None:
+            self._take_up(state)
+
+    def _take_up(self, state: robot_pb2.RobotState) -> None:
+        session, before = self.session, self.session.sequence
+        session.resync(state.last_session_id, state.last_sequence)
+        if session.sequence != before:
+            log.info(
+                "commands numbered on from %d, not %d: the robot last executed %d of session %r",
+                session.sequence,
+                before,
+                state.last_sequence,
+                state.last_session_id,
             )
-            self.publish(step)
-        else:
-            session.abandon()
-            session.sequence = max(session.sequence, state.last_sequence)
+
+    def _robot_state(self) -> robot_pb2.RobotState | None:
+        """The robot's state now; None, the problem said, when it does not give it."""
+        try:
+            return self.manager.robots.state(self.session.task.robot_id)
+        except (RobotUnreachable, RobotRefused) as exc:
+            self.session.problem = str(exc)
+            log.warning("%s", exc)
+            return None
 
 
 class SessionManager:
@@ -297,7 +353,6 @@ class SessionManager:
             replace(task, round=rounds),
             env,
             (state.cell.x, state.cell.y),
-            state.last_sequence,
             known,
             translated,
             matches,

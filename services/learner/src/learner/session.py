@@ -13,6 +13,11 @@ sharing, sec. 5.4.3), while feedback still overturns a wrong match within a few 
 similar commands ("go to the fridge" is 0.7 like "go to the window": the words are the same but
 one) only add their formulas as hypotheses.
 
+Commands to the robot are numbered per session from 1 (``ActionCommand.sequence``): a new
+session never takes up another's count, and after a refusal or a restart the session numbers on
+from what the robot says it last executed of this session (``resync``), never trusting a number
+that would end its range.
+
 No I/O here: ``manager`` drives the robot and the peers and calls these methods from one thread
 per session. Everything round-trips through ``to_bytes`` so that a session survives a restart.
 """
@@ -36,6 +41,7 @@ from ling.errors import FailedPrecondition
 from ling.gltl.formula import Formula, normal_form, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.templates import hypotheses
+from ling.limits import MAX_SEQUENCE
 
 KNOWLEDGE_PRIOR = 5.0  # one more than the leaders' margin: an exact match leads alone
 RECALL = 0.9
@@ -50,6 +56,10 @@ class Status(enum.Enum):
 
 class SessionError(FailedPrecondition):
     """A request this session cannot take in its state."""
+
+
+class OutOfNumbers(SessionError):
+    """The session's count of commands reached the end of the sequence numbers' range."""
 
 
 @dataclass(frozen=True)
@@ -101,7 +111,7 @@ class TeachingSession:
     episode_steps: int = 0
     feedback_count: int = 0
     learned: list[str] = field(default_factory=list)
-    sequence: int = 0  # of the last command sent
+    sequence: int = 0  # of the last command sent, of this session's count
     pending: Pending | None = None
     problem: str = ""
 
@@ -111,7 +121,6 @@ class TeachingSession:
         task: Task,
         env: Environment,
         start: Cell,
-        last_sequence: int,
         known: Sequence[Formula],
         translated: Sequence[Formula],
         matches: Sequence[tuple[Formula, float]],
@@ -146,7 +155,7 @@ class TeachingSession:
             i = index[formula]
             learner.reward[i] = max(learner.reward[i], KNOWLEDGE_PRIOR * score)
         learner.begin_episode(start)
-        return cls(task, learner, sources, sequence=last_sequence)
+        return cls(task, learner, sources)
 
     @property
     def env(self) -> Environment:
@@ -166,6 +175,11 @@ class TeachingSession:
         """Choose the next action and remember it as sent (the caller sends it)."""
         if not self.acting or self.pending is not None:
             raise SessionError(f"session {self.task.session_id} is not ready to act")
+        if self.sequence >= MAX_SEQUENCE:
+            raise OutOfNumbers(
+                f"session {self.task.session_id} numbered {self.sequence:,} commands: no sequence "
+                "number is left until the robot's count is taken up again"
+            )
         action = self.learner.choose()
         self.sequence += 1
         self.pending = Pending(self.sequence, action, self.cell, self._vote_share(action))
@@ -186,6 +200,24 @@ class TeachingSession:
     def abandon(self) -> None:
         """The pending action never reached the robot."""
         self.pending = None
+
+    def executed(self, robot_session: str, robot_sequence: int) -> bool:
+        """Whether the robot executed the pending action, by the command it says it executed
+        last (its session and sequence number): one of this session numbered as high."""
+        return (
+            self.pending is not None
+            and robot_session == self.task.session_id
+            and robot_sequence >= self.pending.sequence
+        )
+
+    def resync(self, robot_session: str, robot_sequence: int) -> None:
+        """Number on from the robot's count: after the last command it executed if that one is
+        of this session (it refuses numbers up to it), else from 0 (it counts another session,
+        and starts ours anew). A number at the end of the range is no count to take up."""
+        if robot_session != self.task.session_id:
+            self.sequence = 0
+        elif robot_sequence < MAX_SEQUENCE:
+            self.sequence = robot_sequence
 
     def _vote_share(self, action: Action) -> float:
         weights = self.learner.weights()

@@ -12,10 +12,10 @@
 * is alive on the bus as ``ling/v1/alive/robot-adapter/<id>`` (the token of ``ling.service``).
 
 Refused with a reason (status REFUSED, nothing moves): a payload that is not an ActionCommand,
-another robot's id, an unknown action, a sequence number not above the last one accepted
-(duplicates and reordering), and a command beyond the queue limit. Zenoh callbacks never run
-here: every declaration uses a FIFO channel read by this bridge's own threads, and only the
-worker thread touches the body.
+another robot's id, an unknown action, a sequence number out of order or out of range
+(``Numbering``), and a command beyond the queue limit. Zenoh callbacks never run here: every
+declaration uses a FIFO channel read by this bridge's own threads, and only the worker thread
+touches the body.
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ from ling.bus import (
     serve_channel,
 )
 from ling.env import Action, Cell
+from ling.limits import MAX_SEQUENCE_GAP
 from ling.robot.v1 import robot_pb2
 from robot_adapter.body import Body, NoCamera, Outcome, Status
 
@@ -49,6 +50,36 @@ _STATUS = {
     Status.BLOCKED: robot_pb2.ACTION_STATUS_BLOCKED,
     Status.TIMED_OUT: robot_pb2.ACTION_STATUS_TIMED_OUT,
 }
+
+
+class Numbering:
+    """Which sequence numbers the robot takes: it counts one session's commands at a time.
+
+    A command of the session counted must lie above the last one accepted of it, by at most
+    ``MAX_SEQUENCE_GAP``: duplicates and reordering are refused, and so is a jump, so that no
+    forged number can put the count out of a learner's reach. A command of another session
+    starts that session's count from 0: a foreign command cannot wedge the session that comes
+    back after it (its learner resynchronises from the RobotState, docs/robot-adapter.md).
+    """
+
+    def __init__(self) -> None:
+        self.session_id = ""
+        self.last = 0  # the last sequence number accepted of ``session_id``
+
+    def refusal(self, session_id: str, sequence: int) -> str | None:
+        """Why the robot refuses the number, or None when it takes it."""
+        if session_id == self.session_id:
+            last, where = self.last, f"the last accepted of session {session_id!r}"
+        else:
+            last, where = 0, f"where the count of session {session_id!r}, new here, starts"
+        if sequence <= last:
+            return f"sequence {sequence} is not above {last}, {where} (duplicate or out of order)"
+        if sequence - last > MAX_SEQUENCE_GAP:
+            return f"sequence {sequence} jumps more than {MAX_SEQUENCE_GAP} past {last}, {where}"
+        return None
+
+    def accept(self, session_id: str, sequence: int) -> None:
+        self.session_id, self.last = session_id, sequence
 
 
 @dataclass(frozen=True)
@@ -78,8 +109,8 @@ class RobotBridge:
         self._work: queue.Queue[_Work | None] = queue.Queue()
         self._stopping = threading.Event()
         self._lock = threading.Lock()  # guards the fields below
-        self._last_sequence = 0  # highest sequence number accepted
-        self._executed_sequence = 0  # sequence number of the last command executed
+        self._numbering = Numbering()
+        self._executed = ("", 0)  # session and sequence number of the last command executed
         self._steps = 0
         self._state = robot_pb2.RobotState()
         self._threads: list[threading.Thread] = []
@@ -143,7 +174,7 @@ class RobotBridge:
         with self._lock:
             reason = self._check(command, action)
             if reason is None:
-                self._last_sequence = command.sequence
+                self._numbering.accept(command.session_id, command.sequence)
         if reason is not None:
             self._refuse(command, reason)
             return
@@ -154,11 +185,9 @@ class RobotBridge:
             return f"command for robot {command.robot_id!r} reached robot {self.robot_id!r}"
         if action is None:
             return f"unknown action {command.action}"
-        if command.sequence <= self._last_sequence:
-            return (
-                f"sequence {command.sequence} is not above the last accepted "
-                f"{self._last_sequence} (duplicate or out of order)"
-            )
+        reason = self._numbering.refusal(command.session_id, command.sequence)
+        if reason is not None:
+            return reason
         if self._work.qsize() >= self.queue_limit:
             return f"{self._work.qsize()} commands already wait; the limit is {self.queue_limit}"
         return None
@@ -207,7 +236,7 @@ class RobotBridge:
         outcome = self.body.execute(action)
         with self._lock:
             self._steps += 1
-            self._executed_sequence = command.sequence
+            self._executed = (command.session_id, command.sequence)
         state = self._refresh_state()
         log.info(
             "robot %s seq %d %s %s -> %s: %s %s",
@@ -250,9 +279,10 @@ class RobotBridge:
                 heading=pose.heading,
                 propositions=sorted(self.body.env.label(cell)),
                 step=self._steps,
-                last_sequence=self._executed_sequence,
+                last_sequence=self._executed[1],
                 x_m=pose.x,
                 y_m=pose.y,
+                last_session_id=self._executed[0],
             )
             return self._state
 
@@ -274,11 +304,18 @@ class RobotBridge:
             status=_STATUS[outcome.status],
             reason=outcome.reason,
             state=state,
+            session_id=command.session_id,
         )
         self._result_pub.put(result.SerializeToString())
 
     def _refuse(self, command: robot_pb2.ActionCommand, reason: str) -> None:
-        log.warning("robot %s refused seq %d: %s", self.robot_id, command.sequence, reason)
+        log.warning(
+            "robot %s refused seq %d of session %r: %s",
+            self.robot_id,
+            command.sequence,
+            command.session_id,
+            reason,
+        )
         with self._lock:
             state = robot_pb2.RobotState()
             state.CopyFrom(self._state)
@@ -288,6 +325,7 @@ class RobotBridge:
             status=robot_pb2.ACTION_STATUS_REFUSED,
             reason=reason,
             state=state,
+            session_id=command.session_id,
         )
         self._result_pub.put(result.SerializeToString())
 
