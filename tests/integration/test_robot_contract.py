@@ -103,6 +103,8 @@ def test_accepted_duplicates_are_caught(sessions: tuple[zenoh.Session, zenoh.Ses
     problems = run(*sessions, GridBody(LIVING_ROOM, START), AcceptsDuplicates)
     assert any("repeated sequence number" in p for p in problems), problems
     assert any("lower sequence number" in p for p in problems), problems
+    assert any("a jump of more than 100" in p for p in problems), problems
+    assert any("the last sequence number of the range" in p for p in problems), problems
 
 
 def test_missing_state_is_caught(sessions: tuple[zenoh.Session, zenoh.Session]) -> None:
