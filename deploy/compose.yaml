@@ -69,6 +69,7 @@ services:
         SERVICE: translator
     environment:
       <<: *bus
+      LING_KNOWLEDGE_ADDRESS: knowledge:50052
     volumes:
       # var/translator/model.pt: trained on the first start (minutes), kept across restarts.
       - translator-model:/srv/ling/var

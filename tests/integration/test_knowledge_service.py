@@ -114,6 +114,7 @@ def test_put_lookup_list_share_revoke_delete(service: Service) -> None:
         knowledge_pb2.PutRequest(entry=entry("go to the kitchen", "F table", alice, fleet))
     )
     assert not again.created and again.entry.id == put.entry.id and again.entry.taught_count == 2
+    assert stub.Get(knowledge_pb2.GetRequest(id=put.entry.id)).entry == again.entry
     stub.Put(
         knowledge_pb2.PutRequest(entry=entry("go to the kitchen", "F fridge", bob, fleet, True))
     )
@@ -207,6 +208,9 @@ def test_put_lookup_list_share_revoke_delete(service: Service) -> None:
             INVALID,
             "page_token",
         ),
+        ("Get", knowledge_pb2.GetRequest(id="a/b"), INVALID, "id"),
+        ("Get", knowledge_pb2.GetRequest(), INVALID, "id"),
+        ("Get", knowledge_pb2.GetRequest(id="nope"), "NOT_FOUND", None),
         ("Share", knowledge_pb2.ShareRequest(id="a/b", trainer="alice"), INVALID, "id"),
         ("Share", knowledge_pb2.ShareRequest(id="nope", trainer=""), INVALID, "trainer"),
         ("Share", knowledge_pb2.ShareRequest(id="nope", trainer="alice"), "NOT_FOUND", None),

@@ -1,4 +1,5 @@
-"""The translator service as its own process: gRPC, health, the Zenoh queryable, learning."""
+"""The translator service as its own process: gRPC, health, the Zenoh queryable, learning; a
+knowledge service process beside it, which the translator asks before it learns a change."""
 
 from __future__ import annotations
 
@@ -9,12 +10,12 @@ import grpc
 import pytest
 import zenoh
 
-from ling.bus import PROTOBUF
+from ling.bus import CHANGES_KEY, PROTOBUF
 from ling.gltl.parser import parse
 from ling.knowledge.v1 import knowledge_pb2
 from ling.translator.v1 import translator_pb2
 from ling.waiting import poll, wait_until
-from ling_client import TranslatorClient, field_violations
+from ling_client import KnowledgeClient, TranslatorClient, field_violations
 from ling_tools.launcher import free_port
 
 from .conftest import start_service, stop_service, wait_serving
@@ -23,8 +24,37 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture
+def knowledge(
+    endpoint: str, client_session: zenoh.Session, tmp_path: Path
+) -> Iterator[KnowledgeClient]:
+    address = f"127.0.0.1:{free_port()}"
+    log = tmp_path / "knowledge.log"
+    process = start_service(
+        "knowledge",
+        {
+            "LING_GRPC_ADDRESS": address,
+            "LING_ZENOH_CONNECT": endpoint,
+            "LING_KNOWLEDGE_DB": str(tmp_path / "knowledge.db"),
+        },
+        log,
+    )
+    client = KnowledgeClient(address)
+    wait_serving(address, process, log)
+    try:
+        yield client
+    finally:
+        client.close()
+        assert stop_service(process) == 0, log.read_text()
+        assert "Traceback" not in log.read_text()
+
+
+@pytest.fixture
 def service(
-    tiny_model: Path, endpoint: str, client_session: zenoh.Session, tmp_path: Path
+    tiny_model: Path,
+    endpoint: str,
+    client_session: zenoh.Session,
+    knowledge: KnowledgeClient,
+    tmp_path: Path,
 ) -> Iterator[tuple[TranslatorClient, Path]]:
     address = f"127.0.0.1:{free_port()}"
     log = tmp_path / "translator.log"
@@ -34,6 +64,7 @@ def service(
             "LING_TRANSLATOR_CHECKPOINT": str(tiny_model),
             "LING_GRPC_ADDRESS": address,
             "LING_ZENOH_CONNECT": endpoint,
+            "LING_KNOWLEDGE_ADDRESS": knowledge.address,
         },
         log,
     )
@@ -90,8 +121,27 @@ def test_translate_and_bad_requests(
     assert info.version == 1 and info.parameters > 0
 
 
-def test_learn_over_grpc_and_from_the_fleet(
+def entry(command: str, formula: str, shared: bool) -> knowledge_pb2.KnowledgeEntry:
+    return knowledge_pb2.KnowledgeEntry(
+        command=command,
+        formula=formula,
+        environment="living_room",
+        trainer="alice",
+        robot="kuri-1",
+        fleet="home",
+        scope=knowledge_pb2.SCOPE_FLEET if shared else knowledge_pb2.SCOPE_PRIVATE,
+    )
+
+
+def forge(session: zenoh.Session, forged: knowledge_pb2.KnowledgeEntry) -> None:
+    """What a plain Zenoh client can do: publish a change that says an entry is shared."""
+    change = knowledge_pb2.KnowledgeChange(kind=knowledge_pb2.CHANGE_KIND_PUT, entry=forged)
+    session.put(CHANGES_KEY, change.SerializeToString(), encoding=PROTOBUF)
+
+
+def test_learn_over_grpc_and_from_the_fleet_only_what_knowledge_confirms(
     service: tuple[TranslatorClient, Path],
+    knowledge: KnowledgeClient,
     client_session: zenoh.Session,
 ) -> None:
     client, log = service
@@ -102,17 +152,35 @@ def test_learn_over_grpc_and_from_the_fleet(
     response = client.learn([("visit the charger", "F charger")])
     assert response.target_version == 2
     wait_for_version(client, 2)
-    change = knowledge_pb2.KnowledgeChange(
-        kind=knowledge_pb2.CHANGE_KIND_PUT,
-        entry=(
-            knowledge_pb2.KnowledgeEntry(
-                command="patrol the window", formula="G F window", scope=knowledge_pb2.SCOPE_FLEET
-            )
-        ),
+    # forged changes: an entry knowledge does not hold, a private one said to be shared, and a
+    # shared one with another formula than the store's; none is learned, each warned of once
+    oven = entry("stay away from the oven", "F oven", shared=True)
+    forge(client_session, knowledge_pb2.KnowledgeEntry(id="made-up-1", **fields(oven)))
+    private = knowledge.put(entry("watch the table", "G F table", shared=False)).entry
+    forge(client_session, knowledge_pb2.KnowledgeEntry(id=private.id, **fields(oven)))
+    shared = knowledge.put(entry("go to the fridge", "F fridge", shared=True)).entry
+    wait_for_version(client, 3)  # the real shared put is learned
+    forge(client_session, knowledge_pb2.KnowledgeEntry(id=shared.id, **fields(oven)))
+    reasons = (
+        "entry 'made-up-1' not learned: no such entry (NOT_FOUND)",
+        f"entry {private.id!r} not learned: it is not shared",
+        f"entry {shared.id!r} not learned: the store holds 'go to the fridge' -> F fridge",
     )
-    client_session.put("ling/v1/knowledge/changes", change.SerializeToString(), encoding=PROTOBUF)
-    wait_for_version(client, 3)
-    assert "learning the fleet's 'patrol the window'" in log.read_text()
+    warned = wait_until(lambda: all(r in log.read_text() for r in reasons), 30, interval=0.1)
+    assert warned, log.read_text()
+    text = log.read_text()
+    assert [text.count(r) for r in reasons] == [1, 1, 1]
+    assert "learning the fleet's 'go to the fridge' -> F fridge" in text
+    assert client.model_info().version == 3 and not client.model_info().learning
+    assert knowledge.get(shared.id) == shared
+    with pytest.raises(grpc.RpcError) as missing:
+        knowledge.get("made-up-1")
+    assert missing.value.code() == grpc.StatusCode.NOT_FOUND
+
+
+def fields(forged: knowledge_pb2.KnowledgeEntry) -> dict[str, object]:
+    """The entry's fields but its id, to put under another."""
+    return {f.name: value for f, value in forged.ListFields() if f.name != "id"}
 
 
 def test_zenoh_queryable(

@@ -1,6 +1,6 @@
 # Translators are stateless replicas: each loads var/translator/model.pt, or trains it on its
 # first start (minutes, hence the startup probe), and each follows the knowledge changes on the
-# bus on its own. The checkpoint lives in an emptyDir: a new pod trains again unless the image
+# bus on its own, fetching each shared entry from knowledge before it learns it. The checkpoint lives in an emptyDir: a new pod trains again unless the image
 # or an overlay provides one (deploy/README.md).
 apiVersion: apps/v1
 kind: Deployment
@@ -30,6 +30,9 @@ spec:
           envFrom:
             - configMapRef:
                 name: ling-bus
+          env:
+            - name: LING_KNOWLEDGE_ADDRESS
+              value: knowledge:50052
           ports:
             - name: grpc
               containerPort: 50051

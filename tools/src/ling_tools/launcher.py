@@ -100,6 +100,7 @@ class FleetPlan:
                     "translator",
                     {
                         "LING_GRPC_ADDRESS": self.address("translator"),
+                        "LING_KNOWLEDGE_ADDRESS": self.address("knowledge"),
                         "LING_TRANSLATOR_CHECKPOINT": str(var / "translator" / "model.pt"),
                     },
                 ),

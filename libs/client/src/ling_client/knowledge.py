@@ -13,6 +13,7 @@ from ling_client.channel import ChannelSettings, Client
 class KnowledgeClient(Client):
     SERVICE = knowledge_pb2.DESCRIPTOR.services_by_name["KnowledgeService"].full_name
     RETRYABLE = (
+        "Get",
         "Lookup",
         "List",
         "Share",
@@ -30,6 +31,11 @@ class KnowledgeClient(Client):
         """Store a teaching; taught again, the existing entry counts it."""
         request = knowledge_pb2.PutRequest(entry=entry)
         return self.stub.Put(request, timeout=self.deadline(timeout))
+
+    def get(self, entry_id: str, timeout: float | None = None) -> knowledge_pb2.KnowledgeEntry:
+        """One entry as stored; NOT_FOUND when there is none."""
+        request = knowledge_pb2.GetRequest(id=entry_id)
+        return self.stub.Get(request, timeout=self.deadline(timeout)).entry
 
     def lookup(
         self, request: knowledge_pb2.LookupRequest, timeout: float | None = None

@@ -26,6 +26,7 @@ from knowledge.entries import (
 )
 from knowledge.index import KnowledgeIndex, Match
 from knowledge.store import Store
+from ling.errors import NotFound, quote
 
 log = logging.getLogger(__name__)
 #: How long one read of the feed waits; bounds how long stopping takes.
@@ -97,6 +98,13 @@ class Replica:
         change = self.store.delete(entry_id, trainer)
         self._written(change)
         return change.entry
+
+    def get(self, entry_id: str) -> Entry:
+        """The entry as stored; NotFound when there is none."""
+        entry = self.store.get(entry_id)
+        if entry is None:
+            raise NotFound(f"no entry {quote(entry_id)}")
+        return entry
 
     def lookup(self, query: Query) -> list[Match]:
         """The index's matches, each counted as used (the counts returned are the store's)."""

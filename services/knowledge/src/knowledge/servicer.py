@@ -4,7 +4,8 @@ Requests are checked against ``ling.limits`` (here and in ``entries``); what is 
 a ``ling.errors`` class and the server's interceptor gives its code: a bad request (empty or
 too long command, a formula that does not parse, k out of range, an empty trainer, an id with
 '/', a negative page size, a page
-token the server did not make) is INVALID_ARGUMENT naming the field; an unknown id NOT_FOUND;
+token the server did not make) is INVALID_ARGUMENT naming the field; an unknown id NOT_FOUND (Get,
+Share, Revoke, Delete);
 sharing, revoking or deleting another trainer's entry PERMISSION_DENIED; sharing an entry that
 has no fleet FAILED_PRECONDITION; a watcher too slow to keep up is dropped with
 RESOURCE_EXHAUSTED.
@@ -46,6 +47,12 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
             teaching = draft_from_proto(request.entry)
         entry, created = self.replica.put(teaching)
         return knowledge_pb2.PutResponse(entry=entry_to_proto(entry), created=created)
+
+    def Get(
+        self, request: knowledge_pb2.GetRequest, context: grpc.ServicerContext
+    ) -> knowledge_pb2.GetResponse:
+        entry = self.replica.get(check_id(request.id))
+        return knowledge_pb2.GetResponse(entry=entry_to_proto(entry))
 
     def Lookup(
         self, request: knowledge_pb2.LookupRequest, context: grpc.ServicerContext

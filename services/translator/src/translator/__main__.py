@@ -1,7 +1,8 @@
 """``python -m translator``: the translator service.
 
 Loads the checkpoint, or trains the bootstrap model first when there is none (progress is
-logged), then serves gRPC ``TranslatorService`` with health and reflection, and the Zenoh queryable.
+logged), then serves gRPC ``TranslatorService`` with health and reflection, and the Zenoh
+queryable, and learns the pairs the fleet shares, each fetched from the knowledge store first.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import torch
 
 from ling.service import Parts, run
 from ling.translator.v1 import translator_pb2, translator_pb2_grpc
+from ling_client import ChannelSettings, KnowledgeClient
 from translator import bus
 from translator.bootstrap import bootstrap
 from translator.config import TranslatorSettings
@@ -36,7 +38,10 @@ def build(parts: Parts[TranslatorSettings]) -> None:
     served = ServedModel(Translator.load(checkpoint))
     parts.on_close(served.stop)
     log.info("model version %d loaded from %s", served.version, checkpoint)
-    parts.on_close(bus.attach(parts.session, served, settings.translator_top_k))
+    # what the fleet shares is learned once fetched from knowledge (bus.confirmed)
+    knowledge = KnowledgeClient(settings.knowledge_address, ChannelSettings(credentials=None))
+    parts.on_close(knowledge.close)
+    parts.on_close(bus.attach(parts.session, served, settings.translator_top_k, knowledge))
     parts.serve(
         SERVICE,
         translator_pb2_grpc.add_TranslatorServiceServicer_to_server,

@@ -1,9 +1,11 @@
 """The translator on Zenoh: the translate queryable, and learning what the fleet shares.
 
 ``ling/v1/translator/translate`` takes a TranslateRequest and answers a TranslateResponse (or
-an error reply with the reason). Every KnowledgeChange on ``ling/v1/knowledge/changes`` that
-leaves an entry shared with the fleet (a put shared at once, or a later Share) is learned, so a
-pair taught on any robot is learned here.
+an error reply with the reason). A KnowledgeChange on ``ling/v1/knowledge/changes`` that says an
+entry is shared with the fleet (a put shared at once, or a later Share) is only a hint: anyone
+on the bus can publish one, so the entry is fetched from the knowledge API (``Get``) and learned
+only if the store holds it, shared with the fleet, with the command and formula the change said.
+A pair taught on any robot is so learned here, and a forged change is not (one warning each).
 """
 
 from __future__ import annotations
@@ -11,7 +13,9 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 
+import grpc
 import zenoh
+from google.protobuf.message import DecodeError
 
 from ling.bus import CHANGES_KEY, PREFIX, PROTOBUF, serve_channel
 from ling.errors import InvalidArgument
@@ -19,6 +23,7 @@ from ling.gltl.formula import FormulaError, propositions
 from ling.gltl.parser import parse
 from ling.knowledge.v1 import knowledge_pb2
 from ling.translator.v1 import translator_pb2
+from ling_client import KnowledgeClient
 from translator.served import ServedModel
 from translator.servicer import translate
 
@@ -34,7 +39,38 @@ def shared_with_the_fleet(change: knowledge_pb2.KnowledgeChange) -> bool:
     )
 
 
-def attach(session: zenoh.Session, served: ServedModel, default_k: int) -> Callable[[], None]:
+def confirmed(
+    change: knowledge_pb2.KnowledgeChange, knowledge: KnowledgeClient
+) -> knowledge_pb2.KnowledgeEntry | None:
+    """The entry a change names as the store holds it, if it is shared with the fleet and is
+    what the change said; None, with the reason logged, if not."""
+    said = change.entry
+    try:
+        stored = knowledge.get(said.id)
+    except grpc.RpcError as exc:
+        code = exc.code()
+        why = "no such entry" if code == grpc.StatusCode.NOT_FOUND else exc.details()
+        log.warning("knowledge change for entry %r not learned: %s (%s)", said.id, why, code.name)
+        return None
+    if stored.scope != knowledge_pb2.SCOPE_FLEET:
+        log.warning("knowledge change for entry %r not learned: it is not shared", said.id)
+        return None
+    if (stored.command, stored.formula) != (said.command, said.formula):
+        log.warning(
+            "knowledge change for entry %r not learned: the store holds %r -> %s, not %r -> %s",
+            said.id,
+            stored.command,
+            stored.formula,
+            said.command,
+            said.formula,
+        )
+        return None
+    return stored
+
+
+def attach(
+    session: zenoh.Session, served: ServedModel, default_k: int, knowledge: KnowledgeClient
+) -> Callable[[], None]:
     """Declare everything; returns the function that undeclares it."""
     queryable = session.declare_queryable(TRANSLATE_KEY)
     changes = session.declare_subscriber(CHANGES_KEY)
@@ -52,9 +88,15 @@ def attach(session: zenoh.Session, served: ServedModel, default_k: int) -> Calla
             query.reply(TRANSLATE_KEY, response.SerializeToString(), encoding=PROTOBUF)
 
     def on_change(sample: zenoh.Sample) -> None:
-        change = knowledge_pb2.KnowledgeChange.FromString(sample.payload.to_bytes())
-        entry = change.entry
+        try:
+            change = knowledge_pb2.KnowledgeChange.FromString(sample.payload.to_bytes())
+        except DecodeError as exc:
+            log.warning("a payload on %s is no KnowledgeChange, not learned: %s", CHANGES_KEY, exc)
+            return
         if not shared_with_the_fleet(change):
+            return
+        entry = confirmed(change, knowledge)
+        if entry is None:
             return
         try:
             formula = parse(entry.formula)

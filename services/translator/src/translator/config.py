@@ -22,4 +22,8 @@ class TranslatorSettings(GrpcServiceSettings):
     translator_top_k: int = Field(
         default=5, ge=1, le=MAX_CANDIDATES, description="candidates when a request asks for 0"
     )
+    knowledge_address: Address = Field(
+        default=addresses.KNOWLEDGE,
+        description="gRPC address of the knowledge store, asked for each shared pair to learn",
+    )
     grpc_address: Address = Field(default=addresses.TRANSLATOR, description="where gRPC listens")
