@@ -155,12 +155,12 @@ def test_learn_over_grpc_and_from_the_fleet_only_what_knowledge_confirms(
     # forged changes: an entry knowledge does not hold, a private one said to be shared, and a
     # shared one with another formula than the store's; none is learned, each warned of once
     oven = entry("stay away from the oven", "F oven", shared=True)
-    forge(client_session, knowledge_pb2.KnowledgeEntry(id="made-up-1", **fields(oven)))
+    forge(client_session, under("made-up-1", oven))
     private = knowledge.put(entry("watch the table", "G F table", shared=False)).entry
-    forge(client_session, knowledge_pb2.KnowledgeEntry(id=private.id, **fields(oven)))
+    forge(client_session, under(private.id, oven))
     shared = knowledge.put(entry("go to the fridge", "F fridge", shared=True)).entry
     wait_for_version(client, 3)  # the real shared put is learned
-    forge(client_session, knowledge_pb2.KnowledgeEntry(id=shared.id, **fields(oven)))
+    forge(client_session, under(shared.id, oven))
     reasons = (
         "entry 'made-up-1' not learned: no such entry (NOT_FOUND)",
         f"entry {private.id!r} not learned: it is not shared",
@@ -178,9 +178,12 @@ def test_learn_over_grpc_and_from_the_fleet_only_what_knowledge_confirms(
     assert missing.value.code() == grpc.StatusCode.NOT_FOUND
 
 
-def fields(forged: knowledge_pb2.KnowledgeEntry) -> dict[str, object]:
-    """The entry's fields but its id, to put under another."""
-    return {f.name: value for f, value in forged.ListFields() if f.name != "id"}
+def under(entry_id: str, forged: knowledge_pb2.KnowledgeEntry) -> knowledge_pb2.KnowledgeEntry:
+    """The entry under the id ``entry_id``."""
+    copy = knowledge_pb2.KnowledgeEntry()
+    copy.CopyFrom(forged)
+    copy.id = entry_id
+    return copy
 
 
 def test_zenoh_queryable(
