@@ -31,8 +31,10 @@ def main() -> None:
         print(f"at ({state.cell.x}, {state.cell.y}), step {state.step}")
         placed = robot.place((0, 0))  # pick it up and put it in a corner
         print(f"placed at ({placed.cell.x}, {placed.cell.y})")
-        # Commands carry increasing sequence numbers; the result answers that number.
-        result = robot.execute(Action.UP, placed.last_sequence + 1, session_id="example")
+        # Commands count per session: ours goes on from the robot's count if it last executed
+        # one of ours, else from 1. The result answers that session and number.
+        ours = placed.last_sequence if placed.last_session_id == "example" else 0
+        result = robot.execute(Action.UP, ours + 1, session_id="example")
         status = robot_pb2.ActionStatus.Name(result.status)
         print(f"UP: {status}, now at ({result.state.cell.x}, {result.state.cell.y})")
 
