@@ -2,10 +2,10 @@
 
 ``environment``, ``state`` and ``place`` ask the robot's queryables; ``execute`` publishes an
 ActionCommand and waits for the ActionResult of its session and sequence number (another
-session's command of the same number, a forged one say, is not taken for it). A robot that does not
-answer within the timeout raises ``RobotUnreachable``; one that refuses raises ``RobotRefused``
-with its reason. Results are read on a thread of the client's own (never in a Zenoh callback)
-and handed to the waiting caller.
+session's command of the same number, a forged one say, is not taken for it). A robot that does
+not answer within the timeout raises ``RobotUnreachable``; one that refuses raises
+``RobotRefused`` with its reason. Results are read on a thread of the client's own (never in a
+Zenoh callback) and handed to the waiting caller.
 """
 
 from __future__ import annotations

@@ -32,7 +32,8 @@ TRANSLATE_KEY = f"{PREFIX}/translator/translate"
 
 
 def shared_with_the_fleet(change: knowledge_pb2.KnowledgeChange) -> bool:
-    """A put or a scope change after which the fleet may use the entry: one to learn."""
+    """A put or a scope change that says the fleet may use the entry: one to confirm (Get) and
+    then learn."""
     return (
         change.kind in (knowledge_pb2.CHANGE_KIND_PUT, knowledge_pb2.CHANGE_KIND_SCOPE)
         and change.entry.scope == knowledge_pb2.SCOPE_FLEET
