@@ -8,9 +8,10 @@ in ``entries``); what is refused raises
 a ``ling.errors`` class and the server's interceptor gives its code: a bad request (empty or
 too long command, a formula that does not parse, k out of range, an empty trainer, an id with
 '/', a negative page size, a page
-token the server did not make) is INVALID_ARGUMENT naming the field; an unknown id NOT_FOUND;
-a call without a credential UNAUTHENTICATED (the interceptor); a trainer acting for another
-(unless an admin of that fleet) PERMISSION_DENIED, an entry they may not see NOT_FOUND;
+token the server did not make) is INVALID_ARGUMENT naming the field; an unknown id NOT_FOUND
+(Get, Share, Revoke, Delete); a call without a credential UNAUTHENTICATED (the interceptor); a
+trainer acting for another (unless an admin of that fleet) PERMISSION_DENIED, an entry they may
+not see NOT_FOUND, as if it did not exist;
 sharing, revoking or deleting another trainer's entry PERMISSION_DENIED; sharing an entry that
 has no fleet FAILED_PRECONDITION; a watcher too slow to keep up is dropped with
 RESOURCE_EXHAUSTED.
@@ -31,7 +32,7 @@ from knowledge.messages import (
     page_token,
 )
 from knowledge.replica import Replica
-from ling.errors import InvalidArgument, NotFound, within
+from ling.errors import InvalidArgument, NotFound, quote, within
 from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
 from ling.limits import check_id, check_name
 from ling.security.principal import authorize, current, on_behalf, sees
@@ -56,6 +57,15 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
             teaching = draft_from_proto(given)
         entry, created = self.replica.put(teaching)
         return knowledge_pb2.PutResponse(entry=entry_to_proto(entry), created=created)
+
+    def Get(
+        self, request: knowledge_pb2.GetRequest, context: grpc.ServicerContext
+    ) -> knowledge_pb2.GetResponse:
+        entry_id = check_id(request.id)
+        entry = self.replica.get(entry_id)
+        if not sees(current(), entry.trainer, entry.fleet, entry.scope is Scope.FLEET):
+            raise NotFound(f"no entry {quote(entry_id)}")  # as if there were none
+        return knowledge_pb2.GetResponse(entry=entry_to_proto(entry))
 
     def Lookup(
         self, request: knowledge_pb2.LookupRequest, context: grpc.ServicerContext
