@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from learner.peers import Match
 from learner.session import Task, TeachingSession
 from ling.env import LIVING_ROOM
 from ling.gltl.formula import Formula, normal_form
@@ -78,7 +79,7 @@ def teach(
         0,
         known,
         translated.formulas,
-        [(f, 0.0) for f in learned[-TOP_K:]],
+        [Match(f, 0.0, trusted=True) for f in learned[-TOP_K:]],
     )
     learner = session.learner
     solution = solve(target, LIVING_ROOM)

@@ -156,7 +156,7 @@ def grpc_lookup(replica: Replica) -> tuple[Callable[[Query], object], Callable[[
     server = grpc.server(
         futures.ThreadPoolExecutor(max_workers=4), interceptors=[ErrorInterceptor()]
     )
-    knowledge_pb2_grpc.add_KnowledgeServiceServicer_to_server(KnowledgeServicer(replica), server)
+    knowledge_pb2_grpc.add_KnowledgeServiceServicer_to_server(KnowledgeServicer(replica, 1), server)
     port = server.add_insecure_port("127.0.0.1:0")
     server.start()
     client = KnowledgeClient(f"127.0.0.1:{port}")

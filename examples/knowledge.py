@@ -1,4 +1,4 @@
-"""Store, find, share and delete Learned Knowledge with the knowledge store's gRPC API.
+"""Store, find, share, confirm and delete Learned Knowledge with the knowledge store's gRPC API.
 
 python examples/knowledge.py --knowledge 127.0.0.1:50052 --trainer ann
 """
@@ -51,6 +51,10 @@ def main() -> None:
         print("now", knowledge_pb2.Scope.Name(shared.scope))
         seen = [e.id for e in knowledge.entries(trainer="someone-else", fleet=args.fleet)]
         print(f"another trainer sees it: {entry.id in seen}")
+        # Another trainer of the fleet vouches for it: only then do their robots carry it out
+        # without feedback (the knowledge service's LING_KNOWLEDGE_CONFIRMATIONS, 1).
+        vouched = knowledge.confirm(entry.id, "someone-else", args.fleet)
+        print("confirmed by", ", ".join(c.trainer for c in vouched.confirmations))
         knowledge.delete(entry.id, args.trainer)
         print("deleted", entry.id)
 

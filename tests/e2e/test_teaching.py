@@ -17,7 +17,7 @@ from ling.knowledge.v1 import knowledge_pb2
 from ling.learner.v1 import learner_pb2
 from ling.waiting import wait_until
 from ling_client import KnowledgeClient, LearnerClient, field_violations
-from ling_tools.demo import Trainer
+from ling_tools.demo import Trainer, confirm
 from ling_tools.launcher import FleetPlan, Launcher, free_port, router
 
 pytestmark = pytest.mark.slow
@@ -128,6 +128,13 @@ def test_a_taught_task_is_shared_and_used_by_another_robot_without_feedback(flee
     assert [(e.command, e.formula, e.scope) for e in listed] == [
         ("go to the fridge", "F fridge", knowledge_pb2.SCOPE_FLEET)
     ]
+    # ann's entry moves another trainer's robot unsupervised once someone else confirmed it
+    match = fleet.knowledge.lookup(
+        knowledge_pb2.LookupRequest(command="go to the fridge", trainer="bob", fleet="home", k=1)
+    ).matches[0]
+    assert not match.trusted
+    (confirmed,) = confirm(fleet.knowledge, "bob", "home", "go to the fridge")
+    assert [c.trainer for c in confirmed.confirmations] == ["bob"]
     bob = Trainer(fleet.learner, "bob", seed=2, theta=0.0, step_seconds=0.2)
     used = bob.teach("kuri-2", "go to the fridge", "F fridge", share=False, training=False)
     assert used.feedback == 0 and used.learned == ["F fridge"], used

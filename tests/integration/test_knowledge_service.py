@@ -6,7 +6,7 @@ import queue
 import subprocess
 import sys
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +20,7 @@ from ling.bus import CHANGES_KEY, BusConfig, open_session
 from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
 from ling.waiting import poll
 from ling_client import KnowledgeClient, field_violations
+from ling_tools import cli
 from ling_tools.launcher import free_port
 
 from .conftest import start_service, stop_service, wait_serving
@@ -33,6 +34,7 @@ CHANGES = CHANGES_KEY
 
 @dataclass
 class Service:
+    address: str
     stub: knowledge_pb2_grpc.KnowledgeServiceStub
     channel: grpc.Channel
     session: zenoh.Session
@@ -70,7 +72,7 @@ def service(
         client = KnowledgeClient(address)
         try:
             wait_serving(address, process, log, SERVICE, deadline_s=30)
-            yield Service(client.stub, client.channel, session, published, log)
+            yield Service(address, client.stub, client.channel, session, published, log)
             watch = client.watch()
             watch.initial_metadata()  # subscribed
         finally:
@@ -211,6 +213,13 @@ def test_put_lookup_list_share_revoke_delete(service: Service) -> None:
         ("Share", knowledge_pb2.ShareRequest(id="nope", trainer=""), INVALID, "trainer"),
         ("Share", knowledge_pb2.ShareRequest(id="nope", trainer="alice"), "NOT_FOUND", None),
         ("Delete", knowledge_pb2.DeleteRequest(id="nope", trainer="alice"), "NOT_FOUND", None),
+        ("Confirm", knowledge_pb2.ConfirmRequest(id="nope", trainer="bob"), INVALID, "fleet"),
+        (
+            "Confirm",
+            knowledge_pb2.ConfirmRequest(id="nope", trainer="bob", fleet="home"),
+            "NOT_FOUND",
+            None,
+        ),
     ],
 )
 def test_bad_requests_get_the_right_code_and_a_reason(
@@ -235,6 +244,78 @@ def test_only_the_trainer_may_share_revoke_or_delete(service: Service) -> None:
         with pytest.raises(grpc.RpcError) as error:
             call(request(id=put.entry.id, trainer=bob))  # type: ignore[operator]
         assert error.value.code() == grpc.StatusCode.PERMISSION_DENIED
+
+
+def test_a_shared_entry_is_trusted_once_another_trainer_confirmed_it(service: Service) -> None:
+    """LING_KNOWLEDGE_CONFIRMATIONS is 1 by default: one other trainer's word."""
+    stub = service.stub
+    alice, bob, fleet = names()
+    carol = f"carol-{fleet}"
+    put = stub.Put(
+        knowledge_pb2.PutRequest(entry=entry("stay away from the oven", "G !oven", alice, fleet))
+    )
+
+    def confirm(trainer: str, into: str = fleet) -> knowledge_pb2.KnowledgeEntry:
+        request = knowledge_pb2.ConfirmRequest(id=put.entry.id, trainer=trainer, fleet=into)
+        return stub.Confirm(request).entry
+
+    def trusted(trainer: str) -> list[bool]:
+        request = knowledge_pb2.LookupRequest(
+            command="stay away from the oven", trainer=trainer, fleet=fleet, k=1
+        )
+        return [m.trusted for m in stub.Lookup(request).matches]
+
+    with pytest.raises(grpc.RpcError) as error:
+        confirm(bob)  # private
+    assert error.value.code() == grpc.StatusCode.FAILED_PRECONDITION
+    stub.Share(knowledge_pb2.ShareRequest(id=put.entry.id, trainer=alice))
+    assert trusted(alice) == [True] and trusted(bob) == [False]
+    for who, into, code in (
+        (alice, fleet, grpc.StatusCode.FAILED_PRECONDITION),  # her own
+        (bob, "another", grpc.StatusCode.PERMISSION_DENIED),
+    ):
+        with pytest.raises(grpc.RpcError) as error:
+            confirm(who, into)
+        assert error.value.code() == code, error.value.details()
+    watch = stub.Watch(knowledge_pb2.WatchRequest(fleet=fleet), timeout=20)
+    watch.initial_metadata()
+    first = confirm(bob)
+    assert [c.trainer for c in first.confirmations] == [bob]
+    assert first.confirmations[0].time.ToMicroseconds() >= put.entry.created.ToMicroseconds()
+    assert confirm(bob) == first  # twice counts once
+    assert trusted(bob) == [True] and trusted(carol) == [True]
+    assert [c.trainer for c in confirm(carol).confirmations] == [bob, carol]
+    changes = iter(watch)
+    kinds = [next(changes).change.kind for _ in range(2)]
+    watch.cancel()  # type: ignore[no-untyped-call]
+    assert kinds == [knowledge_pb2.CHANGE_KIND_CONFIRM] * 2  # bob's second confirm: no change
+    listed = stub.List(knowledge_pb2.ListRequest(trainer=alice, fleet=fleet)).entries
+    assert [[c.trainer for c in e.confirmations] for e in listed] == [[bob, carol]]
+
+
+def test_ling_knowledge_shows_provenance_and_confirms(
+    service: Service,
+    ling_env: Callable[..., None],
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    alice, bob, fleet = names()
+    put = service.stub.Put(
+        knowledge_pb2.PutRequest(entry=entry("patrol the window", "G F window", alice, fleet, True))
+    )
+    ling_env(LING_KNOWLEDGE_ADDRESS=service.address, LING_TRAINER=bob, LING_FLEET=fleet)
+    cli.operator.cache_clear()
+    try:
+        assert cli.main(["knowledge", "list"]) == 0
+        listed = capsys.readouterr().out
+        assert f"{put.entry.id}  fleet    'patrol the window' -> G F window" in listed
+        assert f"taught by {alice} on kuri-1 in fleet {fleet}, 1x, first 20" in listed
+        assert "confirmed by nobody" in listed
+        assert cli.main(["knowledge", "confirm", put.entry.id]) == 0
+        assert f"confirmed by {bob} (20" in capsys.readouterr().out
+        assert cli.main(["knowledge", "confirm", put.entry.id, "--trainer", alice]) == 1
+        assert "FAILED_PRECONDITION" in capsys.readouterr().err
+    finally:
+        cli.operator.cache_clear()
 
 
 def test_watch_and_the_bus_see_every_change(service: Service) -> None:

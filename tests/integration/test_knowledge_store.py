@@ -6,6 +6,7 @@ Every test uses keys under a prefix of its own and deletes them afterwards.
 
 from __future__ import annotations
 
+import sqlite3
 import threading
 import time
 import uuid
@@ -147,6 +148,81 @@ def test_delete_only_by_the_trainer(open_store: OpenStore) -> None:
         store.delete(entry.id, "alice")
     assert store.list_entries("alice", "home", 0, "") == ([], "")
     assert store.put(teaching())[1]  # taught again: a new entry
+
+
+def test_confirmations_are_stored_once_per_trainer_and_are_changes(open_store: OpenStore) -> None:
+    store = open_store()
+    entry = store.put(teaching(scope=Scope.FLEET))[0].entry
+    head = store.head()
+    with pytest.raises(FailedPrecondition):
+        store.confirm(entry.id, "alice", "home")  # her own
+    with pytest.raises(PermissionDenied):
+        store.confirm(entry.id, "bob", "lab")
+    with pytest.raises(NotFound):
+        store.confirm("nope", "bob", "home")
+    confirmed, change = store.confirm(entry.id, "bob", "home")
+    assert change is not None and change.kind is ChangeKind.CONFIRM and change.entry == confirmed
+    assert [c.trainer for c in confirmed.confirmations] == ["bob"]
+    again, change = store.confirm(entry.id, "bob", "home")
+    assert again == confirmed and change is None  # twice counts once, and is no change
+    assert store.put(teaching())[0].entry.confirmations == confirmed.confirmations  # kept
+    assert [c.kind for c in store.changes(head, timeout=1.0)] == [
+        ChangeKind.CONFIRM,
+        ChangeKind.PUT,
+    ]
+    assert store.get(entry.id).confirmations == confirmed.confirmations  # type: ignore[union-attr]
+    assert store.list_entries("carol", "home", 0, "")[0][0].confirmations == confirmed.confirmations
+    private = store.put(teaching("rest", "F charger"))[0].entry
+    with pytest.raises(FailedPrecondition):
+        store.confirm(private.id, "bob", "home")
+
+
+def test_concurrent_confirmations_are_all_kept(open_store: OpenStore) -> None:
+    """Two replicas, four threads, twenty trainers racing to confirm one entry (the Redis
+    store's optimistic transactions retry; SQLite's write lock serializes)."""
+    stores = [open_store(), open_store()]
+    entry = stores[0].put(teaching(scope=Scope.FLEET))[0].entry
+    trainers = [f"t{i:02d}" for i in range(20)]
+
+    def confirm_some(store: Store, names: list[str]) -> None:
+        for name in names:
+            store.confirm(entry.id, name, "home")
+            stores[0].put(teaching())  # and the entry is taught meanwhile
+
+    threads = [
+        threading.Thread(target=confirm_some, args=(stores[i % 2], trainers[i::4]))
+        for i in range(4)
+    ]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    stored = stores[1].get(entry.id)
+    assert stored is not None and stored.taught_count == 21
+    assert sorted(c.trainer for c in stored.confirmations) == trainers
+
+
+def test_a_file_made_before_confirmations_opens_with_none(tmp_path: Path) -> None:
+    path = tmp_path / "old.db"
+    with sqlite3.connect(path) as old:  # the schema before confirmations
+        old.executescript(
+            "CREATE TABLE entries (id TEXT PRIMARY KEY, command TEXT NOT NULL, formula TEXT NOT "
+            "NULL, environment TEXT NOT NULL, trainer TEXT NOT NULL, robot TEXT NOT NULL, fleet "
+            "TEXT NOT NULL, scope TEXT NOT NULL, taught_count INTEGER NOT NULL, used_count "
+            "INTEGER NOT NULL, created INTEGER NOT NULL, updated INTEGER NOT NULL) WITHOUT ROWID;"
+        )
+        old.execute(
+            "INSERT INTO entries VALUES ('abc', 'rest', 'F charger', 'living_room', 'alice', "
+            "'kuri-1', 'home', 'fleet', 1, 0, 5, 5)"
+        )
+    old.close()
+    store = SqliteStore(path)
+    try:
+        assert store.get("abc").confirmations == ()  # type: ignore[union-attr]
+        confirmed, _ = store.confirm("abc", "bob", "home")
+        assert store.get("abc") == confirmed and len(confirmed.confirmations) == 1
+    finally:
+        store.close()
 
 
 def test_used_counts_are_counted_but_are_no_change(open_store: OpenStore) -> None:

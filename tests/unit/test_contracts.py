@@ -27,7 +27,7 @@ DECLARATION = re.compile(r"^\s*(?:(?:repeated|optional)\s+)?[\w.]+\s+\w+\s*=\s*\
         (
             knowledge_pb2,
             "KnowledgeService",
-            {"Put", "Lookup", "List", "Share", "Revoke", "Delete", "Watch"},
+            {"Put", "Lookup", "List", "Share", "Revoke", "Delete", "Confirm", "Watch"},
         ),
         (
             learner_pb2,

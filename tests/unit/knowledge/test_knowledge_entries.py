@@ -1,10 +1,14 @@
-"""Knowledge entries: normalization, ids, validation, the put and scope rules of every store."""
+"""Knowledge entries: normalization, ids, validation, the put, scope and confirmation rules of
+every store, and when another trainer's entry is trusted."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import pytest
 
 from knowledge.entries import (
+    Confirmation,
     Entry,
     Scope,
     draft,
@@ -12,10 +16,11 @@ from knowledge.entries import (
     normalize,
     query,
     revision_order,
+    trusted,
 )
-from knowledge.store import rescoped, taught
+from knowledge.store import confirmed, rescoped, taught
 from ling.errors import FailedPrecondition, InvalidArgument, NotFound, PermissionDenied
-from ling.limits import MAX_TEXT
+from ling.limits import MAX_CONFIRMATIONS, MAX_TEXT
 
 
 def teach(
@@ -122,8 +127,45 @@ def test_only_the_trainer_changes_the_scope_and_only_with_a_fleet() -> None:
         rescoped(teach(fleet=""), entry.id, "alice", Scope.FLEET)
 
 
+def test_a_second_trainer_of_the_fleet_confirms_a_shared_entry_once() -> None:
+    entry = teach(scope=Scope.FLEET)
+    once = confirmed(entry, entry.id, "bob", "home", 9)
+    assert once is not None and once.confirmations == (Confirmation("bob", 9),)
+    assert once.updated == 9 and once.taught_count == entry.taught_count
+    assert confirmed(once, entry.id, "bob", "home", 10) is None  # twice counts once
+    twice = confirmed(once, entry.id, "carol", "home", 8)
+    assert twice is not None and [c.trainer for c in twice.confirmations] == ["bob", "carol"]
+    assert twice.updated == 9  # time does not run backwards
+    with pytest.raises(FailedPrecondition, match="own"):
+        confirmed(entry, entry.id, "alice", "home", 9)
+    with pytest.raises(FailedPrecondition, match="private"):
+        confirmed(teach(), entry.id, "bob", "home", 9)
+    with pytest.raises(PermissionDenied, match="lab"):
+        confirmed(entry, entry.id, "bob", "lab", 9)
+    with pytest.raises(NotFound):
+        confirmed(None, entry.id, "bob", "home", 9)
+    full = replace(
+        entry, confirmations=tuple(Confirmation(f"t{i}", i) for i in range(MAX_CONFIRMATIONS))
+    )
+    with pytest.raises(FailedPrecondition, match="as many as it can keep"):
+        confirmed(full, entry.id, "bob", "home", 9)
+    assert confirmed(full, entry.id, "t3", "home", 9) is None  # already there: no error
+
+
+def test_another_trainers_entry_is_trusted_only_with_enough_confirmations() -> None:
+    entry = teach(scope=Scope.FLEET)
+    assert trusted(entry, "alice", 5)  # one's own, always
+    assert not trusted(entry, "bob", 1) and trusted(entry, "bob", 0)
+    once = confirmed(entry, entry.id, "carol", "home", 9)
+    assert once is not None and trusted(once, "bob", 1) and not trusted(once, "bob", 2)
+
+
 def test_fields_round_trip_and_revisions_compare_as_numbers() -> None:
     entry = teach(scope=Scope.FLEET)
     assert Entry.from_fields({k: str(v) for k, v in entry.fields().items()}) == entry
+    vouched = replace(entry, confirmations=(Confirmation("bob", 9), Confirmation("carol", 11)))
+    assert Entry.from_fields({k: str(v) for k, v in vouched.fields().items()}) == vouched
+    before = {k: v for k, v in entry.fields().items() if k != "confirmations"}
+    assert Entry.from_fields(before) == entry  # stored before confirmations existed
     assert revision_order("10") > revision_order("9")
     assert revision_order("1734-10") > revision_order("1734-9") > revision_order("999-0")

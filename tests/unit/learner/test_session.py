@@ -7,7 +7,7 @@ from concurrent import futures
 import grpc
 import pytest
 
-from learner.peers import Kind, TranslatorClient, readable
+from learner.peers import Kind, Match, TranslatorClient, readable
 from learner.session import KNOWLEDGE_PRIOR, SessionError, Status, Task, TeachingSession
 from ling.env import LIVING_ROOM, Cell
 from ling.gltl.formula import normal_form, to_infix
@@ -33,7 +33,11 @@ def task(training: bool = True, session_id: str = "kuri-1-test") -> Task:
     )
 
 
-def make(training: bool = True, matches: tuple[tuple[str, float], ...] = ()) -> TeachingSession:
+def make(
+    training: bool = True,
+    matches: tuple[tuple[str, float], ...] = (),
+    trusted: bool = True,
+) -> TeachingSession:
     return TeachingSession.create(
         task(training),
         LIVING_ROOM,
@@ -41,7 +45,7 @@ def make(training: bool = True, matches: tuple[tuple[str, float], ...] = ()) -> 
         last_sequence=7,
         known=KNOWN,
         translated=[parse("F window"), parse("F (window & F fridge)")],
-        matches=[(parse(f), s) for f, s in matches],
+        matches=[Match(parse(f), s, trusted) for f, s in matches],
     )
 
 
@@ -80,6 +84,18 @@ def test_execution_mode_follows_a_known_task_without_feedback() -> None:
     assert target.ended(state), session.learner.trajectory
     assert session.status == Status.WAITING  # the known task ended: the robot waits
     assert session.feedback_count == 0
+
+
+def test_an_unconfirmed_match_is_a_hypothesis_without_a_head_start() -> None:
+    """Another trainer's shared entry that nobody confirmed: "stay away from the oven" put
+    under their name as ``F oven`` does not lead, in execution mode as in training."""
+    for training in (True, False):
+        session = make(training=training, matches=(("F oven", 1.0),), trusted=False)
+        assert session.sources["F oven"] == "knowledge"  # still a hypothesis
+        assert session.learner.reward[session.learner.formulas.index(parse("F oven"))] == 0
+        assert set(session.learner.reward) == {0.0}  # nobody starts ahead
+    confirmed = make(training=False, matches=(("F oven", 1.0),), trusted=True)
+    assert confirmed.ranked(1)[0][0] == "F oven"  # once trusted, it leads alone
 
 
 def test_late_feedback_is_refused_not_credited_to_another_action() -> None:
@@ -133,7 +149,7 @@ def test_one_formula_in_two_operand_orders_is_one_hypothesis() -> None:
         last_sequence=0,
         known=[*KNOWN, parse("F window"), parse("G !oven")],  # templates: G !oven & F window
         translated=[parse("G !oven & F window")],
-        matches=[(parse("F window & G !oven"), 1.0)],
+        matches=[Match(parse("F window & G !oven"), 1.0, trusted=True)],
     )
     texts = [to_infix(f) for f in session.learner.formulas]
     assert texts.count("F window & G !oven") == 1 and "G !oven & F window" not in texts

@@ -7,7 +7,8 @@
     ling finish ROBOT               the finish signal
     ling replace ROBOT X Y          pick the robot up and put it in cell (X, Y)
     ling watch ROBOT                the robot's session live: grid, steps, hypotheses
-    ling knowledge list|share|revoke    the Learned Knowledge a trainer can see and share
+    ling knowledge list|share|revoke|confirm    the Learned Knowledge a trainer can see,
+                                    who taught it where and when, and who confirmed it
     ling status                     which services and robots are up
     ling demo                       the full teaching demo (what `make demo` runs)
     ling gltl solve|hypotheses|demo the GLTL core alone: policies, first hypotheses, examples
@@ -30,11 +31,12 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
-from datetime import timedelta
+from datetime import UTC, timedelta
 from pathlib import Path
 
 import grpc
 import zenoh
+from google.protobuf.timestamp_pb2 import Timestamp
 from pydantic import Field
 
 from ling.bus import PREFIX, BusConfig, action_from_proto, open_session
@@ -237,17 +239,36 @@ def cmd_knowledge(args: argparse.Namespace) -> int:
     with KnowledgeClient(operator().knowledge_address) as client:
         if args.action == "list":
             for e in client.entries(args.trainer, args.fleet):
-                scope = knowledge_pb2.Scope.Name(e.scope).removeprefix("SCOPE_").lower()
-                print(
-                    f"{e.id}  {scope:7}  {e.command!r} -> {e.formula}  "
-                    f"({e.environment}, by {e.trainer} on {e.robot}, taught {e.taught_count}x)"
-                )
+                print(provenance(e))
             return 0
-        change = client.share if args.action == "share" else client.revoke
-        entry = change(args.id, args.trainer)
-    scope = knowledge_pb2.Scope.Name(entry.scope).removeprefix("SCOPE_").lower()
-    print(f"{entry.id} is now {scope}: {entry.command!r} -> {entry.formula}")
+        if args.action == "confirm":
+            entry = client.confirm(args.id, args.trainer, args.fleet)
+        else:
+            change = client.share if args.action == "share" else client.revoke
+            entry = change(args.id, args.trainer)
+    print(provenance(entry))
     return 0
+
+
+def provenance(entry: knowledge_pb2.KnowledgeEntry) -> str:
+    """An entry in three lines: what it says, who taught it where and when, who confirmed it."""
+
+    def when(stamp: Timestamp) -> str:
+        return stamp.ToDatetime(tzinfo=UTC).strftime("%Y-%m-%d %H:%M UTC")
+
+    scope = knowledge_pb2.Scope.Name(entry.scope).removeprefix("SCOPE_").lower()
+    where = f" in fleet {entry.fleet}" if entry.fleet else ""
+    confirmed = ", ".join(f"{c.trainer} ({when(c.time)})" for c in entry.confirmations)
+    return "\n".join(
+        (
+            f"{entry.id}  {scope:7}  {entry.command!r} -> {entry.formula}  "
+            f"({entry.environment or 'any environment'})",
+            f"    taught by {entry.trainer} on {entry.robot or 'no robot'}{where}, "
+            f"{entry.taught_count}x, first {when(entry.created)}, last {when(entry.updated)}; "
+            f"used {entry.used_count}x",
+            f"    confirmed by {confirmed}" if confirmed else "    confirmed by nobody",
+        )
+    )
 
 
 def cmd_status(args: argparse.Namespace) -> int:
@@ -348,14 +369,25 @@ def parser(settings: OperatorSettings) -> argparse.ArgumentParser:
         "--plain", action="store_true", help="no screen clearing, one block per change"
     )
 
-    know = command("knowledge", cmd_knowledge, "list, share or revoke learned knowledge")
-    know.add_argument("action", choices=("list", "share", "revoke"))
-    know.add_argument("id", nargs="?", help="the entry (share, revoke)")
+    know = command(
+        "knowledge",
+        cmd_knowledge,
+        "list, share, revoke or confirm learned knowledge (with who taught it, where, when, "
+        "and who confirmed it)",
+    )
+    know.add_argument("action", choices=("list", "share", "revoke", "confirm"))
+    know.add_argument(
+        "id",
+        nargs="?",
+        help="the entry (share, revoke: yours; confirm: another trainer's shared with your fleet)",
+    )
     know.add_argument(
         "--trainer", default=trainer, help=f"whose view (default {trainer}: LING_TRAINER)"
     )
     know.add_argument(
-        "--fleet", default=fleet, help=f"whose shared entries (default {fleet}: LING_FLEET)"
+        "--fleet",
+        default=fleet,
+        help=f"whose shared entries, and yours to confirm in (default {fleet}: LING_FLEET)",
     )
 
     status = command("status", cmd_status, "which services and robots are up")

@@ -9,8 +9,10 @@ phrases the seed's participant used ("Good job!", "No, it's the wrong way."), wr
 probability measured on people (theta = 0.327, sec. 4.3.9), after some blames repeats the task
 as an instruction (translated and filtered, Alg. 7), picks the robot up when the task is
 over, and says "finish" after three perfect episodes in a row (sec. 4.3.5). What kuri-1 learns
-is shared with the fleet; kuri-2 is then told one mission by another trainer and gets no
-feedback at all. Prints a transcript and a summary, saves ``<var>/demo/trajectories.png``.
+is shared with the fleet; kuri-2 is then told one mission by another trainer, who first
+confirms the shared entry (a fleet's robots carry out another trainer's entry without feedback
+only once someone else vouched for it: LING_KNOWLEDGE_CONFIRMATIONS), and gets no feedback at
+all. Prints a transcript and a summary, saves ``<var>/demo/trajectories.png``.
 """
 
 from __future__ import annotations
@@ -31,8 +33,9 @@ from ling.bus import action_from_proto
 from ling.env import LIVING_ROOM, Cell
 from ling.gltl.parser import parse
 from ling.gltl.solve import Solution, solve
+from ling.knowledge.v1 import knowledge_pb2
 from ling.learner.v1 import learner_pb2
-from ling_client import LearnerClient
+from ling_client import KnowledgeClient, LearnerClient
 from ling_tools.launcher import FleetPlan, Launcher, LaunchError, free_port, router
 from ling_tools.similarity import similarity
 from ling_tools.trainers import SimulatedTrainer
@@ -62,6 +65,7 @@ MISSIONS = [  # (mission, its rounds: command and the formula the trainer means)
         [("never touch the window until you arrive at the oven", "!window U oven")],
     ),
 ]
+FLEET = "home"
 EPISODE_STEPS = 25
 MAX_EPISODES = 30
 STEP_SECONDS = 0.3
@@ -247,6 +251,18 @@ class Trainer:
         return stats
 
 
+def confirm(
+    knowledge: KnowledgeClient, trainer: str, fleet: str, command: str
+) -> list[knowledge_pb2.KnowledgeEntry]:
+    """``trainer`` vouches for what the other trainers of ``fleet`` shared for ``command``; the
+    entries confirmed."""
+    return [
+        knowledge.confirm(e.id, trainer, fleet)
+        for e in knowledge.entries(trainer, fleet)
+        if e.command == command and e.trainer != trainer
+    ]
+
+
 def undecided_starts(target: Solution) -> list[Cell]:
     cells = [c for c in LIVING_ROOM.cells if not target.ended(target.start(c))]
     return cells or list(LIVING_ROOM.cells)
@@ -272,7 +288,7 @@ def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
             "translator": {
                 "LING_TRANSLATOR_CHECKPOINT": str((var / "translator/model.pt").resolve())
             },
-            "learner": {"LING_LEARNER_EPISODE_STEPS": str(EPISODE_STEPS)},
+            "learner": {"LING_LEARNER_EPISODE_STEPS": str(EPISODE_STEPS), "LING_FLEET": FLEET},
         },
     )
     print(__doc__.split("\n\n")[0] if __doc__ else "", "\n")
@@ -282,8 +298,11 @@ def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
             for service in plan.services():
                 print(f"starting {service.name}", flush=True)
                 launcher.start(service, timeout=900, progress=lambda line: print("  " + line))
-            with LearnerClient(plan.address("learner")) as client:
-                return _teach(client, state, seed)
+            with (
+                LearnerClient(plan.address("learner")) as client,
+                KnowledgeClient(plan.address("knowledge")) as knowledge,
+            ):
+                return _teach(client, knowledge, state, seed)
         except LaunchError as exc:
             print(f"demo: {exc}")
             return 1
@@ -292,7 +311,7 @@ def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
             print("stopped: " + ", ".join(f"{n} ({c})" for n, c in codes.items()))
 
 
-def _teach(client: LearnerClient, state: Path, seed: int) -> int:
+def _teach(client: LearnerClient, knowledge: KnowledgeClient, state: Path, seed: int) -> int:
     began = time.monotonic()
     ann = Trainer(client, "ann", seed)
     results: list[tuple[str, RoundResult]] = []
@@ -304,6 +323,8 @@ def _teach(client: LearnerClient, state: Path, seed: int) -> int:
     print("\n== kuri-2 is told a mission by bob, and gets no feedback ==")
     bob = Trainer(client, "bob", seed + 1)
     mission, rounds = MISSIONS[0]
+    for entry in confirm(knowledge, bob.name, FLEET, mission):
+        print(f"  bob confirms {entry.trainer}'s {entry.command!r} -> {entry.formula}")
     shared = bob.teach("kuri-2", mission, rounds[-1][1], share=False, training=False)
     print("\n== summary ==")
     print(

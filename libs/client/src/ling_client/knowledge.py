@@ -17,6 +17,7 @@ class KnowledgeClient(Client):
         "List",
         "Share",
         "Revoke",
+        "Confirm",
         "Watch",
     )
 
@@ -68,6 +69,14 @@ class KnowledgeClient(Client):
         """Make the trainer's entry private again; the entry as it is now."""
         request = knowledge_pb2.RevokeRequest(id=entry_id, trainer=trainer)
         return self.stub.Revoke(request, timeout=self.deadline(timeout)).entry
+
+    def confirm(
+        self, entry_id: str, trainer: str, fleet: str, timeout: float | None = None
+    ) -> knowledge_pb2.KnowledgeEntry:
+        """Vouch for another trainer's entry shared with ``fleet``; the entry as it is now
+        (confirming again changes nothing)."""
+        request = knowledge_pb2.ConfirmRequest(id=entry_id, trainer=trainer, fleet=fleet)
+        return self.stub.Confirm(request, timeout=self.deadline(timeout)).entry
 
     def delete(
         self, entry_id: str, trainer: str, timeout: float | None = None

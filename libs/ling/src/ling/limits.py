@@ -33,6 +33,8 @@ MAX_MATCHES = 50
 #: Entries of one page of a knowledge listing: when none is asked for, and at most.
 DEFAULT_PAGE = 100
 MAX_PAGE = 1_000
+#: Trainers who may confirm one shared knowledge entry (and confirmations a fleet may require).
+MAX_CONFIRMATIONS = 100
 #: Seconds a session pauses after each action, for the trainer to judge it.
 MAX_STEP_SECONDS = 60.0
 #: Characters of a formula's text; nodes and nesting depth of a formula.

@@ -52,7 +52,7 @@ def build(parts: Parts[KnowledgeSettings]) -> None:
     parts.serve(
         SERVICE,
         knowledge_pb2_grpc.add_KnowledgeServiceServicer_to_server,
-        KnowledgeServicer(replica),
+        KnowledgeServicer(replica, settings.knowledge_confirmations),
     )
 
 

@@ -7,6 +7,7 @@ from typing import ClassVar
 
 from pydantic import Field
 
+from ling.limits import MAX_CONFIRMATIONS
 from ling.settings import Address, GrpcServiceSettings, RedisUrl, allowed
 from ling_client import addresses
 
@@ -28,5 +29,12 @@ class KnowledgeSettings(GrpcServiceSettings):
     knowledge_db: Path = Field(
         default=Path("var/knowledge/knowledge.db"),
         description="the SQLite file without LING_REDIS_URL (its folder is made on opening)",
+    )
+    knowledge_confirmations: int = Field(
+        default=1,
+        ge=0,
+        le=MAX_CONFIRMATIONS,
+        description="other trainers' confirmations a shared entry needs before another "
+        "trainer's robot carries it out without feedback (0: sharing is enough)",
     )
     grpc_address: Address = Field(default=addresses.KNOWLEDGE, description="where gRPC listens")

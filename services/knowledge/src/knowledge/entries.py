@@ -1,7 +1,10 @@
 """The entry model: what a trainer taught, its id, how commands are normalized, what is valid.
 
 An entry's id is derived from (normalized command, canonical formula, environment, trainer), so
-teaching the same pair again finds the same entry and only counts. Every request is validated
+teaching the same pair again finds the same entry and only counts. Another trainer's shared
+entry is trusted (a robot may carry it out without feedback) only once enough other trainers of
+the fleet confirmed it (``trusted``): one trainer alone cannot make every robot of the fleet
+do what they like. Every request is validated
 here, before any store sees it, against ``ling.limits``; what is refused raises a
 ``ling.errors`` class, which the server's interceptor maps to a status code.
 """
@@ -11,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import hashlib
+import json
 import re
 import unicodedata
 from collections.abc import Mapping
@@ -41,6 +45,15 @@ class ChangeKind(enum.Enum):
     PUT = "put"
     SCOPE = "scope"
     DELETE = "delete"
+    CONFIRM = "confirm"
+
+
+@dataclass(frozen=True)
+class Confirmation:
+    """Another trainer vouched for a shared entry, at ``time`` (microseconds since the epoch)."""
+
+    trainer: str
+    time: int
 
 
 @dataclass(frozen=True)
@@ -58,30 +71,52 @@ class Draft:
 
 @dataclass(frozen=True)
 class Entry(Draft):
-    """A stored teaching: its id (``entry_id``), counts, and times in microseconds since the
-    Unix epoch."""
+    """A stored teaching: its id (``entry_id``), counts, times in microseconds since the Unix
+    epoch, and who confirmed it, first first."""
 
     id: str
     taught_count: int
     used_count: int
     created: int
     updated: int
+    confirmations: tuple[Confirmation, ...] = ()
 
     def fields(self) -> dict[str, str | int]:
-        """Flat fields, as a Redis hash, a SQLite row or a JSON object holds them."""
-        return {**vars(self), "scope": self.scope.value}
+        """Flat fields, as a Redis hash, a SQLite row or a JSON object holds them (the
+        confirmations as a JSON list of [trainer, time])."""
+        confirmations = [[c.trainer, c.time] for c in self.confirmations]
+        return {
+            **vars(self),
+            "scope": self.scope.value,
+            "confirmations": json.dumps(confirmations, separators=(",", ":")),
+        }
 
     @classmethod
     def from_fields(cls, fields: Mapping[str, str | int]) -> Entry:
-        """The inverse of ``fields``; numbers may come back as strings (Redis)."""
+        """The inverse of ``fields``; numbers may come back as strings (Redis); an entry
+        stored before confirmations existed has none."""
         values: dict[str, Any] = {
             name: int(fields[name]) if name in _NUMBERS else str(fields[name]) for name in _NAMES
         }
-        return cls(**values, scope=Scope(fields["scope"]))
+        confirmations = json.loads(str(fields.get("confirmations", "[]")))
+        return cls(
+            **values,
+            scope=Scope(fields["scope"]),
+            confirmations=tuple(Confirmation(str(t), int(at)) for t, at in confirmations),
+        )
+
+    def confirmed_by(self, trainer: str) -> bool:
+        return any(c.trainer == trainer for c in self.confirmations)
 
 
 _NUMBERS = {"taught_count", "used_count", "created", "updated"}
-_NAMES = [f.name for f in dataclasses.fields(Entry) if f.name != "scope"]
+_NAMES = [f.name for f in dataclasses.fields(Entry) if f.name not in ("scope", "confirmations")]
+
+
+def trusted(entry: Entry, trainer: str, required: int) -> bool:
+    """Whether ``trainer``'s robot may carry ``entry`` out without feedback: their own entry
+    always; another's once ``required`` other trainers confirmed it."""
+    return entry.trainer == trainer or len(entry.confirmations) >= required
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ import re
 from google.protobuf.timestamp_pb2 import Timestamp
 
 from knowledge.entries import Change, ChangeKind, Draft, Entry, Scope, draft
+from knowledge.index import Match
 from ling.errors import InvalidArgument
 from ling.knowledge.v1 import knowledge_pb2
 from ling.limits import check_id
@@ -31,6 +32,7 @@ _KIND_TO_PROTO = {
     ChangeKind.PUT: knowledge_pb2.CHANGE_KIND_PUT,
     ChangeKind.SCOPE: knowledge_pb2.CHANGE_KIND_SCOPE,
     ChangeKind.DELETE: knowledge_pb2.CHANGE_KIND_DELETE,
+    ChangeKind.CONFIRM: knowledge_pb2.CHANGE_KIND_CONFIRM,
 }
 
 
@@ -54,6 +56,16 @@ def entry_to_proto(entry: Entry) -> knowledge_pb2.KnowledgeEntry:
         used_count=entry.used_count,
         created=_timestamp(entry.created),
         updated=_timestamp(entry.updated),
+        confirmations=[
+            knowledge_pb2.Confirmation(trainer=c.trainer, time=_timestamp(c.time))
+            for c in entry.confirmations
+        ],
+    )
+
+
+def match_to_proto(match: Match, trusted: bool) -> knowledge_pb2.LookupMatch:
+    return knowledge_pb2.LookupMatch(
+        entry=entry_to_proto(match.entry), score=match.score, trusted=trusted
     )
 
 

@@ -5,7 +5,7 @@ land in one Cluster slot:
 
 | key | type | holds |
 |---|---|---|
-| ``{prefix}:entry:<id>`` | hash | the entry's fields (``Entry.fields``) |
+| ``{prefix}:entry:<id>`` | hash | the entry's fields (``Entry.fields``; confirmations as JSON) |
 | ``{prefix}:ids`` | sorted set, score 0 | every id, for loading in pages (by lex order) |
 | ``{prefix}:trainer:<trainer>`` | sorted set, score 0 | the ids a trainer taught |
 | ``{prefix}:fleet:<fleet>`` | sorted set, score 0 | the ids shared with a fleet |

@@ -88,10 +88,13 @@ class Replica:
         return change.entry, created
 
     def share(self, entry_id: str, trainer: str) -> Entry:
-        return self._rescope(entry_id, trainer, Scope.FLEET)
+        return self._changed(*self.store.set_scope(entry_id, trainer, Scope.FLEET))
 
     def revoke(self, entry_id: str, trainer: str) -> Entry:
-        return self._rescope(entry_id, trainer, Scope.PRIVATE)
+        return self._changed(*self.store.set_scope(entry_id, trainer, Scope.PRIVATE))
+
+    def confirm(self, entry_id: str, trainer: str, fleet: str) -> Entry:
+        return self._changed(*self.store.confirm(entry_id, trainer, fleet))
 
     def delete(self, entry_id: str, trainer: str) -> Entry:
         change = self.store.delete(entry_id, trainer)
@@ -140,8 +143,8 @@ class Replica:
 
     # --- internals ------------------------------------------------------------------------------
 
-    def _rescope(self, entry_id: str, trainer: str, scope: Scope) -> Entry:
-        entry, change = self.store.set_scope(entry_id, trainer, scope)
+    def _changed(self, entry: Entry, change: Change | None) -> Entry:
+        """The entry after a write that may have changed nothing (then nothing is published)."""
         if change is not None:
             self._written(change)
         return entry

@@ -5,8 +5,9 @@ a ``ling.errors`` class and the server's interceptor gives its code: a bad reque
 too long command, a formula that does not parse, k out of range, an empty trainer, an id with
 '/', a negative page size, a page
 token the server did not make) is INVALID_ARGUMENT naming the field; an unknown id NOT_FOUND;
-sharing, revoking or deleting another trainer's entry PERMISSION_DENIED; sharing an entry that
-has no fleet FAILED_PRECONDITION; a watcher too slow to keep up is dropped with
+sharing, revoking or deleting another trainer's entry, or confirming an entry of another fleet,
+PERMISSION_DENIED; sharing an entry that has no fleet, confirming one's own or a private entry
+FAILED_PRECONDITION; a watcher too slow to keep up is dropped with
 RESOURCE_EXHAUSTED.
 """
 
@@ -16,11 +17,12 @@ from collections.abc import Callable, Iterator
 
 import grpc
 
-from knowledge.entries import Entry, query
+from knowledge.entries import Entry, query, trusted
 from knowledge.messages import (
     change_to_proto,
     draft_from_proto,
     entry_to_proto,
+    match_to_proto,
     page_cursor,
     page_token,
 )
@@ -36,8 +38,10 @@ EntryRequest = (
 
 
 class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
-    def __init__(self, replica: Replica) -> None:
+    def __init__(self, replica: Replica, confirmations: int) -> None:
         self.replica = replica
+        #: Other trainers' confirmations a shared entry needs to be trusted (``trusted``).
+        self.confirmations = confirmations
 
     def Put(
         self, request: knowledge_pb2.PutRequest, context: grpc.ServicerContext
@@ -50,13 +54,13 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
     def Lookup(
         self, request: knowledge_pb2.LookupRequest, context: grpc.ServicerContext
     ) -> knowledge_pb2.LookupResponse:
-        matches = self.replica.lookup(
-            query(request.command, request.trainer, request.fleet, request.environment, request.k)
+        asked = query(
+            request.command, request.trainer, request.fleet, request.environment, request.k
         )
         return knowledge_pb2.LookupResponse(
             matches=[
-                knowledge_pb2.LookupMatch(entry=entry_to_proto(m.entry), score=m.score)
-                for m in matches
+                match_to_proto(m, trusted(m.entry, asked.trainer, self.confirmations))
+                for m in self.replica.lookup(asked)
             ]
         )
 
@@ -91,6 +95,16 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
     ) -> knowledge_pb2.DeleteResponse:
         entry = self._on_entry(self.replica.delete, request)
         return knowledge_pb2.DeleteResponse(entry=entry)
+
+    def Confirm(
+        self, request: knowledge_pb2.ConfirmRequest, context: grpc.ServicerContext
+    ) -> knowledge_pb2.ConfirmResponse:
+        entry = self.replica.confirm(
+            check_id(request.id),
+            check_name("trainer", request.trainer, required=True),
+            check_name("fleet", request.fleet, required=True),
+        )
+        return knowledge_pb2.ConfirmResponse(entry=entry_to_proto(entry))
 
     @staticmethod
     def _on_entry(

@@ -1,11 +1,12 @@
 """The embedded store: one SQLite file in WAL mode, for a machine without Redis.
 
 Table ``entries`` holds the entries, table ``changes`` the feed (revision = its AUTOINCREMENT
-rowid, never reused, so it only increases). Several processes may open the same file: writes
-take the write lock up front (BEGIN IMMEDIATE), readers never block them (WAL). Another
-process's changes are seen by polling every ``POLL_S``; this process's own at once.
-``synchronous=NORMAL``: a committed change survives a crash of the process, not always a power
-cut.
+rowid, never reused, so it only increases); an entry's confirmations are a JSON list in its row
+(a file made before they existed gains the column, empty, on opening). Several processes may
+open the same file: writes take the write lock up front (BEGIN IMMEDIATE), readers never block
+them (WAL). Another process's changes are seen by polling every ``POLL_S``; this process's own
+at once. ``synchronous=NORMAL``: a committed change survives a crash of the process, not always
+a power cut.
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ CREATE TABLE IF NOT EXISTS entries (
     id TEXT PRIMARY KEY, command TEXT NOT NULL, formula TEXT NOT NULL,
     environment TEXT NOT NULL, trainer TEXT NOT NULL, robot TEXT NOT NULL, fleet TEXT NOT NULL,
     scope TEXT NOT NULL, taught_count INTEGER NOT NULL, used_count INTEGER NOT NULL,
-    created INTEGER NOT NULL, updated INTEGER NOT NULL
+    created INTEGER NOT NULL, updated INTEGER NOT NULL,
+    confirmations TEXT NOT NULL DEFAULT '[]'
 ) WITHOUT ROWID;
 CREATE INDEX IF NOT EXISTS entries_by_trainer ON entries (trainer, id);
 CREATE INDEX IF NOT EXISTS entries_by_fleet ON entries (fleet, scope, id);
@@ -37,8 +39,9 @@ CREATE TABLE IF NOT EXISTS changes (
 """
 _UPSERT = (
     "INSERT OR REPLACE INTO entries VALUES (:id, :command, :formula, :environment, :trainer, "
-    ":robot, :fleet, :scope, :taught_count, :used_count, :created, :updated)"
+    ":robot, :fleet, :scope, :taught_count, :used_count, :created, :updated, :confirmations)"
 )
+_CONFIRMATIONS = "ALTER TABLE entries ADD COLUMN confirmations TEXT NOT NULL DEFAULT '[]'"
 
 
 class SqliteStore(Store):
@@ -51,6 +54,11 @@ class SqliteStore(Store):
         self._db.execute("PRAGMA journal_mode = WAL")
         self._db.execute("PRAGMA synchronous = NORMAL")
         self._db.executescript(_SCHEMA)
+        with self._db:  # another process may be adding the column too
+            self._db.execute("BEGIN IMMEDIATE")
+            columns = {row["name"] for row in self._db.execute("PRAGMA table_info(entries)")}
+            if "confirmations" not in columns:
+                self._db.execute(_CONFIRMATIONS)
         self._lock = threading.Lock()  # one connection, shared by the threads of the process
         self._written = threading.Condition()  # notified on this process's writes
         self._writes = 0

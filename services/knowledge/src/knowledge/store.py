@@ -1,7 +1,8 @@
 """The store interface: the source of truth, with its change feed, behind one class.
 
-What a put, a scope change or a delete does to an entry is decided here, once, for every
-backend; a backend only provides the atomic read-decide-write-append (``_write``) and reads.
+What a put, a scope change, a confirmation or a delete does to an entry is decided here, once,
+for every backend; a backend only provides the atomic read-decide-write-append (``_write``) and
+reads.
 Every write appends a ``Change`` to the feed; its revision increases (``revision_order``).
 The feed keeps about the last ``FEED_LENGTH`` changes: a replica further behind must restart.
 """
@@ -13,9 +14,9 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import fields, replace
 
-from knowledge.entries import Change, ChangeKind, Draft, Entry, Scope, entry_id
+from knowledge.entries import Change, ChangeKind, Confirmation, Draft, Entry, Scope, entry_id
 from ling.errors import FailedPrecondition, NotFound, PermissionDenied, quote
-from ling.limits import DEFAULT_PAGE, MAX_PAGE
+from ling.limits import DEFAULT_PAGE, MAX_CONFIRMATIONS, MAX_PAGE
 
 FEED_LENGTH = 1_000_000
 
@@ -73,6 +74,38 @@ def rescoped(existing: Entry | None, entry_id: str, trainer: str, scope: Scope) 
     return replace(entry, scope=scope, updated=max(now_us(), entry.updated))
 
 
+def confirmed(
+    existing: Entry | None, entry_id: str, trainer: str, fleet: str, now: int
+) -> Entry | None:
+    """The entry with ``trainer``'s confirmation, or None when they confirmed it already.
+
+    Only a shared entry, by a trainer of its fleet other than the one who taught it.
+    """
+    if existing is None:
+        raise NotFound(f"no entry {quote(entry_id)}")
+    if existing.trainer == trainer:
+        raise FailedPrecondition(
+            f"entry {entry_id} is {trainer}'s own: another trainer of the fleet confirms it"
+        )
+    if existing.scope is not Scope.FLEET:
+        raise FailedPrecondition(f"entry {entry_id} is private: only shared entries are confirmed")
+    if existing.fleet != fleet:
+        raise PermissionDenied(
+            f"entry {entry_id} is shared with fleet {quote(existing.fleet)}, not {quote(fleet)}"
+        )
+    if existing.confirmed_by(trainer):
+        return None
+    if len(existing.confirmations) >= MAX_CONFIRMATIONS:
+        raise FailedPrecondition(
+            f"entry {entry_id} has {MAX_CONFIRMATIONS} confirmations, as many as it can keep"
+        )
+    return replace(
+        existing,
+        confirmations=(*existing.confirmations, Confirmation(trainer, now)),
+        updated=max(now, existing.updated),
+    )
+
+
 class Store(abc.ABC):
     """Entries and their change feed. Thread-safe; several processes may share one backend."""
 
@@ -86,16 +119,17 @@ class Store(abc.ABC):
 
     def set_scope(self, entry_id: str, trainer: str, scope: Scope) -> tuple[Entry, Change | None]:
         """Share or revoke; no change (None) when the entry has that scope already."""
+        return self._update(
+            entry_id, ChangeKind.SCOPE, lambda old: rescoped(old, entry_id, trainer, scope)
+        )
 
-        def decide(old: Entry | None) -> tuple[ChangeKind, Entry] | None:
-            new = rescoped(old, entry_id, trainer, scope)
-            return None if new is None else (ChangeKind.SCOPE, new)
-
-        before, change = self._write(entry_id, decide)
-        if change is not None:
-            return change.entry, change
-        assert before is not None  # rescoped() raised otherwise
-        return before, None
+    def confirm(self, entry_id: str, trainer: str, fleet: str) -> tuple[Entry, Change | None]:
+        """Record ``trainer``'s confirmation; no change (None) when they had confirmed it."""
+        return self._update(
+            entry_id,
+            ChangeKind.CONFIRM,
+            lambda old: confirmed(old, entry_id, trainer, fleet, now_us()),
+        )
 
     def delete(self, entry_id: str, trainer: str) -> Change:
         """Delete; the change carries the entry as it was."""
@@ -118,6 +152,22 @@ class Store(abc.ABC):
         if len(entries) > size:
             return entries[:size], entries[size - 1].id
         return entries, ""
+
+    def _update(
+        self, entry_id: str, kind: ChangeKind, change: Callable[[Entry | None], Entry | None]
+    ) -> tuple[Entry, Change | None]:
+        """Write ``change``'s entry as a ``kind`` change; the entry as it is now, and the change
+        (None when ``change`` left it as it was; it raises for a missing entry)."""
+
+        def decide(old: Entry | None) -> tuple[ChangeKind, Entry] | None:
+            new = change(old)
+            return None if new is None else (kind, new)
+
+        before, written = self._write(entry_id, decide)
+        if written is not None:
+            return written.entry, written
+        assert before is not None
+        return before, None
 
     @abc.abstractmethod
     def _write(self, entry_id: str, decide: Decision) -> tuple[Entry | None, Change | None]:

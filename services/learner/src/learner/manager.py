@@ -24,7 +24,14 @@ from dataclasses import dataclass, replace
 from typing import Any, TypeVar
 
 from learner.config import Teaching
-from learner.peers import Kind, KnowledgeClient, PeerRejected, PeerUnavailable, TranslatorClient
+from learner.peers import (
+    Kind,
+    KnowledgeClient,
+    Match,
+    PeerRejected,
+    PeerUnavailable,
+    TranslatorClient,
+)
 from learner.robots import Robots
 from learner.session import SessionError, Status, StepRecord, Task, TeachingSession
 from learner.store import Store
@@ -281,18 +288,17 @@ class SessionManager:
                 ).formulas
             except PeerUnavailable as exc:
                 log.warning("teaching without translations: %s", exc)
-        matches = []
+        matches: list[Match] = []
         if self.teaching.top_k:
             try:
-                found = self.knowledge.lookup(
+                matches = self.knowledge.lookup(
                     task.command, task.trainer, task.fleet, env.name, self.teaching.top_k
                 )
-                matches = [(m.formula, m.score) for m in found]
             except PeerUnavailable as exc:
                 log.warning("teaching without knowledge: %s", exc)
         known, rounds = self.curriculum(task.robot_id, env.propositions)
         translated = usable(translated, env)
-        matches = [(f, score) for f, score in matches if usable([f], env)]
+        matches = [m for m in matches if usable([m.formula], env)]
         session = TeachingSession.create(
             replace(task, round=rounds),
             env,
@@ -303,11 +309,13 @@ class SessionManager:
             matches,
         )
         log.info(
-            "the robot learns %r from %d hypotheses (%d translated, %d known)",
+            "the robot learns %r from %d hypotheses (%d translated, %d known, %d of them "
+            "unconfirmed: hypotheses only)",
             task.command,
             len(session.learner.formulas),
             len(translated),
             len(matches),
+            sum(not m.trusted for m in matches),
         )
         self.checkpoint(session)
         self.store.put("latest", task.robot_id, task.session_id.encode())

@@ -62,6 +62,7 @@ class Understood:
 class Match:
     formula: Formula
     score: float  # similarity of the commands, [0, 1]
+    trusted: bool  # may the robot carry it out without feedback (LookupMatch.trusted)
 
 
 @contextmanager
@@ -142,8 +143,11 @@ class KnowledgeClient:
         )
         with _calling("knowledge"):
             response = self.sdk.lookup(request)
-        found = readable_scored((m.entry.formula, m.score) for m in response.matches)
-        return [Match(formula, score) for formula, score in found]
+        return [
+            Match(found[0], m.score, m.trusted)
+            for m in response.matches
+            if (found := readable([m.entry.formula]))
+        ]
 
     def put(
         self,

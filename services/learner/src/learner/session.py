@@ -11,7 +11,10 @@ up to a word) starts at ``KNOWLEDGE_PRIOR`` times that similarity, so that a rob
 command the fleet already taught it executes the known task without feedback (the point of
 sharing, sec. 5.4.3), while feedback still overturns a wrong match within a few signals. Less
 similar commands ("go to the fridge" is 0.7 like "go to the window": the words are the same but
-one) only add their formulas as hypotheses.
+one) only add their formulas as hypotheses. So does a match that knowledge does not trust
+(another trainer's shared entry that the fleet's other trainers have not confirmed enough,
+``LookupMatch.trusted``): it starts at 0 like any guess, and only feedback can make it lead, so
+one trainer's shared entry alone never moves another trainer's robot unsupervised.
 
 No I/O here: ``manager`` drives the robot and the peers and calls these methods from one thread
 per session. Everything round-trips through ``to_bytes`` so that a session survives a restart.
@@ -24,13 +27,14 @@ import json
 import time
 import zlib
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from learner.algorithms.base import cell_of
 from learner.algorithms.language import Language
+from learner.peers import Match
 from ling.env import Action, Cell, Environment
 from ling.errors import FailedPrecondition
 from ling.gltl.formula import Formula, normal_form, to_infix
@@ -114,23 +118,23 @@ class TeachingSession:
         last_sequence: int,
         known: Sequence[Formula],
         translated: Sequence[Formula],
-        matches: Sequence[tuple[Formula, float]],
+        matches: Sequence[Match],
     ) -> TeachingSession:
         # one operand order for every source: templates write both, and two orders of one
         # formula would split its votes (the manager's peers already read formulas in normal
         # form, peers.readable; other callers need not)
         translated = [normal_form(f) for f in translated]
-        matches = [(normal_form(f), score) for f, score in matches]
+        matches = [replace(m, formula=normal_form(m.formula)) for m in matches]
         sources: dict[str, str] = {}
         for formulas, source in (
-            ([f for f, _ in matches], "knowledge"),
+            ([m.formula for m in matches], "knowledge"),
             (translated, "translator"),
             ([normal_form(f) for f in hypotheses(known)], "template"),
         ):
             for formula in formulas:
                 sources.setdefault(to_infix(formula), source)
         formulas = [parse(text) for text in sources]
-        candidates = list(dict.fromkeys([*(f for f, _ in matches), *translated]))
+        candidates = list(dict.fromkeys([*(m.formula for m in matches), *translated]))
         learner = Language(
             env=env,
             formulas=formulas,
@@ -140,11 +144,11 @@ class TeachingSession:
             **({} if task.training else {"max_restarts": 0}),  # executing, it asks for nothing
         )
         index = {f: i for i, f in enumerate(formulas)}
-        for formula, score in matches:
-            if score < RECALL:
+        for match in matches:
+            if match.score < RECALL or not match.trusted:
                 continue
-            i = index[formula]
-            learner.reward[i] = max(learner.reward[i], KNOWLEDGE_PRIOR * score)
+            i = index[match.formula]
+            learner.reward[i] = max(learner.reward[i], KNOWLEDGE_PRIOR * match.score)
         learner.begin_episode(start)
         return cls(task, learner, sources, sequence=last_sequence)
 
