@@ -35,6 +35,7 @@ from knowledge.servicer import KnowledgeServicer
 from knowledge.sqlite_store import SqliteStore
 from knowledge.store import Store
 from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
+from ling.settings import RedisTarget
 from ling.status import ErrorInterceptor
 from ling_client import KnowledgeClient
 
@@ -130,7 +131,7 @@ def backend(name: str) -> Iterator[Store]:
             store.close()
         return
     prefix = f"bench:knowledge:{uuid.uuid4().hex}"
-    store = RedisStore(REDIS_URL, prefix)
+    store = RedisStore(RedisTarget(REDIS_URL), prefix)
     try:
         yield store
     finally:

@@ -31,6 +31,7 @@ from knowledge.replica import Replica
 from knowledge.sqlite_store import SqliteStore
 from knowledge.store import Store
 from ling.errors import FailedPrecondition, NotFound, PermissionDenied
+from ling.settings import RedisTarget
 from ling.waiting import wait_until
 
 REDIS_URL = "redis://127.0.0.1:6379/0"
@@ -60,7 +61,7 @@ def open_store(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[OpenS
             store: Store = (
                 SqliteStore(tmp_path / "knowledge.db")
                 if request.param == "sqlite"
-                else RedisStore(REDIS_URL, prefix)
+                else RedisStore(RedisTarget(REDIS_URL), prefix)
             )
             opened.append(store)
             return store

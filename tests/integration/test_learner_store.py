@@ -12,6 +12,7 @@ import pytest
 import redis
 
 from learner.store import RedisStore, SqliteStore, Store
+from ling.settings import RedisTarget
 
 REDIS = "redis://127.0.0.1:6379/0"
 
@@ -24,7 +25,7 @@ def store(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Store]:
         opened.close()
         return
     prefix = f"test:learner:{uuid.uuid4().hex[:8]}"
-    opened = RedisStore(REDIS, prefix)
+    opened = RedisStore(RedisTarget(REDIS), prefix)
     yield opened
     opened.close()
     client = redis.Redis.from_url(REDIS)

@@ -12,7 +12,16 @@ import zenoh
 from knowledge.config import KnowledgeSettings
 from learner.config import LearnerSettings
 from ling.bus import zenoh_config
-from ling.settings import BusConfig, Settings, SettingsError, help_text, load, variables
+from ling.settings import (
+    BusConfig,
+    RedisTarget,
+    Settings,
+    SettingsError,
+    help_text,
+    load,
+    redacted,
+    variables,
+)
 from ling.settings.docs import main as docs_main
 from ling.settings.docs import models_in, render
 from robot_adapter.config import RobotAdapterSettings
@@ -60,6 +69,47 @@ def test_values_are_read_typed_and_empty_ones_count_as_unset(ling_env: Env) -> N
     assert (learner.learner_top_p, learner.teaching.step_seconds) == (7, 0.5)
     assert learner.redis_url is None and learner.log_level == "DEBUG"
     assert learner.zenoh.connect == ("tcp/127.0.0.1:7447", "tcp/[::1]:7448")
+
+
+def test_a_redis_password_is_never_shown(ling_env: Env) -> None:
+    assert redacted("from redis://knowledge:s3cret@redis:6379/0 and rediss://:p@ss@h/1") == (
+        "from redis://knowledge:***@redis:6379/0 and rediss://:***@h/1"
+    )
+    for same in ("redis://redis:6379/0", "redis://user@h/0", "unix:///run/redis.sock", "x: y@z"):
+        assert redacted(same) == same
+    ling_env(LING_REDIS_URL="rediss://knowledge:s3cret@redis:6380/0")
+    settings = load(KnowledgeSettings)
+    assert settings.redis == RedisTarget("rediss://knowledge:s3cret@redis:6380/0")
+    assert settings.redis.where == "rediss://knowledge:***@redis:6380/0"
+    assert "s3cret" not in repr(settings) and "s3cret" not in str(settings)
+    ling_env(LING_REDIS_URL="http://knowledge:s3cret@redis:6380/0")
+    with pytest.raises(SettingsError) as raised:
+        load(KnowledgeSettings)
+    assert "knowledge:***@redis" in str(raised.value) and "s3cret" not in str(raised.value)
+
+
+def test_redis_tls_files_go_with_a_rediss_url(ling_env: Env, tmp_path: Path) -> None:
+    ca, cert, key = (tmp_path / name for name in ("ca.crt", "me.crt", "me.key"))
+    for path in (ca, cert, key):
+        path.write_text("PEM")
+    ling_env(LING_REDIS_URL="rediss://redis:6380/0", LING_REDIS_CA=str(ca))
+    assert load(LearnerSettings).redis == RedisTarget("rediss://redis:6380/0", ca)
+    assert RedisTarget("rediss://r", ca, cert, key).options() == {
+        "ssl_ca_certs": str(ca),
+        "ssl_certfile": str(cert),
+        "ssl_keyfile": str(key),
+    }
+    assert RedisTarget("redis://r").options() == {}
+    for wrong, said in (
+        ({"LING_REDIS_URL": "redis://redis:6379/0", "LING_REDIS_CA": str(ca)}, "rediss://"),
+        ({"LING_REDIS_CA": str(tmp_path / "none.crt")}, "not a readable file"),
+        ({"LING_REDIS_KEY": str(key), "LING_REDIS_CA": str(ca)}, "needs LING_REDIS_CERT"),
+    ):
+        ling_env(**{"LING_REDIS_URL": "rediss://redis:6380/0", **wrong})
+        with pytest.raises(SettingsError, match=said):
+            load(LearnerSettings)
+        for name in wrong:
+            ling_env(**{name: ""})  # empty is unset
 
 
 @pytest.mark.parametrize(

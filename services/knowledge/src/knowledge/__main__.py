@@ -22,6 +22,7 @@ from knowledge.sqlite_store import SqliteStore
 from knowledge.store import Store
 from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
 from ling.service import Parts, StartupError, run
+from ling.settings import redacted
 
 log = logging.getLogger(__name__)
 SERVICE = knowledge_pb2.DESCRIPTOR.services_by_name["KnowledgeService"].full_name
@@ -30,8 +31,8 @@ WORKERS = 16
 
 
 def open_store(settings: KnowledgeSettings) -> Store:
-    if settings.redis_url is not None:
-        return RedisStore(settings.redis_url, settings.knowledge_redis_prefix)
+    if settings.redis is not None:
+        return RedisStore(settings.redis, settings.knowledge_redis_prefix)
     return SqliteStore(settings.knowledge_db)
 
 
@@ -39,13 +40,13 @@ def build(parts: Parts[KnowledgeSettings]) -> None:
     settings = parts.settings
     publisher = ChangePublisher(parts.session)
     parts.on_close(publisher.close)
-    where = settings.redis_url or str(settings.knowledge_db)
+    where = settings.redis.where if settings.redis else str(settings.knowledge_db)
     try:
         store = open_store(settings)
         parts.on_close(store.close)
         replica = Replica(store, publisher.publish)
-    except (OSError, sqlite3.Error, redis.RedisError) as exc:
-        raise StartupError(f"cannot load the knowledge from {where}: {exc}") from exc
+    except (OSError, sqlite3.Error, redis.RedisError) as exc:  # a wrong password, TLS refused
+        raise StartupError(f"cannot load the knowledge from {where}: {redacted(str(exc))}") from exc
     parts.on_close(replica.close)
     parts.on_stop(replica.end_watches)  # Watch streams end now; unary calls get the grace period
     log.info("%d entries loaded from %s", len(replica.index), where)

@@ -8,17 +8,12 @@ from typing import ClassVar
 from pydantic import Field
 
 from ling.limits import MAX_CONFIRMATIONS
-from ling.settings import Address, GrpcServiceSettings, RedisUrl, allowed
+from ling.settings import Address, RedisSettings, allowed
 from ling_client import addresses
 
 
-class KnowledgeSettings(GrpcServiceSettings):
+class KnowledgeSettings(RedisSettings):
     SERVICE: ClassVar[str] = "knowledge"
-
-    redis_url: RedisUrl = Field(
-        default=None,
-        description="the Redis backend; SQLite when unset",
-    )
     # Braces would break the hash tag that keeps all keys in one Cluster slot.
     knowledge_redis_prefix: str = Field(
         default="ling:knowledge",

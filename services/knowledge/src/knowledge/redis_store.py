@@ -30,6 +30,7 @@ from redis.typing import EncodableT, FieldT
 from knowledge.entries import Change, ChangeKind, Entry, Scope
 from knowledge.store import FEED_LENGTH, Decision, Store
 from ling.errors import Aborted
+from ling.settings import RedisTarget
 
 _BATCH = 1_000
 _RETRIES = 30
@@ -50,8 +51,8 @@ return counts
 
 
 class RedisStore(Store):
-    def __init__(self, url: str, prefix: str) -> None:
-        self._redis = redis.Redis.from_url(url, decode_responses=True)
+    def __init__(self, target: RedisTarget, prefix: str) -> None:
+        self._redis = redis.Redis.from_url(target.url, decode_responses=True, **target.options())
         self._prefix = prefix
         self._stream = self._key("changes")
         self._mark_used = self._redis.register_script(_MARK_USED)

@@ -19,6 +19,7 @@ from learner.servicer import LearnerServicer
 from learner.store import open_store
 from ling.learner.v1 import learner_pb2, learner_pb2_grpc
 from ling.service import Parts, StartupError, run
+from ling.settings import redacted
 
 log = logging.getLogger(__name__)
 SERVICE = learner_pb2.DESCRIPTOR.services_by_name["LearnerService"].full_name
@@ -28,10 +29,11 @@ WORKERS = 16
 
 def build(parts: Parts[LearnerSettings]) -> None:
     settings = parts.settings
+    where = settings.redis.where if settings.redis else str(settings.learner_db)
     try:
-        store = open_store(settings.redis_url, settings.learner_redis_prefix, settings.learner_db)
-    except Exception as exc:  # any failure to reach the store stops the start
-        raise StartupError(f"cannot open the session store: {exc}") from exc
+        store = open_store(settings.redis, settings.learner_redis_prefix, settings.learner_db)
+    except Exception as exc:  # any failure to reach the store stops the start: a wrong password
+        raise StartupError(f"cannot open the session store {where}: {redacted(str(exc))}") from exc
     parts.on_close(store.close)
     translator = TranslatorClient(settings.translator_address)
     parts.on_close(translator.close)

@@ -9,7 +9,7 @@ from typing import ClassVar
 from pydantic import Field
 
 from ling.limits import MAX_CANDIDATES, MAX_MATCHES, MAX_STEP_SECONDS
-from ling.settings import Address, GrpcServiceSettings, Identifier, RedisUrl
+from ling.settings import Address, Identifier, RedisSettings
 from ling_client import addresses
 
 
@@ -27,7 +27,7 @@ class Teaching:
     robot_timeout: float
 
 
-class LearnerSettings(GrpcServiceSettings):
+class LearnerSettings(RedisSettings):
     SERVICE: ClassVar[str] = "learner"
 
     translator_address: Address = Field(
@@ -35,10 +35,6 @@ class LearnerSettings(GrpcServiceSettings):
     )
     knowledge_address: Address = Field(
         default=addresses.KNOWLEDGE, description="gRPC address of the knowledge store"
-    )
-    redis_url: RedisUrl = Field(
-        default=None,
-        description="session checkpoints in Redis; SQLite when unset",
     )
     learner_redis_prefix: str = Field(
         default="ling:learner", description="prefix of the learner's Redis keys"

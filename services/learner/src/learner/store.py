@@ -16,6 +16,8 @@ from typing import Protocol
 
 import redis
 
+from ling.settings import RedisTarget
+
 
 class Store(Protocol):
     def put(self, kind: str, key: str, data: bytes, active: bool = False) -> None:
@@ -73,8 +75,8 @@ class SqliteStore:
 class RedisStore:
     """A string per record and a set of the active ones per kind, written together (MULTI)."""
 
-    def __init__(self, url: str, prefix: str = "ling:learner") -> None:
-        self._redis = redis.Redis.from_url(url)
+    def __init__(self, target: RedisTarget, prefix: str = "ling:learner") -> None:
+        self._redis = redis.Redis.from_url(target.url, **target.options())
         self._prefix = prefix
         self._redis.ping()  # fail at start, not at the first checkpoint
 
@@ -106,5 +108,5 @@ class RedisStore:
         self._redis.close()
 
 
-def open_store(redis_url: str | None, prefix: str, database: Path) -> Store:
-    return RedisStore(redis_url, prefix) if redis_url else SqliteStore(database)
+def open_store(target: RedisTarget | None, prefix: str, database: Path) -> Store:
+    return RedisStore(target, prefix) if target else SqliteStore(database)

@@ -18,7 +18,15 @@ from typing import Annotated, Any, ClassVar, Literal, TypeVar, get_args, get_ori
 
 import annotated_types
 import zenoh
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+)
 from pydantic.fields import FieldInfo
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 from pydantic_settings import SettingsError as SourceError
@@ -241,6 +249,85 @@ RedisUrl = Annotated[
     AfterValidator(_redis_url),
     Field(json_schema_extra=allowed(f"a URL starting {', '.join(REDIS_SCHEMES)}")),
 ]
+#: The password of a URL: ``scheme://user:password@`` (the password runs to the last ``@``).
+_PASSWORD = re.compile(r"(?P<start>[A-Za-z][A-Za-z0-9+.-]*://[^:/?#@\s]*):[^/?#\s]*@")
+
+
+def redacted(text: str) -> str:
+    """``text`` with the password of every URL in it shown as ``***``: what a log line, an
+    error or --help may say of ``redis://knowledge:secret@redis:6379/0``."""
+    return _PASSWORD.sub(r"\g<start>:***@", text)
+
+
+@dataclass(frozen=True)
+class RedisTarget:
+    """A Redis to connect to: its URL (user and password in it, ``rediss://`` for TLS) and the
+    TLS files: the CA that the server's certificate must be signed by (unset: the system's), and
+    the certificate and key this process presents (for a server that asks for one)."""
+
+    url: str
+    ca: Path | None = None
+    cert: Path | None = None
+    key: Path | None = None
+
+    @property
+    def where(self) -> str:
+        """The URL without its password."""
+        return redacted(self.url)
+
+    def options(self) -> dict[str, str]:
+        """The TLS files as keyword arguments of ``redis.Redis.from_url``."""
+        files = {"ssl_ca_certs": self.ca, "ssl_certfile": self.cert, "ssl_keyfile": self.key}
+        return {name: str(path) for name, path in files.items() if path is not None}
+
+
+_TLS_FILE = allowed("a readable PEM file, with a rediss:// LING_REDIS_URL")
+
+
+class RedisSettings(GrpcServiceSettings):
+    """A service that keeps its state in Redis when LING_REDIS_URL is set, else in SQLite."""
+
+    # repr=False: the URL may carry a password, and a repr of the settings must not show it
+    redis_url: RedisUrl = Field(
+        default=None,
+        repr=False,
+        description="Redis for the service's state, redis://[user:password@]host:port/db "
+        "(rediss:// for TLS); SQLite when unset",
+    )
+    redis_ca: Path | None = Field(
+        default=None,
+        description="CA file that Redis's certificate must be signed by; unset: the system's CAs",
+        json_schema_extra=_TLS_FILE,
+    )
+    redis_cert: Path | None = Field(
+        default=None,
+        description="certificate presented to Redis; its key in LING_REDIS_KEY, or in the same "
+        "file",
+        json_schema_extra=_TLS_FILE,
+    )
+    redis_key: Path | None = Field(
+        default=None, description="its private key", json_schema_extra=_TLS_FILE
+    )
+
+    @field_validator("redis_ca", "redis_cert", "redis_key")
+    @classmethod
+    def _tls_file(cls, path: Path | None, info: ValidationInfo) -> Path | None:
+        if path is None:
+            return None
+        if not str(info.data.get("redis_url") or "").startswith("rediss://"):
+            raise ValueError("is for TLS: LING_REDIS_URL must start with rediss://")
+        if not path.is_file():
+            raise ValueError("is not a readable file")
+        if info.field_name == "redis_key" and info.data.get("redis_cert") is None:
+            raise ValueError("needs LING_REDIS_CERT, the certificate it goes with")
+        return path
+
+    @property
+    def redis(self) -> RedisTarget | None:
+        """Where the state is kept in Redis; None: in SQLite."""
+        if self.redis_url is None:
+            return None
+        return RedisTarget(self.redis_url, self.redis_ca, self.redis_cert, self.redis_key)
 
 
 def _identifier(value: str) -> str:
@@ -364,7 +451,7 @@ def _describe(model: type[Settings], error: Any) -> str:
     text = f"{name}={error['input']!r}: {reason}"
     if field is not None:
         text += f" (allowed: {_allowed(field)})"
-    return " ".join(text.split())
+    return redacted(" ".join(text.split()))
 
 
 def load(model: type[S]) -> S:
@@ -376,4 +463,4 @@ def load(model: type[S]) -> S:
     except SourceError as exc:  # a value meant as JSON that is not
         field = re.search(r'field "(\w+)"', str(exc))
         name = PREFIX + field.group(1).upper() if field else "a LING_ variable"
-        raise SettingsError(f"{name}: {exc.__cause__ or exc}") from None
+        raise SettingsError(redacted(f"{name}: {exc.__cause__ or exc}")) from None
