@@ -20,7 +20,7 @@ from ling.bus import CHANGES_KEY, BusConfig, open_session
 from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
 from ling.waiting import poll
 from ling_client import KnowledgeClient, field_violations
-from ling_tools import cli
+from ling_tools import cli, demo
 from ling_tools.launcher import free_port
 
 from .conftest import start_service, stop_service, wait_serving
@@ -316,6 +316,9 @@ def test_ling_knowledge_shows_provenance_and_confirms(
         assert "FAILED_PRECONDITION" in capsys.readouterr().err
     finally:
         cli.operator.cache_clear()
+    with KnowledgeClient(service.address) as client:  # as the demo's second trainer does
+        (confirmed,) = demo.confirm(client, f"carol-{fleet}", fleet, "patrol the window")
+    assert [c.trainer for c in confirmed.confirmations] == [bob, f"carol-{fleet}"]
 
 
 def test_watch_and_the_bus_see_every_change(service: Service) -> None:
