@@ -3,10 +3,10 @@
 An entry's id is derived from (normalized command, canonical formula, environment, trainer), so
 teaching the same pair again finds the same entry and only counts. Another trainer's shared
 entry is trusted (a robot may carry it out without feedback) only once enough other trainers of
-the fleet confirmed it (``trusted``): one trainer alone cannot make every robot of the fleet
-do what they like. Every request is validated
-here, before any store sees it, against ``ling.limits``; what is refused raises a
-``ling.errors`` class, which the server's interceptor maps to a status code.
+the fleet confirmed it (``trusted``): one trainer alone cannot make every robot of the fleet do
+what they like. Every request is validated here, before any store sees it, against
+``ling.limits``; what is refused raises a ``ling.errors`` class, which the server's interceptor
+maps to a status code.
 """
 
 from __future__ import annotations

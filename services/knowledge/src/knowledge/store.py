@@ -2,9 +2,9 @@
 
 What a put, a scope change, a confirmation or a delete does to an entry is decided here, once,
 for every backend; a backend only provides the atomic read-decide-write-append (``_write``) and
-reads.
-Every write appends a ``Change`` to the feed; its revision increases (``revision_order``).
-The feed keeps about the last ``FEED_LENGTH`` changes: a replica further behind must restart.
+reads. Every write appends a ``Change`` to the feed; its revision increases
+(``revision_order``). The feed keeps about the last ``FEED_LENGTH`` changes: a replica further
+behind must restart.
 """
 
 from __future__ import annotations
