@@ -1,4 +1,4 @@
-"""Store, find, share and delete Learned Knowledge with the knowledge store's gRPC API.
+"""Store, find, share, confirm and delete Learned Knowledge with the knowledge store's gRPC API.
 
 export LING_TOKEN="$(ling token issue ann)"
 python examples/knowledge.py --knowledge 127.0.0.1:50052
@@ -65,7 +65,11 @@ def main() -> None:
             other = ChannelSettings.secured(pki.credentials(args.pki, "operator"), args.other_token)
             with KnowledgeClient(args.knowledge, other) as theirs:
                 seen = [e.id for e in theirs.entries()]
-            print(f"another trainer sees it: {entry.id in seen}")
+                print(f"another trainer sees it: {entry.id in seen}")
+                # They vouch for it: only then do their robots carry it out without feedback
+                # (the knowledge service's LING_KNOWLEDGE_CONFIRMATIONS, 1).
+                vouched = theirs.confirm(entry.id)
+            print("confirmed by", ", ".join(c.trainer for c in vouched.confirmations))
         knowledge.delete(entry.id)
         print("deleted", entry.id)
 

@@ -9,8 +9,10 @@ phrases the seed's participant used ("Good job!", "No, it's the wrong way."), wr
 probability measured on people (theta = 0.327, sec. 4.3.9), after some blames repeats the task
 as an instruction (translated and filtered, Alg. 7), picks the robot up when the task is
 over, and says "finish" after three perfect episodes in a row (sec. 4.3.5). What kuri-1 learns
-is shared with the fleet; kuri-2 is then told one mission by another trainer and gets no
-feedback at all. Prints a transcript and a summary, saves ``<var>/demo/trajectories.png``.
+is shared with the fleet; kuri-2 is then told one mission by another trainer, who first
+confirms the shared entry (a fleet's robots carry out another trainer's entry without feedback
+only once someone else vouched for it: LING_KNOWLEDGE_CONFIRMATIONS), and gets no feedback at
+all. Prints a transcript and a summary, saves ``<var>/demo/trajectories.png``.
 """
 
 from __future__ import annotations
@@ -31,8 +33,9 @@ from ling.bus import action_from_proto
 from ling.env import LIVING_ROOM, Cell
 from ling.gltl.parser import parse
 from ling.gltl.solve import Solution, solve
+from ling.knowledge.v1 import knowledge_pb2
 from ling.learner.v1 import learner_pb2
-from ling_client import LearnerClient
+from ling_client import KnowledgeClient, LearnerClient
 from ling_tools.launcher import FleetPlan, Launcher, LaunchError, free_port, router
 from ling_tools.similarity import similarity
 from ling_tools.trainers import SimulatedTrainer
@@ -247,6 +250,18 @@ class Trainer:
         return stats
 
 
+def confirm(
+    knowledge: KnowledgeClient, trainer: str, fleet: str, command: str
+) -> list[knowledge_pb2.KnowledgeEntry]:
+    """``trainer`` vouches for what the other trainers of ``fleet`` shared for ``command``; the
+    entries confirmed."""
+    return [
+        knowledge.confirm(e.id, trainer, fleet)
+        for e in knowledge.entries(trainer, fleet)
+        if e.command == command and e.trainer != trainer
+    ]
+
+
 def undecided_starts(target: Solution) -> list[Cell]:
     cells = [c for c in LIVING_ROOM.cells if not target.ended(target.start(c))]
     return cells or list(LIVING_ROOM.cells)
@@ -297,11 +312,19 @@ def _teach(plan: FleetPlan, state: Path, seed: int) -> int:
     with (
         LearnerClient(plan.address("learner"), plan.channel("ann")) as as_ann,
         LearnerClient(plan.address("learner"), plan.channel("bob")) as as_bob,
+        KnowledgeClient(plan.address("knowledge"), plan.channel("bob")) as bobs_knowledge,
     ):
-        return _rounds(as_ann, as_bob, state, seed)
+        return _rounds(as_ann, as_bob, bobs_knowledge, plan.fleet, state, seed)
 
 
-def _rounds(as_ann: LearnerClient, as_bob: LearnerClient, state: Path, seed: int) -> int:
+def _rounds(
+    as_ann: LearnerClient,
+    as_bob: LearnerClient,
+    bobs_knowledge: KnowledgeClient,
+    fleet: str,
+    state: Path,
+    seed: int,
+) -> int:
     began = time.monotonic()
     ann = Trainer(as_ann, "ann", seed)
     results: list[tuple[str, RoundResult]] = []
@@ -313,6 +336,8 @@ def _rounds(as_ann: LearnerClient, as_bob: LearnerClient, state: Path, seed: int
     print("\n== kuri-2 is told a mission by bob, and gets no feedback ==")
     bob = Trainer(as_bob, "bob", seed + 1)
     mission, rounds = MISSIONS[0]
+    for entry in confirm(bobs_knowledge, bob.name, fleet, mission):
+        print(f"  bob confirms {entry.trainer}'s {entry.command!r} -> {entry.formula}")
     shared = bob.teach("kuri-2", mission, rounds[-1][1], share=False, training=False)
     print("\n== summary ==")
     print(

@@ -9,11 +9,12 @@ a ``ling.errors`` class and the server's interceptor gives its code: a bad reque
 too long command, a formula that does not parse, k out of range, an empty trainer, an id with
 '/', a negative page size, a page
 token the server did not make) is INVALID_ARGUMENT naming the field; an unknown id NOT_FOUND
-(Get, Share, Revoke, Delete); a call without a credential UNAUTHENTICATED (the interceptor); a
-trainer acting for another (unless an admin of that fleet) PERMISSION_DENIED, an entry they may
-not see NOT_FOUND, as if it did not exist;
-sharing, revoking or deleting another trainer's entry PERMISSION_DENIED; sharing an entry that
-has no fleet FAILED_PRECONDITION; a watcher too slow to keep up is dropped with
+(Get, Share, Revoke, Delete, Confirm); a call without a credential UNAUTHENTICATED (the
+interceptor); a trainer acting for another (unless an admin of that fleet) PERMISSION_DENIED, an
+entry they may not see NOT_FOUND, as if it did not exist; sharing, revoking or deleting another
+trainer's entry, or confirming an entry of another fleet, PERMISSION_DENIED; sharing an entry
+that has no fleet, confirming one's own or a private entry FAILED_PRECONDITION; a watcher too
+slow to keep up is dropped with
 RESOURCE_EXHAUSTED.
 """
 
@@ -23,11 +24,12 @@ from collections.abc import Callable, Iterator
 
 import grpc
 
-from knowledge.entries import Entry, Scope, query
+from knowledge.entries import Entry, Scope, query, trusted
 from knowledge.messages import (
     change_to_proto,
     draft_from_proto,
     entry_to_proto,
+    match_to_proto,
     page_cursor,
     page_token,
 )
@@ -44,8 +46,10 @@ EntryRequest = (
 
 
 class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
-    def __init__(self, replica: Replica) -> None:
+    def __init__(self, replica: Replica, confirmations: int) -> None:
         self.replica = replica
+        #: Other trainers' confirmations a shared entry needs to be trusted (``trusted``).
+        self.confirmations = confirmations
 
     def Put(
         self, request: knowledge_pb2.PutRequest, context: grpc.ServicerContext
@@ -71,13 +75,11 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
         self, request: knowledge_pb2.LookupRequest, context: grpc.ServicerContext
     ) -> knowledge_pb2.LookupResponse:
         trainer, fleet = on_behalf(request.trainer, request.fleet, "look up the knowledge")
-        matches = self.replica.lookup(
-            query(request.command, trainer, fleet, request.environment, request.k)
-        )
+        asked = query(request.command, trainer, fleet, request.environment, request.k)
         return knowledge_pb2.LookupResponse(
             matches=[
-                knowledge_pb2.LookupMatch(entry=entry_to_proto(m.entry), score=m.score)
-                for m in matches
+                match_to_proto(m, trusted(m.entry, asked.trainer, self.confirmations))
+                for m in self.replica.lookup(asked)
             ]
         )
 
@@ -113,6 +115,17 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
     ) -> knowledge_pb2.DeleteResponse:
         entry = self._on_entry(self.replica.delete, request)
         return knowledge_pb2.DeleteResponse(entry=entry)
+
+    def Confirm(
+        self, request: knowledge_pb2.ConfirmRequest, context: grpc.ServicerContext
+    ) -> knowledge_pb2.ConfirmResponse:
+        trainer, fleet = on_behalf(request.trainer, request.fleet, "confirm an entry")
+        entry = self.replica.confirm(
+            check_id(request.id),
+            check_name("trainer", trainer, required=True),
+            check_name("fleet", fleet, required=True),
+        )
+        return knowledge_pb2.ConfirmResponse(entry=entry_to_proto(entry))
 
     def _on_entry(
         self,
