@@ -76,6 +76,7 @@ class PlayedRobot:
             propositions=sorted(LIVING_ROOM.label(self.cell)),
             last_sequence=self.sequence,
             last_session_id=self.session_id,
+            fleet="home",  # the learner's fleet: it teaches only its own robots
         )
 
     def _answer(self, query: zenoh.Query) -> None:

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import threading
 from collections.abc import Callable
+from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
@@ -198,3 +199,21 @@ def test_the_cli_cannot_act_for_another_trainer(fleet: Fleet) -> None:
     )
     assert done.returncode == 1 and "PERMISSION_DENIED" in done.stderr, done.stderr
     assert fleet.knowledge("alice").delete(shared.id).scope == knowledge_pb2.SCOPE_FLEET
+
+
+def test_a_robot_of_another_fleet_is_not_taught_here(fleet: Fleet) -> None:
+    plan = fleet.plan
+    kuri = next(s for s in plan.services() if s.name == "robot-adapter/kuri-2")
+    theirs = replace(
+        kuri,
+        name="robot-adapter/kuri-3",
+        environ={**kuri.environ, "LING_ROBOT_ID": "kuri-3", "LING_FLEET": "lab"},
+        alive=kuri.alive.replace("kuri-2", "kuri-3") if kuri.alive else None,
+    )
+    fleet.launcher.start(theirs, timeout=60)
+    request = learner_pb2.StartTaskRequest(robot_id="kuri-3", command="go to the window")
+    with pytest.raises(grpc.RpcError) as caught:
+        fleet.learner("alice").start_task(request)
+    error = caught.value
+    assert isinstance(error, grpc.Call)
+    assert error.code() == grpc.StatusCode.PERMISSION_DENIED and "fleet lab" in str(error.details())

@@ -57,6 +57,7 @@ class Robot:
                 cell=cell_to_proto(self.body.cell()),
                 last_session_id=last[0],
                 last_sequence=last[1],
+                fleet="home",
             )
 
     def execute(

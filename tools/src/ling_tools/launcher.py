@@ -159,6 +159,7 @@ class FleetPlan:
                     "robot_adapter",
                     {
                         "LING_ROBOT_ID": robot,
+                        "LING_FLEET": self.fleet,
                         "LING_ENVIRONMENT": self.environment,
                         "LING_ROBOT_BODY": self.body,
                     },

@@ -46,7 +46,7 @@ from learner.session import (
 )
 from learner.store import Store
 from ling.env import Cell, Environment, EnvironmentSpecError
-from ling.errors import DeadlineExceeded, InvalidArgument, NotFound, quote
+from ling.errors import DeadlineExceeded, InvalidArgument, NotFound, PermissionDenied, quote
 from ling.gltl.formula import Formula, FormulaError, normal_form, propositions, size, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
@@ -335,6 +335,11 @@ class SessionManager:
         except RobotUnreachable as exc:
             raise UnknownRobot(str(exc)) from None
         state = self.robots.state(task.robot_id)
+        if state.fleet != task.fleet:
+            raise PermissionDenied(
+                f"robot {task.robot_id} belongs to fleet {state.fleet or '(none)'}, not to "
+                f"{task.fleet}: this learner does not teach it"
+            )
         names = sorted(env.propositions)
         translated: list[Formula] = []
         if self.teaching.top_p:

@@ -24,7 +24,12 @@ def build(parts: Parts[RobotAdapterSettings]) -> None:
         body = GridBody(settings.environment, settings.start)
     parts.on_close(body.close)
     bridge = RobotBridge(
-        parts.session, settings.robot_id, body, settings.state_period, settings.queue_limit
+        parts.session,
+        settings.robot_id,
+        body,
+        settings.state_period,
+        settings.queue_limit,
+        settings.fleet,
     )
     bridge.start()
     parts.on_close(bridge.stop)

@@ -100,6 +100,7 @@ class RobotBridge:
         body: Body,
         state_period: float = 1.0,
         queue_limit: int = 16,
+        fleet: str = "home",
     ) -> None:
         self.session = session
         self.robot_id = robot_id
@@ -112,6 +113,7 @@ class RobotBridge:
         self._numbering = Numbering()
         self._executed = ("", 0)  # session and sequence number of the last command executed
         self._steps = 0
+        self.fleet = fleet
         self._state = robot_pb2.RobotState()
         self._threads: list[threading.Thread] = []
 
@@ -283,6 +285,7 @@ class RobotBridge:
                 x_m=pose.x,
                 y_m=pose.y,
                 last_session_id=self._executed[0],
+                fleet=self.fleet,
             )
             return self._state
 

@@ -22,6 +22,9 @@ class RobotAdapterSettings(ServiceSettings):
         default="kuri-1",
         description="the robot's id",
     )
+    fleet: Identifier = Field(
+        default="home", description="the fleet the robot belongs to: whose trainers teach it"
+    )
     environment: Annotated[Environment, PlainValidator(_environment), NoDecode] = Field(
         default="living_room",  # validated into an Environment
         validate_default=True,
