@@ -7,32 +7,19 @@ python examples/knowledge.py --knowledge 127.0.0.1:50052
 from __future__ import annotations
 
 import argparse
-import os
-from pathlib import Path
 
 from ling.knowledge.v1 import knowledge_pb2
-from ling.security import pki
-from ling_client import ChannelSettings, KnowledgeClient, addresses
+from ling_client import KnowledgeClient, addresses, trainer_channel
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--knowledge", default=addresses.KNOWLEDGE, help="host:port")
     parser.add_argument(
-        "--pki",
-        type=Path,
-        default=Path(os.environ.get("LING_PKI_DIR", "var/pki")),
-        help="the fleet's certificates: this machine's is operator.crt (ling certs init)",
-    )
-    parser.add_argument(
-        "--token", default=os.environ.get("LING_TOKEN"), help="your token (ling token issue)"
-    )
-    parser.add_argument(
         "--other-token", help="another trainer of the fleet, who sees what is shared"
     )
     args = parser.parse_args()
-    # Mutual TLS with this machine's certificate; every call as the trainer of the token.
-    channel = ChannelSettings.secured(pki.credentials(args.pki, "operator"), args.token)
+    channel = trainer_channel()  # this machine's certificate, as the trainer of LING_TOKEN
 
     with KnowledgeClient(args.knowledge, channel) as knowledge:
         # A teaching: a command and the formula it meant, private to its trainer until shared.
@@ -62,8 +49,7 @@ def main() -> None:
         shared = knowledge.share(entry.id)
         print("now", knowledge_pb2.Scope.Name(shared.scope))
         if args.other_token:
-            other = ChannelSettings.secured(pki.credentials(args.pki, "operator"), args.other_token)
-            with KnowledgeClient(args.knowledge, other) as theirs:
+            with KnowledgeClient(args.knowledge, trainer_channel(args.other_token)) as theirs:
                 seen = [e.id for e in theirs.entries()]
                 print(f"another trainer sees it: {entry.id in seen}")
                 # They vouch for it: only then do their robots carry it out without feedback

@@ -7,15 +7,12 @@ python examples/teach.py --learner 127.0.0.1:50053 kuri-1 "go to the fridge"
 from __future__ import annotations
 
 import argparse
-import os
 from datetime import timedelta
-from pathlib import Path
 
 import grpc
 
 from ling.learner.v1 import learner_pb2
-from ling.security import pki
-from ling_client import ChannelSettings, LearnerClient, addresses
+from ling_client import LearnerClient, addresses, trainer_channel
 
 
 def main() -> None:
@@ -24,18 +21,8 @@ def main() -> None:
     parser.add_argument("command", help="the task, in words")
     parser.add_argument("--learner", default=addresses.LEARNER, help="host:port")
     parser.add_argument("--steps", type=int, default=3, help="steps to watch and praise")
-    parser.add_argument(
-        "--pki",
-        type=Path,
-        default=Path(os.environ.get("LING_PKI_DIR", "var/pki")),
-        help="the fleet's certificates: this machine's is operator.crt (ling certs init)",
-    )
-    parser.add_argument(
-        "--token", default=os.environ.get("LING_TOKEN"), help="your token (ling token issue)"
-    )
     args = parser.parse_args()
-    # Mutual TLS with this machine's certificate; every call as the trainer of the token.
-    channel = ChannelSettings.secured(pki.credentials(args.pki, "operator"), args.token)
+    channel = trainer_channel()  # this machine's certificate, as the trainer of LING_TOKEN
 
     with LearnerClient(args.learner, channel) as learner:
         request = learner_pb2.StartTaskRequest(

@@ -7,12 +7,9 @@ python examples/translate.py --translator 127.0.0.1:50051 "go to the window then
 from __future__ import annotations
 
 import argparse
-import os
-from pathlib import Path
 
-from ling.security import pki
 from ling.translator.v1 import translator_pb2
-from ling_client import ChannelSettings, TranslatorClient, addresses
+from ling_client import TranslatorClient, addresses, trainer_channel
 
 
 def main() -> None:
@@ -21,18 +18,8 @@ def main() -> None:
     parser.add_argument("--translator", default=addresses.TRANSLATOR, help="host:port")
     parser.add_argument("--propositions", default="window,fridge,oven,table,charger")
     parser.add_argument("-k", type=int, default=3, help="how many formulas")
-    parser.add_argument(
-        "--pki",
-        type=Path,
-        default=Path(os.environ.get("LING_PKI_DIR", "var/pki")),
-        help="the fleet's certificates: this machine's is operator.crt (ling certs init)",
-    )
-    parser.add_argument(
-        "--token", default=os.environ.get("LING_TOKEN"), help="your token (ling token issue)"
-    )
     args = parser.parse_args()
-    # Mutual TLS with this machine's certificate; every call as the trainer of the token.
-    channel = ChannelSettings.secured(pki.credentials(args.pki, "operator"), args.token)
+    channel = trainer_channel()  # this machine's certificate, as the trainer of LING_TOKEN
 
     # The client owns one channel (retries on UNAVAILABLE, a 10 s default deadline); `with`
     # closes it. A failed call raises grpc.RpcError, as any gRPC call does.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -41,9 +42,10 @@ def plan(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator
     assert all(code == 0 for code in codes.values()), codes
 
 
-def example(name: str, *args: str) -> str:
+def example(name: str, *args: str, environ: dict[str, str] | None = None) -> str:
     done = subprocess.run(
         [sys.executable, str(EXAMPLES / name), *args],
+        env={**os.environ, **(environ or {})},
         capture_output=True,
         text=True,
         timeout=300,
@@ -53,21 +55,22 @@ def example(name: str, *args: str) -> str:
     return done.stdout
 
 
-def as_ann(plan: FleetPlan) -> tuple[str, ...]:
-    """The arguments that make an example call as trainer ann, on this machine's certificate."""
-    return ("--pki", str(plan.pki_dir), "--token", plan.token("ann"))
+def as_ann(plan: FleetPlan) -> dict[str, str]:
+    """The variables that make an example call as trainer ann, on this machine's certificate."""
+    return {"LING_PKI_DIR": str(plan.pki_dir), "LING_TOKEN": plan.token("ann")}
 
 
 def test_translate(plan: FleetPlan) -> None:
     where = ("--translator", plan.address("translator"))
-    out = example("translate.py", *as_ann(plan), *where, "go to the oven")
+    out = example("translate.py", *where, "go to the oven", environ=as_ann(plan))
     assert out.startswith("model version 1, ") and "kind: UTTERANCE_KIND_INSTRUCTION" in out
     assert len(out.splitlines()) == 5  # the model, the kind and three formulas
 
 
 def test_knowledge(plan: FleetPlan) -> None:
     bea = ("--other-token", plan.token("bea"))
-    out = example("knowledge.py", *as_ann(plan), "--knowledge", plan.address("knowledge"), *bea)
+    where = ("--knowledge", plan.address("knowledge"))
+    out = example("knowledge.py", *where, *bea, environ=as_ann(plan))
     assert "(new)" in out and "-> G F (window & F fridge)" in out
     assert "now SCOPE_FLEET" in out and "another trainer sees it: True" in out
     assert "deleted" in out
@@ -75,7 +78,7 @@ def test_knowledge(plan: FleetPlan) -> None:
 
 def test_teach(plan: FleetPlan) -> None:
     where = ("--learner", plan.address("learner"))
-    out = example("teach.py", *as_ann(plan), *where, "kuri-1", "go to the fridge")
+    out = example("teach.py", *where, "kuri-1", "go to the fridge", environ=as_ann(plan))
     assert out.startswith("session kuri-1-") and out.count("\nstep ") == 3
     assert "learned: " in out and "learned: nothing" not in out
 

@@ -9,12 +9,13 @@ import threading
 import time
 from collections.abc import Iterator
 from concurrent import futures
+from pathlib import Path
 
 import grpc
 import pytest
 
 from ling.translator.v1 import translator_pb2
-from ling_client import ChannelSettings, Retry, TranslatorClient
+from ling_client import ChannelSettings, Retry, TranslatorClient, trainer_channel
 
 QUICK = Retry(attempts=5, initial_backoff=0.01, max_backoff=0.05)
 
@@ -168,3 +169,11 @@ def test_credentials_dial_a_secure_channel(flaky: tuple[Flaky, str]) -> None:
 def test_a_retry_policy_grpc_would_reject_is_refused_here(policy: dict[str, float]) -> None:
     with pytest.raises(ValueError):
         Retry(**policy)  # type: ignore[arg-type]
+
+
+def test_a_trainers_script_needs_a_token(fleet_pki: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("LING_TOKEN", raising=False)
+    with pytest.raises(ValueError, match="LING_TOKEN"):
+        trainer_channel()
+    monkeypatch.setenv("LING_TOKEN", "t")
+    assert trainer_channel(pki_dir=fleet_pki).credentials is not None

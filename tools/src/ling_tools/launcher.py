@@ -33,11 +33,12 @@ from ling.security import pki, tokens
 from ling.settings import BusConfig
 from ling.waiting import poll
 from ling_client import ChannelSettings, addresses
+from ling_client.channel import MACHINE
 
 DEFAULT_ZENOH = "tcp/127.0.0.1:7447"
 SERVICES = ("translator", "knowledge", "learner")
 ROUTER = "router"
-OPERATOR = "operator"  # the identity of this machine's `ling`, the launcher and the demo
+OPERATOR = MACHINE  # the identity of this machine's `ling`, the launcher and the demo
 DEFAULT_PORTS = addresses.PORTS
 # Where the launcher puts state unless the environment says otherwise (as for a container).
 OVERRIDABLE = ("LING_TRANSLATOR_CHECKPOINT", "LING_KNOWLEDGE_DB", "LING_LEARNER_DB")

@@ -20,12 +20,15 @@ and credentials are decided once for the fleet:
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar
 
 import grpc
 
+from ling.security import pki
 from ling.security.pki import Credentials
 from ling.security.transport import channel_credentials
 from ling_client.closing import Closing
@@ -80,6 +83,23 @@ class ChannelSettings:
         if credentials is None:
             return cls(**given)
         return cls(credentials=channel_credentials(credentials, token), **given)
+
+
+#: The certificate a trainer's machine shows the services (``ling certs init`` makes one).
+MACHINE = "operator"
+
+
+def trainer_channel(
+    token: str | None = None, pki_dir: Path | None = None, **given: Any
+) -> ChannelSettings:
+    """How a trainer's own script calls the fleet: mutual TLS with this machine's certificate
+    (``operator`` in ``pki_dir``, by default LING_PKI_DIR, else var/pki), every call as the
+    trainer of ``token`` (by default LING_TOKEN; ``ling token issue NAME`` makes one)."""
+    token = token or os.environ.get("LING_TOKEN")
+    if not token:
+        raise ValueError("no token: set LING_TOKEN (`ling token issue NAME` makes one)")
+    directory = pki_dir or Path(os.environ.get("LING_PKI_DIR") or pki.DEFAULT_DIR)
+    return ChannelSettings.secured(pki.credentials(directory, MACHINE), token, **given)
 
 
 def service_config(retry: Retry, methods: Sequence[tuple[str, str]]) -> str:
