@@ -37,10 +37,11 @@ class KnowledgeClient(Client):
         request = knowledge_pb2.PutRequest(entry=entry)
         return self.stub.Put(request, timeout=self.deadline(timeout))
 
-    def get(self, entry_id: str, timeout: float | None = None) -> knowledge_pb2.KnowledgeEntry:
-        """One entry as stored; NOT_FOUND when there is none."""
+    def get(self, entry_id: str, timeout: float | None = None) -> knowledge_pb2.GetResponse:
+        """One entry as stored, and whether others vouched for it; NOT_FOUND when there is none
+        (or the caller may not see it)."""
         request = knowledge_pb2.GetRequest(id=entry_id)
-        return self.stub.Get(request, timeout=self.deadline(timeout)).entry
+        return self.stub.Get(request, timeout=self.deadline(timeout))
 
     def lookup(
         self, request: knowledge_pb2.LookupRequest, timeout: float | None = None

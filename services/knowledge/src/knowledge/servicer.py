@@ -24,7 +24,7 @@ from collections.abc import Callable, Iterator
 
 import grpc
 
-from knowledge.entries import Entry, Scope, query, trusted
+from knowledge.entries import ChangeKind, Entry, Scope, query, trusted
 from knowledge.messages import (
     change_to_proto,
     draft_from_proto,
@@ -37,7 +37,7 @@ from knowledge.replica import Replica
 from ling.errors import InvalidArgument, NotFound, quote, within
 from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
 from ling.limits import check_id, check_name
-from ling.security.principal import authorize, current, on_behalf, sees
+from ling.security.principal import authorize, current, in_person, on_behalf, sees
 
 #: The requests that name one of the trainer's entries (id and trainer).
 EntryRequest = (
@@ -65,11 +65,16 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
     def Get(
         self, request: knowledge_pb2.GetRequest, context: grpc.ServicerContext
     ) -> knowledge_pb2.GetResponse:
-        entry_id = check_id(request.id)
+        entry = self._visible(check_id(request.id))
+        vouched = trusted(entry, "", self.confirmations)  # by others, whoever asks
+        return knowledge_pb2.GetResponse(entry=entry_to_proto(entry), trusted=vouched)
+
+    def _visible(self, entry_id: str) -> Entry:
+        """The entry if the caller may see it; NotFound, as if there were none, if not."""
         entry = self.replica.get(entry_id)
         if not sees(current(), entry.trainer, entry.fleet, entry.scope is Scope.FLEET):
-            raise NotFound(f"no entry {quote(entry_id)}")  # as if there were none
-        return knowledge_pb2.GetResponse(entry=entry_to_proto(entry))
+            raise NotFound(f"no entry {quote(entry_id)}")
+        return entry
 
     def Lookup(
         self, request: knowledge_pb2.LookupRequest, context: grpc.ServicerContext
@@ -119,9 +124,11 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
     def Confirm(
         self, request: knowledge_pb2.ConfirmRequest, context: grpc.ServicerContext
     ) -> knowledge_pb2.ConfirmResponse:
-        trainer, fleet = on_behalf(request.trainer, request.fleet, "confirm an entry")
+        trainer, fleet = in_person(request.trainer, request.fleet, "confirm an entry")
+        entry_id = check_id(request.id)
+        self._visible(entry_id)  # what one may not see, one cannot learn exists by confirming
         entry = self.replica.confirm(
-            check_id(request.id),
+            entry_id,
             check_name("trainer", trainer, required=True),
             check_name("fleet", fleet, required=True),
         )
@@ -136,15 +143,11 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
         their own (an admin on their fleet's); a service for the trainer the request names."""
         entry_id = check_id(request.id)
         caller = current()
-        if caller is None or caller.is_service:
+        on_behalf(request.trainer, "", "change the entries")  # naming another: denied
+        if caller is None or caller.is_service:  # the store checks the trainer named is the owner
             trainer = check_name("trainer", request.trainer, required=True)
         else:
-            on_behalf(request.trainer, "", "change the entries")  # naming another: denied
-            found = self.replica.store.get(entry_id)
-            if found is None or not sees(
-                caller, found.trainer, found.fleet, found.scope is Scope.FLEET
-            ):
-                raise NotFound(f"no entry {entry_id} of yours")
+            found = self._visible(entry_id)
             authorize(found.trainer, found.fleet, f"change entry {entry_id}")
             trainer = found.trainer
         return entry_to_proto(action(entry_id, trainer))
@@ -159,14 +162,15 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
         """
         caller = current()
         fleet = check_name("fleet", request.fleet, required=False)
-        if caller is not None and not caller.is_service:
-            fleet = fleet or caller.fleet  # a trainer follows their own fleet only
+        if caller is not None and not caller.is_service:  # a trainer follows their own fleet
+            _, fleet = on_behalf("", fleet, f"watch fleet {fleet}")
         subscription = self.replica.subscribe(fleet)
         if not context.add_callback(lambda: self.replica.unsubscribe(subscription)):
             self.replica.unsubscribe(subscription)  # the call has ended already
             return
         context.send_initial_metadata(())
         for change in subscription:  # Lagged ends the stream with RESOURCE_EXHAUSTED
-            entry = change.entry
-            if sees(caller, entry.trainer, entry.fleet, entry.scope is Scope.FLEET):
+            entry = change.entry  # a scope change concerns all who saw the entry shared
+            shared = entry.scope is Scope.FLEET or change.kind is ChangeKind.SCOPE
+            if sees(caller, entry.trainer, entry.fleet, shared):
                 yield knowledge_pb2.WatchResponse(change=change_to_proto(change))

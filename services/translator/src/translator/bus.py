@@ -2,10 +2,12 @@
 
 ``ling/v1/translator/translate`` takes a TranslateRequest and answers a TranslateResponse (or
 an error reply with the reason). A KnowledgeChange on ``ling/v1/knowledge/changes`` that says an
-entry is shared with the fleet (a put shared at once, or a later Share) is only a hint: anyone
-on the bus can publish one, so the entry is fetched from the knowledge API (``Get``) and learned
-only if the store holds it, shared with the fleet, with the command and formula the change said.
-A pair taught on any robot is so learned here, and a forged change is not (one warning each).
+entry is shared with the fleet (a put shared at once, a later Share, a confirmation) is only a
+hint, so the entry is fetched from the knowledge API (``Get``) and learned only if the store
+holds it, shared with the fleet, with the command and formula the change said, and confirmed by
+other trainers as often as the store requires: the model is every fleet's, so one trainer alone
+does not teach it. A pair taught on any robot is so learned here, once vouched for, and a forged
+change is not (one warning each).
 """
 
 from __future__ import annotations
@@ -32,29 +34,36 @@ TRANSLATE_KEY = f"{PREFIX}/translator/translate"
 
 
 def shared_with_the_fleet(change: knowledge_pb2.KnowledgeChange) -> bool:
-    """A put or a scope change that says the fleet may use the entry: one to confirm (Get) and
-    then learn."""
-    return (
-        change.kind in (knowledge_pb2.CHANGE_KIND_PUT, knowledge_pb2.CHANGE_KIND_SCOPE)
-        and change.entry.scope == knowledge_pb2.SCOPE_FLEET
+    """A put, a scope change or a confirmation that says the fleet may use the entry: one to
+    check (Get) and then learn."""
+    kinds = (
+        knowledge_pb2.CHANGE_KIND_PUT,
+        knowledge_pb2.CHANGE_KIND_SCOPE,
+        knowledge_pb2.CHANGE_KIND_CONFIRM,
     )
+    return change.kind in kinds and change.entry.scope == knowledge_pb2.SCOPE_FLEET
 
 
-def confirmed(
+def backed(
     change: knowledge_pb2.KnowledgeChange, knowledge: KnowledgeClient
 ) -> knowledge_pb2.KnowledgeEntry | None:
-    """The entry a change names as the store holds it, if it is shared with the fleet and is
-    what the change said; None, with the reason logged, if not."""
+    """The entry a change names as the store holds it, if it is shared with the fleet, vouched
+    for by other trainers (``GetResponse.trusted``) and what the change said; None, with the
+    reason logged, if not."""
     said = change.entry
     try:
-        stored = knowledge.get(said.id)
+        found = knowledge.get(said.id)
     except grpc.RpcError as exc:
         code = exc.code()
         why = "no such entry" if code == grpc.StatusCode.NOT_FOUND else exc.details()
         log.warning("knowledge change for entry %r not learned: %s (%s)", said.id, why, code.name)
         return None
+    stored = found.entry
     if stored.scope != knowledge_pb2.SCOPE_FLEET:
         log.warning("knowledge change for entry %r not learned: it is not shared", said.id)
+        return None
+    if not found.trusted:
+        log.info("entry %r not learned yet: no other trainer confirmed it", said.id)
         return None
     if (stored.command, stored.formula) != (said.command, said.formula):
         log.warning(
@@ -96,7 +105,7 @@ def attach(
             return
         if not shared_with_the_fleet(change):
             return
-        entry = confirmed(change, knowledge)
+        entry = backed(change, knowledge)
         if entry is None:
             return
         try:

@@ -4,8 +4,8 @@ Requests are checked against ``ling.limits`` (here and in the engine); a request
 be translated or learned (empty or too long text, k out of range, too many propositions or
 examples, a formula that does not parse in Learn) raises ``InvalidArgument`` naming the field,
 which the server's interceptor turns into INVALID_ARGUMENT. Any authenticated caller may
-translate; only a service (the learner) or a fleet admin may teach the model with Learn
-(PERMISSION_DENIED otherwise), for what it learns every fleet's robots hear.
+translate; only the learner may teach the model with Learn (PERMISSION_DENIED otherwise), for
+what it learns every fleet's robots hear.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from ling.limits import (
     check_text,
     check_texts,
 )
-from ling.security.principal import authorize_admin
+from ling.security.principal import authorize_delegate
 from ling.translator.v1 import translator_pb2, translator_pb2_grpc
 from translator.engine import Candidate
 from translator.feedback import Kind, classify
@@ -94,7 +94,7 @@ class TranslatorServicer(translator_pb2_grpc.TranslatorServiceServicer):
     def Learn(
         self, request: translator_pb2.LearnRequest, context: grpc.ServicerContext
     ) -> translator_pb2.LearnResponse:
-        authorize_admin("teach the translator")
+        authorize_delegate("teach the translator")
         if not request.pairs:
             raise InvalidArgument("pairs", "must hold at least one pair to learn")
         check_count("pairs", request.pairs, MAX_PAIRS)

@@ -21,8 +21,11 @@ class Kind(Enum):
     TRAINER = "trainer"  # a person, by a token of the fleet's key
 
 
-#: The common names of the services' certificates: the callers trusted to act for trainers.
-SERVICES = frozenset({"translator", "learner", "knowledge", "console"})
+#: The common names of the services' certificates: a call without a token is theirs.
+SERVICES = frozenset({"translator", "learner", "knowledge"})
+#: The services that act for trainers (the learner puts and looks up knowledge for a session's
+#: trainer); every other service acts only as itself.
+DELEGATES = frozenset({"learner"})
 
 
 @dataclass(frozen=True)
@@ -44,9 +47,9 @@ class Principal:
 
     def may_act_for(self, trainer: str, fleet: str) -> bool:
         """Whether this principal may act as ``trainer`` of ``fleet``: the trainer, an admin of
-        that fleet, or a service."""
+        that fleet, or a service that acts for trainers (``DELEGATES``)."""
         if self.is_service:
-            return True
+            return self.name in DELEGATES
         if self.fleet != fleet:
             return False
         return self.admin or self.name == trainer
@@ -54,7 +57,7 @@ class Principal:
     def check_acts_for(self, trainer: str, fleet: str, what: str) -> None:
         """PermissionDenied unless ``may_act_for``; ``what`` says what was asked."""
         if not self.may_act_for(trainer, fleet):
-            raise PermissionDenied(f"{self} may not {what} of trainer {trainer} of fleet {fleet}")
+            raise PermissionDenied(f"{self} may not {what} for trainer {trainer} of fleet {fleet}")
 
 
 _current: contextvars.ContextVar[Principal | None] = contextvars.ContextVar(
@@ -76,15 +79,31 @@ def on_behalf(trainer: str, fleet: str, what: str) -> tuple[str, str]:
     """The trainer and fleet a call acts for, with the request's ``trainer`` and ``fleet``.
 
     A trainer acts as themself in their own fleet (an empty field is theirs; another name is
-    PermissionDenied unless they are that fleet's admin); a service, and any caller of a fleet
-    that runs insecure, acts for whoever the request names.
+    PermissionDenied unless they are that fleet's admin); a service that acts for trainers, and
+    any caller of a fleet that runs insecure, for whoever the request names; another service
+    for nobody.
     """
     caller = current()
-    if caller is None or caller.is_service:
+    if caller is None:
+        return trainer, fleet
+    if caller.is_service:
+        caller.check_acts_for(trainer, fleet, what)
         return trainer, fleet
     trainer, fleet = trainer or caller.name, fleet or caller.fleet
     caller.check_acts_for(trainer, fleet, what)
     return trainer, fleet
+
+
+def in_person(trainer: str, fleet: str, what: str) -> tuple[str, str]:
+    """The trainer and fleet of a call that a trainer makes only as themself, such as vouching
+    for another's entry: neither an admin nor a service may do it for them (one person, one
+    confirmation); on an insecure fleet, whoever the request names."""
+    caller = current()
+    if caller is None:
+        return trainer, fleet
+    if caller.is_service or trainer not in ("", caller.name) or fleet not in ("", caller.fleet):
+        raise PermissionDenied(f"{caller} may not {what} for anyone but themself")
+    return caller.name, caller.fleet
 
 
 def authorize(trainer: str, fleet: str, what: str) -> None:
@@ -106,9 +125,10 @@ def sees(caller: Principal | None, trainer: str, fleet: str, shared: bool) -> bo
     return shared or caller.admin or caller.name == trainer
 
 
-def authorize_admin(what: str) -> None:
-    """PermissionDenied unless the caller is a service or an admin: for what changes the whole
-    fleet's behaviour (teaching the translator directly)."""
+def authorize_delegate(what: str) -> None:
+    """PermissionDenied unless the caller is a service that acts for trainers (the learner),
+    for what changes every fleet's behaviour at once (teaching the translator directly); anyone
+    may on a fleet that runs insecure."""
     caller = current()
-    if caller is not None and not caller.is_service and not caller.admin:
-        raise PermissionDenied(f"{caller} may not {what}: only a service or an admin may")
+    if caller is not None and not (caller.is_service and caller.name in DELEGATES):
+        raise PermissionDenied(f"{caller} may not {what}: only {', '.join(sorted(DELEGATES))} may")
