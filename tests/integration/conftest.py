@@ -20,18 +20,24 @@ from ling_tools.launcher import free_port
 
 @pytest.fixture
 def endpoint() -> str:
-    return f"tcp/127.0.0.1:{free_port()}"
+    """A free loopback port on the bus: TLS, as a secure service joins it."""
+    return f"tls/127.0.0.1:{free_port()}"
 
 
 @pytest.fixture
 def server_session(endpoint: str) -> Iterator[zenoh.Session]:
-    with open_session(BusConfig(listen=(endpoint,))) as session:
+    """A router listening on ``endpoint`` with the test operator's certificate, without access
+    control: services started with ``endpoint`` connect to it with their own certificates, and
+    it routes between them and ``client_session``."""
+    with open_session(BusConfig(mode="router", listen=(endpoint,)), operator()) as session:
         yield session
 
 
 @pytest.fixture
 def client_session(endpoint: str, server_session: zenoh.Session) -> Iterator[zenoh.Session]:
-    with open_session(BusConfig(connect=(endpoint,))) as session:
+    """The test's client of ``server_session``: a router routes between its clients and peers,
+    never between two peers (they would need to reach each other directly)."""
+    with open_session(BusConfig(mode="client", connect=(endpoint,)), operator()) as session:
         yield session
 
 

@@ -19,6 +19,7 @@ from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from ling.bus import BusConfig, alive_key, open_session
 from ling.healthcheck import Alive, alive, grpc_serving
 from ling.waiting import wait_until
+from ling_tools.launcher import free_port
 
 ROUTER_CONFIG = Path(__file__).resolve().parents[2] / "deploy" / "zenoh" / "router.json5"
 STOPPED = "ling.v1.Stopped"
@@ -53,7 +54,7 @@ def health_server() -> Iterator[str]:
 @pytest.fixture
 def nothing_listening(endpoint: str) -> str:
     """A loopback address with a free port (the fixture's Zenoh endpoint, unused)."""
-    return endpoint.removeprefix("tcp/")
+    return endpoint.removeprefix("tls/")
 
 
 def test_grpc_serving(health_server: str, nothing_listening: str) -> None:
@@ -130,15 +131,18 @@ def test_alive_command(server_session: zenoh.Session, endpoint: str) -> None:
         assert err == f"unhealthy: no liveliness token {key} within 1.0 s\n"
 
 
-def test_alive_through_the_deployed_router(endpoint: str) -> None:
+def test_alive_through_the_deployed_router() -> None:
     """The deployments' topology: robot and health check are clients of a zenohd-like router
-    that runs deploy/zenoh/router.json5 (its listen endpoint moved to loopback)."""
+    that runs deploy/zenoh/router.json5 (its listen endpoint moved to loopback). That file is
+    still plain TCP, so this runs insecure; the secure router's config is tested in
+    test_bus_security.py."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     config = zenoh.Config.from_file(str(ROUTER_CONFIG))
     assert json.loads(config.get_json("mode")) == "router"
     config.insert_json5("listen/endpoints", json.dumps([endpoint]))
     client = BusConfig(mode="client", connect=(endpoint,))
-    bus = {"LING_ZENOH_MODE": "client", "LING_ZENOH_CONNECT": endpoint}
-    with zenoh.open(config), open_session(client) as robot:
+    bus = {"LING_ZENOH_MODE": "client", "LING_ZENOH_CONNECT": endpoint, "LING_INSECURE": "true"}
+    with zenoh.open(config), open_session(client, None) as robot:
         with robot.liveliness().declare_token(alive_key("robot-adapter", "kuri-1")):
             assert healthcheck("alive", "robot-adapter/kuri-1", environ=bus) == (0, "")
         code, err = healthcheck("alive", "robot-adapter/kuri-1", "--timeout", "1", environ=bus)

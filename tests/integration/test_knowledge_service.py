@@ -22,7 +22,7 @@ from ling.waiting import poll
 from ling_client import ChannelSettings, KnowledgeClient, field_violations
 from ling_tools.launcher import free_port
 
-from .conftest import start_service, stop_service, wait_serving
+from .conftest import operator, start_service, stop_service, wait_serving
 from .test_knowledge_store import REDIS_URL, redis_prefix
 
 pytestmark = pytest.mark.slow
@@ -48,12 +48,12 @@ def service(
 ) -> Iterator[Service]:
     """One service process per backend, joined to a Zenoh session of the test's own."""
     folder = tmp_path_factory.mktemp(f"knowledge-{request.param}")
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = f"tls/127.0.0.1:{free_port()}"
     address = f"127.0.0.1:{free_port()}"
     published: queue.Queue[bytes] = queue.Queue()
     with (
         redis_prefix() as prefix,
-        open_session(BusConfig(listen=(endpoint,))) as session,
+        open_session(BusConfig(listen=(endpoint,)), operator()) as session,
     ):
         subscriber = session.declare_subscriber(
             CHANGES, lambda sample: published.put(sample.payload.to_bytes())

@@ -28,7 +28,7 @@ def test_service_keeps_the_contract_and_stops_cleanly(
     process = start_service(
         "robot_adapter",
         {
-            "LING_ROBOT_ID": "kuri-7",
+            "LING_ROBOT_ID": "kuri-3",
             "LING_ROBOT_BODY": body,
             "LING_START_CELL": "1,2",
             "LING_ZENOH_CONNECT": endpoint,
@@ -38,11 +38,11 @@ def test_service_keeps_the_contract_and_stops_cleanly(
     )
     try:
         env = robot_pb2.Environment.FromString(
-            wait_for_reply(client_session, robot_key("kuri-7", "env"), process, log)
+            wait_for_reply(client_session, robot_key("kuri-3", "env"), process, log)
         )
         assert env.name == "living_room" and env.width == 4
-        assert check_robot(client_session, "kuri-7", timeout=20.0) == []
-        camera = list(client_session.get(robot_key("kuri-7", "camera"), timeout=20.0))
+        assert check_robot(client_session, "kuri-3", timeout=20.0) == []
+        camera = list(client_session.get(robot_key("kuri-3", "camera"), timeout=20.0))
         assert len(camera) == 1
         if body == "pybullet":
             assert camera[0].ok is not None
@@ -51,10 +51,10 @@ def test_service_keeps_the_contract_and_stops_cleanly(
             assert camera[0].err is not None
             assert "no camera" in camera[0].err.payload.to_string()
         alive = list(client_session.liveliness().get("ling/v1/alive/robot-adapter/*", timeout=5.0))
-        assert [str(r.ok.key_expr) for r in alive if r.ok] == ["ling/v1/alive/robot-adapter/kuri-7"]
-        results = client_session.declare_subscriber(robot_key("kuri-7", "result"))
+        assert [str(r.ok.key_expr) for r in alive if r.ok] == ["ling/v1/alive/robot-adapter/kuri-3"]
+        results = client_session.declare_subscriber(robot_key("kuri-3", "result"))
         client_session.put(
-            robot_key("kuri-7", "action"), b"\xff\xff not protobuf", encoding=PROTOBUF
+            robot_key("kuri-3", "action"), b"\xff\xff not protobuf", encoding=PROTOBUF
         )
         sample = poll(lambda _: results.handler.try_recv(), 10, interval=0.02)
         assert sample is not None, "no result for a malformed command"
@@ -65,8 +65,8 @@ def test_service_keeps_the_contract_and_stops_cleanly(
         code = stop_service(process)
     assert code == 0, log.read_text()
     text = log.read_text()
-    assert "robot kuri-7 ready in living_room at cell (1, 2)" in text
-    assert "robot-adapter [robot_id=kuri-7] ling.service: stopping" in text
+    assert "robot kuri-3 ready in living_room at cell (1, 2)" in text
+    assert "robot-adapter [robot_id=kuri-3] ling.service: stopping" in text
     assert "Traceback" not in text
 
 
@@ -84,7 +84,7 @@ def test_json_logs_carry_the_service_and_the_robot(
     process = start_service(
         "robot_adapter",
         {
-            "LING_ROBOT_ID": "kuri-8",
+            "LING_ROBOT_ID": "kuri-4",
             "LING_ROBOT_BODY": "grid",
             "LING_ZENOH_CONNECT": endpoint,
             "LING_LOG_FORMAT": "json",
@@ -92,15 +92,15 @@ def test_json_logs_carry_the_service_and_the_robot(
         log,
     )
     try:
-        wait_for_reply(client_session, robot_key("kuri-8", "env"), process, log)
+        wait_for_reply(client_session, robot_key("kuri-4", "env"), process, log)
         # Up once its token is there: a signal before that stops the start instead.
-        assert alive(client_session, alive_key("robot-adapter", "kuri-8"), timeout=30)
+        assert alive(client_session, alive_key("robot-adapter", "kuri-4"), timeout=30)
     finally:
         assert stop_service(process) == 0, log.read_text()
     lines = [json.loads(line) for line in log.read_text().splitlines()]
-    assert {"robot kuri-8 ready in living_room at cell (0, 0)", "stopping"} <= {
+    assert {"robot kuri-4 ready in living_room at cell (0, 0)", "stopping"} <= {
         line["message"] for line in lines
     }
     for line in lines:
         assert {"time", "level", "logger", "message"} <= set(line)
-        assert (line["service"], line["robot_id"]) == ("robot-adapter", "kuri-8")
+        assert (line["service"], line["robot_id"]) == ("robot-adapter", "kuri-4")

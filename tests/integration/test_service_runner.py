@@ -6,7 +6,7 @@ import os
 import signal
 import socket
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import ClassVar
 
@@ -15,7 +15,7 @@ import pytest
 import zenoh
 from pydantic import Field
 
-from ling.bus import alive_key
+from ling.bus import BusConfig, alive_key, open_session
 from ling.healthcheck import alive, grpc_problem
 from ling.security import pki
 from ling.security.principal import current
@@ -54,11 +54,13 @@ pytestmark = pytest.mark.usefixtures("keep_root_logging")
 
 
 @pytest.fixture
-def bus(ling_env: Env, endpoint: str, server_session: zenoh.Session) -> zenoh.Session:
-    """The test's session, listening; the service under test connects to it. The lifecycle
-    tests run plaintext; the secure tests below give credentials."""
-    ling_env(LING_ZENOH_CONNECT=endpoint, LING_INSECURE="true")
-    return server_session
+def bus(ling_env: Env) -> Iterator[zenoh.Session]:
+    """The test's session, listening on plain TCP; the service under test connects to it. The
+    lifecycle tests run plaintext; the secure tests below give credentials and TLS."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with open_session(BusConfig(listen=(endpoint,)), None) as session:
+        ling_env(LING_ZENOH_CONNECT=endpoint, LING_INSECURE="true")
+        yield session
 
 
 class StopWhen(threading.Thread):
@@ -183,20 +185,27 @@ def test_a_bus_endpoint_in_use_is_one_line_without_zenoh_source_locations(
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
-        ling_env(LING_ZENOH_LISTEN=f"tcp/127.0.0.1:{taken.getsockname()[1]}")
+        ling_env(LING_ZENOH_LISTEN=f"tcp/127.0.0.1:{taken.getsockname()[1]}", LING_INSECURE="true")
         assert run(QuietSettings, build, "quiet", argv=[]) == 1
-    err = capsys.readouterr().err
+    err = "".join(
+        line for line in capsys.readouterr().err.splitlines(True) if "INSECURE" not in line
+    )
     assert "cannot start: " in err and "Address already in use" in err
     assert err.count("\n") == 1 and ".rs:" not in err
 
 
 def test_a_secure_service_refuses_plaintext_and_names_its_callers(
-    ling_env: Env, bus: zenoh.Session, fleet_pki: Path, channel: Callable[..., ChannelSettings]
+    ling_env: Env,
+    endpoint: str,
+    server_session: zenoh.Session,
+    fleet_pki: Path,
+    channel: Callable[..., ChannelSettings],
 ) -> None:
     address = f"127.0.0.1:{free_port()}"
     own = pki.credentials(fleet_pki, "knowledge")  # any service's certificate will do
     ling_env(
         LING_GRPC_ADDRESS=address,
+        LING_ZENOH_CONNECT=endpoint,  # the bus over mutual TLS too
         LING_INSECURE="false",
         LING_TLS_CERT=str(own.cert),
         LING_TLS_KEY=str(own.key),

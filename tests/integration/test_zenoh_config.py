@@ -18,11 +18,15 @@ Env = Callable[..., None]
 
 
 def config_file(folder: Path, name: str, side: str, endpoint: str) -> Path:
-    """A peer's JSON5 config that listens on or connects to ``endpoint``, nothing else."""
+    """A peer's JSON5 config that listens on or connects to ``endpoint``, nothing else (without
+    its listen endpoints Zenoh's peer would listen on tcp/[::]:0, which a secure service
+    refuses)."""
     path = folder / f"{name}.json5"
+    listen = "" if side == "listen" else "  listen: { endpoints: [] },\n"
     path.write_text(
         "{\n"
         "  mode: 'peer',\n"
+        f"{listen}"
         f"  {side}: {{ endpoints: ['{endpoint}'] }},\n"
         "  scouting: { multicast: { enabled: false }, gossip: { enabled: false } },\n"
         "}\n"
@@ -37,7 +41,7 @@ def test_two_sessions_configured_by_files_only_talk(ling_env: Env, tmp_path: Pat
     ling_env(LING_ZENOH_CONFIG=str(config_file(tmp_path, "client", "connect", endpoint)))
     client_bus = BusConfig.from_env()
     assert not server_bus.listen and not client_bus.connect  # the files say where
-    with open_session(server_bus) as server, open_session(client_bus) as client:
+    with open_session(server_bus, None) as server, open_session(client_bus, None) as client:
         queryable = server.declare_queryable("test/config/echo")
 
         def answer(query: zenoh.Query) -> None:
@@ -59,7 +63,7 @@ def test_a_service_joins_the_bus_by_its_config_file(
     process = start_service(
         "robot_adapter",
         {
-            "LING_ROBOT_ID": "kuri-9",
+            "LING_ROBOT_ID": "kuri-4",
             "LING_ROBOT_BODY": "grid",
             "LING_ZENOH_CONFIG": str(config_file(tmp_path, "robot", "connect", endpoint)),
             "LING_ZENOH_CONFIG_OVERRIDE": "transport/link/tx/lease=5000",
@@ -67,6 +71,6 @@ def test_a_service_joins_the_bus_by_its_config_file(
         log,
     )
     try:
-        assert wait_for_reply(server_session, robot_key("kuri-9", "env"), process, log)
+        assert wait_for_reply(server_session, robot_key("kuri-4", "env"), process, log)
     finally:
         assert stop_service(process) == 0, log.read_text()

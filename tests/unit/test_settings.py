@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Callable
 from pathlib import Path
 
@@ -12,6 +13,7 @@ import zenoh
 from knowledge.config import KnowledgeSettings
 from learner.config import LearnerSettings
 from ling.bus import zenoh_config
+from ling.security import pki
 from ling.settings import BusConfig, Settings, SettingsError, help_text, load, variables
 from ling.settings.docs import main as docs_main
 from ling.settings.docs import models_in, render
@@ -26,6 +28,15 @@ SERVICES: list[type[Settings]] = [
     RobotAdapterSettings,
 ]
 Env = Callable[..., None]
+TLS_KEYS = (
+    "root_ca_certificate",
+    "listen_certificate",
+    "listen_private_key",
+    "connect_certificate",
+    "connect_private_key",
+    "enable_mtls",
+    "verify_name_on_connect",
+)
 
 
 def get(conf: zenoh.Config, key: str) -> object:
@@ -152,9 +163,10 @@ def test_the_docs_command_rewrites_a_stale_table_and_check_says_so(tmp_path: Pat
 
 
 def test_without_a_file_the_defaults_are_peer_without_multicast(ling_env: Env) -> None:
-    conf = zenoh_config(BusConfig.from_env())
+    conf = zenoh_config(BusConfig.from_env(), None)
     assert get(conf, "mode") == "peer"
     assert get(conf, "scouting/multicast/enabled") is False
+    assert get(conf, "listen/endpoints") == []  # Zenoh's peer would listen on every interface
 
 
 def test_overrides_apply_on_the_file_and_mode_and_endpoints_last(
@@ -167,7 +179,7 @@ def test_overrides_apply_on_the_file_and_mode_and_endpoints_last(
         "  scouting: { multicast: { enabled: true } } }"
     )
     ling_env(LING_ZENOH_CONFIG=str(file))
-    conf = zenoh_config(BusConfig.from_env())
+    conf = zenoh_config(BusConfig.from_env(), None)
     assert get(conf, "mode") == "router"  # the file's, not our default
     assert get(conf, "scouting/multicast/enabled") is True
     assert get(conf, "listen/endpoints") == ["tcp/127.0.0.1:7001"]
@@ -177,18 +189,68 @@ def test_overrides_apply_on_the_file_and_mode_and_endpoints_last(
             "transport/link/tx/lease=20000"
         )
     )
-    conf = zenoh_config(BusConfig.from_env())
+    conf = zenoh_config(BusConfig.from_env(), None)
     assert get(conf, "mode") == "router"
     assert get(conf, "listen/endpoints") == ["tcp/127.0.0.1:7002"]
     assert get(conf, "scouting/multicast/enabled") is False
     assert get(conf, "transport/link/tx/lease") == 20000
     ling_env(LING_ZENOH_MODE="client", LING_ZENOH_LISTEN="tcp/127.0.0.1:7003")
-    conf = zenoh_config(BusConfig.from_env())
+    conf = zenoh_config(BusConfig.from_env(), None)
     assert get(conf, "mode") == "client"
     assert get(conf, "listen/endpoints") == ["tcp/127.0.0.1:7003"]
 
 
 def test_a_bus_config_made_in_code_sets_only_what_it_names() -> None:
-    conf = zenoh_config(BusConfig(connect=("tcp/127.0.0.1:7004",)))
+    conf = zenoh_config(BusConfig(connect=("tcp/127.0.0.1:7004",)), None)
     assert get(conf, "mode") == "peer"
     assert get(conf, "connect/endpoints") == ["tcp/127.0.0.1:7004"]
+
+
+CREDENTIALS = pki.Credentials(Path("/pki/ca.crt"), Path("/pki/me.crt"), Path("/pki/me.key"))
+
+
+def test_with_credentials_the_bus_is_mutual_tls_only() -> None:
+    conf = zenoh_config(BusConfig(mode="client", connect=("tls/127.0.0.1:7005",)), CREDENTIALS)
+    assert get(conf, "transport/link/protocols") == ["tls"]
+    tls = {key: get(conf, f"transport/link/tls/{key}") for key in TLS_KEYS}
+    assert tls == {
+        "root_ca_certificate": "/pki/ca.crt",
+        "listen_certificate": "/pki/me.crt",
+        "listen_private_key": "/pki/me.key",
+        "connect_certificate": "/pki/me.crt",
+        "connect_private_key": "/pki/me.key",
+        "enable_mtls": True,
+        "verify_name_on_connect": True,
+    }
+    assert get(conf, "listen/endpoints") == []
+
+
+def test_with_credentials_a_plain_endpoint_names_the_variable_that_set_it(
+    ling_env: Env, tmp_path: Path
+) -> None:
+    ling_env(LING_ZENOH_CONNECT="tls/127.0.0.1:7006,tcp/127.0.0.1:7007")
+    with pytest.raises(SettingsError, match=re.escape("LING_ZENOH_CONNECT: tcp/127.0.0.1:7007 is")):
+        zenoh_config(BusConfig.from_env(), CREDENTIALS)
+    ling_env(LING_ZENOH_CONNECT="", LING_ZENOH_CONFIG_OVERRIDE="listen/endpoints=['tcp/[::]:0']")
+    with pytest.raises(SettingsError, match="LING_ZENOH_CONFIG_OVERRIDE: tcp/"):
+        zenoh_config(BusConfig.from_env(), CREDENTIALS)
+    file = tmp_path / "zenoh.json5"
+    file.write_text("{ mode: 'client', connect: { endpoints: ['tcp/127.0.0.1:7008'] } }")
+    ling_env(LING_ZENOH_CONFIG_OVERRIDE="", LING_ZENOH_CONFIG=str(file))
+    with pytest.raises(SettingsError, match=re.escape(f"LING_ZENOH_CONFIG ({file}): tcp/")):
+        zenoh_config(BusConfig.from_env(), CREDENTIALS)
+    # A file without endpoints of its own: Zenoh's per-mode defaults count for the mode only.
+    file.write_text("{ mode: 'client' }")
+    ling_env(LING_ZENOH_CONNECT="tls/127.0.0.1:7009")
+    assert get(zenoh_config(BusConfig.from_env(), CREDENTIALS), "connect/endpoints") == [
+        "tls/127.0.0.1:7009"
+    ]
+    assert zenoh_config(BusConfig.from_env(), None)  # insecure: plain TCP is fine
+
+
+def test_a_robot_shows_a_certificate_of_its_own(ling_env: Env, tmp_path: Path) -> None:
+    ling_env(LING_ROBOT_ID="kuri-3", LING_PKI_DIR=str(tmp_path))
+    settings = load(RobotAdapterSettings)
+    assert settings.identity == "robot-adapter/kuri-3"
+    assert settings.credentials == pki.credentials(tmp_path, "robot-adapter/kuri-3")
+    assert settings.instance == "kuri-3"  # its liveliness token: ling/v1/alive/robot-adapter/kuri-3

@@ -258,7 +258,10 @@ def cmd_watch(args: argparse.Namespace) -> int:
 def watch(client: LearnerClient, robot: str, plain: bool) -> int:
     session = client.get_session(robot_id=robot)
     try:
-        with open_session(bus()) as zsession, RobotClient(zsession, robot) as robot_client:
+        with (
+            open_session(bus(), operator().credentials) as zsession,
+            RobotClient(zsession, robot) as robot_client,
+        ):
             env = robot_client.environment()
     except (RobotUnreachable, RobotRefused) as exc:
         print(f"ling watch: {exc}", file=sys.stderr)
@@ -319,7 +322,7 @@ def cmd_status(args: argparse.Namespace) -> int:
         problem = grpc_problem(address, timeout=2.0, credentials=operator().credentials)
         down += problem is not None
         print(f"{name:12} {address:22} {'up' if problem is None else 'DOWN: ' + problem}")
-    with open_session(bus()) as session:
+    with open_session(bus(), operator().credentials) as session:
         tokens = alive_tokens(session, args.timeout)
     print(f"on the bus ({len(tokens)}): " + (", ".join(tokens) if tokens else "nobody"))
     return 1 if down else 0

@@ -1,9 +1,13 @@
 """The Zenoh side of the contracts (docs/design.md, Messages): key expressions, sessions, messages.
 
-Every service builds its keys here, so that a key has one spelling in the whole fleet, and
-opens its session with ``open_session``: peer mode with multicast scouting off by default, or
+Every service builds its keys here, so that a key has one spelling in the whole fleet (the
+router's access control, ``ling.security.acl``, names the same keys), and opens its session
+with ``open_session``: peer mode with multicast scouting off and no listener by default, or
 whatever ``LING_ZENOH_*`` says (``ling.settings.BusConfig``: a Zenoh config file, overrides,
-mode and endpoints). Payloads are serialized protobuf (``application/protobuf``).
+mode and endpoints). With the process's credentials the session runs mutual TLS only: ``tls/``
+endpoints, the fleet's CA, the process's certificate on both sides of a link, so that the
+router knows every session by its certificate's name. Payloads are serialized protobuf
+(``application/protobuf``).
 """
 
 from __future__ import annotations
@@ -19,11 +23,15 @@ import zenoh
 from ling.env import Action, Cell, Environment
 from ling.limits import check_id
 from ling.robot.v1 import robot_pb2
+from ling.security import pki
 from ling.settings import BusConfig as BusConfig  # open_session takes one: callers find it here
+from ling.settings import SettingsError
 from ling.waiting import poll
 
 PREFIX = "ling/v1"
 CHANGES_KEY = f"{PREFIX}/knowledge/changes"  # every KnowledgeChange, from the replica that wrote it
+TRANSLATE_KEY = f"{PREFIX}/translator/translate"  # the translator's queryable
+TLS = "transport/link/tls"
 T = TypeVar("T")
 PROTOBUF = zenoh.Encoding.APPLICATION_PROTOBUF
 
@@ -40,16 +48,64 @@ def alive_key(service: str, instance: str) -> str:
     return f"{PREFIX}/alive/{service}/{instance}"
 
 
-def zenoh_config(bus: BusConfig) -> zenoh.Config:
+def tls_settings(credentials: pki.Credentials) -> dict[str, object]:
+    """The Zenoh settings of mutual TLS with ``credentials``, by key path: links are TLS only,
+    each side shows its certificate and checks the other's against the fleet's CA, and a
+    client checks that the router's certificate names the host it dialled."""
+    ca, cert, key = (str(path) for path in (credentials.ca, credentials.cert, credentials.key))
+    return {
+        "transport/link/protocols": ["tls"],
+        f"{TLS}/root_ca_certificate": ca,
+        f"{TLS}/listen_certificate": cert,
+        f"{TLS}/listen_private_key": key,
+        f"{TLS}/connect_certificate": cert,
+        f"{TLS}/connect_private_key": key,
+        f"{TLS}/enable_mtls": True,
+        f"{TLS}/verify_name_on_connect": True,
+    }
+
+
+def _endpoints(conf: zenoh.Config, side: str) -> list[str]:
+    """The endpoints ``side`` (listen, connect) of ``conf`` has in its mode."""
+    value = json.loads(conf.get_json(f"{side}/endpoints"))
+    if isinstance(value, dict):  # one list per mode, as Zenoh's defaults have it
+        value = value.get(json.loads(conf.get_json("mode")), [])
+    found: list[str] = []
+    for item in value:  # an item is an endpoint, or {"locators": [...]} of one client link
+        found += item.get("locators", []) if isinstance(item, dict) else [item]
+    return found
+
+
+def _check_tls(conf: zenoh.Config, bus: BusConfig) -> None:
+    """SettingsError naming the variable when an endpoint is not ``tls/``."""
+    for side, given in (("listen", bus.listen), ("connect", bus.connect)):
+        plain = [e for e in _endpoints(conf, side) if not e.startswith("tls/")]
+        if not plain:
+            continue
+        if given:
+            variable = f"LING_ZENOH_{side.upper()}"
+        elif any(key == f"{side}/endpoints" for key, _ in bus.config_override):
+            variable = "LING_ZENOH_CONFIG_OVERRIDE"
+        else:
+            variable = f"LING_ZENOH_CONFIG ({bus.config})"
+        raise SettingsError(
+            f"{variable}: {plain[0]} is not a tls/ endpoint; the bus runs mutual TLS "
+            "(plain TCP only with LING_INSECURE=true)"
+        )
+
+
+def zenoh_config(bus: BusConfig, credentials: pki.Credentials | None) -> zenoh.Config:
     """The Zenoh config of ``bus``: the file or our defaults, the overrides, then the
-    mode and endpoints that were set (rmw_zenoh's config URI plus override, in our variables).
-    """
+    mode and endpoints that were set (rmw_zenoh's config URI plus override, in our variables);
+    mutual TLS with ``credentials``, plain TCP without (insecure). SettingsError when an
+    endpoint does not fit."""
     if bus.config is not None:
         conf = zenoh.Config.from_file(bus.config)
     else:
         conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps(bus.mode))
         conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("listen/endpoints", "[]")  # Zenoh's peer would listen everywhere
     for key, value in bus.config_override:
         conf.insert_json5(key, value)
     if "mode" in bus.model_fields_set:
@@ -58,11 +114,17 @@ def zenoh_config(bus: BusConfig) -> zenoh.Config:
         conf.insert_json5("listen/endpoints", json.dumps(list(bus.listen)))
     if bus.connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(bus.connect)))
+    if credentials is not None:
+        _check_tls(conf, bus)
+        for key, setting in tls_settings(credentials).items():
+            conf.insert_json5(key, json.dumps(setting))
     return conf
 
 
-def open_session(bus: BusConfig) -> zenoh.Session:
-    return zenoh.open(zenoh_config(bus))
+def open_session(bus: BusConfig, credentials: pki.Credentials | None) -> zenoh.Session:
+    """A session on the bus: over mutual TLS as the owner of ``credentials``; None is
+    insecure (plain TCP, anyone may join)."""
+    return zenoh.open(zenoh_config(bus, credentials))
 
 
 def ask(

@@ -8,8 +8,10 @@
     python -m ling.healthcheck alive SERVICE/INSTANCE [--timeout S]
         listens on the bus for the liveliness token ling/v1/alive/SERVICE/INSTANCE, for
         instance robot-adapter/kuri-1: up when it is heard. The bus is joined as the services
-        join it (``LING_ZENOH_*``, ``ling.settings.BusConfig``); in a deployment that is client
-        mode towards the router the instance itself is connected to.
+        join it (``LING_ZENOH_*``, ``ling.settings.BusConfig``), with the same certificate as
+        above (the router's access control lets an identity hear its own token, an operator
+        every token); in a deployment that is client mode towards the router the instance
+        itself is connected to.
 
 Exit status 0 when up; 1 otherwise (down, unreachable, timed out, bad arguments or settings),
 with a one-line reason on stderr. ``--timeout`` (seconds, default 2) bounds the question, not
@@ -27,7 +29,7 @@ import grpc
 import zenoh
 from pydantic import Field
 
-from ling.bus import BusConfig, alive_key, open_session
+from ling.bus import alive_key, open_session
 from ling.limits import check_id
 from ling.security.pki import Credentials
 from ling.security.transport import channel_credentials
@@ -162,13 +164,13 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _alive_problem(instance: str, timeout: float) -> str | None:
+def _alive_problem(instance: str, timeout: float, probe: ProbeSettings) -> str | None:
     service, _, name = instance.partition("/")
     if not service or not name or "/" in name:
         raise ValueError(f"expected SERVICE/INSTANCE, not {instance!r}")
     check_id(service)
     key = alive_key(service, name)
-    with open_session(BusConfig.from_env()) as session:
+    with open_session(probe.zenoh, probe.credentials) as session:
         if alive(session, key, timeout):
             return None
     return f"no liveliness token {key} within {timeout} s"
@@ -177,11 +179,11 @@ def _alive_problem(instance: str, timeout: float) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
+        probe = load(ProbeSettings)
         if args.command == "grpc":
-            credentials = load(ProbeSettings).credentials
-            problem = grpc_problem(args.address, args.service, args.timeout, credentials)
+            problem = grpc_problem(args.address, args.service, args.timeout, probe.credentials)
         else:
-            problem = _alive_problem(args.instance, args.timeout)
+            problem = _alive_problem(args.instance, args.timeout, probe)
     except (ValueError, zenoh.ZError, OSError) as exc:
         problem = str(exc)
     if problem is None:

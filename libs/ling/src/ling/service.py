@@ -215,7 +215,9 @@ def _serve(
     """From the session to the shutdown: 0, or 1 when the service cannot start."""
     with ExitStack() as stack:
         try:
-            session = stack.enter_context(open_session(settings.zenoh))
+            credentials = settings.credentials
+            secured = None if credentials is None else readable(credentials)
+            session = stack.enter_context(open_session(settings.zenoh, secured))
             server = None
             if isinstance(settings, GrpcServiceSettings):
                 server = _GrpcServer(settings, workers)

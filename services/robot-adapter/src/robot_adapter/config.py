@@ -72,5 +72,11 @@ class RobotAdapterSettings(ServiceSettings):
         return self.robot_id
 
     @property
+    def identity(self) -> str:
+        """``robot-adapter/<robot_id>``: the router lets this certificate speak for this robot
+        only (``ling.security.acl``)."""
+        return f"{self.SERVICE}/{self.robot_id}"
+
+    @property
     def log_fields(self) -> dict[str, str]:
         return {"robot_id": self.robot_id}

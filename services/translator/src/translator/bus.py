@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import zenoh
 
-from ling.bus import CHANGES_KEY, PREFIX, PROTOBUF, serve_channel
+from ling.bus import CHANGES_KEY, PROTOBUF, TRANSLATE_KEY, serve_channel
 from ling.errors import InvalidArgument
 from ling.gltl.formula import FormulaError, propositions
 from ling.gltl.parser import parse
@@ -23,7 +23,6 @@ from translator.served import ServedModel
 from translator.servicer import translate
 
 log = logging.getLogger(__name__)
-TRANSLATE_KEY = f"{PREFIX}/translator/translate"
 
 
 def shared_with_the_fleet(change: knowledge_pb2.KnowledgeChange) -> bool:
