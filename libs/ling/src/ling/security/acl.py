@@ -1,0 +1,294 @@
+"""The router's access control: what each identity of the fleet may say and hear on the bus.
+
+Every session reaches the others through the router over mutual TLS (``ling.bus``), so the
+router knows a session by the common name of its certificate, and Zenoh's access control
+(``access_control`` in the router's config, rules by ``cert_common_names``) lets through only
+what that identity's part in the fleet needs; everything else is dropped (default deny), and a
+session whose certificate the roster does not name may do nothing at all:
+
+- a robot ``robot-adapter/<id>`` publishes its own state, result and camera, answers on its own
+  queryables (env, state, camera, place), hears its own action key and nobody else's, and holds
+  the liveliness token ``ling/v1/alive/robot-adapter/<id>`` only;
+- ``learner`` alone puts actions, and asks the robots and hears their state and results;
+- ``knowledge`` alone publishes the change feed, which only ``translator`` hears;
+- ``translator`` answers on its translate queryable;
+- an operator's machine (``operator``, ``operator/<name>``: ``ling status``, the demo's views)
+  reads: robots' state and results, their env, state and camera, translations, and every
+  liveliness token; it puts and publishes nothing;
+- a service holds liveliness tokens under ``ling/v1/alive/<service>/`` only, and every identity
+  may look for its own token (a container's health check runs as the container's identity).
+
+Rules name both directions: what the router takes from an identity (ingress) and what it hands
+to it (egress), so that a robot never even hears another robot's actions.
+
+    python -m ling.security.acl --robots kuri-1,kuri-2 > router.json5
+
+writes the whole router config for zenohd (TLS with the router's certificate, this access
+control); ``ling up`` runs its router with the same (``router_config``). docs/deploy.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ling.bus import CHANGES_KEY, PREFIX, TRANSLATE_KEY, alive_key, robot_key, tls_settings
+from ling.limits import check_id
+from ling.security import pki
+from ling.settings import SettingsError
+
+ROBOT = "robot-adapter"
+LEARNER, KNOWLEDGE, TRANSLATOR = "learner", "knowledge", "translator"
+OPERATOR = "operator"
+ROUTER = "router"
+#: A robot adapter's queryables and what it publishes, under ``ling.bus.robot_key``.
+QUERYABLES = ("env", "state", "camera", "place")
+PUBLISHED = ("state", "result", "camera")
+#: What an operator's machine may hear and ask of a robot.
+WATCHED = ("state", "result")
+ASKED = ("env", "state", "camera")
+DEFAULT_LISTEN = ("tls/[::]:7447",)
+
+#: A Zenoh ACL message type -> the key expressions it is allowed on.
+Allowed = Mapping[str, Sequence[str]]
+
+
+@dataclass(frozen=True)
+class Grant:
+    """What one identity may send through the router (ingress) and be sent (egress)."""
+
+    sends: Allowed
+    hears: Allowed
+
+
+@dataclass(frozen=True)
+class Roster:
+    """The identities the router lets in: the robots by id, the operators' machines by name."""
+
+    robots: Sequence[str]
+    operators: Sequence[str] = field(default=(OPERATOR,))
+
+    def __post_init__(self) -> None:
+        for robot in self.robots:
+            check_id(robot, "robot")
+        for name in self.operators:
+            if name == OPERATOR:
+                continue
+            if not name.startswith(f"{OPERATOR}/"):
+                raise SettingsError(f"an operator is {OPERATOR} or {OPERATOR}/<name>, not {name!r}")
+            check_id(name.removeprefix(f"{OPERATOR}/"), "operator")
+
+
+def _robots(topics: Sequence[str]) -> list[str]:
+    return [f"{PREFIX}/robot/*/{topic}" for topic in topics]
+
+
+def _grant(sends: Allowed, hears: Allowed) -> Grant:
+    """``sends`` and ``hears``, and the declarations that what it sends needs: a publisher puts
+    only once it has heard of a subscriber (a declared publisher, as the robot adapter's, sends
+    nothing otherwise), so whoever may put on a key hears the subscriptions to it, and whoever
+    may ask hears the queryables."""
+    derived = {
+        "declare_subscriber": sends.get("put", []),
+        "declare_queryable": sends.get("query", []),
+    }
+    return Grant(sends, {**hears, **{m: keys for m, keys in derived.items() if keys}})
+
+
+def _own_token(key: str, sends: Allowed, hears: Allowed) -> Grant:
+    """``_grant``, plus holding the liveliness token ``key`` and looking for it."""
+    own = [key]
+    return _grant(
+        {
+            **sends,
+            "liveliness_token": own,
+            "declare_liveliness_subscriber": own,
+            "liveliness_query": own,
+        },
+        {**hears, "liveliness_token": own},
+    )
+
+
+def robot_grant(robot_id: str) -> Grant:
+    def own(topics: Sequence[str]) -> list[str]:
+        return [robot_key(robot_id, topic) for topic in topics]
+
+    return _own_token(
+        alive_key(ROBOT, robot_id),
+        sends={
+            "put": own(PUBLISHED),
+            "declare_subscriber": own(["action"]),
+            "declare_queryable": own(QUERYABLES),
+            "reply": own(QUERYABLES),
+        },
+        hears={"put": own(["action"]), "query": own(QUERYABLES)},
+    )
+
+
+def service_grants() -> dict[str, Grant]:
+    """The services' grants by identity."""
+
+    def token(service: str) -> str:
+        return f"{PREFIX}/alive/{service}/**"
+
+    return {
+        LEARNER: _own_token(
+            token(LEARNER),
+            sends={
+                "put": _robots(["action"]),
+                "query": _robots(QUERYABLES),
+                "declare_subscriber": _robots(WATCHED),
+            },
+            hears={"put": _robots(WATCHED), "reply": _robots(QUERYABLES)},
+        ),
+        KNOWLEDGE: _own_token(token(KNOWLEDGE), sends={"put": [CHANGES_KEY]}, hears={}),
+        TRANSLATOR: _own_token(
+            token(TRANSLATOR),
+            sends={
+                "declare_queryable": [TRANSLATE_KEY],
+                "reply": [TRANSLATE_KEY],
+                "declare_subscriber": [CHANGES_KEY],
+            },
+            hears={"put": [CHANGES_KEY], "query": [TRANSLATE_KEY]},
+        ),
+    }
+
+
+def operator_grant() -> Grant:
+    everyone = [f"{PREFIX}/alive/**"]
+    return _grant(
+        sends={
+            "declare_subscriber": _robots(WATCHED),
+            "query": [*_robots(ASKED), TRANSLATE_KEY],
+            "declare_liveliness_subscriber": everyone,
+            "liveliness_query": everyone,
+        },
+        hears={
+            "put": _robots(WATCHED),
+            "reply": [*_robots(ASKED), TRANSLATE_KEY],
+            "liveliness_token": everyone,
+        },
+    )
+
+
+def grants(roster: Roster) -> dict[str, Grant]:
+    """Every identity of ``roster`` and what it may do."""
+    found = {f"{ROBOT}/{robot}": robot_grant(robot) for robot in roster.robots}
+    found.update(service_grants())
+    found.update({name: operator_grant() for name in roster.operators})
+    return found
+
+
+def access_control(roster: Roster) -> dict[str, Any]:
+    """The router's ``access_control`` section: one subject per certificate name, a rule per
+    message type and direction it is allowed, default deny."""
+    rules: list[dict[str, Any]] = []
+    subjects: list[dict[str, Any]] = []
+    policies: list[dict[str, Any]] = []
+    for name, grant in grants(roster).items():
+        subjects.append({"id": name, "cert_common_names": [name]})
+        own: list[str] = []
+        for flow, allowed in (("ingress", grant.sends), ("egress", grant.hears)):
+            for message, keys in allowed.items():
+                own.append(f"{name} {flow} {message}")
+                rules.append(
+                    {
+                        "id": own[-1],
+                        "messages": [message],
+                        "flows": [flow],
+                        "permission": "allow",
+                        "key_exprs": list(keys),
+                    }
+                )
+        policies.append({"id": name, "rules": own, "subjects": [name]})
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    }
+
+
+def _nested(settings: Mapping[str, object]) -> dict[str, Any]:
+    """``{"a/b": 1}`` as ``{"a": {"b": 1}}``, the shape of a config file."""
+    tree: dict[str, Any] = {}
+    for path, value in settings.items():
+        *parents, last = path.split("/")
+        node = tree
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[last] = value
+    return tree
+
+
+def router_config(
+    roster: Roster, listen: Sequence[str], credentials: pki.Credentials
+) -> dict[str, Any]:
+    """The fleet router's whole Zenoh config: router mode on ``listen`` (``tls/`` endpoints
+    only), mutual TLS with the router's ``credentials``, no multicast scouting, and the access
+    control of ``roster``."""
+    plain = [endpoint for endpoint in listen if not endpoint.startswith("tls/")]
+    if plain or not listen:
+        raise SettingsError(f"the router listens on tls/ endpoints only, not {plain or 'none'}")
+    tree = _nested(tls_settings(credentials))
+    tree.update(
+        mode="router",
+        listen={"endpoints": list(listen)},
+        scouting={"multicast": {"enabled": False}},
+        access_control=access_control(roster),
+    )
+    return tree
+
+
+def _names(text: str) -> list[str]:
+    return [name.strip() for name in text.split(",") if name.strip()]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m ling.security.acl``: the router's config on stdout."""
+    parser = argparse.ArgumentParser(
+        prog="python -m ling.security.acl",
+        description="The fleet router's Zenoh config (zenohd -c FILE): mutual TLS and access "
+        "control by certificate name.",
+    )
+    parser.add_argument("--robots", required=True, help="robot ids, comma-separated")
+    parser.add_argument(
+        "--operators", default=OPERATOR, help="operators' certificate names (default %(default)s)"
+    )
+    parser.add_argument(
+        "--listen",
+        default=",".join(DEFAULT_LISTEN),
+        help="tls/ endpoints, comma-separated (default %(default)s)",
+    )
+    parser.add_argument(
+        "--pki-dir",
+        type=Path,
+        default=pki.DEFAULT_DIR,
+        help="where the router finds ca.crt, router.crt and router.key (default %(default)s)",
+    )
+    parser.add_argument("--ca", type=Path, help="the CA file, in place of <pki-dir>/ca.crt")
+    parser.add_argument("--cert", type=Path, help="the router's certificate file")
+    parser.add_argument("--key", type=Path, help="the router's private key file")
+    args = parser.parse_args(argv)
+    found = pki.credentials(args.pki_dir, ROUTER)
+    credentials = pki.Credentials(
+        args.ca or found.ca, args.cert or found.cert, args.key or found.key
+    )
+    try:
+        roster = Roster(_names(args.robots), _names(args.operators))
+        config = router_config(roster, _names(args.listen), credentials)
+    except ValueError as exc:  # SettingsError, or a bad id (InvalidArgument)
+        print(f"{parser.prog}: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(config, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
