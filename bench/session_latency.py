@@ -5,9 +5,10 @@ is played by this script on the bus: it answers the learner's env, state and pla
 and answers every ActionCommand with an ActionResult. The latency is from the moment a result
 leaves here to the moment the next command arrives: the learner observes the action,
 checkpoints, tells its watchers, chooses the next action (over ~110 hypotheses), checkpoints
-again and sends it. The reference is the same path without the learner: a message to an echo
-process through the same router and back. Both travel here -> router -> process -> router ->
-here, so the ratio is what the learner adds. Rows for the SQLite and the Redis store.
+again and sends it. The reference is the same path without the learner: a state to an echo
+process (joined as the learner) through the same router, and an action back. Both travel here
+-> router -> process -> router -> here, over mutual TLS and the router's access control, so the
+ratio is what the learner adds. Rows for the SQLite and the Redis store.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from ling.bus import (
 from ling.env import LIVING_ROOM, Cell
 from ling.learner.v1 import learner_pb2
 from ling.robot.v1 import robot_pb2
+from ling.security import pki
 from ling.waiting import wait_until
 from ling_client import LearnerClient
 from ling_tools.launcher import FleetPlan, Launcher, Service, free_port, router
@@ -116,25 +118,34 @@ class PlayedRobot:
             queryable.undeclare()
 
 
-def echo(endpoint: str) -> None:
-    """The reference's other end: every ping back as a pong."""
-    with open_session(BusConfig(connect=(endpoint,))) as session:
-        pong = session.declare_publisher("bench/pong")
-        pings = session.declare_subscriber("bench/ping")
+PING, PONG = robot_key(ROBOT, "state"), robot_key(ROBOT, "action")
+
+
+def join(plan: FleetPlan, identity: str) -> zenoh.Session:
+    """A client session of the plan's router, with ``identity``'s certificate."""
+    bus = BusConfig(mode="client", connect=(plan.zenoh,))
+    return open_session(bus, pki.credentials(plan.pki_dir, identity))
+
+
+def echo(plan: FleetPlan) -> None:
+    """The reference's other end, as the learner: every state (ping) back as an action (pong)."""
+    with join(plan, "learner") as session:
+        pong = session.declare_publisher(PONG)
+        pings = session.declare_subscriber(PING)
         while True:
             pong.put(pings.handler.recv().payload.to_bytes())
 
 
-def round_trips(session: zenoh.Session, endpoint: str, n: int) -> list[float]:
+def round_trips(session: zenoh.Session, plan: FleetPlan, n: int) -> list[float]:
     process = subprocess.Popen(
-        [sys.executable, __file__, "--echo", endpoint], stdout=subprocess.DEVNULL
+        [sys.executable, __file__, "--echo", plan.zenoh], stdout=subprocess.DEVNULL
     )
     try:
-        pongs = session.declare_subscriber("bench/pong")
+        pongs = session.declare_subscriber(PONG)
         payload = b"x" * 40  # about an ActionResult's size
 
         def routed() -> bool:  # both ways: the first pings may find no route yet
-            session.put("bench/ping", payload)
+            session.put(PING, payload)
             return pongs.handler.try_recv() is not None
 
         if not wait_until(routed, 30, interval=0.05):
@@ -144,7 +155,7 @@ def round_trips(session: zenoh.Session, endpoint: str, n: int) -> list[float]:
         times = []
         for _ in range(n):
             began = time.perf_counter()
-            session.put("bench/ping", payload)
+            session.put(PING, payload)
             pongs.handler.recv()
             times.append(time.perf_counter() - began)
         pongs.undeclare()
@@ -162,6 +173,7 @@ def session_latencies(
         "learner",
         "learner",
         {
+            "LING_ZENOH_MODE": "client",
             "LING_ZENOH_CONNECT": plan.zenoh,
             "LING_PKI_DIR": str(plan.pki_dir),
             "LING_GRPC_ADDRESS": address,
@@ -197,19 +209,19 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=500, help="steps (and round trips) timed")
     parser.add_argument("--echo", metavar="ENDPOINT", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    if args.echo:
-        echo(args.echo)
-        return
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
     var = Path("bench/out/session_latency")
+    if args.echo:
+        echo(FleetPlan(var=var, zenoh=args.echo))
+        return
     shutil.rmtree(var, ignore_errors=True)  # a learner resumes what it finds: start empty
-    plan = FleetPlan(var=var, zenoh=endpoint)  # the bus, and a development PKI
+    # The bus (its router lets in the played robot), and a development PKI.
+    plan = FleetPlan(var=var, zenoh=f"tls/127.0.0.1:{free_port()}", robots=(ROBOT,))
     plan.prepare()
     prefix = f"bench:{uuid.uuid4().hex[:8]}"
-    with router(endpoint) as bus:
+    with router(plan) as bus:
         launcher = Launcher(var / "logs", bus, plan.credentials())
-        with open_session(BusConfig(connect=(endpoint,))) as session:
-            bare = round_trips(session, endpoint, args.steps)
+        with join(plan, f"robot-adapter/{ROBOT}") as session:
+            bare = round_trips(session, plan, args.steps)
             sqlite = session_latencies(
                 session,
                 launcher,

@@ -106,10 +106,10 @@ def main() -> None:
 
     var = Path("bench/out/translator_service")
     # The plan gives the bus and a development PKI: the secure service's credentials.
-    plan = FleetPlan(var=var, zenoh=f"tcp/127.0.0.1:{free_port()}")
+    plan = FleetPlan(var=var, zenoh=f"tls/127.0.0.1:{free_port()}")
     plan.prepare()
     served: dict[bool, list[float]] = {}
-    with router(plan.zenoh) as bus:
+    with router(plan) as bus:
         for secure in (False, True):
             served[secure], rss = serve_and_time(args, bus, plan, secure, var)
     reference = statistics.median(alone) * 1e3
@@ -134,7 +134,11 @@ def serve_and_time(
     """Start the service (secure, or with LING_INSECURE), time Translate through it, stop it;
     the times and its resident memory."""
     address = f"127.0.0.1:{free_port()}"
-    security = {"LING_PKI_DIR": str(plan.pki_dir)} if secure else {"LING_INSECURE": "true"}
+    # A plaintext service cannot join the router (mutual TLS): it keeps to a bus of its own.
+    bus_env = {"LING_ZENOH_MODE": "client", "LING_ZENOH_CONNECT": plan.zenoh}
+    security = (
+        {"LING_PKI_DIR": str(plan.pki_dir), **bus_env} if secure else {"LING_INSECURE": "true"}
+    )
     launcher = Launcher(var / "logs", bus, plan.credentials() if secure else None)
     service = Service(
         "translator",
@@ -142,7 +146,6 @@ def serve_and_time(
         {
             "LING_TRANSLATOR_CHECKPOINT": str(args.checkpoint.resolve()),
             "LING_GRPC_ADDRESS": address,
-            "LING_ZENOH_CONNECT": plan.zenoh,
             "LING_LOG_LEVEL": "WARNING",
             **security,
         },

@@ -1,28 +1,41 @@
 """Ask a robot adapter where it is and move it, over the bus (Zenoh), with the robot client.
 
-python examples/robot.py --zenoh tcp/127.0.0.1:7447 kuri-1
+python examples/robot.py --zenoh tls/127.0.0.1:7447 kuri-1
+
+The router lets only the learner command a robot, so this example joins the bus with the
+learner's certificate (from the fleet's PKI folder), as a stand-in for it.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
 
 from ling.bus import BusConfig, open_session
 from ling.env import Action
 from ling.robot.v1 import robot_pb2
+from ling.security import pki
 from ling_client import RobotClient
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("robot", help="the robot's id")
-    parser.add_argument("--zenoh", default="tcp/127.0.0.1:7447", help="a router's endpoint")
+    parser.add_argument("--zenoh", default="tls/127.0.0.1:7447", help="a router's endpoint")
+    parser.add_argument(
+        "--pki",
+        type=Path,
+        default=Path(os.environ.get("LING_PKI_DIR", "var/pki")),
+        help="the fleet's certificates: the learner's is learner.crt (ling certs init)",
+    )
     args = parser.parse_args()
 
     # The caller owns the Zenoh session; the client asks the robot's queryables through it and
     # raises RobotUnreachable when the robot does not answer in time.
+    bus = BusConfig(mode="client", connect=(args.zenoh,))
     with (
-        open_session(BusConfig(connect=(args.zenoh,))) as session,
+        open_session(bus, pki.credentials(args.pki, "learner")) as session,
         RobotClient(session, args.robot, timeout=20) as robot,
     ):
         env = robot.environment()

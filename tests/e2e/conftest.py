@@ -51,7 +51,7 @@ def fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterato
     prefix = f"test:{uuid.uuid4().hex[:8]}"
     plan = FleetPlan(
         var=var,
-        zenoh=f"tcp/127.0.0.1:{free_port()}",
+        zenoh=f"tls/127.0.0.1:{free_port()}",
         ports={name: free_port() for name in ("translator", "knowledge", "learner")},
         body="grid",
         extra={
@@ -69,7 +69,7 @@ def fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterato
         },
     )
     plan.prepare()
-    with router(plan.zenoh) as bus:
+    with router(plan) as bus:
         launcher = Launcher(var / "logs", bus, plan.credentials())
         fleet = Fleet(plan, launcher, var / "logs")
         try:

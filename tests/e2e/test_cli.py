@@ -50,7 +50,7 @@ class Up:
 @pytest.fixture
 def up(tiny_model: Path, tmp_path: Path) -> Iterator[dict[str, str]]:
     ports = [free_port() for _ in range(3)]
-    zenoh = f"tcp/127.0.0.1:{free_port()}"
+    zenoh = f"tls/127.0.0.1:{free_port()}"
     environ = {**os.environ, "LING_TRANSLATOR_CHECKPOINT": str(tiny_model)}
     fleet = Up(
         [

@@ -20,7 +20,7 @@ def plan(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator
     var = tmp_path_factory.mktemp("examples")
     plan = FleetPlan(
         var=var,
-        zenoh=f"tcp/127.0.0.1:{free_port()}",
+        zenoh=f"tls/127.0.0.1:{free_port()}",
         ports={name: free_port() for name in ("translator", "knowledge", "learner")},
         robots=("kuri-1", "kuri-2"),
         body="grid",
@@ -30,7 +30,7 @@ def plan(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator
         },
     )
     plan.prepare()
-    with router(plan.zenoh) as bus:
+    with router(plan) as bus:
         launcher = Launcher(var / "logs", bus, plan.credentials())
         try:
             for service in plan.services():
@@ -81,6 +81,6 @@ def test_teach(plan: FleetPlan) -> None:
 
 
 def test_robot(plan: FleetPlan) -> None:
-    out = example("robot.py", "--zenoh", plan.zenoh, "kuri-2")
+    out = example("robot.py", "--zenoh", plan.zenoh, "--pki", str(plan.pki_dir), "kuri-2")
     assert "kuri-2 is in living_room, 4 x 5 cells" in out
     assert "placed at (0, 0)" in out and "UP: ACTION_STATUS_DONE, now at (0, 1)" in out

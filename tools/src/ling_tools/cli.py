@@ -15,10 +15,11 @@
 A robot is named by its id; the commands act on its latest session. Where the services are:
 LING_LEARNER_ADDRESS, LING_KNOWLEDGE_ADDRESS and LING_TRANSLATOR_ADDRESS (by default the ports
 of `ling up` on 127.0.0.1: 50053, 50052, 50051), and the bus LING_ZENOH_CONNECT
-(tcp/127.0.0.1:7447, where `ling up` listens), or a Zenoh config file as the services take it
-(LING_ZENOH_CONFIG). Calls go over mutual TLS with this machine's certificate (``operator`` in
-LING_PKI_DIR, var/pki by default, or LING_TLS_CA/CERT/KEY) as the trainer of LING_TOKEN (or
-LING_TOKEN_FILE): the trainer and fleet are the token's. Only on a fleet run with
+(tls/127.0.0.1:7447, where `ling up` listens; tcp/ when insecure), or a Zenoh config file as
+the services take it (LING_ZENOH_CONFIG). Calls and the bus go over mutual TLS with this
+machine's certificate (``operator`` in LING_PKI_DIR, var/pki by default, or
+LING_TLS_CA/CERT/KEY) as the trainer of LING_TOKEN (or LING_TOKEN_FILE): the trainer and fleet
+are the token's. Only on a fleet run with
 LING_INSECURE=true is the trainer LING_TRAINER, else $USER, and the fleet LING_FLEET (home). A
 bad value of any of them stops the command with exit status 2.
 
@@ -63,6 +64,7 @@ from ling_tools.gridview import render
 from ling_tools.launcher import (
     DEFAULT_PORTS,
     DEFAULT_ZENOH,
+    INSECURE_ZENOH,
     OPERATOR,
     FleetPlan,
     Launcher,
@@ -134,7 +136,9 @@ def operator() -> OperatorSettings:
 
 def bus() -> BusConfig:
     config = operator().zenoh
-    return config if config.connect or config.listen else BusConfig(connect=(DEFAULT_ZENOH,))
+    if config.connect or config.listen:
+        return config
+    return BusConfig(connect=(INSECURE_ZENOH if operator().insecure else DEFAULT_ZENOH,))
 
 
 def learner() -> LearnerClient:
@@ -164,14 +168,15 @@ def describe(session: learner_pb2.Session, hypotheses: int = 5) -> str:
 
 def cmd_up(args: argparse.Namespace) -> int:
     ports = dict(zip(("translator", "knowledge", "learner"), args.ports, strict=True))
+    insecure = args.insecure or operator().insecure
     plan = FleetPlan(
         var=Path(args.var),
-        zenoh=args.zenoh,
+        zenoh=args.zenoh or (INSECURE_ZENOH if insecure else DEFAULT_ZENOH),
         ports=ports,
         robots=tuple(args.robots.split(",")),
         environment=args.environment,
         body=args.body,
-        insecure=args.insecure or operator().insecure,
+        insecure=insecure,
     )
     logs = Path(args.var) / "logs"
     stop = threading.Event()
@@ -180,7 +185,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         print("INSECURE: plaintext gRPC and Zenoh, and nobody is authenticated", flush=True)
     elif issued:
         print(f"development certificates made in {plan.pki_dir}: {', '.join(issued)}")
-    with router(plan.zenoh) as session:
+    with router(plan) as session:
         launcher = Launcher(logs, session, plan.credentials())
         try:
             for service in plan.services():
@@ -367,7 +372,10 @@ def parser(settings: OperatorSettings) -> argparse.ArgumentParser:
     up.add_argument("--environment", default="living_room", help="the robots' environment")
     up.add_argument("--body", choices=("pybullet", "grid"), default="pybullet")
     up.add_argument("--var", default="var", help="state and logs folder (default var)")
-    up.add_argument("--zenoh", default=DEFAULT_ZENOH, help="where the bus router listens")
+    up.add_argument(
+        "--zenoh",
+        help=f"where the bus router listens (default {DEFAULT_ZENOH}; {INSECURE_ZENOH} insecure)",
+    )
     up.add_argument(
         "--ports",
         type=lambda text: [int(p) for p in text.split(",")],

@@ -265,7 +265,7 @@ def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
     shutil.rmtree(state, ignore_errors=True)  # a demo starts from an empty fleet memory
     plan = FleetPlan(
         var=state,
-        zenoh=f"tcp/127.0.0.1:{free_port()}",
+        zenoh=f"tls/127.0.0.1:{free_port()}",
         ports={name: free_port() for name in ("translator", "knowledge", "learner")},
         body=body,
         extra={
@@ -277,7 +277,7 @@ def run(var: Path, seed: int = 0, body: str = "pybullet") -> int:
     )
     print(__doc__.split("\n\n")[0] if __doc__ else "", "\n")
     plan.prepare()
-    with router(plan.zenoh) as bus:
+    with router(plan) as bus:
         launcher = Launcher(state / "logs", bus, plan.credentials())
         try:
             for service in plan.services():

@@ -2,18 +2,21 @@
 the end-to-end tests).
 
 The launcher holds the Zenoh router itself (a Python session in router mode: no zenohd needed,
-docs/design.md, Conventions); services join it as peers. The fleet runs secure unless the plan
-says insecure: ``prepare`` makes a development CA, a certificate per identity and the token key
-in ``<var>/pki`` on first run (docs/security.md). Each process gets the same environment
-variables a container would (docs/deploy.md), its output in ``<logs>/<name>.log``. A service
-counts as up when its gRPC health says SERVING, or, for a robot, when the liveliness
-subscriber declared before it started hears its token; a process that exits while starting
-fails the start with the end of its log.
+docs/design.md, Conventions); services join it as its clients, so that no service listens on
+the bus and everything passes the router: over mutual TLS with the access control of the
+plan's roster (``ling.security.acl``), or plain TCP open to all when insecure. The fleet runs
+secure unless the plan says insecure: ``prepare`` makes a development CA, a certificate per
+identity and the token key in ``<var>/pki`` on first run (docs/security.md). Each process gets
+the same environment variables a container would (docs/deploy.md), its output in
+``<logs>/<name>.log``. A service counts as up when its gRPC health says SERVING, or, for a
+robot, when the liveliness subscriber declared before it started hears its token; a process
+that exits while starting fails the start with the end of its log.
 ``stop()`` sends SIGTERM to all, newest first, and kills what has not stopped in time.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -29,15 +32,16 @@ import zenoh
 from ling.bus import alive_key, open_session
 from ling.healthcheck import Alive, grpc_serving
 from ling.limits import check_id
-from ling.security import pki, tokens
+from ling.security import acl, pki, tokens
 from ling.settings import BusConfig
 from ling.waiting import poll
 from ling_client import ChannelSettings, addresses
 
-DEFAULT_ZENOH = "tcp/127.0.0.1:7447"
+DEFAULT_ZENOH = "tls/127.0.0.1:7447"
+INSECURE_ZENOH = "tcp/127.0.0.1:7447"  # where an insecure fleet's router listens
 SERVICES = ("translator", "knowledge", "learner")
-ROUTER = "router"
-OPERATOR = "operator"  # the identity of this machine's `ling`, the launcher and the demo
+ROUTER = acl.ROUTER
+OPERATOR = acl.OPERATOR  # the identity of this machine's `ling`, the launcher and the demo
 DEFAULT_PORTS = addresses.PORTS
 # Where the launcher puts state unless the environment says otherwise (as for a container).
 OVERRIDABLE = ("LING_TRANSLATOR_CHECKPOINT", "LING_KNOWLEDGE_DB", "LING_LEARNER_DB")
@@ -104,6 +108,10 @@ class FleetPlan:
         """The operator's credentials (the launcher's and the demo's calls); None if insecure."""
         return None if self.insecure else pki.credentials(self.pki_dir, OPERATOR)
 
+    def roster(self) -> acl.Roster:
+        """Whom the router lets in: the plan's robots, its services, the operator."""
+        return acl.Roster(self.robots, (OPERATOR,))
+
     def channel(self, trainer: str | None = None) -> ChannelSettings:
         """How the operator calls the services: as ``trainer`` when given."""
         token = self.token(trainer) if trainer is not None and not self.insecure else None
@@ -113,7 +121,7 @@ class FleetPlan:
         """In start order: the stores and the translator, the robots, then the learner."""
         for robot in self.robots:
             check_id(robot)
-        bus = {"LING_ZENOH_MODE": "peer", "LING_ZENOH_CONNECT": self.zenoh}
+        bus = {"LING_ZENOH_MODE": "client", "LING_ZENOH_CONNECT": self.zenoh}
         if self.insecure:
             bus["LING_INSECURE"] = "true"
         else:
@@ -186,9 +194,15 @@ class FleetPlan:
         return services
 
 
-def router(endpoint: str) -> zenoh.Session:
-    """The fleet's Zenoh router, listening on ``endpoint``."""
-    return open_session(BusConfig(mode="router", listen=(endpoint,)))
+def router(plan: FleetPlan) -> zenoh.Session:
+    """The fleet's Zenoh router, listening on the plan's endpoint: with the router's
+    certificate and the roster's access control (what ``python -m ling.security.acl`` writes
+    for zenohd), or plain TCP when the plan is insecure."""
+    if plan.insecure:
+        return open_session(BusConfig(mode="router", listen=(plan.zenoh,)), None)
+    credentials = pki.credentials(plan.pki_dir, ROUTER)
+    config = acl.router_config(plan.roster(), (plan.zenoh,), credentials)
+    return zenoh.open(zenoh.Config.from_json5(json.dumps(config)))
 
 
 @dataclass
