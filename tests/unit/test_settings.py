@@ -150,12 +150,12 @@ def test_the_docs_tables_are_those_of_the_models() -> None:
 def test_the_docs_command_rewrites_a_stale_table_and_check_says_so(tmp_path: Path) -> None:
     doc = tmp_path / "page.md"
     doc.write_text(
-        "# page\n<!-- settings: translator.config:TranslatorSettings -->\nold\n<!-- /settings -->\n"
+        "# page\n<!-- settings: translator.config:TranslatorSettings -->\nstale table\n<!-- /settings -->\n"
     )
     assert docs_main(["--check", str(doc)]) == 1
-    assert "old" in doc.read_text()
+    assert "stale table" in doc.read_text()
     assert docs_main([str(doc)]) == 0
-    assert "`LING_TRANSLATOR_TOP_K`" in doc.read_text() and "old" not in doc.read_text()
+    assert "`LING_TRANSLATOR_TOP_K`" in doc.read_text() and "stale table" not in doc.read_text()
     assert docs_main(["--check", str(doc)]) == 0
 
 

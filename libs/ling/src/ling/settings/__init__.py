@@ -69,7 +69,9 @@ def parse_overrides(text: str) -> tuple[tuple[str, str], ...]:
 
 
 Endpoints = Annotated[
-    tuple[str, ...], NoDecode, Field(json_schema_extra=allowed("Zenoh endpoints: tcp/host:port"))
+    tuple[str, ...],
+    NoDecode,
+    Field(json_schema_extra=allowed("Zenoh endpoints: tls/host:port (tcp/ when insecure)")),
 ]
 
 
