@@ -150,7 +150,8 @@ def test_the_docs_tables_are_those_of_the_models() -> None:
 def test_the_docs_command_rewrites_a_stale_table_and_check_says_so(tmp_path: Path) -> None:
     doc = tmp_path / "page.md"
     doc.write_text(
-        "# page\n<!-- settings: translator.config:TranslatorSettings -->\nstale table\n<!-- /settings -->\n"
+        "# page\n<!-- settings: translator.config:TranslatorSettings -->\n"
+        "stale table\n<!-- /settings -->\n"
     )
     assert docs_main(["--check", str(doc)]) == 1
     assert "stale table" in doc.read_text()
