@@ -25,7 +25,8 @@ from ling.env import Action
 from ling.healthcheck import Alive
 from ling.security import acl, pki
 from ling_client import RobotClient
-from ling_tools.launcher import free_port
+from ling_tools.launcher import FleetPlan, free_port
+from ling_tools.launcher import router as launcher_router
 
 from .conftest import start_service, stop_service
 
@@ -266,3 +267,18 @@ def test_the_learner_drives_a_robot_adapter_through_the_router(
             assert done.returncode == 0, done.stderr
     finally:
         assert stop_service(process) == 0, log.read_text()
+
+
+def test_ling_up_runs_this_router_and_a_plain_one_only_when_insecure(tmp_path: Path) -> None:
+    plan = FleetPlan(var=tmp_path, zenoh=f"tls/127.0.0.1:{free_port()}", robots=("kuri-1",))
+    plan.prepare()
+    assert {s.environ["LING_ZENOH_MODE"] for s in plan.services()} == {"client"}
+    with launcher_router(plan):
+        bus = BusConfig(mode="client", connect=(plan.zenoh,))
+        open_session(bus, pki.credentials(plan.pki_dir, "robot-adapter/kuri-1")).close()
+        plain = BusConfig(mode="client", connect=(plan.zenoh.replace("tls/", "tcp/"),))
+        with pytest.raises(zenoh.ZError):
+            open_session(plain, None)
+    insecure = FleetPlan(var=tmp_path, zenoh=f"tcp/127.0.0.1:{free_port()}", insecure=True)
+    with launcher_router(insecure):
+        open_session(BusConfig(mode="client", connect=(insecure.zenoh,)), None).close()
