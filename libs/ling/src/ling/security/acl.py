@@ -33,7 +33,7 @@ import argparse
 import json
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -71,7 +71,7 @@ class Roster:
     """The identities the router lets in: the robots by id, the operators' machines by name."""
 
     robots: Sequence[str]
-    operators: Sequence[str] = field(default=(OPERATOR,))
+    operators: Sequence[str] = (OPERATOR,)
 
     def __post_init__(self) -> None:
         for robot in self.robots:
