@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from learner.peers import Match
 from learner.session import Task, TeachingSession
 from ling.env import LIVING_ROOM
 from ling.gltl.formula import Formula, normal_form
@@ -75,10 +76,9 @@ def teach(
         task,
         LIVING_ROOM,
         (0, 0),
-        0,
         known,
         translated.formulas,
-        [(f, 0.0) for f in learned[-TOP_K:]],
+        [Match(f, 0.0, trusted=True) for f in learned[-TOP_K:]],
     )
     learner = session.learner
     solution = solve(target, LIVING_ROOM)

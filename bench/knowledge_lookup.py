@@ -35,6 +35,7 @@ from knowledge.servicer import KnowledgeServicer
 from knowledge.sqlite_store import SqliteStore
 from knowledge.store import Store
 from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
+from ling.settings import RedisTarget
 from ling.status import ErrorInterceptor
 from ling_client import KnowledgeClient
 
@@ -130,7 +131,7 @@ def backend(name: str) -> Iterator[Store]:
             store.close()
         return
     prefix = f"bench:knowledge:{uuid.uuid4().hex}"
-    store = RedisStore(REDIS_URL, prefix)
+    store = RedisStore(RedisTarget(REDIS_URL), prefix)
     try:
         yield store
     finally:
@@ -156,7 +157,7 @@ def grpc_lookup(replica: Replica) -> tuple[Callable[[Query], object], Callable[[
     server = grpc.server(
         futures.ThreadPoolExecutor(max_workers=4), interceptors=[ErrorInterceptor()]
     )
-    knowledge_pb2_grpc.add_KnowledgeServiceServicer_to_server(KnowledgeServicer(replica), server)
+    knowledge_pb2_grpc.add_KnowledgeServiceServicer_to_server(KnowledgeServicer(replica, 1), server)
     port = server.add_insecure_port("127.0.0.1:0")
     server.start()
     client = KnowledgeClient(f"127.0.0.1:{port}")

@@ -42,11 +42,14 @@ def client_session(endpoint: str, server_session: zenoh.Session) -> Iterator[zen
 
 
 def start_service(module: str, environ: Mapping[str, str], log: Path) -> subprocess.Popen[bytes]:
-    """Start ``python -m module`` with extra environment variables, its output in ``log``."""
+    """Start ``python -m module`` with extra environment variables, its output in ``log``; one
+    that connects to the test's router does so as its client, as under ``ling up`` (two peers
+    meet only where one listens)."""
     handle = log.open("wb")
+    joins = {"LING_ZENOH_MODE": "client"} if "LING_ZENOH_CONNECT" in environ else {}
     return subprocess.Popen(
         [sys.executable, "-m", module],
-        env={**os.environ, **environ},
+        env={**os.environ, **joins, **environ},
         stdout=handle,
         stderr=subprocess.STDOUT,
     )

@@ -7,13 +7,21 @@ from concurrent import futures
 import grpc
 import pytest
 
-from learner.peers import Kind, TranslatorClient, readable
-from learner.session import KNOWLEDGE_PRIOR, SessionError, Status, Task, TeachingSession
+from learner.peers import Kind, Match, TranslatorClient, readable
+from learner.session import (
+    KNOWLEDGE_PRIOR,
+    OutOfNumbers,
+    SessionError,
+    Status,
+    Task,
+    TeachingSession,
+)
 from ling.env import LIVING_ROOM, Cell
 from ling.gltl.formula import normal_form, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
+from ling.limits import MAX_SEQUENCE
 from ling.translator.v1 import translator_pb2
 from ling_tools.trainers import SimulatedTrainer
 
@@ -33,15 +41,18 @@ def task(training: bool = True, session_id: str = "kuri-1-test") -> Task:
     )
 
 
-def make(training: bool = True, matches: tuple[tuple[str, float], ...] = ()) -> TeachingSession:
+def make(
+    training: bool = True,
+    matches: tuple[tuple[str, float], ...] = (),
+    trusted: bool = True,
+) -> TeachingSession:
     return TeachingSession.create(
         task(training),
         LIVING_ROOM,
         (3, 0),
-        last_sequence=7,
         known=KNOWN,
         translated=[parse("F window"), parse("F (window & F fridge)")],
-        matches=[(parse(f), s) for f, s in matches],
+        matches=[Match(parse(f), s, trusted) for f, s in matches],
     )
 
 
@@ -67,7 +78,7 @@ def test_sources_sequence_and_the_knowledge_prior() -> None:
     assert session.learner.reward[i] == KNOWLEDGE_PRIOR
     assert session.sources["F oven"] == "knowledge"  # a less similar command: no head start
     assert session.learner.reward[session.learner.formulas.index(parse("F oven"))] == 0
-    assert session.next_action().sequence == 8  # above the robot's last sequence
+    assert session.next_action().sequence == 1  # a session counts its own commands
 
 
 def test_execution_mode_follows_a_known_task_without_feedback() -> None:
@@ -80,6 +91,18 @@ def test_execution_mode_follows_a_known_task_without_feedback() -> None:
     assert target.ended(state), session.learner.trajectory
     assert session.status == Status.WAITING  # the known task ended: the robot waits
     assert session.feedback_count == 0
+
+
+def test_an_unconfirmed_match_is_a_hypothesis_without_a_head_start() -> None:
+    """Another trainer's shared entry that nobody confirmed: "stay away from the oven" put
+    under their name as ``F oven`` does not lead, in execution mode as in training."""
+    for training in (True, False):
+        session = make(training=training, matches=(("F oven", 1.0),), trusted=False)
+        assert session.sources["F oven"] == "knowledge"  # still a hypothesis
+        assert session.learner.reward[session.learner.formulas.index(parse("F oven"))] == 0
+        assert set(session.learner.reward) == {0.0}  # nobody starts ahead
+    confirmed = make(training=False, matches=(("F oven", 1.0),), trusted=True)
+    assert confirmed.ranked(1)[0][0] == "F oven"  # once trusted, it leads alone
 
 
 def test_late_feedback_is_refused_not_credited_to_another_action() -> None:
@@ -130,10 +153,9 @@ def test_one_formula_in_two_operand_orders_is_one_hypothesis() -> None:
         task(True),
         LIVING_ROOM,
         (3, 0),
-        last_sequence=0,
         known=[*KNOWN, parse("F window"), parse("G !oven")],  # templates: G !oven & F window
         translated=[parse("G !oven & F window")],
-        matches=[(parse("F window & G !oven"), 1.0)],
+        matches=[Match(parse("F window & G !oven"), 1.0, trusted=True)],
     )
     texts = [to_infix(f) for f in session.learner.formulas]
     assert texts.count("F window & G !oven") == 1 and "G !oven & F window" not in texts
@@ -163,6 +185,45 @@ def test_a_checkpoint_resumes_to_identical_next_actions() -> None:
         assert s.pending is not None
         s.arrived(LIVING_ROOM.move(s.cell, s.pending.action), episode_steps=40)
     assert walk(resumed, 8) == walk(session, 8)
+
+
+def test_the_robots_count_is_taken_up_only_for_this_session() -> None:
+    session = make()
+    walk(session, 3)
+    own = session.task.session_id
+    session.resync(own, 57)  # a command of ours the learner did not send: number on after it
+    assert session.next_action().sequence == 58
+    session.abandon()
+    session.resync(own, 12)  # lost commands: the robot's count is lower, and it refuses jumps
+    assert session.next_action().sequence == 13
+    session.abandon()
+    session.resync("mallory-1", 1_000)  # another session's number is never adopted
+    assert session.next_action().sequence == 1
+    session.abandon()
+    session.resync(own, MAX_SEQUENCE)  # the end of the range is no count to number on from
+    assert session.next_action().sequence == 2
+
+
+def test_a_pending_command_was_executed_only_if_the_robot_counted_it_for_this_session() -> None:
+    session = make()
+    walk(session, 2)
+    pending = session.next_action()
+    own = session.task.session_id
+    assert session.executed(own, pending.sequence)
+    assert session.executed(own, pending.sequence + 1)  # and a later one of ours after it
+    assert not session.executed(own, pending.sequence - 1)
+    assert not session.executed("mallory-1", MAX_SEQUENCE)
+    assert not session.executed("", 0)  # a robot that restarted counts nothing
+
+
+def test_no_command_is_numbered_past_the_range() -> None:
+    session = make()
+    session.sequence = MAX_SEQUENCE  # as a checkpoint of a learner that trusted a forged number
+    with pytest.raises(OutOfNumbers, match="no sequence number is left"):
+        session.next_action()
+    assert session.pending is None and session.acting  # nothing sent, the session goes on
+    session.resync("", 0)
+    assert session.next_action().sequence == 1
 
 
 def test_peer_formulas_are_read_in_normal_form_and_within_the_limits() -> None:

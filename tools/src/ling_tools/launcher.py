@@ -36,12 +36,13 @@ from ling.security import acl, pki, tokens
 from ling.settings import BusConfig
 from ling.waiting import poll
 from ling_client import ChannelSettings, addresses
+from ling_client.channel import MACHINE
 
 DEFAULT_ZENOH = "tls/127.0.0.1:7447"
 INSECURE_ZENOH = "tcp/127.0.0.1:7447"  # where an insecure fleet's router listens
 SERVICES = ("translator", "knowledge", "learner")
 ROUTER = acl.ROUTER
-OPERATOR = acl.OPERATOR  # the identity of this machine's `ling`, the launcher and the demo
+OPERATOR = MACHINE  # the identity of this machine's `ling`, the launcher and the demo
 DEFAULT_PORTS = addresses.PORTS
 # Where the launcher puts state unless the environment says otherwise (as for a container).
 OVERRIDABLE = ("LING_TRANSLATOR_CHECKPOINT", "LING_KNOWLEDGE_DB", "LING_LEARNER_DB")
@@ -152,6 +153,7 @@ class FleetPlan:
                     "translator",
                     {
                         "LING_GRPC_ADDRESS": self.address("translator"),
+                        "LING_KNOWLEDGE_ADDRESS": self.address("knowledge"),
                         "LING_TRANSLATOR_CHECKPOINT": str(var / "translator" / "model.pt"),
                     },
                 ),
@@ -166,6 +168,7 @@ class FleetPlan:
                     "robot_adapter",
                     {
                         "LING_ROBOT_ID": robot,
+                        "LING_FLEET": self.fleet,
                         "LING_ENVIRONMENT": self.environment,
                         "LING_ROBOT_BODY": self.body,
                     },

@@ -17,10 +17,12 @@ from ling_client.channel import ChannelSettings, Client
 class KnowledgeClient(Client):
     SERVICE = knowledge_pb2.DESCRIPTOR.services_by_name["KnowledgeService"].full_name
     RETRYABLE = (
+        "Get",
         "Lookup",
         "List",
         "Share",
         "Revoke",
+        "Confirm",
         "Watch",
     )
 
@@ -34,6 +36,11 @@ class KnowledgeClient(Client):
         """Store a teaching; taught again, the existing entry counts it."""
         request = knowledge_pb2.PutRequest(entry=entry)
         return self.stub.Put(request, timeout=self.deadline(timeout))
+
+    def get(self, entry_id: str, timeout: float | None = None) -> knowledge_pb2.KnowledgeEntry:
+        """One entry as stored; NOT_FOUND when there is none."""
+        request = knowledge_pb2.GetRequest(id=entry_id)
+        return self.stub.Get(request, timeout=self.deadline(timeout)).entry
 
     def lookup(
         self, request: knowledge_pb2.LookupRequest, timeout: float | None = None
@@ -73,6 +80,14 @@ class KnowledgeClient(Client):
         """Make the trainer's entry private again; the entry as it is now."""
         request = knowledge_pb2.RevokeRequest(id=entry_id, trainer=trainer)
         return self.stub.Revoke(request, timeout=self.deadline(timeout)).entry
+
+    def confirm(
+        self, entry_id: str, trainer: str = "", fleet: str = "", timeout: float | None = None
+    ) -> knowledge_pb2.KnowledgeEntry:
+        """Vouch for another trainer's entry shared with ``fleet`` (empty: the token's); the
+        entry as it is now (confirming again changes nothing)."""
+        request = knowledge_pb2.ConfirmRequest(id=entry_id, trainer=trainer, fleet=fleet)
+        return self.stub.Confirm(request, timeout=self.deadline(timeout)).entry
 
     def delete(
         self, entry_id: str, trainer: str = "", timeout: float | None = None

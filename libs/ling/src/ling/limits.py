@@ -33,12 +33,21 @@ MAX_MATCHES = 50
 #: Entries of one page of a knowledge listing: when none is asked for, and at most.
 DEFAULT_PAGE = 100
 MAX_PAGE = 1_000
+#: Trainers who may confirm one shared knowledge entry (and confirmations a fleet may require).
+MAX_CONFIRMATIONS = 100
 #: Seconds a session pauses after each action, for the trainer to judge it.
 MAX_STEP_SECONDS = 60.0
 #: Characters of a formula's text; nodes and nesting depth of a formula.
 MAX_FORMULA_TEXT = 4_000
 MAX_NODES = 200
 MAX_DEPTH = 40
+#: How far one action command's sequence number may jump past the last one a robot accepted of
+#: its session (from 0 for a session the robot does not count): a learner numbers its commands
+#: one by one, and skips a few only when commands are lost; a forged number can move the count
+#: by this much at most, never to the end of the range.
+MAX_SEQUENCE_GAP = 100
+#: The largest sequence number an ActionCommand can carry (a uint64).
+MAX_SEQUENCE = 2**64 - 1
 
 
 def check_text(field: str, value: str) -> str:

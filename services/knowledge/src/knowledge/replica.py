@@ -26,6 +26,7 @@ from knowledge.entries import (
 )
 from knowledge.index import KnowledgeIndex, Match
 from knowledge.store import Store
+from ling.errors import NotFound, quote
 
 log = logging.getLogger(__name__)
 #: How long one read of the feed waits; bounds how long stopping takes.
@@ -88,15 +89,25 @@ class Replica:
         return change.entry, created
 
     def share(self, entry_id: str, trainer: str) -> Entry:
-        return self._rescope(entry_id, trainer, Scope.FLEET)
+        return self._changed(*self.store.set_scope(entry_id, trainer, Scope.FLEET))
 
     def revoke(self, entry_id: str, trainer: str) -> Entry:
-        return self._rescope(entry_id, trainer, Scope.PRIVATE)
+        return self._changed(*self.store.set_scope(entry_id, trainer, Scope.PRIVATE))
+
+    def confirm(self, entry_id: str, trainer: str, fleet: str) -> Entry:
+        return self._changed(*self.store.confirm(entry_id, trainer, fleet))
 
     def delete(self, entry_id: str, trainer: str) -> Entry:
         change = self.store.delete(entry_id, trainer)
         self._written(change)
         return change.entry
+
+    def get(self, entry_id: str) -> Entry:
+        """The entry as stored; NotFound when there is none."""
+        entry = self.store.get(entry_id)
+        if entry is None:
+            raise NotFound(f"no entry {quote(entry_id)}")
+        return entry
 
     def lookup(self, query: Query) -> list[Match]:
         """The index's matches, each counted as used (the counts returned are the store's)."""
@@ -140,8 +151,8 @@ class Replica:
 
     # --- internals ------------------------------------------------------------------------------
 
-    def _rescope(self, entry_id: str, trainer: str, scope: Scope) -> Entry:
-        entry, change = self.store.set_scope(entry_id, trainer, scope)
+    def _changed(self, entry: Entry, change: Change | None) -> Entry:
+        """The entry after a write that may have changed nothing (then nothing is published)."""
         if change is not None:
             self._written(change)
         return entry

@@ -11,7 +11,15 @@ up to a word) starts at ``KNOWLEDGE_PRIOR`` times that similarity, so that a rob
 command the fleet already taught it executes the known task without feedback (the point of
 sharing, sec. 5.4.3), while feedback still overturns a wrong match within a few signals. Less
 similar commands ("go to the fridge" is 0.7 like "go to the window": the words are the same but
-one) only add their formulas as hypotheses.
+one) only add their formulas as hypotheses. So does a match that knowledge does not trust
+(another trainer's shared entry that the fleet's other trainers have not confirmed enough,
+``LookupMatch.trusted``): it starts at 0 like any guess, and only feedback can make it lead, so
+one trainer's shared entry alone never moves another trainer's robot unsupervised.
+
+Commands to the robot are numbered per session from 1 (``ActionCommand.sequence``): a new
+session never takes up another's count, and after a refusal or a restart the session numbers on
+from what the robot says it last executed of this session (``resync``), never trusting a number
+that would end its range.
 
 No I/O here: ``manager`` drives the robot and the peers and calls these methods from one thread
 per session. Everything round-trips through ``to_bytes`` so that a session survives a restart.
@@ -24,18 +32,20 @@ import json
 import time
 import zlib
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from learner.algorithms.base import cell_of
 from learner.algorithms.language import Language
+from learner.peers import Match
 from ling.env import Action, Cell, Environment
 from ling.errors import FailedPrecondition
 from ling.gltl.formula import Formula, normal_form, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.templates import hypotheses
+from ling.limits import MAX_SEQUENCE
 
 KNOWLEDGE_PRIOR = 5.0  # one more than the leaders' margin: an exact match leads alone
 RECALL = 0.9
@@ -50,6 +60,10 @@ class Status(enum.Enum):
 
 class SessionError(FailedPrecondition):
     """A request this session cannot take in its state."""
+
+
+class OutOfNumbers(SessionError):
+    """The session's count of commands reached the end of the sequence numbers' range."""
 
 
 @dataclass(frozen=True)
@@ -101,7 +115,7 @@ class TeachingSession:
     episode_steps: int = 0
     feedback_count: int = 0
     learned: list[str] = field(default_factory=list)
-    sequence: int = 0  # of the last command sent
+    sequence: int = 0  # of the last command sent, of this session's count
     pending: Pending | None = None
     problem: str = ""
 
@@ -111,26 +125,25 @@ class TeachingSession:
         task: Task,
         env: Environment,
         start: Cell,
-        last_sequence: int,
         known: Sequence[Formula],
         translated: Sequence[Formula],
-        matches: Sequence[tuple[Formula, float]],
+        matches: Sequence[Match],
     ) -> TeachingSession:
         # one operand order for every source: templates write both, and two orders of one
         # formula would split its votes (the manager's peers already read formulas in normal
         # form, peers.readable; other callers need not)
         translated = [normal_form(f) for f in translated]
-        matches = [(normal_form(f), score) for f, score in matches]
+        matches = [replace(m, formula=normal_form(m.formula)) for m in matches]
         sources: dict[str, str] = {}
         for formulas, source in (
-            ([f for f, _ in matches], "knowledge"),
+            ([m.formula for m in matches], "knowledge"),
             (translated, "translator"),
             ([normal_form(f) for f in hypotheses(known)], "template"),
         ):
             for formula in formulas:
                 sources.setdefault(to_infix(formula), source)
         formulas = [parse(text) for text in sources]
-        candidates = list(dict.fromkeys([*(f for f, _ in matches), *translated]))
+        candidates = list(dict.fromkeys([*(m.formula for m in matches), *translated]))
         learner = Language(
             env=env,
             formulas=formulas,
@@ -140,13 +153,13 @@ class TeachingSession:
             **({} if task.training else {"max_restarts": 0}),  # executing, it asks for nothing
         )
         index = {f: i for i, f in enumerate(formulas)}
-        for formula, score in matches:
-            if score < RECALL:
+        for match in matches:
+            if match.score < RECALL or not match.trusted:
                 continue
-            i = index[formula]
-            learner.reward[i] = max(learner.reward[i], KNOWLEDGE_PRIOR * score)
+            i = index[match.formula]
+            learner.reward[i] = max(learner.reward[i], KNOWLEDGE_PRIOR * match.score)
         learner.begin_episode(start)
-        return cls(task, learner, sources, sequence=last_sequence)
+        return cls(task, learner, sources)
 
     @property
     def env(self) -> Environment:
@@ -166,6 +179,11 @@ class TeachingSession:
         """Choose the next action and remember it as sent (the caller sends it)."""
         if not self.acting or self.pending is not None:
             raise SessionError(f"session {self.task.session_id} is not ready to act")
+        if self.sequence >= MAX_SEQUENCE:
+            raise OutOfNumbers(
+                f"session {self.task.session_id} numbered {self.sequence:,} commands: no sequence "
+                "number is left until the robot's count is taken up again"
+            )
         action = self.learner.choose()
         self.sequence += 1
         self.pending = Pending(self.sequence, action, self.cell, self._vote_share(action))
@@ -186,6 +204,24 @@ class TeachingSession:
     def abandon(self) -> None:
         """The pending action never reached the robot."""
         self.pending = None
+
+    def executed(self, robot_session: str, robot_sequence: int) -> bool:
+        """Whether the robot executed the pending action, by the command it says it executed
+        last (its session and sequence number): one of this session numbered as high."""
+        return (
+            self.pending is not None
+            and robot_session == self.task.session_id
+            and robot_sequence >= self.pending.sequence
+        )
+
+    def resync(self, robot_session: str, robot_sequence: int) -> None:
+        """Number on from the robot's count: after the last command it executed if that one is
+        of this session (it refuses numbers up to it), else from 0 (it counts another session,
+        and starts ours anew). A number at the end of the range is no count to take up."""
+        if robot_session != self.task.session_id:
+            self.sequence = 0
+        elif robot_sequence < MAX_SEQUENCE:
+            self.sequence = robot_sequence
 
     def _vote_share(self, action: Action) -> float:
         weights = self.learner.weights()
