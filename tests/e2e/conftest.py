@@ -54,6 +54,7 @@ def fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterato
         zenoh=f"tls/127.0.0.1:{free_port()}",
         ports={name: free_port() for name in ("translator", "knowledge", "learner")},
         body="grid",
+        visitors=("kuri-3",),  # test_security's robot of another fleet
         extra={
             "translator": {"LING_TRANSLATOR_CHECKPOINT": str(tiny_model)},
             "knowledge": {

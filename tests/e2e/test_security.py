@@ -20,8 +20,11 @@ from pathlib import Path
 
 import grpc
 import pytest
+import zenoh
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
+from ling.bus import BusConfig, alive_key, open_session
+from ling.healthcheck import alive
 from ling.knowledge.v1 import knowledge_pb2
 from ling.learner.v1 import learner_pb2
 from ling.security import pki, tokens
@@ -71,6 +74,25 @@ def test_plaintext_and_strangers_are_refused_on_every_port(fleet: Fleet, tmp_pat
             assert code(partial(health, address, refused)) == grpc.StatusCode.UNAVAILABLE
         ok = grpc.ssl_channel_credentials(ours[0], ours[2], ours[1])
         assert health(address, ok) is not None  # our own machine is let in
+
+
+def test_the_bus_refuses_plain_tcp_and_strangers(fleet: Fleet, tmp_path: Path) -> None:
+    """The router's is the one Zenoh port ``ling up`` opens: every service is its client and
+    listens nowhere. Plain TCP and a certificate of another CA do not open a session there."""
+    plan = fleet.plan
+    assert {s.environ["LING_ZENOH_MODE"] for s in plan.services()} == {"client"}
+    assert not any("LING_ZENOH_LISTEN" in s.environ for s in plan.services())
+    plain = BusConfig(mode="client", connect=(plan.zenoh.replace("tls/", "tcp/", 1),))
+    with pytest.raises(zenoh.ZError):
+        open_session(plain, None)
+    strangers = tmp_path / "other-pki"
+    pki.ensure(strangers, ["operator"])
+    theirs = pki.credentials(strangers, "operator")
+    bus = BusConfig(mode="client", connect=(plan.zenoh,))
+    with pytest.raises(zenoh.ZError):
+        open_session(bus, pki.Credentials(plan.pki_dir / "ca.crt", theirs.cert, theirs.key))
+    with open_session(bus, pki.credentials(plan.pki_dir, "operator")) as ours:
+        assert alive(ours, alive_key("robot-adapter", "kuri-1"), timeout=10)
 
 
 def test_a_call_needs_a_valid_token(fleet: Fleet, tmp_path: Path) -> None:

@@ -78,6 +78,8 @@ class FleetPlan:
     extra: Mapping[str, Mapping[str, str]] = field(default_factory=dict)  # per module
     insecure: bool = False  # plaintext and unauthenticated: an explicit choice, never a default
     fleet: str = "home"
+    #: Robots the router and the PKI know that the plan does not start (one a test starts).
+    visitors: Sequence[str] = ()
 
     def address(self, service: str) -> str:
         return f"127.0.0.1:{self.ports[service]}"
@@ -88,7 +90,7 @@ class FleetPlan:
 
     def identities(self) -> list[str]:
         """Every certificate the fleet needs: services, robots, the router, the operator."""
-        robots = [f"robot-adapter/{robot}" for robot in self.robots]
+        robots = [f"robot-adapter/{robot}" for robot in (*self.robots, *self.visitors)]
         return [*SERVICES, *robots, ROUTER, OPERATOR]
 
     def prepare(self) -> list[str]:
@@ -110,8 +112,9 @@ class FleetPlan:
         return None if self.insecure else pki.credentials(self.pki_dir, OPERATOR)
 
     def roster(self) -> acl.Roster:
-        """Whom the router lets in: the plan's robots, its services, the operator."""
-        return acl.Roster(self.robots, (OPERATOR,))
+        """Whom the router lets in: the plan's robots and visitors, its services, the
+        operator."""
+        return acl.Roster((*self.robots, *self.visitors), (OPERATOR,))
 
     def channel(self, trainer: str | None = None) -> ChannelSettings:
         """How the operator calls the services: as ``trainer`` when given."""
