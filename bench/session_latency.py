@@ -8,7 +8,8 @@ checkpoints, tells its watchers, chooses the next action (over ~110 hypotheses),
 again and sends it. The reference is the same path without the learner: a state to an echo
 process (joined as the learner) through the same router, and an action back. Both travel here
 -> router -> process -> router -> here, over mutual TLS and the router's access control, so the
-ratio is what the learner adds. Rows for the SQLite and the Redis store.
+ratio is what the learner adds. Rows for the SQLite and the Redis store, and the bare round
+trip through a plain-TCP router without access control too (what TLS and the ACL cost).
 """
 
 from __future__ import annotations
@@ -126,9 +127,10 @@ PING, PONG = robot_key(ROBOT, "state"), robot_key(ROBOT, "action")
 
 
 def join(plan: FleetPlan, identity: str) -> zenoh.Session:
-    """A client session of the plan's router, with ``identity``'s certificate."""
+    """A client session of the plan's router, with ``identity``'s certificate (none when the
+    plan is insecure)."""
     bus = BusConfig(mode="client", connect=(plan.zenoh,))
-    return open_session(bus, pki.credentials(plan.pki_dir, identity))
+    return open_session(bus, None if plan.insecure else pki.credentials(plan.pki_dir, identity))
 
 
 def echo(plan: FleetPlan) -> None:
@@ -215,13 +217,16 @@ def main() -> None:
     args = parser.parse_args()
     var = Path("bench/out/session_latency")
     if args.echo:
-        echo(FleetPlan(var=var, zenoh=args.echo))
+        echo(FleetPlan(var=var, zenoh=args.echo, insecure=args.echo.startswith("tcp/")))
         return
     shutil.rmtree(var, ignore_errors=True)  # a learner resumes what it finds: start empty
     # The bus (its router lets in the played robot), and a development PKI.
     plan = FleetPlan(var=var, zenoh=f"tls/127.0.0.1:{free_port()}", robots=(ROBOT,))
     plan.prepare()
     prefix = f"bench:{uuid.uuid4().hex[:8]}"
+    plain = FleetPlan(var=var, zenoh=f"tcp/127.0.0.1:{free_port()}", insecure=True)
+    with router(plain), join(plain, f"robot-adapter/{ROBOT}") as session:
+        bare_plain = round_trips(session, plain, args.steps)
     with router(plan) as bus:
         launcher = Launcher(var / "logs", bus, plan.credentials())
         with join(plan, f"robot-adapter/{ROBOT}") as session:
@@ -246,7 +251,8 @@ def main() -> None:
     reference = statistics.median(bare) * 1e3
     print("| path | samples | p50 ms | p99 ms | p50 vs bare |")
     print("|---|---:|---:|---:|---:|")
-    print(row("bare Zenoh round trip (echo process)", bare, reference))
+    print(row("bare Zenoh round trip, plain TCP, no access control", bare_plain, reference))
+    print(row("bare Zenoh round trip (echo process), mutual TLS + access control", bare, reference))
     print(row("state -> next action, learner on SQLite", sqlite, reference))
     print(row("state -> next action, learner on Redis", redis_rows, reference))
 
