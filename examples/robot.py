@@ -1,9 +1,6 @@
 """Ask a robot adapter where it is and move it, over the bus (Zenoh), with the robot client.
 
 python examples/robot.py --zenoh tls/127.0.0.1:7447 kuri-1
-
-The router lets only the learner command a robot, so this example joins the bus with the
-learner's certificate (from the fleet's PKI folder), as a stand-in for it.
 """
 
 from __future__ import annotations
@@ -32,7 +29,8 @@ def main() -> None:
     args = parser.parse_args()
 
     # The caller owns the Zenoh session; the client asks the robot's queryables through it and
-    # raises RobotUnreachable when the robot does not answer in time.
+    # raises RobotUnreachable when the robot does not answer in time. The router lets only the
+    # learner command a robot: this example joins with the learner's certificate, in its stead.
     bus = BusConfig(mode="client", connect=(args.zenoh,))
     with (
         open_session(bus, pki.credentials(args.pki, "learner")) as session,
