@@ -20,8 +20,11 @@ from pathlib import Path
 
 import grpc
 import pytest
+import zenoh
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
+from ling.bus import BusConfig, alive_key, open_session
+from ling.healthcheck import alive
 from ling.knowledge.v1 import knowledge_pb2
 from ling.learner.v1 import learner_pb2
 from ling.security import pki, tokens
@@ -71,6 +74,25 @@ def test_plaintext_and_strangers_are_refused_on_every_port(fleet: Fleet, tmp_pat
             assert code(partial(health, address, refused)) == grpc.StatusCode.UNAVAILABLE
         ok = grpc.ssl_channel_credentials(ours[0], ours[2], ours[1])
         assert health(address, ok) is not None  # our own machine is let in
+
+
+def test_the_bus_refuses_plain_tcp_and_strangers(fleet: Fleet, tmp_path: Path) -> None:
+    """The router's is the one Zenoh port ``ling up`` opens: every service is its client and
+    listens nowhere. Plain TCP and a certificate of another CA do not open a session there."""
+    plan = fleet.plan
+    assert {s.environ["LING_ZENOH_MODE"] for s in plan.services()} == {"client"}
+    assert not any("LING_ZENOH_LISTEN" in s.environ for s in plan.services())
+    plain = BusConfig(mode="client", connect=(plan.zenoh.replace("tls/", "tcp/", 1),))
+    with pytest.raises(zenoh.ZError):
+        open_session(plain, None)
+    strangers = tmp_path / "other-pki"
+    pki.ensure(strangers, ["operator"])
+    theirs = pki.credentials(strangers, "operator")
+    bus = BusConfig(mode="client", connect=(plan.zenoh,))
+    with pytest.raises(zenoh.ZError):
+        open_session(bus, pki.Credentials(plan.pki_dir / "ca.crt", theirs.cert, theirs.key))
+    with open_session(bus, pki.credentials(plan.pki_dir, "operator")) as ours:
+        assert alive(ours, alive_key("robot-adapter", "kuri-1"), timeout=10)
 
 
 def test_a_call_needs_a_valid_token(fleet: Fleet, tmp_path: Path) -> None:
@@ -168,15 +190,34 @@ def test_only_the_sessions_trainer_steers_it(fleet: Fleet) -> None:
     assert finished.status == learner_pb2.SESSION_STATUS_FINISHED
 
 
-def test_only_a_service_or_an_admin_teaches_the_translator(fleet: Fleet) -> None:
-    plan = fleet.plan
-    with TranslatorClient(plan.address("translator"), plan.channel("mallory")) as mallory:
-        poison = [("stay away from the oven", "F oven")]
-        assert code(lambda: mallory.learn(poison)) == grpc.StatusCode.PERMISSION_DENIED
+def test_only_the_learner_teaches_the_translator(fleet: Fleet) -> None:
+    plan, address = fleet.plan, fleet.plan.address("translator")
+    admin = tokens.issue_token(plan.pki_dir / tokens.PRIVATE_KEY, "root", "home", "admin")
+    poison = [("stay away from the oven", "F oven")]
+    for settings in (plan.channel("mallory"), ChannelSettings.secured(plan.credentials(), admin)):
+        with TranslatorClient(address, settings) as caller:  # not even an admin: every fleet
+            assert code(partial(caller.learn, poison)) == grpc.StatusCode.PERMISSION_DENIED
+    with TranslatorClient(address, plan.channel("mallory")) as mallory:
         asked = translator_pb2.TranslateRequest(
             text="go to the oven", propositions=["oven"], top_k=1
         )
         assert mallory.translate(asked).candidates  # translating is open to every trainer
+
+
+def test_a_confirmation_is_the_trainers_own(fleet: Fleet) -> None:
+    alice, mallory = fleet.knowledge("alice"), fleet.knowledge("mallory")
+    private = alice.put(entry("go near the oven")).entry
+    # mallory cannot learn that alice's private entry exists by confirming it
+    assert code(partial(mallory.confirm, private.id)) == grpc.StatusCode.NOT_FOUND
+    shared = alice.share(private.id)
+    admin = tokens.issue_token(fleet.plan.pki_dir / tokens.PRIVATE_KEY, "root", "home", "admin")
+    settings = ChannelSettings.secured(fleet.plan.credentials(), admin)
+    with KnowledgeClient(fleet.plan.address("knowledge"), settings) as root:
+        for ghost in ("ghost-1", "ghost-2"):  # an admin vouches only as themself
+            denied = code(partial(root.confirm, shared.id, ghost))
+            assert denied == grpc.StatusCode.PERMISSION_DENIED
+    assert [c.trainer for c in mallory.confirm(shared.id).confirmations] == ["mallory"]
+    alice.delete(shared.id)
 
 
 def test_the_cli_cannot_act_for_another_trainer(fleet: Fleet) -> None:

@@ -26,7 +26,7 @@ from .conftest import start_service, stop_service, wait_for_reply, wait_serving
 
 pytestmark = pytest.mark.slow
 log = logging.getLogger(__name__)
-ROBOT = "kuri-9"
+ROBOT = "kuri-4"  # one the test PKI has a certificate for
 DONE = robot_pb2.ACTION_STATUS_DONE
 REFUSED = robot_pb2.ACTION_STATUS_REFUSED
 

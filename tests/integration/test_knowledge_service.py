@@ -24,7 +24,7 @@ from ling_client import ChannelSettings, KnowledgeClient, field_violations
 from ling_tools import cli, demo
 from ling_tools.launcher import free_port
 
-from .conftest import start_service, stop_service, wait_serving
+from .conftest import operator, start_service, stop_service, wait_serving
 from .test_knowledge_store import REDIS_URL, redis_prefix
 
 pytestmark = pytest.mark.slow
@@ -51,12 +51,12 @@ def service(
 ) -> Iterator[Service]:
     """One service process per backend, joined to a Zenoh session of the test's own."""
     folder = tmp_path_factory.mktemp(f"knowledge-{request.param}")
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = f"tls/127.0.0.1:{free_port()}"
     address = f"127.0.0.1:{free_port()}"
     published: queue.Queue[bytes] = queue.Queue()
     with (
         redis_prefix() as prefix,
-        open_session(BusConfig(listen=(endpoint,))) as session,
+        open_session(BusConfig(listen=(endpoint,)), operator()) as session,
     ):
         subscriber = session.declare_subscriber(
             CHANGES, lambda sample: published.put(sample.payload.to_bytes())
@@ -225,11 +225,11 @@ def test_put_lookup_list_share_revoke_delete(service: Service) -> None:
         ("Share", knowledge_pb2.ShareRequest(id="nope", trainer=""), INVALID, "trainer"),
         ("Share", knowledge_pb2.ShareRequest(id="nope", trainer="alice"), "NOT_FOUND", None),
         ("Delete", knowledge_pb2.DeleteRequest(id="nope", trainer="alice"), "NOT_FOUND", None),
-        ("Confirm", knowledge_pb2.ConfirmRequest(id="nope", trainer="bob"), INVALID, "fleet"),
+        # a confirmation is a trainer's own: no service confirms, for anyone
         (
             "Confirm",
             knowledge_pb2.ConfirmRequest(id="nope", trainer="bob", fleet="home"),
-            "NOT_FOUND",
+            "PERMISSION_DENIED",
             None,
         ),
     ],
@@ -258,8 +258,11 @@ def test_only_the_trainer_may_share_revoke_or_delete(service: Service) -> None:
         assert error.value.code() == grpc.StatusCode.PERMISSION_DENIED
 
 
-def test_a_shared_entry_is_trusted_once_another_trainer_confirmed_it(service: Service) -> None:
-    """LING_KNOWLEDGE_CONFIRMATIONS is 1 by default: one other trainer's word."""
+def test_a_shared_entry_is_trusted_once_another_trainer_confirmed_it(
+    service: Service, channel: Callable[..., ChannelSettings]
+) -> None:
+    """LING_KNOWLEDGE_CONFIRMATIONS is 1 by default: one other trainer's word. Each trainer
+    confirms with a token of their own; the rest runs as the learner, for any trainer."""
     stub = service.stub
     alice, bob, fleet = names()
     carol = f"carol-{fleet}"
@@ -268,8 +271,8 @@ def test_a_shared_entry_is_trusted_once_another_trainer_confirmed_it(service: Se
     )
 
     def confirm(trainer: str, into: str = fleet) -> knowledge_pb2.KnowledgeEntry:
-        request = knowledge_pb2.ConfirmRequest(id=put.entry.id, trainer=trainer, fleet=into)
-        return stub.Confirm(request).entry
+        with KnowledgeClient(service.address, channel(trainer, fleet=into)) as theirs:
+            return theirs.confirm(put.entry.id)
 
     def trusted(trainer: str) -> list[bool]:
         request = knowledge_pb2.LookupRequest(
@@ -278,13 +281,13 @@ def test_a_shared_entry_is_trusted_once_another_trainer_confirmed_it(service: Se
         return [m.trusted for m in stub.Lookup(request).matches]
 
     with pytest.raises(grpc.RpcError) as error:
-        confirm(bob)  # private
-    assert error.value.code() == grpc.StatusCode.FAILED_PRECONDITION
+        confirm(bob)  # private: bob may not even learn it exists
+    assert error.value.code() == grpc.StatusCode.NOT_FOUND
     stub.Share(knowledge_pb2.ShareRequest(id=put.entry.id, trainer=alice))
     assert trusted(alice) == [True] and trusted(bob) == [False]
     for who, into, code in (
         (alice, fleet, grpc.StatusCode.FAILED_PRECONDITION),  # her own
-        (bob, "another", grpc.StatusCode.PERMISSION_DENIED),
+        (bob, "another", grpc.StatusCode.NOT_FOUND),  # bob of another fleet: not his to see
     ):
         with pytest.raises(grpc.RpcError) as error:
             confirm(who, into)

@@ -148,6 +148,7 @@ def test_learn_over_grpc_and_from_the_fleet_only_what_knowledge_confirms(
     service: tuple[TranslatorClient, Path],
     knowledge: KnowledgeClient,
     client_session: zenoh.Session,
+    channel: Callable[..., ChannelSettings],
 ) -> None:
     client, log = service
     with pytest.raises(grpc.RpcError) as error:
@@ -164,7 +165,12 @@ def test_learn_over_grpc_and_from_the_fleet_only_what_knowledge_confirms(
     private = knowledge.put(entry("watch the table", "G F table", shared=False)).entry
     forge(client_session, under(private.id, oven))
     shared = knowledge.put(entry("go to the fridge", "F fridge", shared=True)).entry
-    wait_for_version(client, 3)  # the real shared put is learned
+    unvouched = f"entry {shared.id!r} not learned yet: no other trainer confirmed it"
+    assert wait_until(lambda: unvouched in log.read_text(), 30, interval=0.1), log.read_text()
+    assert client.model_info().version == 2  # one trainer alone does not teach every fleet
+    with KnowledgeClient(knowledge.address, channel("bob")) as bob:
+        bob.confirm(shared.id)
+    wait_for_version(client, 3)  # the real shared entry is learned once another vouched for it
     forge(client_session, under(shared.id, oven))
     reasons = (
         "entry 'made-up-1' not learned: no such entry (NOT_FOUND)",
@@ -177,7 +183,8 @@ def test_learn_over_grpc_and_from_the_fleet_only_what_knowledge_confirms(
     assert [text.count(r) for r in reasons] == [1, 1, 1]
     assert "learning the fleet's 'go to the fridge' -> F fridge" in text
     assert client.model_info().version == 3 and not client.model_info().learning
-    assert knowledge.get(shared.id) == shared
+    stored = knowledge.get(shared.id)
+    assert stored.entry.id == shared.id and stored.trusted
     with pytest.raises(grpc.RpcError) as missing:
         knowledge.get("made-up-1")
     assert missing.value.code() == grpc.StatusCode.NOT_FOUND

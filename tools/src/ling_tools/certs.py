@@ -22,7 +22,12 @@ from cryptography import x509
 from ling.security import pki, tokens
 from ling_tools.launcher import OPERATOR, ROUTER, SERVICES
 
-DEFAULT_NAMES = (*SERVICES, ROUTER, OPERATOR, "robot-adapter/kuri-1", "robot-adapter/kuri-2")
+DEFAULT_NAMES = (
+    *SERVICES,
+    ROUTER,
+    OPERATOR,
+    *(pki.robot_identity(r) for r in ("kuri-1", "kuri-2")),
+)
 
 
 def add_commands(certs: argparse.ArgumentParser, token: argparse.ArgumentParser) -> None:

@@ -2,18 +2,21 @@
 the end-to-end tests).
 
 The launcher holds the Zenoh router itself (a Python session in router mode: no zenohd needed,
-docs/design.md, Conventions); services join it as peers. The fleet runs secure unless the plan
-says insecure: ``prepare`` makes a development CA, a certificate per identity and the token key
-in ``<var>/pki`` on first run (docs/security.md). Each process gets the same environment
-variables a container would (docs/deploy.md), its output in ``<logs>/<name>.log``. A service
-counts as up when its gRPC health says SERVING, or, for a robot, when the liveliness
-subscriber declared before it started hears its token; a process that exits while starting
-fails the start with the end of its log.
+docs/design.md, Conventions); services join it as its clients, so that no service listens on
+the bus and everything passes the router: over mutual TLS with the access control of the
+plan's roster (``ling.security.acl``), or plain TCP open to all when insecure. The fleet runs
+secure unless the plan says insecure: ``prepare`` makes a development CA, a certificate per
+identity and the token key in ``<var>/pki`` on first run (docs/security.md). Each process gets
+the same environment variables a container would (docs/deploy.md), its output in
+``<logs>/<name>.log``. A service counts as up when its gRPC health says SERVING, or, for a
+robot, when the liveliness subscriber declared before it started hears its token; a process
+that exits while starting fails the start with the end of its log.
 ``stop()`` sends SIGTERM to all, newest first, and kills what has not stopped in time.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -29,16 +32,16 @@ import zenoh
 from ling.bus import alive_key, open_session
 from ling.healthcheck import Alive, grpc_serving
 from ling.limits import check_id
-from ling.security import pki, tokens
+from ling.security import acl, pki, principal, tokens
 from ling.settings import BusConfig
 from ling.waiting import poll
 from ling_client import ChannelSettings, addresses
-from ling_client.channel import MACHINE
 
-DEFAULT_ZENOH = "tcp/127.0.0.1:7447"
-SERVICES = ("translator", "knowledge", "learner")
-ROUTER = "router"
-OPERATOR = MACHINE  # the identity of this machine's `ling`, the launcher and the demo
+DEFAULT_ZENOH = "tls/127.0.0.1:7447"
+INSECURE_ZENOH = "tcp/127.0.0.1:7447"  # where an insecure fleet's router listens
+SERVICES = tuple(sorted(principal.SERVICES))
+ROUTER = pki.ROUTER
+OPERATOR = pki.OPERATOR  # the identity of this machine's `ling`, the launcher and the demo
 DEFAULT_PORTS = addresses.PORTS
 # Where the launcher puts state unless the environment says otherwise (as for a container).
 OVERRIDABLE = ("LING_TRANSLATOR_CHECKPOINT", "LING_KNOWLEDGE_DB", "LING_LEARNER_DB")
@@ -74,6 +77,8 @@ class FleetPlan:
     extra: Mapping[str, Mapping[str, str]] = field(default_factory=dict)  # per module
     insecure: bool = False  # plaintext and unauthenticated: an explicit choice, never a default
     fleet: str = "home"
+    #: Robots the router and the PKI know that the plan does not start (one a test starts).
+    visitors: Sequence[str] = ()
 
     def address(self, service: str) -> str:
         return f"127.0.0.1:{self.ports[service]}"
@@ -84,7 +89,7 @@ class FleetPlan:
 
     def identities(self) -> list[str]:
         """Every certificate the fleet needs: services, robots, the router, the operator."""
-        robots = [f"robot-adapter/{robot}" for robot in self.robots]
+        robots = [pki.robot_identity(robot) for robot in (*self.robots, *self.visitors)]
         return [*SERVICES, *robots, ROUTER, OPERATOR]
 
     def prepare(self) -> list[str]:
@@ -105,6 +110,11 @@ class FleetPlan:
         """The operator's credentials (the launcher's and the demo's calls); None if insecure."""
         return None if self.insecure else pki.credentials(self.pki_dir, OPERATOR)
 
+    def roster(self) -> acl.Roster:
+        """Whom the router lets in: the plan's robots and visitors, its services, the
+        operator."""
+        return acl.Roster((*self.robots, *self.visitors), (OPERATOR,))
+
     def channel(self, trainer: str | None = None) -> ChannelSettings:
         """How the operator calls the services: as ``trainer`` when given."""
         token = self.token(trainer) if trainer is not None and not self.insecure else None
@@ -114,7 +124,7 @@ class FleetPlan:
         """In start order: the stores and the translator, the robots, then the learner."""
         for robot in self.robots:
             check_id(robot)
-        bus = {"LING_ZENOH_MODE": "peer", "LING_ZENOH_CONNECT": self.zenoh}
+        bus = {"LING_ZENOH_MODE": "client", "LING_ZENOH_CONNECT": self.zenoh}
         if self.insecure:
             bus["LING_INSECURE"] = "true"
         else:
@@ -189,9 +199,15 @@ class FleetPlan:
         return services
 
 
-def router(endpoint: str) -> zenoh.Session:
-    """The fleet's Zenoh router, listening on ``endpoint``."""
-    return open_session(BusConfig(mode="router", listen=(endpoint,)))
+def router(plan: FleetPlan) -> zenoh.Session:
+    """The fleet's Zenoh router, listening on the plan's endpoint: with the router's
+    certificate and the roster's access control (what ``python -m ling.security.acl`` writes
+    for zenohd), or plain TCP when the plan is insecure."""
+    if plan.insecure:
+        return open_session(BusConfig(mode="router", listen=(plan.zenoh,)), None)
+    credentials = pki.credentials(plan.pki_dir, ROUTER)
+    config = acl.router_config(plan.roster(), (plan.zenoh,), credentials)
+    return zenoh.open(zenoh.Config.from_json5(json.dumps(config)))
 
 
 @dataclass

@@ -85,10 +85,6 @@ class ChannelSettings:
         return cls(credentials=channel_credentials(credentials, token), **given)
 
 
-#: The certificate a trainer's machine shows the services (``ling certs init`` makes one).
-MACHINE = "operator"
-
-
 def trainer_channel(
     token: str | None = None, pki_dir: Path | None = None, **given: Any
 ) -> ChannelSettings:
@@ -99,7 +95,7 @@ def trainer_channel(
     if not token:
         raise ValueError("no token: set LING_TOKEN (`ling token issue NAME` makes one)")
     directory = pki_dir or Path(os.environ.get("LING_PKI_DIR") or pki.DEFAULT_DIR)
-    return ChannelSettings.secured(pki.credentials(directory, MACHINE), token, **given)
+    return ChannelSettings.secured(pki.credentials(directory, pki.OPERATOR), token, **given)
 
 
 def service_config(retry: Retry, methods: Sequence[tuple[str, str]]) -> str:

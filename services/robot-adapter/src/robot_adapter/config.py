@@ -8,6 +8,7 @@ from pydantic import Field, PlainValidator, ValidationInfo, field_validator
 from pydantic_settings import NoDecode
 
 from ling.env import BUILTIN, Cell, Environment, environment
+from ling.security import pki
 from ling.settings import Identifier, ServiceSettings, allowed
 
 
@@ -73,6 +74,12 @@ class RobotAdapterSettings(ServiceSettings):
     @property
     def instance(self) -> str:
         return self.robot_id
+
+    @property
+    def identity(self) -> str:
+        """``robot-adapter/<robot_id>``: the router lets this certificate speak for this robot
+        only (``ling.security.acl``)."""
+        return pki.robot_identity(self.robot_id)
 
     @property
     def log_fields(self) -> dict[str, str]:

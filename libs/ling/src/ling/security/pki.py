@@ -27,6 +27,17 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
+#: The names every fleet's certificates use besides its services' (``principal.SERVICES``).
+ROUTER = "router"
+OPERATOR = "operator"  # a trainer's or an operator's machine: `ling`, the demo, scripts
+ROBOT = "robot-adapter"
+
+
+def robot_identity(robot_id: str) -> str:
+    """The certificate name of a robot: ``robot-adapter/<id>``."""
+    return f"{ROBOT}/{robot_id}"
+
+
 #: Where a development fleet keeps its CA, certificates and token key (relative to the cwd).
 DEFAULT_DIR = Path("var/pki")
 #: The hosts a development certificate is valid for: the fleet runs on loopback.
