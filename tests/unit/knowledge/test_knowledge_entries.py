@@ -13,7 +13,9 @@ from knowledge.entries import (
     Scope,
     draft,
     entry_id,
+    legacy_id,
     normalize,
+    owns,
     query,
     revision_order,
     trusted,
@@ -45,7 +47,7 @@ def test_the_id_is_the_teaching_normalized() -> None:
     one = draft(
         "Go to the kitchen!", "F(table)", "living_room", "alice", "r1", "home", Scope.PRIVATE
     )
-    two = draft("go to the  kitchen", "F table", "living_room", "alice", "r2", "f2", Scope.FLEET)
+    two = draft("go to the  kitchen", "F table", "living_room", "alice", "r2", "home", Scope.FLEET)
     assert entry_id(one) == entry_id(two) and len(entry_id(one)) == 32
     assert "/" not in entry_id(one) and entry_id(taught(None, one, 1)) == entry_id(one)
     assert one.formula == "F table"  # the canonical printing is stored
@@ -60,8 +62,32 @@ def test_the_id_is_the_teaching_normalized() -> None:
         draft("go to the kitchen", "F table", "grid5", "alice", "", "", Scope.PRIVATE),
         draft("go to the kitchen", "F table", "living_room", "bob", "", "", Scope.PRIVATE),
         draft("go to the fridge", "F table", "living_room", "alice", "", "", Scope.PRIVATE),
+        # the same name in another fleet, or none, is another trainer
+        draft("go to the kitchen", "F table", "living_room", "alice", "", "lab", Scope.PRIVATE),
+        draft("go to the kitchen", "F table", "living_room", "alice", "", "", Scope.PRIVATE),
     ):
         assert entry_id(other) != entry_id(one)
+
+
+def test_no_names_pass_for_others_in_the_id() -> None:
+    def key(trainer: str, fleet: str) -> str:
+        return entry_id(draft("go", "F table", "", trainer, "", fleet, Scope.PRIVATE))
+
+    assert key("alice\x1fb", "c") != key("alice", "b\x1fc") != key("alice", "b")
+    assert key('a", "b', "") != key("a", "b")
+
+
+def test_the_legacy_id_leaves_the_fleet_out_and_is_never_a_new_id() -> None:
+    home, lab, none = (
+        draft("Go to the kitchen", "F table", "living_room", "alice", "", fleet, Scope.PRIVATE)
+        for fleet in ("home", "lab", "")
+    )
+    assert legacy_id(home) == legacy_id(lab) == legacy_id(none)
+    assert len(legacy_id(home)) == 32 and legacy_id(home) not in {
+        entry_id(home),
+        entry_id(lab),
+        entry_id(none),
+    }
 
 
 @pytest.mark.parametrize(
@@ -101,15 +127,15 @@ def test_query_validation() -> None:
 
 
 def test_a_put_again_counts_keeps_created_and_only_widens_the_scope() -> None:
-    first = teach(fleet="")
+    first = teach()
     again = draft(
         "Go to the kitchen", "F table", "living_room", "alice", "kuri-2", "home", Scope.FLEET
     )
     shared = taught(first, again, 9)
     assert (shared.id, shared.taught_count, shared.created, shared.updated) == (first.id, 2, 7, 9)
-    assert shared.scope is Scope.FLEET and shared.fleet == "home"  # adopted: there was none
+    assert shared.scope is Scope.FLEET and shared.fleet == "home"
     assert shared.robot == "kuri-1" and shared.command == "go to the kitchen"
-    private = draft("go to the kitchen", "F table", "living_room", "alice", "", "", Scope.PRIVATE)
+    private = replace(again, robot="", scope=Scope.PRIVATE)
     assert taught(shared, private, 8).scope is Scope.FLEET  # a private put never revokes
     assert taught(shared, private, 8).updated == 9  # and time does not run backwards
 
@@ -142,6 +168,8 @@ def test_a_second_trainer_of_the_fleet_confirms_a_shared_entry_once() -> None:
         confirmed(teach(), entry.id, "bob", "home", 9)
     with pytest.raises(PermissionDenied, match="lab"):
         confirmed(entry, entry.id, "bob", "lab", 9)
+    with pytest.raises(PermissionDenied, match="lab"):  # another alice: not hers, not her fleet
+        confirmed(entry, entry.id, "alice", "lab", 9)
     with pytest.raises(NotFound):
         confirmed(None, entry.id, "bob", "home", 9)
     full = replace(
@@ -154,10 +182,20 @@ def test_a_second_trainer_of_the_fleet_confirms_a_shared_entry_once() -> None:
 
 def test_another_trainers_entry_is_trusted_only_with_enough_confirmations() -> None:
     entry = teach(scope=Scope.FLEET)
-    assert trusted(entry, "alice", 5)  # one's own, always
-    assert not trusted(entry, "bob", 1) and trusted(entry, "bob", 0)
+    assert trusted(entry, "alice", "home", 5)  # one's own, always
+    assert not trusted(entry, "bob", "home", 1) and trusted(entry, "bob", "home", 0)
     once = confirmed(entry, entry.id, "carol", "home", 9)
-    assert once is not None and trusted(once, "bob", 1) and not trusted(once, "bob", 2)
+    assert once is not None and trusted(once, "bob", "home", 1)
+    assert not trusted(once, "bob", "home", 2)
+
+
+def test_an_entry_is_its_trainers_of_its_fleet_only() -> None:
+    entry = teach()
+    assert owns(entry, "alice", "home")
+    assert not owns(entry, "alice", "lab") and not owns(entry, "alice", "")
+    assert not owns(entry, "bob", "home")
+    assert owns(teach(fleet=""), "alice", "")  # a private entry of an insecure fleet
+    assert not trusted(entry, "alice", "lab", 5)  # alice of lab is someone else
 
 
 def test_fields_round_trip_and_revisions_compare_as_numbers() -> None:

@@ -55,6 +55,22 @@ def test_own_entries_first_then_the_fleets_never_others_private() -> None:
     assert formulas(index, "go to the kitchen", "erin", fleet="elsewhere") == ["F charger"]
 
 
+def test_a_trainer_of_the_same_name_in_another_fleet_is_someone_else() -> None:
+    home = entry("go to the kitchen", "F table", "alice")
+    shared = entry("go to the kitchen", "F fridge", "alice", Scope.FLEET)
+    lab = entry("go to the kitchen", "F oven", "alice", fleet="lab")
+    insecure = entry("go to the kitchen", "F charger", "alice", fleet="")
+    assert len({home.id, lab.id, insecure.id}) == 3
+    index = KnowledgeIndex([home, shared, lab, insecure])
+    assert formulas(index, "go to the kitchen", "alice", fleet="lab") == ["F oven"]
+    assert formulas(index, "go to the kitchen", "alice", fleet="") == ["F charger"]
+    assert formulas(index, "go to the kitchen", "alice") == ["F table", "F fridge"]
+    # alice of home's shared entry, seen from lab by nobody; from home it is a colleague's
+    assert formulas(index, "go to the kitchen", "bob") == ["F fridge"]
+    asked = query("go to the kitchen", "alice", "lab", "", 5)
+    assert [m.entry.id for m in LinearScan([home, shared, lab, insecure]).lookup(asked)] == [lab.id]
+
+
 def test_the_own_bonus_outweighs_a_small_gap_in_similarity_not_a_large_one() -> None:
     mine = entry("go to the kitchen", "F table", "alice")
     theirs = entry("go to the kitchen now", "F fridge", "bob", Scope.FLEET)
@@ -78,13 +94,16 @@ def test_one_match_per_formula_the_best_and_k_of_them() -> None:
             entry("visit the window", "F window", "alice"),
         ]
     )
-    matches = index.lookup(query("visit the fridge", "alice", "", "", 5))
+    matches = index.lookup(query("visit the fridge", "alice", "home", "", 5))
     assert [m.entry.command for m in matches][:1] == ["visit the fridge"]
-    assert [m.entry.formula for m in matches] == ["F fridge", "F oven", "F window"]
+    assert [m.entry.formula for m in matches][:1] == ["F fridge"]
+    tied = matches[1:]  # oven and window: as similar, as often taught; by id then
+    assert sorted(m.entry.formula for m in tied) == ["F oven", "F window"]
+    assert [m.entry.id for m in tied] == sorted(m.entry.id for m in tied)
     assert matches[0].score == pytest.approx(1.0)
     assert all(0 < m.score <= 1 for m in matches)
-    assert len(index.lookup(query("visit the fridge", "alice", "", "", 2))) == 2
-    assert index.lookup(query("dance", "alice", "", "", 5)) == []  # nothing in common
+    assert len(index.lookup(query("visit the fridge", "alice", "home", "", 2))) == 2
+    assert index.lookup(query("dance", "alice", "home", "", 5)) == []  # nothing in common
 
 
 def test_environment_filter() -> None:
@@ -121,13 +140,15 @@ FORMULAS = ["F table", "F fridge", "G !oven", "F (window & F fridge)", "G F char
 
 
 def random_entry(rng: random.Random, i: int) -> Entry:
+    """A trainer's name may be taken in both fleets; an entry without a fleet is private."""
     command = " ".join(rng.choices(WORDS, k=rng.randint(1, 6))) + f" {i % 97}"
+    fleet = rng.choice(["home", "lab", ""])
     return entry(
         command,
         rng.choice(FORMULAS),
         rng.choice(TRAINERS[:-1]),
-        rng.choice([Scope.PRIVATE, Scope.FLEET]),
-        fleet=rng.choice(["home", "lab"]),
+        rng.choice([Scope.PRIVATE, Scope.FLEET]) if fleet else Scope.PRIVATE,
+        fleet=fleet,
         environment=rng.choice(["living_room", "grid5"]),
     )
 

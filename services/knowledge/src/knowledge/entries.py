@@ -1,10 +1,12 @@
 """The entry model: what a trainer taught, its id, how commands are normalized, what is valid.
 
-An entry's id is derived from (normalized command, canonical formula, environment, trainer), so
-teaching the same pair again finds the same entry and only counts. Another trainer's shared
-entry is trusted (a robot may carry it out without feedback) only once enough other trainers of
-the fleet confirmed it (``trusted``): one trainer alone cannot make every robot of the fleet do
-what they like. Every request is validated here, before any store sees it, against
+An entry belongs to a trainer of a fleet: two trainers called "alice" in two fleets are two
+people. Its id is derived from (normalized command, canonical formula, environment, trainer,
+fleet), so the same trainer teaching the same pair again finds the same entry and only counts
+(an entry put before the fleet was part of the id keeps its ``legacy_id``). Another trainer's
+shared entry is trusted (a robot may carry it out without feedback) only once enough other
+trainers of the fleet confirmed it (``trusted``): one trainer alone cannot make every robot of
+the fleet do what they like. Every request is validated here, before any store sees it, against
 ``ling.limits``; what is refused raises a ``ling.errors`` class, which the server's interceptor
 maps to a status code.
 """
@@ -113,10 +115,16 @@ _NUMBERS = {"taught_count", "used_count", "created", "updated"}
 _NAMES = [f.name for f in dataclasses.fields(Entry) if f.name not in ("scope", "confirmations")]
 
 
-def trusted(entry: Entry, trainer: str, required: int) -> bool:
-    """Whether ``trainer``'s robot may carry ``entry`` out without feedback: their own entry
-    always; another's once ``required`` other trainers confirmed it."""
-    return entry.trainer == trainer or len(entry.confirmations) >= required
+def owns(entry: Draft, trainer: str, fleet: str) -> bool:
+    """Whether ``entry`` is ``trainer``'s of ``fleet``: the same name in another fleet is
+    another person."""
+    return entry.trainer == trainer and entry.fleet == fleet
+
+
+def trusted(entry: Entry, trainer: str, fleet: str, required: int) -> bool:
+    """Whether the robot of ``trainer`` of ``fleet`` may carry ``entry`` out without feedback:
+    their own entry always; another's once ``required`` other trainers confirmed it."""
+    return owns(entry, trainer, fleet) or len(entry.confirmations) >= required
 
 
 @dataclass(frozen=True)
@@ -147,10 +155,30 @@ def normalize(command: str) -> str:
 
 def entry_id(teaching: Draft) -> str:
     """SHA-256 of the normalized teaching in hex, cut to ID_LENGTH: never a '/'; the same for
-    the same (command, formula, environment, trainer), whoever the robot, fleet or scope."""
+    the same (command, formula, environment, trainer, fleet), whoever the robot or scope. The
+    key is a JSON list, so no name can pass for two (names may hold any character)."""
+    key = json.dumps(
+        [
+            normalize(teaching.command),
+            teaching.formula,
+            teaching.environment,
+            teaching.trainer,
+            teaching.fleet,
+        ]
+    )
+    return _digest(key)
+
+
+def legacy_id(teaching: Draft) -> str:
+    """The id the teaching had before the fleet was part of it, without the fleet: an entry
+    stored then keeps it (``Store.put`` counts a re-teaching on it)."""
     key = "\x1f".join(
         (normalize(teaching.command), teaching.formula, teaching.environment, teaching.trainer)
     )
+    return _digest(key)
+
+
+def _digest(key: str) -> str:
     return hashlib.sha256(key.encode()).hexdigest()[:ID_LENGTH]
 
 

@@ -6,11 +6,11 @@ entries held, recomputed as entries come and go), so it lies in [0, 1] and is 1 
 normalized command. One lookup is one sparse matrix-vector product, over the rows the asker
 may see (or all rows, when those are a large part of them).
 
-Ranking, for the asking trainer: only entries they may see (their own, and those shared with
-their fleet), in the environment asked for if any, with a score above 0; ordered by score plus
-``OWN_BONUS`` for their own entries ("go to the kitchen" means what *this* trainer meant by it),
-then by taught count, then id; the first entry of each formula, k of them. The score returned is
-the plain similarity.
+Ranking, for the asking trainer of a fleet: only entries they may see (their own, of that
+trainer of that fleet, and those shared with their fleet), in the environment asked for if any,
+with a score above 0; ordered by score plus ``OWN_BONUS`` for their own entries ("go to the
+kitchen" means what *this* trainer meant by it), then by taught count, then id; the first entry
+of each formula, k of them. The score returned is the plain similarity.
 
 Rows are appended as entries arrive and held in two CSR matrices: the bulk, and the recent rows
 (rebuilt when they change, merged into the bulk when they grow past an eighth of it). Deleted
@@ -109,7 +109,9 @@ class KnowledgeIndex:
     def lookup(self, query: Query) -> list[Match]:
         with self._lock:
             self._refresh()
-            own = self._trainer.values == self._trainers.find(query.trainer)
+            own = (self._trainer.values == self._trainers.find(query.trainer)) & (
+                self._fleet.values == self._fleets.find(query.fleet)
+            )
             seen = own.copy()
             if query.fleet:
                 seen |= self._shared.values & (self._fleet.values == self._fleets.find(query.fleet))
@@ -220,9 +222,8 @@ class KnowledgeIndex:
         if row is None:
             self._add(entry)
             return
-        # the id fixes the command, formula, environment and trainer: only metadata changes
+        # the command, formula, environment, trainer and fleet stay: only metadata changes
         self._entries[row] = entry
-        self._fleet.values[row] = self._fleets(entry.fleet)
         self._shared.values[row] = entry.scope is Scope.FLEET
         self._taught.values[row] = entry.taught_count
 

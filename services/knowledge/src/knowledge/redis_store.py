@@ -7,9 +7,13 @@ land in one Cluster slot:
 |---|---|---|
 | ``{prefix}:entry:<id>`` | hash | the entry's fields (``Entry.fields``; confirmations as JSON) |
 | ``{prefix}:ids`` | sorted set, score 0 | every id, for loading in pages (by lex order) |
-| ``{prefix}:trainer:<trainer>`` | sorted set, score 0 | the ids a trainer taught |
+| ``{prefix}:owner:["<fleet>","<trainer>"]`` | sorted set, score 0 | a trainer's ids in a fleet |
 | ``{prefix}:fleet:<fleet>`` | sorted set, score 0 | the ids shared with a fleet |
 | ``{prefix}:changes`` | stream | the change feed: ``kind`` and the entry's fields |
+| ``{prefix}:schema`` | string | ``2`` once the entries are indexed by owner (``_migrate``) |
+
+The owner is a JSON list because names may hold any character, ':' too: no (fleet, trainer)
+can pass for another.
 
 A write is an optimistic transaction: WATCH the entry, read it, decide, then MULTI: write, index,
 XADD (trimmed to about ``FEED_LENGTH``); EXEC, and again from the read if the entry changed in
@@ -19,6 +23,7 @@ entry spread out instead of colliding again in step). The revision is the stream
 
 from __future__ import annotations
 
+import json
 import random
 import time
 from collections.abc import Iterator, Sequence
@@ -50,15 +55,80 @@ return counts
 """
 
 
+# The trainer and fleet of each entry (nil for one that is gone), in one round trip.
+_OWNERS = """
+local owners = {}
+for i, key in ipairs(KEYS) do
+  owners[i] = redis.call('HMGET', key, 'trainer', 'fleet')
+end
+return owners
+"""
+
+
+def _pause(attempt: int) -> None:
+    """A random pause after the ``attempt``-th conflict, doubling with each."""
+    time.sleep(random.uniform(0, min(_BACKOFF[1], _BACKOFF[0] * 2**attempt)))
+
+
+#: ``{prefix}:schema`` once every entry is in its owner's sorted set.
+_SCHEMA = "2"
+
+
 class RedisStore(Store):
     def __init__(self, target: RedisTarget, prefix: str) -> None:
         self._redis = redis.Redis.from_url(target.url, decode_responses=True, **target.options())
         self._prefix = prefix
         self._stream = self._key("changes")
         self._mark_used = self._redis.register_script(_MARK_USED)
+        self._migrate()
 
     def _key(self, *parts: str) -> str:
         return ":".join((f"{{{self._prefix}}}", *parts))
+
+    def _owner(self, trainer: str, fleet: str) -> str:
+        return self._key("owner", json.dumps([fleet, trainer], separators=(",", ":")))
+
+    def _migrate(self) -> None:
+        """Index every entry by its owner once, and drop the sorted sets by trainer name alone
+        that a store written before owners existed has (they mixed the fleets' trainers).
+
+        Each batch reads the owners of its entries under WATCH and indexes them in one
+        transaction, so an entry deleted meanwhile is not indexed again. Idempotent: a
+        migration cut short runs again at the next opening.
+        """
+        schema = self._key("schema")
+        if self._redis.get(schema) == _SCHEMA:
+            return
+        names: set[str] = set()
+        low = "-"
+        while ids := self._range(self._key("ids"), low, _BATCH):
+            names.update(self._index_owners(ids))
+            low = f"({ids[-1]}"
+        with self._redis.pipeline() as pipe:
+            for name in names:
+                pipe.delete(self._key("trainer", name))
+            pipe.set(schema, _SCHEMA)
+            pipe.execute()
+
+    def _index_owners(self, ids: Sequence[str]) -> set[str]:
+        """Add each of ``ids`` still there to its owner's sorted set; the trainers' names."""
+        keys = [self._key("entry", entry_id) for entry_id in ids]
+        for attempt in range(_RETRIES):
+            with self._redis.pipeline() as pipe:
+                try:
+                    pipe.watch(*keys)  # type: ignore[no-untyped-call]  # untyped in redis-py
+                    owners = cast(list[list[str | None]], pipe.eval(_OWNERS, len(keys), *keys))
+                    pipe.multi()
+                    names = set()
+                    for entry_id, (trainer, fleet) in zip(ids, owners, strict=True):
+                        if trainer is not None:
+                            pipe.zadd(self._owner(trainer, fleet or ""), {entry_id: 0})
+                            names.add(trainer)
+                    pipe.execute()
+                    return names
+                except redis.WatchError:
+                    _pause(attempt)
+        raise Aborted(f"entries changed {_RETRIES} times while being indexed by owner")
 
     def _write(self, entry_id: str, decide: Decision) -> tuple[Entry | None, Change | None]:
         key = self._key("entry", entry_id)
@@ -83,13 +153,13 @@ class RedisStore(Store):
                     revision = pipe.execute()[-1]
                     return before, Change(kind, entry, str(revision))
                 except redis.WatchError:
-                    time.sleep(random.uniform(0, min(_BACKOFF[1], _BACKOFF[0] * 2**attempt)))
+                    _pause(attempt)
         raise Aborted(f"entry {entry_id} changed {_RETRIES} times while being written")
 
     def _index(self, pipe: redis.client.Pipeline, kind: ChangeKind, entry: Entry) -> None:
         """Queue the writes of one change: the hash and the sorted sets that find it."""
         key = self._key("entry", entry.id)
-        own = (self._key("ids"), self._key("trainer", entry.trainer))
+        own = (self._key("ids"), self._owner(entry.trainer, entry.fleet))
         shared = self._key("fleet", entry.fleet)
         if kind is ChangeKind.DELETE:
             pipe.delete(key)
@@ -106,7 +176,7 @@ class RedisStore(Store):
 
     def _visible(self, trainer: str, fleet: str, after: str, limit: int) -> list[Entry]:
         low = f"({after}" if after else "-"
-        ids = set(self._range(self._key("trainer", trainer), low, limit))
+        ids = set(self._range(self._owner(trainer, fleet), low, limit))
         if fleet:
             ids.update(self._range(self._key("fleet", fleet), low, limit))
         return self._load(sorted(ids)[:limit])

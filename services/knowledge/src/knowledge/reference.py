@@ -10,7 +10,7 @@ import math
 from collections import Counter
 from collections.abc import Iterable
 
-from knowledge.entries import Entry, Query, Scope
+from knowledge.entries import Entry, Query, Scope, owns
 from knowledge.index import OWN_BONUS, Match, terms
 
 
@@ -29,7 +29,7 @@ class LinearScan:
         asked_norm = math.sqrt(sum((c * self.idf(t)) ** 2 for t, c in asked.items()))
         ranked = []
         for entry, counts in self.entries:
-            own = entry.trainer == query.trainer
+            own = owns(entry, query.trainer, query.fleet)
             shared = entry.scope is Scope.FLEET and bool(query.fleet) and entry.fleet == query.fleet
             if not (own or shared) or query.environment not in ("", entry.environment):
                 continue

@@ -78,7 +78,7 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
         asked = query(request.command, trainer, fleet, request.environment, request.k)
         return knowledge_pb2.LookupResponse(
             matches=[
-                match_to_proto(m, trusted(m.entry, asked.trainer, self.confirmations))
+                match_to_proto(m, trusted(m.entry, asked.trainer, asked.fleet, self.confirmations))
                 for m in self.replica.lookup(asked)
             ]
         )

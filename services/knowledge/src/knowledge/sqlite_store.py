@@ -92,9 +92,9 @@ class SqliteStore(Store):
 
     def _visible(self, trainer: str, fleet: str, after: str, limit: int) -> list[Entry]:
         return self._entries(
-            "SELECT * FROM entries WHERE id > ? AND (trainer = ? OR (fleet = ? AND scope = ?)) "
+            "SELECT * FROM entries WHERE id > ? AND fleet = ? AND (trainer = ? OR scope = ?) "
             "ORDER BY id LIMIT ?",
-            (after, trainer, fleet, Scope.FLEET.value, limit),
+            (after, fleet, trainer, Scope.FLEET.value, limit),
         )
 
     def get(self, entry_id: str) -> Entry | None:

@@ -14,7 +14,17 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import fields, replace
 
-from knowledge.entries import Change, ChangeKind, Confirmation, Draft, Entry, Scope, entry_id
+from knowledge.entries import (
+    Change,
+    ChangeKind,
+    Confirmation,
+    Draft,
+    Entry,
+    Scope,
+    entry_id,
+    legacy_id,
+    owns,
+)
 from ling.errors import FailedPrecondition, NotFound, PermissionDenied, quote
 from ling.limits import DEFAULT_PAGE, MAX_CONFIRMATIONS, MAX_PAGE
 
@@ -31,9 +41,9 @@ def now_us() -> int:
 def taught(existing: Entry | None, draft: Draft, now: int) -> Entry:
     """The entry after a put: new, or counted once more.
 
-    ``created`` and the first robot and fleet stay (a fleet is adopted if there was none); a put
-    shared with the fleet is the trainer's consent and shares the entry, a private put never
-    revokes (that takes ``Revoke``).
+    ``created`` and the first robot stay (the trainer and fleet are the entry's owner: the
+    same); a put shared with the fleet is the trainer's consent and shares the entry, a private
+    put never revokes (that takes ``Revoke``).
     """
     if existing is None:
         teaching = {f.name: getattr(draft, f.name) for f in fields(Draft)}
@@ -48,7 +58,6 @@ def taught(existing: Entry | None, draft: Draft, now: int) -> Entry:
     return replace(
         existing,
         robot=existing.robot or draft.robot,
-        fleet=existing.fleet or draft.fleet,
         scope=Scope.FLEET if draft.scope is Scope.FLEET else existing.scope,
         taught_count=existing.taught_count + 1,
         updated=max(now, existing.updated),
@@ -56,7 +65,9 @@ def taught(existing: Entry | None, draft: Draft, now: int) -> Entry:
 
 
 def owned(existing: Entry | None, entry_id: str, trainer: str) -> Entry:
-    """The entry if ``trainer`` taught it; only they may share, revoke or delete it."""
+    """The entry if ``trainer`` taught it; only they may share, revoke or delete it. By name:
+    those requests name no fleet, and the servicer lets a trainer act only on an entry of their
+    own fleet (a service may act for anyone)."""
     if existing is None:
         raise NotFound(f"no entry {quote(entry_id)}")
     if existing.trainer != trainer:
@@ -83,7 +94,7 @@ def confirmed(
     """
     if existing is None:
         raise NotFound(f"no entry {quote(entry_id)}")
-    if existing.trainer == trainer:
+    if owns(existing, trainer, fleet):
         raise FailedPrecondition(
             f"entry {entry_id} is {trainer}'s own: another trainer of the fleet confirms it"
         )
@@ -106,14 +117,31 @@ def confirmed(
     )
 
 
+def _owns(existing: Entry | None, draft: Draft) -> bool:
+    """Whether ``existing`` is an entry of the draft's trainer of its fleet."""
+    return existing is not None and owns(existing, draft.trainer, draft.fleet)
+
+
 class Store(abc.ABC):
     """Entries and their change feed. Thread-safe; several processes may share one backend."""
 
     def put(self, draft: Draft) -> tuple[Change, bool]:
-        """Store or count a teaching; True when the entry is new."""
-        before, change = self._write(
-            entry_id(draft), lambda old: (ChangeKind.PUT, taught(old, draft, now_us()))
-        )
+        """Store or count a teaching; True when the entry is new.
+
+        An entry of the same trainer of the same fleet under the teaching's ``legacy_id`` (put
+        before the fleet was part of the id) is counted there; one of the same name in another
+        fleet is someone else's, and the teaching gets an entry of its own.
+        """
+
+        def count(old: Entry | None) -> tuple[ChangeKind, Entry]:
+            return ChangeKind.PUT, taught(old, draft, now_us())
+
+        old_id = legacy_id(draft)
+        if _owns(self.get(old_id), draft):  # counted there, unless deleted meanwhile
+            _, change = self._write(old_id, lambda old: count(old) if _owns(old, draft) else None)
+            if change is not None:
+                return change, False
+        before, change = self._write(entry_id(draft), count)
         assert change is not None  # a put always writes
         return change, before is None
 
@@ -179,8 +207,8 @@ class Store(abc.ABC):
 
     @abc.abstractmethod
     def _visible(self, trainer: str, fleet: str, after: str, limit: int) -> list[Entry]:
-        """Up to ``limit`` entries with id > ``after``, by id: the trainer's own and those
-        shared with ``fleet``."""
+        """Up to ``limit`` entries with id > ``after``, by id: those of ``trainer`` of ``fleet``
+        and those shared with ``fleet``."""
 
     @abc.abstractmethod
     def get(self, entry_id: str) -> Entry | None: ...
