@@ -12,6 +12,7 @@ import time
 import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -20,16 +21,18 @@ import redis
 from knowledge.entries import (
     ChangeKind,
     Draft,
+    Entry,
     Scope,
     draft,
     entry_id,
+    legacy_id,
     query,
     revision_order,
 )
 from knowledge.redis_store import RedisStore
 from knowledge.replica import Replica
-from knowledge.sqlite_store import SqliteStore
-from knowledge.store import Store
+from knowledge.sqlite_store import _UPSERT, SqliteStore
+from knowledge.store import Store, taught
 from ling.errors import FailedPrecondition, NotFound, PermissionDenied
 from ling.settings import RedisTarget
 from ling.waiting import wait_until
@@ -254,8 +257,86 @@ def test_list_pages_through_own_and_fleet_entries_only(open_store: OpenStore) ->
     assert [len(p) for p in pages] == [3, 3, 3, 1]
     ids = [e.id for page in pages for e in page]
     assert ids == sorted(visible)
-    assert [e.trainer for e in store.list_entries("alice", "", 100, "")[0]] == ["alice"] * 5
+    assert store.list_entries("alice", "", 100, "")[0] == []  # alice of no fleet: another
     assert len(store.list_entries("erin", "home", 0, "")[0]) == 5  # bob's shared ones
+
+
+def test_the_same_name_in_another_fleet_is_another_trainer(open_store: OpenStore) -> None:
+    store = open_store()
+    home, created = store.put(teaching())
+    assert created
+    lab, created = store.put(teaching(fleet="lab", scope=Scope.FLEET))
+    assert created and lab.entry.id != home.entry.id  # her own entry, shared in lab
+    assert store.get(home.entry.id) == home.entry  # alice of home's: still private, taught once
+    assert (lab.entry.fleet, lab.entry.scope, lab.entry.taught_count) == ("lab", Scope.FLEET, 1)
+    assert [e.id for e in store.list_entries("alice", "lab", 0, "")[0]] == [lab.entry.id]
+    assert [e.id for e in store.list_entries("alice", "home", 0, "")[0]] == [home.entry.id]
+    with pytest.raises(FailedPrecondition, match="private"):  # not "her own"
+        store.confirm(home.entry.id, "alice", "lab")
+    # a private entry of an insecure fleet (no fleet) is a third alice's
+    bare, created = store.put(teaching(fleet=""))
+    assert created and bare.entry.id not in (home.entry.id, lab.entry.id)
+    again, created = store.put(teaching(fleet=""))
+    assert not created and (again.entry.id, again.entry.taught_count) == (bare.entry.id, 2)
+    assert [e.id for e in store.list_entries("alice", "", 0, "")[0]] == [bare.entry.id]
+    if isinstance(store, RedisStore):  # by owner, not by name
+        with redis.Redis.from_url(REDIS_URL, decode_responses=True) as client:
+            keys = set(client.scan_iter(match=f"{{{store._prefix}}}:*"))
+        owners = {k.split(":owner:", 1)[1] for k in keys if ":owner:" in k}
+        assert owners == {'["home","alice"]', '["lab","alice"]', '["","alice"]'}
+
+
+def legacy(command: str, fleet: str, scope: Scope = Scope.PRIVATE) -> Entry:
+    """An entry as a store wrote it before the fleet was part of the id."""
+    teaching_ = teaching(command, fleet=fleet, scope=scope)
+    return replace(taught(None, teaching_, 5), id=legacy_id(teaching_))
+
+
+@pytest.mark.parametrize("backend", ["sqlite", "redis"])
+def test_a_store_written_before_owners_keeps_its_ids_and_counts_on_them(
+    backend: str, tmp_path: Path
+) -> None:
+    """alice of home and alice of lab taught before; the old Redis layout indexed them both
+    under trainer:alice. Their entries keep their ids, and a re-teaching counts on its own."""
+    old = [legacy("go to the kitchen", "home"), legacy("rest", "lab"), legacy("wave", "")]
+    with redis_prefix() as prefix:
+        store: Store
+        if backend == "sqlite":
+            store = SqliteStore(tmp_path / "knowledge.db")
+            with sqlite3.connect(tmp_path / "knowledge.db") as db:
+                db.executemany(_UPSERT, [e.fields() for e in old])
+            db.close()
+        else:
+            with redis.Redis.from_url(REDIS_URL, decode_responses=True) as client:
+                for entry in old:
+                    client.hset(f"{{{prefix}}}:entry:{entry.id}", mapping=entry.fields())
+                    client.zadd(f"{{{prefix}}}:ids", {entry.id: 0})
+                    client.zadd(f"{{{prefix}}}:trainer:alice", {entry.id: 0})
+                store = RedisStore(RedisTarget(REDIS_URL), prefix)
+                assert client.get(f"{{{prefix}}}:schema") == "2"
+                assert not client.exists(f"{{{prefix}}}:trainer:alice")
+        try:
+            assert [store.get(e.id) for e in old] == old
+            assert [e.id for e in store.list_entries("alice", "home", 0, "")[0]] == [old[0].id]
+            assert [e.id for e in store.list_entries("alice", "lab", 0, "")[0]] == [old[1].id]
+            assert [e.id for e in store.list_entries("alice", "", 0, "")[0]] == [old[2].id]
+            for entry in old:  # the same pair, trainer and fleet: counted, not duplicated
+                again, created = store.put(teaching(entry.command, fleet=entry.fleet))
+                assert not created and (again.entry.id, again.entry.taught_count) == (entry.id, 2)
+            # alice of lab teaching alice of home's pair: her own entry, home's unchanged
+            hers, created = store.put(teaching("go to the kitchen", fleet="lab", scope=Scope.FLEET))
+            assert created and hers.entry.id == entry_id(teaching("go to the kitchen", fleet="lab"))
+            kept = store.get(old[0].id)
+            assert kept is not None and (kept.scope, kept.taught_count) == (Scope.PRIVATE, 2)
+            # once deleted, a legacy entry is taught anew under the new id
+            store.delete(old[2].id, "alice")
+            anew, created = store.put(teaching("wave", fleet=""))
+            assert created and anew.entry.id == entry_id(teaching("wave", fleet=""))
+            assert [e.id for e in store.list_entries("alice", "", 0, "")[0]] == [anew.entry.id]
+        finally:
+            store.close()
+        if backend == "redis":  # opening again finds it migrated and changes nothing
+            RedisStore(RedisTarget(REDIS_URL), prefix).close()
 
 
 def test_the_change_feed_is_in_order_with_increasing_revisions(open_store: OpenStore) -> None:
@@ -317,11 +398,10 @@ def test_a_replica_reads_its_writes_and_counts_uses(open_store: OpenStore) -> No
         theirs = replica.subscribe("lab")
         entry, created = replica.put(teaching())
         assert created
-        matches = replica.lookup(query("go to the kitchen", "alice", "", "", 3))
+        matches = replica.lookup(query("go to the kitchen", "alice", "home", "", 3))
         assert [(m.entry.id, m.entry.used_count) for m in matches] == [(entry.id, 1)]
-        assert (
-            replica.lookup(query("go to the kitchen", "alice", "", "", 3))[0].entry.used_count == 2
-        )
+        again = replica.lookup(query("go to the kitchen", "alice", "home", "", 3))
+        assert again[0].entry.used_count == 2
         assert replica.store.get(entry.id).used_count == 2  # type: ignore[union-attr]
         replica.end_watches()
         assert [c.entry.id for c in mine] == [entry.id]  # ends once the watches end
