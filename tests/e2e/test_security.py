@@ -217,3 +217,37 @@ def test_a_robot_of_another_fleet_is_not_taught_here(fleet: Fleet) -> None:
     error = caught.value
     assert isinstance(error, grpc.Call)
     assert error.code() == grpc.StatusCode.PERMISSION_DENIED and "fleet lab" in str(error.details())
+
+
+def test_alice_of_another_fleet_is_someone_else(fleet: Fleet) -> None:
+    """Trainers are (fleet, name): alice of lab must not see, count or change alice of home's
+    private entry, and the same pair taught by her is an entry of her own."""
+    plan = fleet.plan
+    token = tokens.issue_token(plan.pki_dir / tokens.PRIVATE_KEY, "alice", "lab")
+    settings = ChannelSettings.secured(plan.credentials(), token)
+    home = fleet.knowledge("alice")
+    with KnowledgeClient(plan.address("knowledge"), settings) as lab:
+        private = home.put(entry("open the oven door")).entry
+        assert (private.trainer, private.fleet) == ("alice", "home")
+        unseen = grpc.StatusCode.NOT_FOUND
+        assert code(partial(lab.get, private.id)) == unseen
+        for change in (lab.share, lab.revoke, lab.delete):
+            assert code(partial(change, private.id)) == unseen
+        assert code(partial(lab.confirm, private.id)) != grpc.StatusCode.OK
+        asked = knowledge_pb2.LookupRequest(command="open the oven door", k=5)
+        assert private.id not in [m.entry.id for m in lab.lookup(asked).matches]
+        assert private.id not in [e.id for e in lab.entries()]
+        theirs = entry("open the oven door")
+        theirs.scope = knowledge_pb2.SCOPE_FLEET
+        put = lab.put(theirs)
+        hers = put.entry
+        assert put.created and hers.id != private.id
+        assert (hers.trainer, hers.fleet, hers.taught_count) == ("alice", "lab", 1)
+        assert home.get(private.id) == private  # not counted, not shared, not confirmed
+        mine = [(m.entry.id, m.trusted) for m in lab.lookup(asked).matches]
+        assert mine == [(hers.id, True)]  # her own, so trusted
+        assert [(m.entry.id, m.trusted) for m in home.lookup(asked).matches] == [(private.id, True)]
+        assert hers.id not in [e.id for e in home.entries()]
+        assert code(partial(home.delete, hers.id)) == unseen
+        assert lab.delete(hers.id).id == hers.id
+    assert home.delete(private.id).id == private.id
