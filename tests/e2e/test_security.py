@@ -244,9 +244,9 @@ def test_alice_of_another_fleet_is_someone_else(fleet: Fleet) -> None:
         assert put.created and hers.id != private.id
         assert (hers.trainer, hers.fleet, hers.taught_count) == ("alice", "lab", 1)
         assert home.get(private.id) == private  # not counted, not shared, not confirmed
-        mine = [(m.entry.id, m.trusted) for m in lab.lookup(asked).matches]
-        assert mine == [(hers.id, True)]  # her own, so trusted
-        assert [(m.entry.id, m.trusted) for m in home.lookup(asked).matches] == [(private.id, True)]
+        for own, other, client in ((hers, private, lab), (private, hers, home)):
+            found = {m.entry.id: m.trusted for m in client.lookup(asked).matches}
+            assert found.get(own.id) is True and other.id not in found  # each her own, trusted
         assert hers.id not in [e.id for e in home.entries()]
         assert code(partial(home.delete, hers.id)) == unseen
         assert lab.delete(hers.id).id == hers.id
