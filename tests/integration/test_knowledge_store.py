@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 import redis
 
+from knowledge import redis_store
 from knowledge.entries import (
     ChangeKind,
     Draft,
@@ -294,10 +295,12 @@ def legacy(command: str, fleet: str, scope: Scope = Scope.PRIVATE) -> Entry:
 
 @pytest.mark.parametrize("backend", ["sqlite", "redis"])
 def test_a_store_written_before_owners_keeps_its_ids_and_counts_on_them(
-    backend: str, tmp_path: Path
+    backend: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """alice of home and alice of lab taught before; the old Redis layout indexed them both
-    under trainer:alice. Their entries keep their ids, and a re-teaching counts on its own."""
+    under trainer:alice. Their entries keep their ids, and a re-teaching counts on its own.
+    (Redis migrates two ids a batch here, so that it takes several.)"""
+    monkeypatch.setattr(redis_store, "_BATCH", 2)
     old = [legacy("go to the kitchen", "home"), legacy("rest", "lab"), legacy("wave", "")]
     with redis_prefix() as prefix:
         store: Store

@@ -109,12 +109,11 @@ class KnowledgeIndex:
     def lookup(self, query: Query) -> list[Match]:
         with self._lock:
             self._refresh()
-            own = (self._trainer.values == self._trainers.find(query.trainer)) & (
-                self._fleet.values == self._fleets.find(query.fleet)
-            )
+            in_fleet = self._fleet.values == self._fleets.find(query.fleet)
+            own = in_fleet & (self._trainer.values == self._trainers.find(query.trainer))
             seen = own.copy()
             if query.fleet:
-                seen |= self._shared.values & (self._fleet.values == self._fleets.find(query.fleet))
+                seen |= self._shared.values & in_fleet
             if query.environment:
                 seen &= self._environment.values == self._environments.find(query.environment)
             rows = np.flatnonzero(seen & self._alive.values)

@@ -41,9 +41,9 @@ def now_us() -> int:
 def taught(existing: Entry | None, draft: Draft, now: int) -> Entry:
     """The entry after a put: new, or counted once more.
 
-    ``created`` and the first robot stay (the trainer and fleet are the entry's owner: the
-    same); a put shared with the fleet is the trainer's consent and shares the entry, a private
-    put never revokes (that takes ``Revoke``).
+    ``created`` and the first robot stay (the trainer and fleet, who own it, are the same); a
+    put shared with the fleet is the trainer's consent and shares the entry, a private put never
+    revokes (that takes ``Revoke``).
     """
     if existing is None:
         teaching = {f.name: getattr(draft, f.name) for f in fields(Draft)}
@@ -67,7 +67,7 @@ def taught(existing: Entry | None, draft: Draft, now: int) -> Entry:
 def owned(existing: Entry | None, entry_id: str, trainer: str) -> Entry:
     """The entry if ``trainer`` taught it; only they may share, revoke or delete it. By name:
     those requests name no fleet, and the servicer lets a trainer act only on an entry of their
-    own fleet (a service may act for anyone)."""
+    own fleet (the learner acts for any trainer it names)."""
     if existing is None:
         raise NotFound(f"no entry {quote(entry_id)}")
     if existing.trainer != trainer:
