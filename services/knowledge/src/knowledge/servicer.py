@@ -66,7 +66,7 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
         self, request: knowledge_pb2.GetRequest, context: grpc.ServicerContext
     ) -> knowledge_pb2.GetResponse:
         entry = self._visible(check_id(request.id))
-        vouched = trusted(entry, "", self.confirmations)  # by others, whoever asks
+        vouched = trusted(entry, "", "", self.confirmations)  # by others, whoever asks
         return knowledge_pb2.GetResponse(entry=entry_to_proto(entry), trusted=vouched)
 
     def _visible(self, entry_id: str) -> Entry:
@@ -83,7 +83,7 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
         asked = query(request.command, trainer, fleet, request.environment, request.k)
         return knowledge_pb2.LookupResponse(
             matches=[
-                match_to_proto(m, trusted(m.entry, asked.trainer, self.confirmations))
+                match_to_proto(m, trusted(m.entry, asked.trainer, asked.fleet, self.confirmations))
                 for m in self.replica.lookup(asked)
             ]
         )
