@@ -26,10 +26,10 @@ def endpoint() -> str:
 
 @pytest.fixture
 def server_session(endpoint: str) -> Iterator[zenoh.Session]:
-    """A router listening on ``endpoint`` with the test operator's certificate, without access
+    """A router listening on ``endpoint`` with the router's certificate, without access
     control: services started with ``endpoint`` connect to it with their own certificates, and
     it routes between them and ``client_session``."""
-    with open_session(BusConfig(mode="router", listen=(endpoint,)), operator()) as session:
+    with open_session(BusConfig(mode="router", listen=(endpoint,)), router()) as session:
         yield session
 
 
@@ -95,6 +95,11 @@ def wait_serving(
 
     if poll(serving, deadline_s) is None:
         pytest.fail(f"not serving within {deadline_s} s ({problem}):\n{log.read_text()}")
+
+
+def router() -> pki.Credentials:
+    """The test router's credentials: it serves, so it shows a certificate that may."""
+    return pki.credentials(Path(os.environ["LING_PKI_DIR"]), pki.ROUTER)
 
 
 def operator() -> pki.Credentials:

@@ -24,7 +24,7 @@ from ling_client import ChannelSettings, KnowledgeClient, field_violations
 from ling_tools import cli, demo
 from ling_tools.launcher import free_port
 
-from .conftest import operator, start_service, stop_service, wait_serving
+from .conftest import router, start_service, stop_service, wait_serving
 from .test_knowledge_store import REDIS_URL, redis_prefix
 
 pytestmark = pytest.mark.slow
@@ -56,7 +56,7 @@ def service(
     published: queue.Queue[bytes] = queue.Queue()
     with (
         redis_prefix() as prefix,
-        open_session(BusConfig(listen=(endpoint,)), operator()) as session,
+        open_session(BusConfig(mode="router", listen=(endpoint,)), router()) as session,
     ):
         subscriber = session.declare_subscriber(
             CHANGES, lambda sample: published.put(sample.payload.to_bytes())

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 from cryptography import x509
 from cryptography.hazmat.primitives.serialization import Encoding
+from cryptography.x509.oid import ExtendedKeyUsageOID
 
 from ling.errors import PermissionDenied, Unauthenticated
 from ling.security import pki, principal, tokens
@@ -109,3 +110,21 @@ def test_what_a_trainer_sees() -> None:
     assert not sees(ALICE, "bob", "lab", shared=True)
     assert sees(ROOT, "bob", "home", shared=False)
     assert sees(LEARNER, "bob", "lab", shared=False) and sees(None, "bob", "lab", False)
+
+
+def test_a_machine_certificate_is_a_client_alone_and_rotation_keeps_hosts(tmp_path: Path) -> None:
+    pki.ensure(tmp_path, ["operator", "robot-adapter/kuri-1", "knowledge"])
+
+    def load(name: str) -> x509.Certificate:
+        return x509.load_pem_x509_certificate((tmp_path / f"{name}.crt").read_bytes())
+
+    def usages(name: str) -> list[x509.ObjectIdentifier]:
+        return list(load(name).extensions.get_extension_for_class(x509.ExtendedKeyUsage).value)
+
+    for machine in ("operator", "robot-adapter/kuri-1"):
+        assert usages(machine) == [ExtendedKeyUsageOID.CLIENT_AUTH]
+        assert pki.hosts_of(load(machine)) == []
+    assert ExtendedKeyUsageOID.SERVER_AUTH in usages("knowledge")
+    pki.issue(tmp_path, "router", ("zenohd", *pki.LOOPBACK))
+    pki.rotate(tmp_path)
+    assert pki.hosts_of(load("router")) == ["zenohd", "localhost", "127.0.0.1", "::1"]

@@ -64,7 +64,7 @@ def run_certs(args: argparse.Namespace, directory: Path) -> int:
         found = pki.issue(directory, args.name, (*pki.LOOPBACK, *args.host), args.days)
         print(f"issued {found.cert} and {found.key}")
     elif args.action == "rotate":
-        names = pki.rotate(directory, new_ca=args.ca)
+        names = pki.rotate(directory, new_ca=args.ca)  # each for the hosts it served on
         print(f"reissued {len(names)} certificates{' and the CA' if args.ca else ''}")
     else:
         for name in pki.leaves(directory):

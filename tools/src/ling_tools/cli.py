@@ -82,8 +82,10 @@ class OperatorSettings(SecureSettings):
     learner_address: Address = Field(default=addresses.LEARNER, description="the learner")
     knowledge_address: Address = Field(default=addresses.KNOWLEDGE, description="knowledge")
     translator_address: Address = Field(default=addresses.TRANSLATOR, description="the translator")
-    token: str | None = Field(
-        default=None, description="the trainer's token (ling token issue); the trainer it names"
+    token: str | None = Field(  # repr=False: a secret, never in a repr or a traceback
+        default=None,
+        repr=False,
+        description="the trainer's token (ling token issue); the trainer it names",
     )
     token_file: Path | None = Field(default=None, description="a file holding the token")
     trainer: str | None = Field(

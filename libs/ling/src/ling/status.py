@@ -116,7 +116,7 @@ def _unary(behavior: Unary, method: str, authenticate: Authenticate | None) -> U
         except Exception:
             _internal(method, context)
         finally:
-            bind(None)  # the worker thread serves other callers next
+            bind(None)  # nothing after the call runs as its caller
 
     return handle
 
@@ -131,9 +131,45 @@ def _streaming(behavior: Streaming, method: str, authenticate: Authenticate | No
         except Exception:
             _internal(method, context)
         finally:
-            bind(None)  # the worker thread serves other callers next
+            bind(None)  # nothing after the call runs as its caller
 
     return handle
+
+
+def _streamed_requests(
+    handler: grpc.RpcMethodHandler,  # type: ignore[type-arg]
+    method: str,
+    authenticate: Authenticate,
+) -> grpc.RpcMethodHandler:  # type: ignore[type-arg]
+    """A client-streaming handler (none of ours; reflection's) that runs only for a caller
+    ``authenticate`` names, so that no method is open by omission."""
+
+    def check(context: grpc.ServicerContext) -> None:
+        try:
+            authenticate(method, context)
+        except DomainError as exc:
+            context.abort_with_status(status_of(exc))
+
+    if handler.stream_stream is not None:
+        behavior = handler.stream_stream
+
+        def both(requests: Iterator[Any], context: grpc.ServicerContext) -> Iterator[Any]:
+            check(context)
+            yield from behavior(requests, context)
+
+        return grpc.stream_stream_rpc_method_handler(
+            both, handler.request_deserializer, handler.response_serializer
+        )
+    unary_reply = handler.stream_unary
+    assert unary_reply is not None  # a handler has one behaviour; the other three are None
+
+    def one(requests: Iterator[Any], context: grpc.ServicerContext) -> Any:
+        check(context)
+        return unary_reply(requests, context)
+
+    return grpc.stream_unary_rpc_method_handler(
+        one, handler.request_deserializer, handler.response_serializer
+    )
 
 
 class ErrorInterceptor(grpc.ServerInterceptor):  # type: ignore[type-arg]
@@ -167,4 +203,6 @@ class ErrorInterceptor(grpc.ServerInterceptor):  # type: ignore[type-arg]
                 request_deserializer=handler.request_deserializer,
                 response_serializer=handler.response_serializer,
             )
-        return handler  # client streaming: no service of ours has one
+        if self.authenticate is not None:  # client streaming (reflection): authenticate it too
+            return _streamed_requests(handler, method, self.authenticate)
+        return handler

@@ -34,7 +34,7 @@ from ling.limits import (
     check_text,
     check_texts,
 )
-from ling.security.principal import authorize, on_behalf
+from ling.security.principal import authorize, current, on_behalf
 
 _STATUS = {
     Status.RUNNING: learner_pb2.SESSION_STATUS_RUNNING,
@@ -58,11 +58,12 @@ def task_of(request: learner_pb2.StartTaskRequest, fleet: str, step_seconds: flo
     ``step_seconds`` is the server's pause, taken when the request sets no step_pause.
     """
     check_id(request.robot_id, "robot_id")
-    trainer, theirs = on_behalf(request.trainer, fleet, f"teach robot {request.robot_id}")
-    if theirs != fleet:
+    caller = current()
+    if caller is not None and not caller.is_service and caller.fleet != fleet:
         raise PermissionDenied(
-            f"robot {request.robot_id} is taught by the learner of fleet {fleet}, not {theirs}"
+            f"this learner teaches the robots of fleet {fleet}, not of {caller.fleet}"
         )
+    trainer, _ = on_behalf(request.trainer, fleet, f"teach robot {request.robot_id}")
     if request.HasField("step_pause"):
         pause = request.step_pause.ToTimedelta().total_seconds()
         step_seconds = check_range("step_pause", pause, 0.0, MAX_STEP_SECONDS)

@@ -38,6 +38,12 @@ def robot_identity(robot_id: str) -> str:
     return f"{ROBOT}/{robot_id}"
 
 
+def serves(name: str) -> bool:
+    """Whether ``name`` serves (a service's gRPC, the router): robots and operators' machines
+    only connect, so their certificates are good as clients alone and cannot pose as a server."""
+    return not (name == OPERATOR or name.startswith((f"{OPERATOR}/", f"{ROBOT}/")))
+
+
 #: Where a development fleet keeps its CA, certificates and token key (relative to the cwd).
 DEFAULT_DIR = Path("var/pki")
 #: The hosts a development certificate is valid for: the fleet runs on loopback.
@@ -72,10 +78,11 @@ def common_name(certificate: x509.Certificate) -> str:
     return str(names[0].value) if names else ""
 
 
-def _write(path: Path, data: bytes, private: bool) -> None:
+def write_file(path: Path, data: bytes, private: bool) -> None:
     """Write atomically; a private key is never readable by others, not even for a moment."""
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(path.name + ".partial")
+    partial.unlink(missing_ok=True)  # a leftover keeps its mode: make the file anew
     fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600 if private else 0o644)
     with os.fdopen(fd, "wb") as out:
         out.write(data)
@@ -159,15 +166,21 @@ class Authority:
         return cls(certificate, key)
 
     def save(self, directory: Path) -> None:
-        _write(directory / "ca.key", _key_pem(self.key), private=True)
-        _write(
+        write_file(directory / "ca.key", _key_pem(self.key), private=True)
+        write_file(
             directory / "ca.crt", self.certificate.public_bytes(serialization.Encoding.PEM), False
         )
 
     def issue(
         self, name: str, hosts: Sequence[str] = LOOPBACK, days: int = LEAF_DAYS
     ) -> tuple[bytes, bytes]:
-        """A certificate for ``name``, good as server and as client: (certificate, key) PEM."""
+        """A certificate for ``name``: (certificate, key) PEM. One that ``serves`` is good as
+        server (for ``hosts``) and as client; any other as client alone."""
+        usages = [ExtendedKeyUsageOID.CLIENT_AUTH]
+        if serves(name):
+            usages.insert(0, ExtendedKeyUsageOID.SERVER_AUTH)
+        else:
+            hosts = ()
         key = ec.generate_private_key(ec.SECP256R1())
         now = datetime.datetime.now(datetime.UTC)
         certificate = (
@@ -180,12 +193,7 @@ class Authority:
             .not_valid_after(now + datetime.timedelta(days=days))
             .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
             .add_extension(_san(name, hosts), critical=False)
-            .add_extension(
-                x509.ExtendedKeyUsage(
-                    [ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH]
-                ),
-                critical=False,
-            )
+            .add_extension(x509.ExtendedKeyUsage(usages), critical=False)
             .add_extension(
                 x509.AuthorityKeyIdentifier.from_issuer_public_key(self.key.public_key()),
                 critical=False,
@@ -210,8 +218,8 @@ def issue(
     authority = Authority.load(directory)
     cert, key = authority.issue(name, hosts, days)
     found = credentials(directory, name)
-    _write(found.key, key, private=True)
-    _write(found.cert, cert, private=False)
+    write_file(found.key, key, private=True)
+    write_file(found.cert, cert, private=False)
     return found
 
 
@@ -251,12 +259,27 @@ def leaves(directory: Path) -> list[str]:
     return found
 
 
-def rotate(directory: Path, new_ca: bool = False, hosts: Sequence[str] = LOOPBACK) -> list[str]:
-    """Issue every certificate in ``directory`` anew (with a new CA when ``new_ca``: every
-    process then needs its new files before it reconnects); the names issued."""
+def hosts_of(certificate: x509.Certificate) -> list[str]:
+    """The hosts a certificate serves on: its subject alternative names but its own name's."""
+    own = common_name(certificate).replace("/", ".")
+    names = certificate.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    found = [str(ip) for ip in names.get_values_for_type(x509.IPAddress)]
+    return [n for n in names.get_values_for_type(x509.DNSName) if n != own] + found
+
+
+def rotate(directory: Path, new_ca: bool = False) -> list[str]:
+    """Issue every certificate in ``directory`` anew, for the hosts it served on (with a new CA
+    when ``new_ca``: every process then needs its new files before it reconnects); the names
+    issued."""
     names = leaves(directory)
+    served = {
+        name: hosts_of(
+            x509.load_pem_x509_certificate(credentials(directory, name).cert.read_bytes())
+        )
+        for name in names
+    }
     if new_ca:
         Authority.create().save(directory)
     for name in names:
-        issue(directory, name, hosts)
+        issue(directory, name, served[name])
     return names

@@ -8,15 +8,15 @@ fleet and the role, and expires; nothing in a request can change what it says.
 from __future__ import annotations
 
 import datetime
-import os
 from pathlib import Path
 
 import jwt
 from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
 
-from ling.errors import Unauthenticated
+from ling.errors import InvalidArgument, Unauthenticated
 from ling.limits import check_id, check_name
+from ling.security.pki import write_file
 from ling.security.principal import Kind, Principal
 
 ISSUER = "ling"
@@ -40,17 +40,14 @@ def ensure_signing_key(directory: Path) -> Path:
             serialization.PrivateFormat.PKCS8,
             serialization.NoEncryption(),
         )
-        fd = os.open(private, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-        with os.fdopen(fd, "wb") as out:
-            out.write(pem)
+        write_file(private, pem, private=True)
         public.unlink(missing_ok=True)
     if not public.exists():
         key = _private_key(private)
-        public.write_bytes(
-            key.public_key().public_bytes(
-                serialization.Encoding.PEM, serialization.PublicFormat.SubjectPublicKeyInfo
-            )
+        pem = key.public_key().public_bytes(
+            serialization.Encoding.PEM, serialization.PublicFormat.SubjectPublicKeyInfo
         )
+        write_file(public, pem, private=False)
     return public
 
 
@@ -110,8 +107,12 @@ class TokenVerifier:
             raise Unauthenticated("the token has expired: ask for a new one") from None
         except jwt.InvalidTokenError as exc:
             raise Unauthenticated(f"the token is not valid: {exc}") from None
-        role = claims.get("role", "trainer")
-        fleet = claims.get("fleet")
-        if role not in ROLES or not isinstance(fleet, str) or not fleet:
-            raise Unauthenticated("the token names no fleet or an unknown role")
-        return Principal(Kind.TRAINER, str(claims["sub"]), fleet, admin=role == "admin")
+        role, fleet, trainer = claims.get("role", "trainer"), claims.get("fleet"), claims["sub"]
+        if role not in ROLES or not isinstance(fleet, str) or not isinstance(trainer, str):
+            raise Unauthenticated("the token names no fleet or trainer, or an unknown role")
+        try:
+            check_name("trainer", trainer, required=True)
+            check_id(fleet, "fleet")
+        except InvalidArgument as exc:
+            raise Unauthenticated(f"the token's {exc}") from None
+        return Principal(Kind.TRAINER, trainer, fleet, admin=role == "admin")
