@@ -9,7 +9,8 @@ again and sends it. The reference is the same path without the learner: a state 
 process (joined as the learner) through the same router, and an action back. Both travel here
 -> router -> process -> router -> here, over mutual TLS and the router's access control, so the
 ratio is what the learner adds. Rows for the SQLite and the Redis store, and the bare round
-trip through a plain-TCP router without access control too (what TLS and the ACL cost).
+trip and the SQLite learner's step through a plain-TCP router without access control too, the
+learner insecure (what TLS and the ACL cost, side by side in one run).
 """
 
 from __future__ import annotations
@@ -181,7 +182,7 @@ def session_latencies(
         {
             "LING_ZENOH_MODE": "client",
             "LING_ZENOH_CONNECT": plan.zenoh,
-            "LING_PKI_DIR": str(plan.pki_dir),
+            **({"LING_INSECURE": "true"} if plan.insecure else {"LING_PKI_DIR": str(plan.pki_dir)}),
             "LING_GRPC_ADDRESS": address,
             "LING_LEARNER_TOP_P": "0",
             "LING_LEARNER_TOP_K": "0",
@@ -198,7 +199,10 @@ def session_latencies(
         with LearnerClient(address, plan.channel("bench")) as client:
             client.start_task(
                 learner_pb2.StartTaskRequest(
-                    robot_id=ROBOT, command="go to the window", training_mode=True
+                    robot_id=ROBOT,
+                    command="go to the window",
+                    trainer="bench",  # the token's (or, insecure, the request says who)
+                    training_mode=True,
                 ),
                 timeout=60,
             )
@@ -225,8 +229,15 @@ def main() -> None:
     plan.prepare()
     prefix = f"bench:{uuid.uuid4().hex[:8]}"
     plain = FleetPlan(var=var, zenoh=f"tcp/127.0.0.1:{free_port()}", insecure=True)
-    with router(plain), join(plain, f"robot-adapter/{ROBOT}") as session:
+    with router(plain) as bus, join(plain, f"robot-adapter/{ROBOT}") as session:
         bare_plain = round_trips(session, plain, args.steps)
+        insecure = session_latencies(
+            session,
+            Launcher(var / "logs", bus),
+            plain,
+            {"LING_LEARNER_DB": str(var / "insecure.db")},
+            args.steps,
+        )
     with router(plan) as bus:
         launcher = Launcher(var / "logs", bus, plan.credentials())
         with join(plan, f"robot-adapter/{ROBOT}") as session:
@@ -253,7 +264,10 @@ def main() -> None:
     print("|---|---:|---:|---:|---:|")
     print(row("bare Zenoh round trip, plain TCP, no access control", bare_plain, reference))
     print(row("bare Zenoh round trip (echo process), mutual TLS + access control", bare, reference))
+    print(row("state -> next action, learner on SQLite, insecure (plaintext)", insecure, reference))
     print(row("state -> next action, learner on SQLite", sqlite, reference))
+    tls = statistics.median(sqlite) / statistics.median(insecure)
+    print(f"a step over mutual TLS and the access control vs plaintext, p50: {tls:.3f}x")
     print(row("state -> next action, learner on Redis", redis_rows, reference))
 
 
