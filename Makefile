@@ -8,6 +8,10 @@ GENERATED := libs/ling/src
 PROTOS := $(sort $(wildcard proto/ling/*/v1/*.proto))
 PROTO_STAMP := $(GENERATED)/ling/.generated
 API_DOC := docs/api.md
+# The containers' zenohd config (deploy/README.md): the Compose and Kubernetes roster, the
+# router's files where its container mounts them. tests/unit/test_deploy.py checks it is current.
+ROUTER_CONFIG := deploy/zenoh/router.json5
+ROUTER_ARGS := --robots kuri-1,kuri-2 --pki-dir /etc/zenoh/pki --listen tls/0.0.0.0:7447
 STAMP := $(VENV)/.installed
 LOCK := requirements.lock
 LOCKVENV := .venv-lock
@@ -81,10 +85,13 @@ lint: setup
 type: setup
 	$(BIN)/mypy
 
-# The generated parts of docs/: the API reference (from the protos' comments; `make lint` fails
-# when it is stale) and the settings tables (from the settings models; a test fails when one is).
+# The generated parts of docs/ and deploy/: the API reference (from the protos' comments; `make
+# lint` fails when it is stale), the settings tables (from the settings models) and the router's
+# config with its Kubernetes copy (from ling.security.acl; a test fails when one is stale).
 docs: proto
 	$(BIN)/python -m ling.settings.docs docs/*.md
+	$(BIN)/python -m ling.security.acl $(ROUTER_ARGS) > $(ROUTER_CONFIG)
+	cp $(ROUTER_CONFIG) deploy/k8s/base/router.json5
 
 test: setup
 	$(BIN)/pytest

@@ -6,11 +6,24 @@
 # their state in Redis. gRPC ports are published on the host's loopback only. The images are
 # built from deploy/docker/Dockerfile (build context: the repository root); their health checks
 # (python -m ling.healthcheck) come with the images. See deploy/README.md.
+#
+# Secure: the bus is mutual TLS through zenohd (its access control: zenoh/router.json5, made by
+# `make docs`), gRPC is mutual TLS. Each container mounts only its own files, read-only, from
+# var/pki beside this file: `ling certs init` and `ling certs issue router --host zenohd` make
+# them, and the services' keys must be readable by uid 10001 (deploy/README.md).
 name: ling
 
 x-bus: &bus
   LING_ZENOH_MODE: client
-  LING_ZENOH_CONNECT: tcp/zenohd:7447
+  LING_ZENOH_CONNECT: tls/zenohd:7447
+  LING_TLS_CA: /etc/ling/tls/ca.crt
+  LING_TLS_CERT: /etc/ling/tls/tls.crt
+  LING_TLS_KEY: /etc/ling/tls/tls.key
+
+# gRPC services check trainers' tokens with the fleet's public key.
+x-grpc: &grpc
+  <<: *bus
+  LING_TOKEN_PUBLIC_KEY: /etc/ling/token/token.pub
 
 x-ling: &ling
   restart: unless-stopped
@@ -34,15 +47,19 @@ x-robot: &robot
 services:
   zenohd:
     image: eclipse/zenoh:1.10.2
-    command: ["-c", "/etc/zenoh/router.json5"]
+    command: ["-c", "/etc/zenoh/config/router.json5"]
     restart: unless-stopped
     init: true
     volumes:
-      - ./zenoh/router.json5:/etc/zenoh/router.json5:ro
+      - ./zenoh/router.json5:/etc/zenoh/config/router.json5:ro
+      - ./var/pki/ca.crt:/etc/zenoh/pki/ca.crt:ro
+      - ./var/pki/router.crt:/etc/zenoh/pki/router.crt:ro
+      - ./var/pki/router.key:/etc/zenoh/pki/router.key:ro
     ports:
       - "127.0.0.1:7447:7447"
     healthcheck:
-      # The image is Alpine: busybox nc tells whether the router accepts connections.
+      # The image is Alpine: busybox nc tells whether the router accepts connections (TCP
+      # only: the TLS handshake needs a certificate, which the services' own checks show).
       test: ["CMD-SHELL", "nc -z 127.0.0.1 7447"]
       interval: 5s
       timeout: 3s
@@ -68,11 +85,15 @@ services:
       args:
         SERVICE: translator
     environment:
-      <<: *bus
+      <<: *grpc
       LING_KNOWLEDGE_ADDRESS: knowledge:50052
     volumes:
       # var/translator/model.pt: trained on the first start (minutes), kept across restarts.
       - translator-model:/srv/ling/var
+      - ./var/pki/ca.crt:/etc/ling/tls/ca.crt:ro
+      - ./var/pki/translator.crt:/etc/ling/tls/tls.crt:ro
+      - ./var/pki/translator.key:/etc/ling/tls/tls.key:ro
+      - ./var/pki/token.pub:/etc/ling/token/token.pub:ro
     ports:
       - "127.0.0.1:50051:50051"
 
@@ -84,8 +105,13 @@ services:
       args:
         SERVICE: knowledge
     environment:
-      <<: *bus
+      <<: *grpc
       LING_REDIS_URL: redis://redis:6379/0
+    volumes:
+      - ./var/pki/ca.crt:/etc/ling/tls/ca.crt:ro
+      - ./var/pki/knowledge.crt:/etc/ling/tls/tls.crt:ro
+      - ./var/pki/knowledge.key:/etc/ling/tls/tls.key:ro
+      - ./var/pki/token.pub:/etc/ling/token/token.pub:ro
     depends_on:
       <<: *on-router
       redis:
@@ -101,11 +127,16 @@ services:
       args:
         SERVICE: learner
     environment:
-      <<: *bus
+      <<: *grpc
       LING_REDIS_URL: redis://redis:6379/0
       LING_TRANSLATOR_ADDRESS: translator:50051
       LING_KNOWLEDGE_ADDRESS: knowledge:50052
       LING_FLEET: home
+    volumes:
+      - ./var/pki/ca.crt:/etc/ling/tls/ca.crt:ro
+      - ./var/pki/learner.crt:/etc/ling/tls/tls.crt:ro
+      - ./var/pki/learner.key:/etc/ling/tls/tls.key:ro
+      - ./var/pki/token.pub:/etc/ling/token/token.pub:ro
     depends_on:
       <<: *on-router
       redis:
@@ -123,6 +154,10 @@ services:
       <<: *bus
       LING_ROBOT_ID: kuri-1
       LING_ENVIRONMENT: living_room
+    volumes:
+      - ./var/pki/ca.crt:/etc/ling/tls/ca.crt:ro
+      - ./var/pki/robot-adapter/kuri-1.crt:/etc/ling/tls/tls.crt:ro
+      - ./var/pki/robot-adapter/kuri-1.key:/etc/ling/tls/tls.key:ro
 
   kuri-2:
     <<: *robot
@@ -130,6 +165,10 @@ services:
       <<: *bus
       LING_ROBOT_ID: kuri-2
       LING_ENVIRONMENT: living_room
+    volumes:
+      - ./var/pki/ca.crt:/etc/ling/tls/ca.crt:ro
+      - ./var/pki/robot-adapter/kuri-2.crt:/etc/ling/tls/tls.crt:ro
+      - ./var/pki/robot-adapter/kuri-2.key:/etc/ling/tls/tls.key:ro
 
 volumes:
   redis-data:

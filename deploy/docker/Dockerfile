@@ -52,7 +52,9 @@ USER 10001:10001
 
 # --- gRPC services: listen on every interface; the health check follows LING_GRPC_ADDRESS ----
 FROM runtime AS grpc
-# Shell form on purpose: the port is read from LING_GRPC_ADDRESS when the check runs. The start
+# Shell form on purpose: the port is read from LING_GRPC_ADDRESS when the check runs. The check
+# speaks mutual TLS with the service's own certificate: LING_PROBE_IDENTITY (set per service
+# below) names it, and LING_TLS_* (mounted by Compose or Kubernetes) are its files. The start
 # period covers a translator that trains its model first (minutes); it only forgives failures,
 # a service that answers SERVING earlier is healthy at once.
 # hadolint ignore=DL3025
@@ -60,25 +62,28 @@ HEALTHCHECK --interval=15s --timeout=10s --start-period=20m --retries=3 \
     CMD python -m ling.healthcheck grpc "127.0.0.1:${LING_GRPC_ADDRESS##*:}" --timeout 5
 
 FROM grpc AS translator
-ENV LING_GRPC_ADDRESS=0.0.0.0:50051
+ENV LING_GRPC_ADDRESS=0.0.0.0:50051 LING_PROBE_IDENTITY=translator
 EXPOSE 50051
 ENTRYPOINT ["python", "-m", "translator"]
 
 FROM grpc AS knowledge
-ENV LING_GRPC_ADDRESS=0.0.0.0:50052
+ENV LING_GRPC_ADDRESS=0.0.0.0:50052 LING_PROBE_IDENTITY=knowledge
 EXPOSE 50052
 ENTRYPOINT ["python", "-m", "knowledge"]
 
 FROM grpc AS learner
-ENV LING_GRPC_ADDRESS=0.0.0.0:50053
+ENV LING_GRPC_ADDRESS=0.0.0.0:50053 LING_PROBE_IDENTITY=learner
 EXPOSE 50053
 ENTRYPOINT ["python", "-m", "learner"]
 
 # --- the robot: Zenoh only; healthy while its liveliness token is on the bus ------------------
 FROM runtime AS robot-adapter
+# The check joins the bus as the robot itself (the router lets an identity look for its own
+# token only), with the robot's certificate: LING_PROBE_IDENTITY is robot-adapter/<id>.
 # hadolint ignore=DL3025
 HEALTHCHECK --interval=15s --timeout=15s --start-period=60s --retries=3 \
-    CMD python -m ling.healthcheck alive "robot-adapter/${LING_ROBOT_ID:-kuri-1}" --timeout 5
+    CMD LING_PROBE_IDENTITY="robot-adapter/${LING_ROBOT_ID:-kuri-1}" \
+        python -m ling.healthcheck alive "robot-adapter/${LING_ROBOT_ID:-kuri-1}" --timeout 5
 ENTRYPOINT ["python", "-m", "robot_adapter"]
 
 FROM ${SERVICE}

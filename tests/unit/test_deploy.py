@@ -5,13 +5,16 @@ sets for a service is one that service reads: a variable of its settings model
 (``ling.settings.variables``, the bus's ``LING_ZENOH_*`` included). Images: one stage per service
 in deploy/docker/Dockerfile, non-root, with a health check, listening where its
 LING_GRPC_ADDRESS says. Compose and Kubernetes: ports, probes and addresses agree with the
-images; file lists are complete.
+images; file lists are complete. Security: the router's config is ling.security.acl's output
+(``make docs``); every container joins the bus over TLS and serves and calls gRPC over mutual
+TLS with its own certificate, key and the fleet's CA (gRPC services: the token key too), mounted
+read-only and nothing else of the PKI; health checks show the container's own identity, and
+none is a plaintext native gRPC probe.
 """
 
 from __future__ import annotations
 
 import json
-import re
 import shlex
 import shutil
 import subprocess
@@ -25,6 +28,8 @@ import yaml  # type: ignore[import-untyped]
 
 from knowledge.config import KnowledgeSettings
 from learner.config import LearnerSettings
+from ling.healthcheck import ProbeSettings
+from ling.security import acl, pki
 from ling.settings import Settings, variables
 from robot_adapter.config import RobotAdapterSettings
 from translator.config import TranslatorSettings
@@ -35,6 +40,7 @@ DOCKERFILE = DEPLOY / "docker" / "Dockerfile"
 COMPOSE = DEPLOY / "compose.yaml"
 K8S = DEPLOY / "k8s" / "base"
 ROUTER = DEPLOY / "zenoh" / "router.json5"
+MAKEFILE = ROOT / "Makefile"
 
 PACKAGES = {
     "translator": "translator",
@@ -49,7 +55,13 @@ SETTINGS: dict[str, type[Settings]] = {
     "robot-adapter": RobotAdapterSettings,
 }
 GRPC = ("translator", "knowledge", "learner")
-BUS_CONNECT = "tcp/zenohd:7447"
+BUS_CONNECT = "tls/zenohd:7447"
+ROUTER_HOST = "zenohd"
+#: The settings that point a process at its own credentials.
+TLS = ("LING_TLS_CA", "LING_TLS_CERT", "LING_TLS_KEY")
+TOKEN = "LING_TOKEN_PUBLIC_KEY"
+#: The health check's setting that an image sets besides the service's own.
+PROBE = "LING_PROBE_IDENTITY"
 
 
 # --- what the services read -------------------------------------------------------------------
@@ -66,6 +78,16 @@ def documented(service: str) -> set[str]:
 
 def port_of(address: str) -> int:
     return int(address.rsplit(":", 1)[1])
+
+
+def identity(service: str, env: dict[str, Any]) -> str:
+    """The certificate name a container of ``service`` runs as."""
+    return pki.robot_identity(env["LING_ROBOT_ID"]) if service == "robot-adapter" else service
+
+
+def credential_files(service: str) -> set[str]:
+    """What a container of ``service`` reads of the PKI: TLS's three files, gRPC's token key."""
+    return {*TLS, TOKEN} if service in GRPC else set(TLS)
 
 
 # --- the Dockerfile ---------------------------------------------------------------------------
@@ -170,8 +192,10 @@ def test_image_runs_the_service_as_non_root_with_a_health_check(service: str) ->
     if service in GRPC:
         assert "ling.healthcheck grpc" in built.healthcheck
         assert "${LING_GRPC_ADDRESS##*:}" in built.healthcheck
+        assert built.env[PROBE] == service, "the check must show the service's own certificate"
     else:
         assert 'alive "robot-adapter/${LING_ROBOT_ID' in built.healthcheck
+        assert f'{PROBE}="robot-adapter/${{LING_ROBOT_ID' in built.healthcheck
 
 
 @pytest.mark.parametrize("service", PACKAGES)
@@ -190,7 +214,10 @@ def test_image_listens_where_it_says(service: str) -> None:
 @pytest.mark.parametrize("service", PACKAGES)
 def test_image_sets_documented_settings_only(service: str) -> None:
     names = {n for n in image(service).env if n.startswith("LING_")}
-    assert names <= documented(service), names - documented(service)
+    # The health check (ProbeSettings) runs in the image too: the identity it shows.
+    allowed = documented(service) | {PROBE}
+    assert PROBE in {v.name for v in variables(ProbeSettings)}
+    assert names <= allowed, names - allowed
 
 
 # --- Compose ----------------------------------------------------------------------------------
@@ -280,17 +307,90 @@ def test_compose_bus_and_robots() -> None:
     mount = next(v for v in zenohd["volumes"] if v.startswith("./zenoh/"))
     source, target = mount.split(":")[:2]
     assert (DEPLOY / source).resolve() == ROUTER and zenohd["command"] == ["-c", target]
+    assert ROUTER_HOST in services
     redis = services["redis"]["command"]
     assert "--appendonly" in redis and redis[redis.index("--appendonly") + 1] == "yes"
 
 
-def test_router_listens_where_services_connect() -> None:
-    text = ROUTER.read_text()
-    assert '"router"' in text and "tcp/0.0.0.0:7447" in text
-    assert re.search(r"multicast:\s*\{\s*enabled:\s*false", text)
+def router_args() -> list[str]:
+    """The arguments of ling.security.acl that `make docs` writes the router's config with."""
+    for line in MAKEFILE.read_text().splitlines():
+        name, _, value = line.partition(":=")
+        if name.strip() == "ROUTER_ARGS":
+            return shlex.split(value)
+    raise AssertionError("the Makefile sets no ROUTER_ARGS")
+
+
+def test_router_config_is_the_generators(capsys: pytest.CaptureFixture[str]) -> None:
+    assert acl.main(router_args()) == 0
+    assert ROUTER.read_text() == capsys.readouterr().out, f"{ROUTER} is stale: make docs"
     assert (K8S / "router.json5").read_bytes() == ROUTER.read_bytes(), (
-        "deploy/k8s/base/router.json5 must be a copy of deploy/zenoh/router.json5"
+        "deploy/k8s/base/router.json5 must be a copy of deploy/zenoh/router.json5: make docs"
     )
+
+
+def router_files() -> dict[str, str]:
+    """The router's CA, certificate and key as its config names them: file name -> path."""
+    tls = json.loads(ROUTER.read_text())["transport"]["link"]["tls"]
+    paths = {tls[k] for k in ("root_ca_certificate", "listen_certificate", "listen_private_key")}
+    return {Path(path).name: path for path in paths}
+
+
+def test_router_serves_tls_where_services_connect_for_the_roster() -> None:
+    config = json.loads(ROUTER.read_text())
+    assert config["mode"] == "router"
+    assert config["transport"]["link"]["protocols"] == ["tls"]
+    assert config["listen"]["endpoints"] == [f"tls/0.0.0.0:{port_of(BUS_CONNECT)}"]
+    assert config["scouting"]["multicast"]["enabled"] is False
+    assert set(router_files()) == {"ca.crt", "router.crt", "router.key"}
+    control = config["access_control"]
+    assert control["enabled"] is True and control["default_permission"] == "deny"
+    names = {s["id"] for s in control["subjects"]}
+    robots = [identity("robot-adapter", {"LING_ROBOT_ID": r}) for r in ("kuri-1", "kuri-2")]
+    assert {*GRPC, *robots} <= names
+
+
+def test_no_plain_tcp_bus_anywhere() -> None:
+    for path in [COMPOSE, ROUTER, DOCKERFILE, *K8S.iterdir()]:
+        assert "tcp/" not in path.read_text(), f"{path} names a plain-TCP Zenoh endpoint"
+
+
+COMPOSE_PKI = "./var/pki"
+
+
+def compose_mounts(spec: dict[str, Any]) -> dict[str, str]:
+    """Container path -> host path of a Compose service's bind mounts; each is read-only."""
+    mounts = {}
+    for volume in spec.get("volumes", []):
+        source, target, *mode = volume.split(":")
+        if source.startswith("."):
+            assert mode == ["ro"], f"{volume} must be mounted read-only"
+            mounts[target] = source
+    return mounts
+
+
+def test_compose_router_mounts_its_own_files_where_its_config_says() -> None:
+    mounts = compose_mounts(compose()["services"][ROUTER_HOST])
+    for name, path in router_files().items():
+        assert mounts.get(path) == f"{COMPOSE_PKI}/{name}", path
+    pki_sources = {s for s in mounts.values() if s.startswith(COMPOSE_PKI)}
+    assert len(pki_sources) == 3, "the router mounts more of the PKI than its own files"
+
+
+@pytest.mark.parametrize("service", PACKAGES)
+def test_compose_mounts_each_container_its_own_credentials_only(service: str) -> None:
+    for name, spec in compose_services_of(service).items():
+        env = compose_env(spec)
+        mounts = compose_mounts(spec)
+        own = pki.credentials(Path(COMPOSE_PKI), identity(service, env))
+        wanted = {"LING_TLS_CA": own.ca, "LING_TLS_CERT": own.cert, "LING_TLS_KEY": own.key}
+        if service in GRPC:
+            wanted[TOKEN] = Path(COMPOSE_PKI) / "token.pub"
+        assert set(wanted) == credential_files(service) <= set(env), name
+        for setting, source in wanted.items():
+            assert mounts.get(env[setting]) == f"./{source}", f"{name}: {setting}"
+        pki_sources = {s for s in mounts.values() if s.startswith(COMPOSE_PKI)}
+        assert pki_sources == {f"./{p}" for p in wanted.values()}, f"{name} mounts others' files"
 
 
 # --- Kubernetes -------------------------------------------------------------------------------
@@ -373,9 +473,10 @@ def test_k8s_grpc_ports_probes_and_services_agree() -> None:
         port = port_of(grpc_address(service, env))
         named = {p["name"]: p["containerPort"] for p in container["ports"]}
         assert list(named.values()) == [port], service
-        for probe in ("readinessProbe", "livenessProbe", "startupProbe"):
+        for probe in PROBES:
             if probe in container:
-                assert container[probe]["grpc"]["port"] == port, f"{service} {probe}"
+                command = probe_command(container, probe, service)
+                assert command[-4:-2] == ["grpc", f"127.0.0.1:{port}"], f"{service} {probe}"
         assert "readinessProbe" in container and "livenessProbe" in container, service
         (spec_port,) = services[service]["spec"]["ports"]
         target = spec_port["targetPort"]
@@ -389,17 +490,112 @@ def test_k8s_grpc_ports_probes_and_services_agree() -> None:
                 assert ports.get(host) == int(port_text), f"{service}: {setting}={value}"
 
 
-def test_k8s_robots_are_named_by_their_pods_and_probed_on_the_bus() -> None:
-    found = [(doc, c) for s, doc, c in workloads() if s == "robot-adapter"]
-    assert found
-    for doc, container in found:
-        assert doc["kind"] == "StatefulSet"
-        env = container_env(container)
-        assert env["LING_ROBOT_ID"] == {"fieldRef": {"fieldPath": "metadata.name"}}
+def test_k8s_robots_are_the_rosters_one_pod_each_probed_on_the_bus() -> None:
+    robots = []
+    for service, doc, container in workloads():
+        if service != "robot-adapter":
+            continue
+        assert doc["kind"] == "StatefulSet" and doc["spec"]["replicas"] == 1
+        robot = container_env(container)["LING_ROBOT_ID"]
+        assert doc["metadata"]["name"] == robot
+        robots.append(robot)
         for probe in ("readinessProbe", "livenessProbe"):
-            command = container[probe]["exec"]["command"]
-            assert command[:2] == ["sh", "-c"], "exec probes do not expand fieldRef variables"
-            assert 'ling.healthcheck alive "robot-adapter/$LING_ROBOT_ID"' in command[2]
+            command = probe_command(container, probe, service)
+            assert command[-4:-2] == ["alive", pki.robot_identity(robot)], probe
+    subjects = json.loads(ROUTER.read_text())["access_control"]["subjects"]
+    roster = {s["id"] for s in subjects}
+    assert robots and {pki.robot_identity(r) for r in robots} <= roster, "robots not let in"
+
+
+def certificates() -> dict[str, dict[str, Any]]:
+    """cert-manager Certificates' specs by their Secret's name."""
+    found = {}
+    for doc in manifests():
+        if doc["kind"] == "Certificate":
+            assert doc["spec"]["issuerRef"]["kind"] in ("Issuer", "ClusterIssuer")
+            found[doc["spec"]["secretName"]] = doc["spec"]
+    return found
+
+
+def certificate_of(name: str) -> str:
+    """The Secret of the Certificate whose common name is ``name``."""
+    (secret,) = [s for s, spec in certificates().items() if spec["commonName"] == name]
+    return secret
+
+
+def secret_mounts(doc: dict[str, Any], container: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Mount path -> the Secret volume mounted there (each read-only)."""
+    volumes = {v["name"]: v for v in doc["spec"]["template"]["spec"]["volumes"]}
+    mounts = {}
+    for mount in container["volumeMounts"]:
+        volume = volumes[mount["name"]]
+        if "secret" in volume:
+            assert mount.get("readOnly") is True, f"{mount['name']} must be read-only"
+            mounts[mount["mountPath"]] = volume["secret"]
+    return mounts
+
+
+def test_k8s_certificates_name_their_identity_and_service() -> None:
+    for secret, spec in certificates().items():
+        name = spec["commonName"]
+        assert name.replace("/", ".") in spec["dnsNames"], secret
+        usages = set(spec["usages"]) - {"digital signature"}
+        server = {"server auth"} if pki.serves(name) else set()
+        assert usages == {"client auth", *server}, f"{secret}: {spec['usages']}"
+        if name in GRPC:  # its probes dial 127.0.0.1
+            assert "127.0.0.1" in spec["ipAddresses"], secret
+        assert spec["privateKey"]["algorithm"] == "ECDSA", secret
+    router = certificates()[certificate_of(pki.ROUTER)]
+    assert ROUTER_HOST in router["dnsNames"], "services dial the router by its Service name"
+
+
+def test_k8s_mounts_each_container_its_own_credentials_only() -> None:
+    for service, doc, container in workloads():
+        env = container_env(container)
+        mounts = secret_mounts(doc, container)
+        own = certificate_of(identity(service, env))
+        tls = [v["secretName"] for v in mounts.values() if v["secretName"] in certificates()]
+        assert tls == [own], f"{service} mounts {tls}, not its own {own} alone"
+        assert credential_files(service) <= set(env), service
+        for setting in credential_files(service):
+            path = Path(env[setting])
+            volume = mounts.get(str(path.parent))
+            assert volume is not None, f"{service}: {setting}={path} is in no Secret mount"
+            assert volume["secretName"] == ("ling-token-key" if setting == TOKEN else own)
+            assert path.name in ("ca.crt", "tls.crt", "tls.key", "token.pub"), path
+
+
+def test_k8s_router_mounts_its_certificate_where_its_config_says() -> None:
+    (doc,) = [
+        d for d in manifests() if d["kind"] == "Deployment" and d["metadata"]["name"] == ROUTER_HOST
+    ]
+    (container,) = doc["spec"]["template"]["spec"]["containers"]
+    for name, path in router_files().items():
+        volume = secret_mounts(doc, container)[str(Path(path).parent)]
+        assert volume["secretName"] == certificate_of(pki.ROUTER)
+        keys = {item["path"]: item["key"] for item in volume["items"]}
+        assert keys[name] == {"router.crt": "tls.crt", "router.key": "tls.key"}.get(name, name)
+
+
+PROBES = ("readinessProbe", "livenessProbe", "startupProbe")
+
+
+def probe_command(container: dict[str, Any], probe: str, service: str) -> list[str]:
+    """An exec probe's command: ling.healthcheck run as the container's own identity."""
+    command: list[str] = container[probe]["exec"]["command"]
+    own = identity(service, container_env(container))
+    assert command[:2] == ["env", f"{PROBE}={own}"], f"{service} {probe}: {command}"
+    assert command[2:5] == ["python", "-m", "ling.healthcheck"], f"{service} {probe}"
+    return command
+
+
+def test_k8s_has_no_native_grpc_probe() -> None:
+    # Kubernetes' grpc: probes speak plaintext; every gRPC server requires mutual TLS.
+    for doc in manifests():
+        if doc["kind"] in ("Deployment", "StatefulSet"):
+            for container in doc["spec"]["template"]["spec"]["containers"]:
+                for probe in PROBES:
+                    assert "grpc" not in container.get(probe, {}), doc["metadata"]["name"]
 
 
 def test_k8s_bus_redis_and_pods_are_safe_and_bounded() -> None:

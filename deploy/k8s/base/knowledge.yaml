@@ -29,6 +29,8 @@ spec:
           envFrom:
             - configMapRef:
                 name: ling-bus
+            - configMapRef:
+                name: ling-token
           env:
             - name: LING_REDIS_URL
               value: redis://redis:6379/0
@@ -40,17 +42,23 @@ spec:
               mountPath: /srv/ling/var
             - name: tmp
               mountPath: /tmp
+            - name: tls
+              mountPath: /etc/ling/tls
+              readOnly: true
+            - name: token
+              mountPath: /etc/ling/token
+              readOnly: true
           readinessProbe:
-            grpc:
-              port: 50052
+            exec:
+              command: [env, LING_PROBE_IDENTITY=knowledge, python, -m, ling.healthcheck, grpc, "127.0.0.1:50052", --timeout, "5"]
             periodSeconds: 10
-            timeoutSeconds: 5
+            timeoutSeconds: 10
           livenessProbe:
-            grpc:
-              port: 50052
+            exec:
+              command: [env, LING_PROBE_IDENTITY=knowledge, python, -m, ling.healthcheck, grpc, "127.0.0.1:50052", --timeout, "5"]
             initialDelaySeconds: 10
             periodSeconds: 20
-            timeoutSeconds: 5
+            timeoutSeconds: 10
           resources:
             requests:
               cpu: 100m
@@ -68,6 +76,19 @@ spec:
           emptyDir: {}
         - name: tmp
           emptyDir: {}
+        # ca.crt, tls.crt, tls.key of the Certificate knowledge (certificates.yaml), owned by
+        # the pod's fsGroup and readable by it alone.
+        - name: tls
+          secret:
+            secretName: knowledge-tls
+            defaultMode: 0440
+        - name: token
+          secret:
+            secretName: ling-token-key
+            defaultMode: 0440
+            items:
+              - key: token.pub
+                path: token.pub
 ---
 apiVersion: v1
 kind: Service

@@ -8,6 +8,7 @@ labels:
       app.kubernetes.io/part-of: ling
 resources:
   - namespace.yaml
+  - certificates.yaml
   - zenohd.yaml
   - redis.yaml
   - translator.yaml
@@ -15,17 +16,27 @@ resources:
   - learner.yaml
   - robot-adapter.yaml
 configMapGenerator:
-  # Every LING service joins the bus through the router, in client mode.
+  # Every LING service joins the bus through the router, in client mode, over mutual TLS with
+  # its own certificate: the Secret of its Certificate (certificates.yaml) at /etc/ling/tls.
   - name: ling-bus
     literals:
       - LING_ZENOH_MODE=client
-      - LING_ZENOH_CONNECT=tcp/zenohd:7447
+      - LING_ZENOH_CONNECT=tls/zenohd:7447
+      - LING_TLS_CA=/etc/ling/tls/ca.crt
+      - LING_TLS_CERT=/etc/ling/tls/tls.crt
+      - LING_TLS_KEY=/etc/ling/tls/tls.key
+  # The gRPC services check trainers' tokens with the fleet's public key: the Secret
+  # ling-token-key, made by hand from `ling certs init`'s token.pub (deploy/README.md).
+  - name: ling-token
+    literals:
+      - LING_TOKEN_PUBLIC_KEY=/etc/ling/token/token.pub
   # Fleet-wide settings that only some services read (LING_FLEET: the learner's).
   - name: ling-fleet
     literals:
       - LING_FLEET=home
-  # The same router configuration as deploy/zenoh/router.json5 (kustomize reads nothing
-  # outside this folder; tests/unit/test_deploy.py keeps the copies equal).
+  # The same router configuration as deploy/zenoh/router.json5, TLS and access control (`make
+  # docs` writes both; kustomize reads nothing outside this folder; tests/unit/test_deploy.py
+  # keeps them equal and current).
   - name: zenohd-config
     files:
       - router.json5

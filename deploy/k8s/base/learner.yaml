@@ -36,6 +36,8 @@ spec:
             - configMapRef:
                 name: ling-bus
             - configMapRef:
+                name: ling-token
+            - configMapRef:
                 name: ling-fleet
           env:
             - name: LING_REDIS_URL
@@ -56,17 +58,23 @@ spec:
               mountPath: /srv/ling/var
             - name: tmp
               mountPath: /tmp
+            - name: tls
+              mountPath: /etc/ling/tls
+              readOnly: true
+            - name: token
+              mountPath: /etc/ling/token
+              readOnly: true
           readinessProbe:
-            grpc:
-              port: 50053
+            exec:
+              command: [env, LING_PROBE_IDENTITY=learner, python, -m, ling.healthcheck, grpc, "127.0.0.1:50053", --timeout, "5"]
             periodSeconds: 10
-            timeoutSeconds: 5
+            timeoutSeconds: 10
           livenessProbe:
-            grpc:
-              port: 50053
+            exec:
+              command: [env, LING_PROBE_IDENTITY=learner, python, -m, ling.healthcheck, grpc, "127.0.0.1:50053", --timeout, "5"]
             initialDelaySeconds: 10
             periodSeconds: 20
-            timeoutSeconds: 5
+            timeoutSeconds: 10
           resources:
             requests:
               cpu: 500m
@@ -84,6 +92,19 @@ spec:
           emptyDir: {}
         - name: tmp
           emptyDir: {}
+        # ca.crt, tls.crt, tls.key of the Certificate learner (certificates.yaml), owned by
+        # the pod's fsGroup and readable by it alone.
+        - name: tls
+          secret:
+            secretName: learner-tls
+            defaultMode: 0440
+        - name: token
+          secret:
+            secretName: ling-token-key
+            defaultMode: 0440
+            items:
+              - key: token.pub
+                path: token.pub
 ---
 apiVersion: v1
 kind: Service

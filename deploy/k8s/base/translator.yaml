@@ -30,6 +30,8 @@ spec:
           envFrom:
             - configMapRef:
                 name: ling-bus
+            - configMapRef:
+                name: ling-token
           env:
             - name: LING_KNOWLEDGE_ADDRESS
               value: knowledge:50052
@@ -41,21 +43,28 @@ spec:
               mountPath: /srv/ling/var
             - name: tmp
               mountPath: /tmp
+            - name: tls
+              mountPath: /etc/ling/tls
+              readOnly: true
+            - name: token
+              mountPath: /etc/ling/token
+              readOnly: true
           startupProbe:
-            grpc:
-              port: 50051
+            exec:
+              command: [env, LING_PROBE_IDENTITY=translator, python, -m, ling.healthcheck, grpc, "127.0.0.1:50051", --timeout, "5"]
             periodSeconds: 10
+            timeoutSeconds: 10
             failureThreshold: 120
           readinessProbe:
-            grpc:
-              port: 50051
+            exec:
+              command: [env, LING_PROBE_IDENTITY=translator, python, -m, ling.healthcheck, grpc, "127.0.0.1:50051", --timeout, "5"]
             periodSeconds: 10
-            timeoutSeconds: 5
+            timeoutSeconds: 10
           livenessProbe:
-            grpc:
-              port: 50051
+            exec:
+              command: [env, LING_PROBE_IDENTITY=translator, python, -m, ling.healthcheck, grpc, "127.0.0.1:50051", --timeout, "5"]
             periodSeconds: 20
-            timeoutSeconds: 5
+            timeoutSeconds: 10
           resources:
             requests:
               cpu: 500m
@@ -74,6 +83,19 @@ spec:
             sizeLimit: 1Gi
         - name: tmp
           emptyDir: {}
+        # ca.crt, tls.crt, tls.key of the Certificate translator (certificates.yaml), owned by
+        # the pod's fsGroup and readable by it alone.
+        - name: tls
+          secret:
+            secretName: translator-tls
+            defaultMode: 0440
+        - name: token
+          secret:
+            secretName: ling-token-key
+            defaultMode: 0440
+            items:
+              - key: token.pub
+                path: token.pub
 ---
 apiVersion: v1
 kind: Service

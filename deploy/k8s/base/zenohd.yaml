@@ -1,5 +1,7 @@
-# The Zenoh router every service connects to (tcp/zenohd:7447). One router is a single point of
-# failure: production runs a mesh of routers (deploy/README.md).
+# The Zenoh router every service connects to (tls/zenohd:7447): mutual TLS with the Certificate
+# router (certificates.yaml, its names router and zenohd) and access control by certificate name
+# (router.json5, made by `make docs`). One router is a single point of failure: production runs
+# a mesh of routers (deploy/README.md).
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -18,19 +20,25 @@ spec:
         runAsNonRoot: true
         runAsUser: 65534
         runAsGroup: 65534
+        fsGroup: 65534
         seccompProfile:
           type: RuntimeDefault
       containers:
         - name: zenohd
           image: eclipse/zenoh:1.10.2
-          args: ["-c", "/etc/zenoh/router.json5"]
+          args: ["-c", "/etc/zenoh/config/router.json5"]
           ports:
             - name: zenoh
               containerPort: 7447
           volumeMounts:
             - name: config
-              mountPath: /etc/zenoh
+              mountPath: /etc/zenoh/config
               readOnly: true
+            - name: tls
+              mountPath: /etc/zenoh/pki
+              readOnly: true
+          # TCP only: the TLS handshake needs a client certificate; the services' probes, which
+          # join the bus through the router, check the rest.
           readinessProbe:
             tcpSocket:
               port: zenoh
@@ -56,6 +64,18 @@ spec:
         - name: config
           configMap:
             name: zenohd-config
+        # The files where router.json5 expects them: /etc/zenoh/pki/{ca.crt,router.crt,router.key}.
+        - name: tls
+          secret:
+            secretName: router-tls
+            defaultMode: 0440
+            items:
+              - key: ca.crt
+                path: ca.crt
+              - key: tls.crt
+                path: router.crt
+              - key: tls.key
+                path: router.key
 ---
 apiVersion: v1
 kind: Service
