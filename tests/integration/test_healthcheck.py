@@ -141,21 +141,37 @@ def test_alive_command(server_session: zenoh.Session, endpoint: str) -> None:
         assert err == f"unhealthy: no liveliness token {key} within 1.0 s\n"
 
 
-def test_alive_through_the_deployed_router() -> None:
+def test_alive_through_the_deployed_router(fleet_pki: Path) -> None:
     """The deployments' topology: robot and health check are clients of a zenohd-like router
-    that runs deploy/zenoh/router.json5 (its listen endpoint moved to loopback). That file is
-    still plain TCP, so this runs insecure; the secure router's config is tested in
-    test_bus_security.py."""
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    config = zenoh.Config.from_file(str(ROUTER_CONFIG))
+    that runs deploy/zenoh/router.json5 (its files and listen endpoint moved to this test's),
+    over mutual TLS; the check runs as the robot, as the containers run it, and the router's
+    access control keeps another robot from seeing it."""
+    port = free_port()
+    text = ROUTER_CONFIG.read_text().replace("/etc/zenoh/pki", str(fleet_pki))
+    config = zenoh.Config.from_json5(text)
     assert json.loads(config.get_json("mode")) == "router"
-    config.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    config.insert_json5("listen/endpoints", json.dumps([f"tls/127.0.0.1:{port}"]))
+    endpoint = f"tls/localhost:{port}"
     client = BusConfig(mode="client", connect=(endpoint,))
-    bus = {"LING_ZENOH_MODE": "client", "LING_ZENOH_CONNECT": endpoint, "LING_INSECURE": "true"}
-    with zenoh.open(config), open_session(client, None) as robot:
+
+    def bus(name: str) -> dict[str, str]:
+        own = pki.credentials(fleet_pki, name)
+        return {
+            "LING_ZENOH_MODE": "client",
+            "LING_ZENOH_CONNECT": endpoint,
+            "LING_TLS_CA": str(own.ca),
+            "LING_TLS_CERT": str(own.cert),
+            "LING_TLS_KEY": str(own.key),
+            "LING_PROBE_IDENTITY": name,
+        }
+
+    kuri_1, kuri_2 = (pki.robot_identity(r) for r in ("kuri-1", "kuri-2"))
+    with zenoh.open(config), open_session(client, pki.credentials(fleet_pki, kuri_1)) as robot:
         with robot.liveliness().declare_token(alive_key("robot-adapter", "kuri-1")):
-            assert healthcheck("alive", "robot-adapter/kuri-1", environ=bus) == (0, "")
-        code, err = healthcheck("alive", "robot-adapter/kuri-1", "--timeout", "1", environ=bus)
+            assert healthcheck("alive", kuri_1, environ=bus(kuri_1)) == (0, "")
+            code, err = healthcheck("alive", kuri_1, "--timeout", "1", environ=bus(kuri_2))
+            assert code == 1 and "no liveliness token" in err
+        code, err = healthcheck("alive", kuri_1, "--timeout", "1", environ=bus(kuri_1))
         assert code == 1 and "no liveliness token" in err
-    code, err = healthcheck("alive", "robot-adapter/kuri-1", environ=bus)
+    code, err = healthcheck("alive", kuri_1, environ=bus(kuri_1))
     assert code == 1 and err.startswith("unhealthy: ") and err.count("\n") == 1
