@@ -87,6 +87,10 @@ services:
     environment:
       <<: *grpc
       LING_KNOWLEDGE_ADDRESS: knowledge:50052
+    depends_on:
+      <<: *on-router
+      knowledge:  # it checks each shared pair with knowledge before it learns it
+        condition: service_healthy
     volumes:
       # var/translator/model.pt: trained on the first start (minutes), kept across restarts.
       - translator-model:/srv/ling/var
@@ -153,6 +157,7 @@ services:
     environment:
       <<: *bus
       LING_ROBOT_ID: kuri-1
+      LING_FLEET: home
       LING_ENVIRONMENT: living_room
     volumes:
       - ./var/pki/ca.crt:/etc/ling/tls/ca.crt:ro
@@ -164,6 +169,7 @@ services:
     environment:
       <<: *bus
       LING_ROBOT_ID: kuri-2
+      LING_FLEET: home
       LING_ENVIRONMENT: living_room
     volumes:
       - ./var/pki/ca.crt:/etc/ling/tls/ca.crt:ro

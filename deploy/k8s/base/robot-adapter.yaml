@@ -36,6 +36,8 @@ spec:
           envFrom:
             - configMapRef:
                 name: ling-bus
+            - configMapRef:
+                name: ling-fleet  # the learner's fleet: it teaches only its own robots
           env:
             - name: LING_ROBOT_ID
               value: kuri-1
@@ -114,6 +116,8 @@ spec:
           envFrom:
             - configMapRef:
                 name: ling-bus
+            - configMapRef:
+                name: ling-fleet  # the learner's fleet: it teaches only its own robots
           env:
             - name: LING_ROBOT_ID
               value: kuri-2

@@ -46,7 +46,7 @@ LEARNER, KNOWLEDGE, TRANSLATOR = "learner", "knowledge", "translator"
 ROBOT, OPERATOR, ROUTER = pki.ROBOT, pki.OPERATOR, pki.ROUTER
 #: A robot adapter's queryables and what it publishes, under ``ling.bus.robot_key``.
 QUERYABLES = ("env", "state", "camera", "place")
-PUBLISHED = ("state", "result", "camera")
+PUBLISHED = ("state", "result", "camera")  # camera: the grant, for a camera stream
 #: What an operator's machine may hear and ask of a robot.
 WATCHED = ("state", "result")
 ASKED = ("env", "state", "camera")
@@ -95,7 +95,13 @@ def _grant(sends: Allowed, hears: Allowed) -> Grant:
         "declare_subscriber": sends.get("put", []),
         "declare_queryable": sends.get("query", []),
     }
-    return Grant(sends, {**hears, **{m: keys for m, keys in derived.items() if keys}})
+    merged = {m: list(keys) for m, keys in hears.items()}
+    for message, keys in derived.items():
+        merged[message] = [
+            *merged.get(message, []),
+            *(k for k in keys if k not in merged.get(message, [])),
+        ]
+    return Grant(sends, {m: keys for m, keys in merged.items() if keys})
 
 
 def _own_token(key: str, sends: Allowed, hears: Allowed) -> Grant:

@@ -27,6 +27,8 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
+from ling.security.principal import SERVICES
+
 #: The names every fleet's certificates use besides its services' (``principal.SERVICES``).
 ROUTER = "router"
 OPERATOR = "operator"  # a trainer's or an operator's machine: `ling`, the demo, scripts
@@ -38,10 +40,15 @@ def robot_identity(robot_id: str) -> str:
     return f"{ROBOT}/{robot_id}"
 
 
+#: The names that serve: the services' gRPC and the router. Every other certificate (a robot,
+#: an operator's machine, any name made by hand) is good as a client alone.
+SERVERS = SERVICES | {ROUTER}
+
+
 def serves(name: str) -> bool:
-    """Whether ``name`` serves (a service's gRPC, the router): robots and operators' machines
-    only connect, so their certificates are good as clients alone and cannot pose as a server."""
-    return not (name == OPERATOR or name.startswith((f"{OPERATOR}/", f"{ROBOT}/")))
+    """Whether ``name`` serves, so that its certificate may be a server's; nobody else can pose
+    as one."""
+    return name in SERVERS
 
 
 #: Where a development fleet keeps its CA, certificates and token key (relative to the cwd).
@@ -262,7 +269,10 @@ def leaves(directory: Path) -> list[str]:
 def hosts_of(certificate: x509.Certificate) -> list[str]:
     """The hosts a certificate serves on: its subject alternative names but its own name's."""
     own = common_name(certificate).replace("/", ".")
-    names = certificate.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    try:
+        names = certificate.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    except x509.ExtensionNotFound:  # made elsewhere, without any: it serves nowhere
+        return []
     found = [str(ip) for ip in names.get_values_for_type(x509.IPAddress)]
     return [n for n in names.get_values_for_type(x509.DNSName) if n != own] + found
 

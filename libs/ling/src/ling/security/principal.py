@@ -19,6 +19,7 @@ from ling.errors import PermissionDenied
 class Kind(Enum):
     SERVICE = "service"  # a fleet service, by its certificate
     TRAINER = "trainer"  # a person, by a token of the fleet's key
+    MACHINE = "machine"  # any other fleet certificate, without a token: health checks only
 
 
 #: The common names of the services' certificates: a call without a token is theirs.
@@ -40,8 +41,8 @@ class Principal:
         return self.kind is Kind.SERVICE
 
     def __str__(self) -> str:
-        if self.is_service:
-            return f"service {self.name}"
+        if self.kind is not Kind.TRAINER:
+            return f"{self.kind.value} {self.name}"
         role = "admin" if self.admin else "trainer"
         return f"{role} {self.name} of fleet {self.fleet}"
 
@@ -50,7 +51,7 @@ class Principal:
         that fleet, or a service that acts for trainers (``DELEGATES``)."""
         if self.is_service:
             return self.name in DELEGATES
-        if self.fleet != fleet:
+        if self.kind is Kind.MACHINE or self.fleet != fleet:
             return False
         return self.admin or self.name == trainer
 
@@ -120,7 +121,7 @@ def sees(caller: Principal | None, trainer: str, fleet: str, shared: bool) -> bo
     anyone on an insecure fleet, sees everything."""
     if caller is None or caller.is_service:
         return True
-    if caller.fleet != fleet:
+    if caller.kind is Kind.MACHINE or caller.fleet != fleet:
         return False
     return shared or caller.admin or caller.name == trainer
 

@@ -69,8 +69,10 @@ class Authenticator:
         token = bearer(context.invocation_metadata())
         if token is not None:
             return self.verifier.verify(token)
-        if machine in SERVICES or method.startswith(OPEN_PREFIXES):
+        if machine in SERVICES:
             return Principal(Kind.SERVICE, machine)
+        if method.startswith(OPEN_PREFIXES):
+            return Principal(Kind.MACHINE, machine)  # may ask, and may act for nobody
         raise Unauthenticated(
             f"{machine!r} is not a service: a trainer's call needs a token "
             "(ling token issue TRAINER --fleet FLEET)"
