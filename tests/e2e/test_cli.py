@@ -11,7 +11,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import zenoh
 
+from ling.bus import BusConfig, open_session
+from ling.healthcheck import grpc_problem
 from ling.waiting import wait_until
 from ling_tools.launcher import free_port
 
@@ -103,6 +106,12 @@ def ling(environ: dict[str, str], *args: str, code: int = 0) -> str:
 def test_every_command_against_a_running_fleet(up: dict[str, str]) -> None:
     status = ling(up, "status")
     assert "robot-adapter/kuri-5" in status and "DOWN" not in status
+    for name in ("TRANSLATOR", "KNOWLEDGE", "LEARNER"):  # every port ling up opens
+        refused = grpc_problem(up[f"LING_{name}_ADDRESS"], timeout=2.0)  # plaintext
+        assert refused is not None and "UNAVAILABLE" in refused, refused
+    plain = up["LING_ZENOH_CONNECT"].replace("tls/", "tcp/", 1)
+    with pytest.raises(zenoh.ZError):  # a plain-TCP Zenoh client cannot join the router
+        open_session(BusConfig(mode="client", connect=(plain,)), None).close()
     started = ling(up, "teach", "kuri-5", "go to the fridge", "--share", "--step-seconds", "0.2")
     assert "session kuri-5-" in started and "'go to the fridge'" in started
     assert "1 feedback signals" in ling(up, "good", "kuri-5")
