@@ -78,7 +78,7 @@ def plain(tmp_path: Path) -> Iterator[int]:
 def tls(tmp_path: Path) -> Iterator[tuple[int, Path]]:
     """A Redis on TLS only that wants a client certificate: its port and the PKI folder."""
     folder = tmp_path / "pki"
-    pki.ensure(folder, ["redis", "knowledge", "learner"])
+    pki.ensure(folder, [pki.REDIS, "knowledge", "learner"])
     server = pki.credentials(folder, "redis")
     port = free_port()
     args = ["--port", "0", "--tls-port", str(port), "--tls-auth-clients", "yes"]

@@ -40,9 +40,11 @@ def robot_identity(robot_id: str) -> str:
     return f"{ROBOT}/{robot_id}"
 
 
-#: The names that serve: the services' gRPC and the router. Every other certificate (a robot,
-#: an operator's machine, any name made by hand) is good as a client alone.
-SERVERS = SERVICES | {ROUTER}
+#: The names that serve: the services' gRPC, the router, and Redis (TLS with a certificate of
+#: the fleet's CA, docs/deploy.md). Every other certificate (a robot, an operator's machine,
+#: any name made by hand) is good as a client alone.
+REDIS = "redis"
+SERVERS = SERVICES | {ROUTER, REDIS}
 
 
 def serves(name: str) -> bool:
