@@ -292,3 +292,15 @@ def test_alice_of_another_fleet_is_someone_else(fleet: Fleet) -> None:
         assert code(partial(home.delete, hers.id)) == unseen
         assert lab.delete(hers.id).id == hers.id
     assert home.delete(private.id).id == private.id
+
+
+def test_a_vouched_entry_that_teaches_nothing_is_refused_in_words(fleet: Fleet) -> None:
+    """The store holds it, shared and confirmed, but its formula names a place its command never
+    mentions: the translator says so once and learns nothing (no traceback: the fixture checks
+    every log)."""
+    odd = fleet.knowledge("alice").share(fleet.knowledge("alice").put(entry("tidy up")).entry.id)
+    fleet.knowledge("bob").confirm(odd.id)
+    log = fleet.logs / "translator.log"
+    said = f"knowledge entry {odd.id} not learned: 'F oven' uses a proposition that 'tidy up'"
+    assert wait_until(lambda: said in log.read_text(), 30, interval=0.2), log.read_text()
+    fleet.knowledge("alice").delete(odd.id)

@@ -155,6 +155,12 @@ def test_learn_over_grpc_and_from_the_fleet_only_what_knowledge_confirms(
         client.learn([("go", "F (")])
     assert error.value.code() == grpc.StatusCode.INVALID_ARGUMENT
     assert list(field_violations(error.value)) == ["pairs[0].formula"]
+    with pytest.raises(grpc.RpcError) as error:  # refused now, not failed in the background
+        client.learn([("visit the charger", "F charger"), ("go to the table", "F oven")])
+    assert error.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+    assert field_violations(error.value) == {
+        "pairs[1].formula": "'F oven' uses a proposition that 'go to the table' never mentions"
+    }
     response = client.learn([("visit the charger", "F charger")])
     assert response.target_version == 2
     wait_for_version(client, 2)

@@ -112,7 +112,11 @@ def attach(
         except FormulaError as exc:
             log.warning("knowledge entry %s has a bad formula, not learned: %s", entry.id, exc)
             return
-        served.learn([(entry.command, formula, sorted(propositions(formula)))])
+        try:
+            served.learn([(entry.command, formula, sorted(propositions(formula)))])
+        except InvalidArgument as exc:  # the store holds it, but it teaches nothing
+            log.warning("knowledge entry %s not learned: %s", entry.id, exc.description)
+            return
         log.info("learning the fleet's %r -> %s", entry.command, entry.formula)
 
     serve_channel(queryable.handler, on_query, TRANSLATE_KEY, log)

@@ -99,6 +99,18 @@ class Translator:
 _COPIES, _REPLAYED = 4, 28
 
 
+def lift_taught(text: str, formula: Formula, propositions: list[str]) -> Pair:
+    """The lifted training pair of a taught (text, formula); InvalidArgument when the formula
+    names a place the text never mentions, for there is then nothing to learn from it."""
+    pair = lifted_pair(text, formula, propositions, "taught", synonyms=dict(SYNONYMS), plurals=True)
+    if pair is None:
+        raise InvalidArgument(
+            "formula",
+            f"{to_infix(formula)!r} uses a proposition that {quote(text)} never mentions",
+        )
+    return pair
+
+
 def learn(
     translator: Translator,
     taught: list[tuple[str, Formula, list[str]]],
@@ -114,17 +126,7 @@ def learn(
     untouched: the caller swaps the copy in when it is ready.
     """
     models = [copy.deepcopy(model) for model in translator.models]
-    lifted_pairs = []
-    for text, formula, propositions in taught:
-        pair = lifted_pair(
-            text, formula, propositions, "taught", synonyms=dict(SYNONYMS), plurals=True
-        )
-        if pair is None:
-            raise InvalidArgument(
-                "formula",
-                f"{to_infix(formula)!r} uses a proposition that {quote(text)} never mentions",
-            )
-        lifted_pairs.append(pair)
+    lifted_pairs = [lift_taught(text, formula, props) for text, formula, props in taught]
     rng = random.Random(seed)
     meta = {**translator.meta, "version": int(translator.meta.get("version", 0)) + 1}
     candidate = Translator(models, translator.source, translator.target, meta)

@@ -12,9 +12,10 @@ import queue
 import threading
 from collections.abc import Callable
 
+from ling.errors import within
 from ling.gltl.formula import Formula
 from translator.corpus import Pair, corpus
-from translator.engine import Translator, learn
+from translator.engine import Translator, learn, lift_taught
 
 log = logging.getLogger(__name__)
 Taught = tuple[str, Formula, list[str]]
@@ -47,7 +48,12 @@ class ServedModel:
         return self._busy.is_set() or not self._queue.empty()
 
     def learn(self, taught: list[Taught]) -> tuple[int, int]:
-        """Queue pairs; (version that will hold them, pairs waiting)."""
+        """Queue pairs; (version that will hold them, pairs waiting). A pair that cannot be
+        learned is refused now (InvalidArgument naming ``pairs[i].formula``), not in the
+        background after the caller was told it would be."""
+        for i, (text, formula, props) in enumerate(taught):
+            with within(f"pairs[{i}]"):
+                lift_taught(text, formula, props)
         with self._lock:
             self._pending += len(taught)
             pending = self._pending
