@@ -5,6 +5,7 @@ is killed mid-session and resumes, and bad requests get the right status codes."
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 
 import grpc
 import pytest
@@ -52,6 +53,9 @@ def test_bad_requests_get_the_right_codes(fleet: Fleet) -> None:
     assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["praise_examples"]
     code, why, _ = fails(lambda: fleet.learner("a").feedback("nope", value=1.0))
     assert code == grpc.StatusCode.NOT_FOUND
+    for huge in (1e308, -11.0, float("nan")):  # no one signal outweighs every later one
+        code, why, fields = fails(partial(fleet.learner("a").feedback, "x", value=huge))
+        assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["value"], why
     no_feedback = learner_pb2.FeedbackRequest(session_id="x")
     code, why, fields = fails(lambda: fleet.learner("a").stub.Feedback(no_feedback, timeout=10))
     assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["feedback"]

@@ -37,6 +37,9 @@ MAX_PAGE = 1_000
 MAX_CONFIRMATIONS = 100
 #: Seconds a session pauses after each action, for the trainer to judge it.
 MAX_STEP_SECONDS = 60.0
+#: The largest size of one numeric feedback signal: a trainer's +1 or -1, a little stronger at
+#: most, so that no one signal outweighs every later one.
+MAX_FEEDBACK = 10.0
 #: Characters of a formula's text; nodes and nesting depth of a formula.
 MAX_FORMULA_TEXT = 4_000
 MAX_NODES = 200

@@ -13,7 +13,6 @@ a session that takes no request in time DEADLINE_EXCEEDED.
 
 from __future__ import annotations
 
-import math
 import threading
 from collections.abc import Iterator
 
@@ -27,6 +26,7 @@ from ling.errors import InvalidArgument, PermissionDenied
 from ling.learner.v1 import learner_pb2, learner_pb2_grpc
 from ling.limits import (
     MAX_EXAMPLES,
+    MAX_FEEDBACK,
     MAX_STEP_SECONDS,
     check_id,
     check_name,
@@ -143,8 +143,8 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
         which = request.WhichOneof("feedback")
         if which is None:
             raise InvalidArgument("feedback", "needs a value or a text")
-        if which == "value" and not math.isfinite(request.value):
-            raise InvalidArgument("value", f"must be a finite number, not {request.value}")
+        if which == "value":
+            check_range("value", request.value, -MAX_FEEDBACK, MAX_FEEDBACK)  # NaN too
         text = check_text("text", request.text) if which == "text" else None
         value = request.value if which == "value" else None
         session_id = self._theirs(request.session_id, "give feedback in")
