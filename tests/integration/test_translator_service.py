@@ -228,6 +228,8 @@ def test_zenoh_queryable(
         )
     )
     assert bad[0].err is not None and "empty" in bad[0].err.payload.to_string()
+    junk = list(client_session.get("ling/v1/translator/translate", payload=b"\xff\x00", timeout=10))
+    assert junk[0].err is not None and "not a TranslateRequest" in junk[0].err.payload.to_string()
 
 
 def test_reflection_is_off_unless_enabled(service: tuple[TranslatorClient, Path]) -> None:

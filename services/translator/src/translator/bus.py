@@ -91,6 +91,9 @@ def attach(
                     query.payload.to_bytes() if query.payload is not None else b""
                 )
                 response = translate(served, request, default_k)
+            except DecodeError as exc:  # junk gets an answer too, never silence
+                query.reply_err(f"the payload is not a TranslateRequest: {exc}")
+                return
             except InvalidArgument as exc:
                 query.reply_err(str(exc))
                 return
