@@ -10,10 +10,11 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
+import grpc
 import pytest
 import redis
 
@@ -24,6 +25,7 @@ from learner.store import RedisStore as LearnerStore
 from ling.security import pki
 from ling.settings import RedisTarget
 from ling.waiting import wait_until
+from ling_client import ChannelSettings, KnowledgeClient
 from ling_tools.launcher import free_port
 
 from .conftest import start_service, stop_service, wait_serving
@@ -224,3 +226,30 @@ def test_tls_checks_the_servers_certificate_and_presents_the_clients(
     finally:
         assert stop_service(process) == 0, log.read_text()
     shown(log.read_text())
+
+
+def test_redis_gone_is_unavailable_in_words(
+    tmp_path: Path, channel: Callable[..., ChannelSettings]
+) -> None:
+    """Redis stops under a running knowledge service: calls end UNAVAILABLE with a reason, the
+    change feed says it is out of reach, and no traceback is logged."""
+    port = free_port()
+    address, log = f"127.0.0.1:{free_port()}", tmp_path / "knowledge.log"
+    with redis_server(tmp_path / "redis", ["--port", str(port)]):
+        process = start_service(
+            "knowledge",
+            {"LING_GRPC_ADDRESS": address, "LING_REDIS_URL": knowledge_url(port)},
+            log,
+        )
+        wait_serving(address, process, log, "ling.knowledge.v1.KnowledgeService", deadline_s=30)
+    try:
+        with KnowledgeClient(address, channel("ann", retry=None)) as client:
+            with pytest.raises(grpc.RpcError) as gone:
+                list(client.entries())  # List reads the store itself
+            error = gone.value
+            assert isinstance(error, grpc.Call) and error.code() == grpc.StatusCode.UNAVAILABLE
+            assert "Redis cannot be reached" in str(error.details())
+        assert wait_until(lambda: "change feed is out of reach" in log.read_text(), 10)
+    finally:
+        assert stop_service(process) == 0, log.read_text()
+    assert "Traceback" not in log.read_text(), log.read_text()

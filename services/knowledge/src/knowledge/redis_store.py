@@ -23,18 +23,19 @@ entry spread out instead of colliding again in step). The revision is the stream
 
 from __future__ import annotations
 
+import functools
 import json
 import random
 import time
-from collections.abc import Iterator, Sequence
-from typing import Any, cast
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, ParamSpec, TypeVar, cast
 
 import redis
 from redis.typing import EncodableT, FieldT
 
 from knowledge.entries import Change, ChangeKind, Entry, Scope
 from knowledge.store import FEED_LENGTH, Decision, Store
-from ling.errors import Aborted
+from ling.errors import Aborted, Unavailable
 from ling.settings import RedisTarget
 
 _BATCH = 1_000
@@ -63,6 +64,24 @@ for i, key in ipairs(KEYS) do
 end
 return owners
 """
+
+
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+def _reachable(method: Callable[P, R]) -> Callable[P, R]:
+    """``method``, with a Redis that cannot be reached said as Unavailable (the caller's
+    UNAVAILABLE: retry later), not as an internal error with a traceback per call."""
+
+    @functools.wraps(method)
+    def call(*args: P.args, **kwargs: P.kwargs) -> R:
+        try:
+            return method(*args, **kwargs)
+        except (redis.ConnectionError, redis.TimeoutError) as exc:
+            raise Unavailable(f"the knowledge store's Redis cannot be reached: {exc}") from None
+
+    return call
 
 
 def _pause(attempt: int) -> None:
@@ -130,6 +149,7 @@ class RedisStore(Store):
                     _pause(attempt)
         raise Aborted(f"entries changed {_RETRIES} times while being indexed by owner")
 
+    @_reachable
     def _write(self, entry_id: str, decide: Decision) -> tuple[Entry | None, Change | None]:
         key = self._key("entry", entry_id)
         for attempt in range(_RETRIES):
@@ -174,6 +194,7 @@ class RedisStore(Store):
         else:
             pipe.zrem(shared, entry.id)
 
+    @_reachable
     def _visible(self, trainer: str, fleet: str, after: str, limit: int) -> list[Entry]:
         low = f"({after}" if after else "-"
         ids = set(self._range(self._owner(trainer, fleet), low, limit))
@@ -181,6 +202,7 @@ class RedisStore(Store):
             ids.update(self._range(self._key("fleet", fleet), low, limit))
         return self._load(sorted(ids)[:limit])
 
+    @_reachable
     def get(self, entry_id: str) -> Entry | None:
         found = self._load([entry_id])
         return found[0] if found else None
@@ -191,6 +213,7 @@ class RedisStore(Store):
             yield from self._load(ids)
             low = f"({ids[-1]}"
 
+    @_reachable
     def mark_used(self, entry_ids: Sequence[str]) -> dict[str, int]:
         if not entry_ids:
             return {}
@@ -198,10 +221,12 @@ class RedisStore(Store):
         counts = cast(list[int], self._mark_used(keys=keys))
         return {i: int(n) for i, n in zip(entry_ids, counts, strict=True) if int(n) >= 0}
 
+    @_reachable
     def head(self) -> str:
         last = cast(list[tuple[str, Any]], self._redis.xrevrange(self._stream, count=1))
         return last[0][0] if last else "0-0"
 
+    @_reachable
     def changes(self, after: str, timeout: float) -> list[Change]:
         block = max(1, int(timeout * 1_000))  # 0 would block forever
         read = cast(

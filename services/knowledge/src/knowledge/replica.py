@@ -26,7 +26,7 @@ from knowledge.entries import (
 )
 from knowledge.index import KnowledgeIndex, Match
 from knowledge.store import Store
-from ling.errors import NotFound, quote
+from ling.errors import NotFound, Unavailable, quote
 
 log = logging.getLogger(__name__)
 #: How long one read of the feed waits; bounds how long stopping takes.
@@ -174,7 +174,11 @@ class Replica:
         while not self._stop.is_set():
             try:
                 changes = self.store.changes(self._applied, FOLLOW_S)
-            except Exception:  # a backend outage: keep trying, the feed resumes where it was
+            except Unavailable as exc:  # an outage: keep trying, the feed resumes where it was
+                log.warning("the change feed is out of reach, trying again: %s", exc)
+                self._stop.wait(1.0)
+                continue
+            except Exception:  # anything else is a bug: its traceback, and keep trying
                 log.exception("reading the change feed after %s", self._applied)
                 self._stop.wait(1.0)
                 continue
