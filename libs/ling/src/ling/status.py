@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import grpc
@@ -106,32 +107,35 @@ def _internal(method: str, context: grpc.ServicerContext) -> None:
 Authenticate = Callable[[str, grpc.ServicerContext], Principal]
 
 
+@contextmanager
+def _answering(
+    method: str, context: grpc.ServicerContext, authenticate: Authenticate | None
+) -> Iterator[None]:
+    """One call of ``method``: its caller named and bound (or UNAUTHENTICATED), what it raises
+    said as its status, and nothing after it run as its caller."""
+    try:
+        bind(authenticate(method, context) if authenticate else None)
+        yield
+    except DomainError as exc:
+        context.abort_with_status(status_of(exc))
+    except Exception:
+        _internal(method, context)
+    finally:
+        bind(None)
+
+
 def _unary(behavior: Unary, method: str, authenticate: Authenticate | None) -> Unary:
     def handle(request: Any, context: grpc.ServicerContext) -> Any:
-        try:
-            bind(authenticate(method, context) if authenticate else None)
+        with _answering(method, context, authenticate):
             return behavior(request, context)
-        except DomainError as exc:
-            context.abort_with_status(status_of(exc))
-        except Exception:
-            _internal(method, context)
-        finally:
-            bind(None)  # nothing after the call runs as its caller
 
     return handle
 
 
 def _streaming(behavior: Streaming, method: str, authenticate: Authenticate | None) -> Streaming:
     def handle(request: Any, context: grpc.ServicerContext) -> Iterator[Any]:
-        try:
-            bind(authenticate(method, context) if authenticate else None)
+        with _answering(method, context, authenticate):
             yield from behavior(request, context)
-        except DomainError as exc:
-            context.abort_with_status(status_of(exc))
-        except Exception:
-            _internal(method, context)
-        finally:
-            bind(None)  # nothing after the call runs as its caller
 
     return handle
 
@@ -143,19 +147,12 @@ def _streamed_requests(
 ) -> grpc.RpcMethodHandler:  # type: ignore[type-arg]
     """A client-streaming handler (none of ours; reflection's) that runs only for a caller
     ``authenticate`` names, so that no method is open by omission."""
-
-    def check(context: grpc.ServicerContext) -> None:
-        try:
-            authenticate(method, context)
-        except DomainError as exc:
-            context.abort_with_status(status_of(exc))
-
     if handler.stream_stream is not None:
         behavior = handler.stream_stream
 
         def both(requests: Iterator[Any], context: grpc.ServicerContext) -> Iterator[Any]:
-            check(context)
-            yield from behavior(requests, context)
+            with _answering(method, context, authenticate):
+                yield from behavior(requests, context)
 
         return grpc.stream_stream_rpc_method_handler(
             both, handler.request_deserializer, handler.response_serializer
@@ -164,8 +161,8 @@ def _streamed_requests(
     assert unary_reply is not None  # a handler has one behaviour; the other three are None
 
     def one(requests: Iterator[Any], context: grpc.ServicerContext) -> Any:
-        check(context)
-        return unary_reply(requests, context)
+        with _answering(method, context, authenticate):
+            return unary_reply(requests, context)
 
     return grpc.stream_unary_rpc_method_handler(
         one, handler.request_deserializer, handler.response_serializer

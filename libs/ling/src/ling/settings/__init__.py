@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import re
 import socket
+from abc import abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal, TypeVar, get_args, get_origin
@@ -172,9 +173,10 @@ class SecureSettings(Settings):
     )
 
     @property
+    @abstractmethod
     def identity(self) -> str:
-        """The common name of this process's certificate: the name access control knows."""
-        raise NotImplementedError
+        """The common name of this process's certificate: the name access control knows (each
+        kind of process says its own)."""
 
     @property
     def credentials(self) -> pki.Credentials | None:
