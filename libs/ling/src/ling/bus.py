@@ -127,6 +127,17 @@ def open_session(bus: BusConfig, credentials: pki.Credentials | None) -> zenoh.S
     return zenoh.open(zenoh_config(bus, credentials))
 
 
+def check_session(session: zenoh.Session, bus: BusConfig) -> None:
+    """Raise when ``session`` is closed, or when it should be connected (a client, or a peer
+    with endpoints to connect to) and reaches no router or peer: a health check."""
+    if session.is_closed():
+        raise ConnectionError("the Zenoh session is closed")
+    if not (bus.connect or bus.mode == "client"):
+        return
+    if not (list(session.info.routers_zid()) or list(session.info.peers_zid())):
+        raise ConnectionError(f"connected to none of {', '.join(bus.connect) or 'the routers'}")
+
+
 def ask(
     session: zenoh.Session, key: str, payload: bytes = b"", timeout: float = 10.0
 ) -> zenoh.Reply | None:

@@ -52,6 +52,29 @@ MAX_SEQUENCE_GAP = 100
 #: The largest sequence number an ActionCommand can carry (a uint64).
 MAX_SEQUENCE = 2**64 - 1
 
+# --- what one gRPC server holds at once (``ling.admission``; LING_GRPC_* settings) -----------
+
+#: Unary calls one server runs at once, each on a worker thread of its own.
+GRPC_WORKERS = 8
+#: Streams one server holds open at once (a streaming call holds a worker while it lasts; these
+#: workers come on top of GRPC_WORKERS, so that streams never take the unary calls' workers).
+GRPC_STREAMS = 32
+#: Streams one caller (a principal; the peer's address on an insecure fleet) may hold open.
+GRPC_STREAMS_PER_CALLER = 8
+#: Calls that may wait for a worker; one more is refused at once (RESOURCE_EXHAUSTED).
+GRPC_QUEUE = 64
+#: The most an operator may set each of the above to.
+MAX_GRPC_CALLS = 10_000
+
+# --- how often a service checks itself (``ling.checks``; LING_HEALTH_* settings) --------------
+
+#: Seconds between two rounds of a service's health checks.
+HEALTH_INTERVAL_S = 5.0
+#: Seconds one health check may take before it counts as failed.
+HEALTH_TIMEOUT_S = 3.0
+#: The longest interval or timeout an operator may set.
+MAX_HEALTH_S = 600.0
+
 
 def check_text(field: str, value: str) -> str:
     """A text that says something, at most MAX_TEXT characters."""

@@ -3,10 +3,17 @@
 settings (``--help``; exit 2 on a bad value) -> logging -> the Zenoh session -> the service's
 parts (its ``build``) -> the gRPC server (mutual TLS and authenticated callers unless
 LING_INSECURE; health, and reflection when enabled), for a service whose settings have a gRPC
-address -> the liveliness token -> SIGINT or SIGTERM -> ordered shutdown: NOT_SERVING
-and the token first, the service's stop hooks, the gRPC server with its grace, the parts in the
-reverse order of creation, the session. A failure to start (an address in use, a store out of
-reach) is logged on one line and exits 1, after closing what was opened.
+address -> the liveliness token -> the health checks (``ling.checks``: the bus, the gRPC
+workers, what the service added with ``Parts.check``; NOT_SERVING and no token while one fails)
+-> SIGINT or SIGTERM -> ordered shutdown: NOT_SERVING and the token first, the service's stop
+hooks, the gRPC server with its grace, the parts in the reverse order of creation, the session.
+A failure to start (an address in use, a store out of reach) is logged on one line and exits 1,
+after closing what was opened.
+
+The gRPC server has ``LING_GRPC_WORKERS`` threads for unary calls and ``LING_GRPC_STREAMS``
+more for streams (``ling.admission``: a stream is refused, not queued, when they are taken or
+its caller holds ``LING_GRPC_STREAMS_PER_CALLER``), and refuses a call at once when
+``LING_GRPC_QUEUE`` calls are waiting for a worker: overload is RESOURCE_EXHAUSTED, never a hang.
 """
 
 from __future__ import annotations
@@ -27,7 +34,9 @@ import zenoh
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
-from ling.bus import alive_key, open_session
+from ling.admission import Admission
+from ling.bus import alive_key, check_session, open_session
+from ling.checks import Check, Checks
 from ling.logs import setup_logging
 from ling.security.pki import Credentials
 from ling.security.tokens import TokenVerifier
@@ -46,6 +55,8 @@ log = logging.getLogger(__name__)
 S = TypeVar("S", bound=ServiceSettings)
 T = TypeVar("T")
 GRACE_S = 5.0
+#: How often the main thread wakes while the service runs, to run the handler of a signal.
+WAKE_S = 0.5
 
 
 class StartupError(RuntimeError):
@@ -60,7 +71,7 @@ class _GrpcServer:
     """A gRPC server with grpc.health.v1 (and reflection, when enabled) for the services added
     to it; mutual TLS and authenticated callers unless the settings say insecure."""
 
-    def __init__(self, settings: GrpcServiceSettings, workers: int) -> None:
+    def __init__(self, settings: GrpcServiceSettings) -> None:
         self.address = settings.grpc_address
         self.reflection = settings.grpc_reflection
         self.credentials = settings.credentials
@@ -68,11 +79,15 @@ class _GrpcServer:
         if self.credentials is not None:
             self.credentials = readable(self.credentials)
             authenticate = Authenticator(TokenVerifier(readable_key(settings.token_key)))
+        self.streams = Admission(settings.grpc_streams, settings.grpc_streams_per_caller)
+        threads = settings.grpc_workers + settings.grpc_streams
+        self.executor = futures.ThreadPoolExecutor(threads, thread_name_prefix="grpc")
         # Without SO_REUSEPORT a second process on the same port fails instead of sharing it.
         self.server = grpc.server(
-            futures.ThreadPoolExecutor(max_workers=workers),
-            interceptors=[ErrorInterceptor(authenticate)],
+            self.executor,
+            interceptors=[ErrorInterceptor(authenticate, self.streams)],
             options=[("grpc.so_reuseport", 0)],
+            maximum_concurrent_rpcs=threads + settings.grpc_queue,
         )
         self.health = health.HealthServicer()
         health_pb2_grpc.add_HealthServicer_to_server(self.health, self.server)
@@ -95,8 +110,18 @@ class _GrpcServer:
         if bound == 0:
             raise OSError(f"cannot listen on {self.address}")
         self.server.start()
+        self.serving(True)
+
+    def serving(self, up: bool) -> None:
+        """Say SERVING (or NOT_SERVING) for the server and every service."""
+        said = health_pb2.HealthCheckResponse
+        status = said.SERVING if up else said.NOT_SERVING
         for name in ("", *self.names):
-            self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
+            self.health.set(name, status)
+
+    def check_workers(self) -> None:
+        """Returns once a worker is free to run a call (a health check: none may be for long)."""
+        self.executor.submit(lambda: None).result()
 
     def stop(self) -> None:
         """Calls in progress get ``GRACE_S`` seconds; new ones are refused."""
@@ -127,16 +152,23 @@ class Parts(Generic[S]):
 
     ``on_close`` registers a part's close (run in the reverse order of registration, after the
     gRPC server stopped); ``on_stop`` a hook run once NOT_SERVING is said, before the server's
-    grace (to end long streams); ``serve`` adds a servicer to the gRPC server.
+    grace (to end long streams); ``serve`` adds a servicer to the gRPC server; ``check`` a
+    health check of what the service depends on (``ling.checks``).
     """
 
     def __init__(
-        self, settings: S, session: zenoh.Session, stack: ExitStack, server: _GrpcServer | None
+        self,
+        settings: S,
+        session: zenoh.Session,
+        stack: ExitStack,
+        server: _GrpcServer | None,
+        checks: Checks,
     ) -> None:
         self.settings = settings
         self.session = session
         self._stack = stack
         self._server = server
+        self._checks = checks
         self._stop_hooks: list[Callable[[], object]] = []
 
     def on_close(self, close: Callable[[], object]) -> None:
@@ -152,19 +184,50 @@ class Parts(Generic[S]):
         add(servicer, self._server.server)
         self._server.names.append(name)
 
+    def check(self, name: str, check: Check) -> None:
+        """While ``check`` raises or hangs, the service is NOT_SERVING and its token is gone;
+        ``name`` says what broke in the log (``store``)."""
+        self._checks.add(name, check)
+
+
+class _Presence:
+    """What the fleet sees of a running service: SERVING on grpc.health.v1 and its liveliness
+    token; both go while a health check fails, and for good at the shutdown."""
+
+    def __init__(self, session: zenoh.Session, key: str, server: _GrpcServer | None) -> None:
+        self._session, self._key, self._server = session, key, server
+        self._token: zenoh.LivelinessToken | None = session.liveliness().declare_token(key)
+
+    def say(self, up: bool) -> None:
+        if up and self._token is None:  # the token first: declaring it may fail, then again
+            self._token = self._session.liveliness().declare_token(self._key)
+        if self._server is not None:
+            self._server.serving(up)
+        if not up:
+            self._withdraw_token()
+
+    def withdraw(self) -> None:
+        """NOT_SERVING for good (later ``say`` cannot change it) and no token: stopping."""
+        if self._server is not None:
+            self._server.health.enter_graceful_shutdown()
+        self._withdraw_token()
+
+    def _withdraw_token(self) -> None:
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
+
 
 def run(
     model: type[S],
     build: Callable[[Parts[S]], None],
     doc: str,
     *,
-    workers: int = 8,
     argv: Sequence[str] | None = None,
 ) -> int:
     """Run the service of settings ``model`` until a signal; the process's exit status.
 
-    ``doc`` (the ``__main__`` docstring) heads ``--help``; ``workers`` bounds the concurrent
-    gRPC calls (a stream holds one while it lasts).
+    ``doc`` (the ``__main__`` docstring) heads ``--help``.
     """
     args = sys.argv[1:] if argv is None else argv
     if list(args) in (["-h"], ["--help"]):
@@ -198,7 +261,7 @@ def run(
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        return _serve(model, settings, build, workers, up, stop)
+        return _serve(model, settings, build, up, stop)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -208,7 +271,6 @@ def _serve(
     model: type[S],
     settings: S,
     build: Callable[[Parts[S]], None],
-    workers: int,
     up: threading.Event,
     stop: threading.Event,
 ) -> int:
@@ -220,8 +282,12 @@ def _serve(
             session = stack.enter_context(open_session(settings.zenoh, secured))
             server = None
             if isinstance(settings, GrpcServiceSettings):
-                server = _GrpcServer(settings, workers)
-            parts = Parts(settings, session, stack, server)
+                server = _GrpcServer(settings)
+            checks = Checks(settings.health_interval, settings.health_timeout)
+            checks.add("bus", lambda: check_session(session, settings.zenoh))
+            if server is not None:
+                checks.add("grpc workers", server.check_workers)
+            parts = Parts(settings, session, stack, server, checks)
             build(parts)
             if server is not None:
                 server.start()
@@ -231,8 +297,9 @@ def _serve(
                     server.address,
                     "plaintext" if server.credentials is None else "mutual TLS",
                 )
-            token = session.liveliness().declare_token(alive_key(model.SERVICE, settings.instance))
+            presence = _Presence(session, alive_key(model.SERVICE, settings.instance), server)
             up.set()
+            checks.start(presence.say)
         except _Stopped:
             log.info("stopped while starting")
             return 0
@@ -241,11 +308,13 @@ def _serve(
             log.error("cannot start: %s", " ".join(reason.split()) or type(exc).__name__)
             log.debug("the failure to start", exc_info=True)
             return 1
-        stop.wait()
+        # Python runs a signal's handler on this thread, and only once it wakes: a signal the
+        # kernel gave another thread would wait for good behind an untimed wait.
+        while not stop.wait(WAKE_S):
+            pass
         log.info("stopping")
-        if server is not None:
-            server.health.enter_graceful_shutdown()
-        token.undeclare()
+        checks.stop()
+        presence.withdraw()
         for hook in parts._stop_hooks:
             hook()
     return 0

@@ -6,14 +6,15 @@ for the handler (``ling.security.principal.current``); a handler
 raises a ``ling.errors.DomainError`` and the client gets its class's code (``CODES``) with the
 error's message; INVALID_ARGUMENT also carries a ``google.rpc.BadRequest`` naming the field, which
 ``field_violations`` reads back on the client. Any other exception is a bug: the client gets
-INTERNAL with a short message, the log one record with the traceback.
+INTERNAL with a short message, the log one record with the traceback. With an ``Admission``, a
+streaming call runs only in a free stream slot (``ling.admission``), else RESOURCE_EXHAUSTED.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from typing import Any
 
 import grpc
@@ -21,6 +22,7 @@ from google.protobuf import any_pb2
 from google.rpc import error_details_pb2, status_pb2
 from grpc_status import rpc_status
 
+from ling.admission import Admission, caller_of
 from ling.errors import (
     Aborted,
     DeadlineExceeded,
@@ -109,13 +111,22 @@ Authenticate = Callable[[str, grpc.ServicerContext], Principal]
 
 @contextmanager
 def _answering(
-    method: str, context: grpc.ServicerContext, authenticate: Authenticate | None
+    method: str,
+    context: grpc.ServicerContext,
+    authenticate: Authenticate | None,
+    streams: Admission | None = None,
 ) -> Iterator[None]:
-    """One call of ``method``: its caller named and bound (or UNAUTHENTICATED), what it raises
+    """One call of ``method``: its caller named and bound (or UNAUTHENTICATED), a stream slot
+    held while it lasts when ``streams`` are counted (or RESOURCE_EXHAUSTED), what it raises
     said as its status, and nothing after it run as its caller."""
     try:
-        bind(authenticate(method, context) if authenticate else None)
-        yield
+        caller = authenticate(method, context) if authenticate else None
+        bind(caller)
+        slot: AbstractContextManager[None] = nullcontext()
+        if streams is not None:
+            slot = streams.stream(caller_of(caller, context.peer()))
+        with slot:
+            yield
     except DomainError as exc:
         context.abort_with_status(status_of(exc))
     except Exception:
@@ -132,9 +143,11 @@ def _unary(behavior: Unary, method: str, authenticate: Authenticate | None) -> U
     return handle
 
 
-def _streaming(behavior: Streaming, method: str, authenticate: Authenticate | None) -> Streaming:
+def _streaming(
+    behavior: Streaming, method: str, authenticate: Authenticate | None, streams: Admission | None
+) -> Streaming:
     def handle(request: Any, context: grpc.ServicerContext) -> Iterator[Any]:
-        with _answering(method, context, authenticate):
+        with _answering(method, context, authenticate, streams):
             yield from behavior(request, context)
 
     return handle
@@ -143,15 +156,16 @@ def _streaming(behavior: Streaming, method: str, authenticate: Authenticate | No
 def _streamed_requests(
     handler: grpc.RpcMethodHandler,  # type: ignore[type-arg]
     method: str,
-    authenticate: Authenticate,
+    authenticate: Authenticate | None,
+    streams: Admission | None,
 ) -> grpc.RpcMethodHandler:  # type: ignore[type-arg]
     """A client-streaming handler (none of ours; reflection's) that runs only for a caller
-    ``authenticate`` names, so that no method is open by omission."""
+    ``authenticate`` names, so that no method is open by omission, and in a stream slot."""
     if handler.stream_stream is not None:
         behavior = handler.stream_stream
 
         def both(requests: Iterator[Any], context: grpc.ServicerContext) -> Iterator[Any]:
-            with _answering(method, context, authenticate):
+            with _answering(method, context, authenticate, streams):
                 yield from behavior(requests, context)
 
         return grpc.stream_stream_rpc_method_handler(
@@ -161,7 +175,7 @@ def _streamed_requests(
     assert unary_reply is not None  # a handler has one behaviour; the other three are None
 
     def one(requests: Iterator[Any], context: grpc.ServicerContext) -> Any:
-        with _answering(method, context, authenticate):
+        with _answering(method, context, authenticate, streams):
             return unary_reply(requests, context)
 
     return grpc.stream_unary_rpc_method_handler(
@@ -173,11 +187,15 @@ class ErrorInterceptor(grpc.ServerInterceptor):  # type: ignore[type-arg]
     """Maps what unary and server-streaming handlers raise to statuses; handlers never abort.
 
     With ``authenticate``, every call is refused UNAUTHENTICATED before its handler unless the
-    caller can be named, and the handler runs with that principal bound.
+    caller can be named, and the handler runs with that principal bound. With ``streams``, every
+    call but a unary one holds one of its slots while it lasts.
     """
 
-    def __init__(self, authenticate: Authenticate | None = None) -> None:
+    def __init__(
+        self, authenticate: Authenticate | None = None, streams: Admission | None = None
+    ) -> None:
         self.authenticate = authenticate
+        self.streams = streams
 
     def intercept_service(
         self,
@@ -196,10 +214,9 @@ class ErrorInterceptor(grpc.ServerInterceptor):  # type: ignore[type-arg]
             )
         if handler.unary_stream is not None:
             return grpc.unary_stream_rpc_method_handler(
-                _streaming(handler.unary_stream, method, self.authenticate),
+                _streaming(handler.unary_stream, method, self.authenticate, self.streams),
                 request_deserializer=handler.request_deserializer,
                 response_serializer=handler.response_serializer,
             )
-        if self.authenticate is not None:  # client streaming (reflection): authenticate it too
-            return _streamed_requests(handler, method, self.authenticate)
-        return handler
+        # client streaming (reflection's): authenticated and counted too
+        return _streamed_requests(handler, method, self.authenticate, self.streams)

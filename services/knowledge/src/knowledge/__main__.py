@@ -26,8 +26,6 @@ from ling.settings import redacted
 
 log = logging.getLogger(__name__)
 SERVICE = knowledge_pb2.DESCRIPTOR.services_by_name["KnowledgeService"].full_name
-#: Each Watch holds a worker thread while it streams.
-WORKERS = 16
 
 
 def open_store(settings: KnowledgeSettings) -> Store:
@@ -48,6 +46,7 @@ def build(parts: Parts[KnowledgeSettings]) -> None:
     except (OSError, sqlite3.Error, redis.RedisError) as exc:  # a wrong password, TLS refused
         raise StartupError(f"cannot load the knowledge from {where}: {redacted(str(exc))}") from exc
     parts.on_close(replica.close)
+    parts.check("store", store.ping)
     parts.on_stop(replica.end_watches)  # Watch streams end now; unary calls get the grace period
     log.info("%d entries loaded from %s", len(replica.index), where)
     parts.serve(
@@ -58,7 +57,7 @@ def build(parts: Parts[KnowledgeSettings]) -> None:
 
 
 def main() -> int:
-    return run(KnowledgeSettings, build, __doc__ or "", workers=WORKERS)
+    return run(KnowledgeSettings, build, __doc__ or "")
 
 
 if __name__ == "__main__":

@@ -239,6 +239,10 @@ class RedisStore(Store):
             for revision, fields in messages
         ]
 
+    @_reachable
+    def ping(self) -> None:
+        self._redis.ping()
+
     def close(self) -> None:
         self._redis.close()
 

@@ -152,6 +152,10 @@ class SqliteStore(Store):
 
         return poll(read, timeout, interval=0.0) or []
 
+    def ping(self) -> None:
+        with self._lock:
+            self._db.execute("SELECT 1 FROM changes LIMIT 1").fetchall()
+
     def close(self) -> None:
         with self._lock:
             self._db.close()

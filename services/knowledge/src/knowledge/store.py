@@ -230,4 +230,8 @@ class Store(abc.ABC):
         """The changes after revision ``after``, in order; waits up to ``timeout`` s for one."""
 
     @abc.abstractmethod
+    def ping(self) -> None:
+        """Raise when the backend cannot be reached (the service's health check)."""
+
+    @abc.abstractmethod
     def close(self) -> None: ...

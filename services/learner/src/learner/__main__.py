@@ -24,8 +24,6 @@ from ling_client import ChannelSettings
 
 log = logging.getLogger(__name__)
 SERVICE = learner_pb2.DESCRIPTOR.services_by_name["LearnerService"].full_name
-#: Each WatchSession holds a worker thread while it streams.
-WORKERS = 16
 
 
 def build(parts: Parts[LearnerSettings]) -> None:
@@ -36,6 +34,7 @@ def build(parts: Parts[LearnerSettings]) -> None:
     except Exception as exc:  # any failure to reach the store stops the start: a wrong password
         raise StartupError(f"cannot open the session store {where}: {redacted(str(exc))}") from exc
     parts.on_close(store.close)
+    parts.check("store", store.ping)
     channel = ChannelSettings.secured(settings.credentials)  # calls as the learner itself
     translator = TranslatorClient(settings.translator_address, channel)
     parts.on_close(translator.close)
@@ -53,7 +52,7 @@ def build(parts: Parts[LearnerSettings]) -> None:
 
 
 def main() -> int:
-    return run(LearnerSettings, build, __doc__ or "", workers=WORKERS)
+    return run(LearnerSettings, build, __doc__ or "")
 
 
 if __name__ == "__main__":

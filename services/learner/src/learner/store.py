@@ -28,6 +28,9 @@ class Store(Protocol):
     def active(self, kind: str) -> list[bytes]:
         """Every active record of ``kind``."""
 
+    def ping(self) -> None:
+        """Raise when the store cannot be reached (the service's health check)."""
+
     def close(self) -> None: ...
 
 
@@ -67,6 +70,10 @@ class SqliteStore:
             ).fetchall()
         return [bytes(r[0]) for r in rows]
 
+    def ping(self) -> None:
+        with self._lock:
+            self._db.execute("SELECT 1 FROM records LIMIT 1").fetchall()
+
     def close(self) -> None:
         with self._lock:
             self._db.close()
@@ -103,6 +110,9 @@ class RedisStore:
         keys = sorted(k.decode() for k in self._redis.smembers(self._active(kind)))  # type: ignore[union-attr]
         values = self._redis.mget([self._key(kind, k) for k in keys]) if keys else []
         return [bytes(v) for v in values if v is not None]  # type: ignore[union-attr]
+
+    def ping(self) -> None:
+        self._redis.ping()
 
     def close(self) -> None:
         self._redis.close()

@@ -33,7 +33,19 @@ from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 from pydantic_settings import SettingsError as SourceError
 
 from ling.errors import InvalidArgument
-from ling.limits import ID_FORBIDDEN, MAX_NAME, check_id
+from ling.limits import (
+    GRPC_QUEUE,
+    GRPC_STREAMS,
+    GRPC_STREAMS_PER_CALLER,
+    GRPC_WORKERS,
+    HEALTH_INTERVAL_S,
+    HEALTH_TIMEOUT_S,
+    ID_FORBIDDEN,
+    MAX_GRPC_CALLS,
+    MAX_HEALTH_S,
+    MAX_NAME,
+    check_id,
+)
 from ling.security import pki, tokens
 
 PREFIX = "LING_"
@@ -201,6 +213,18 @@ class ServiceSettings(SecureSettings):
     log_format: Literal["text", "json"] = Field(
         default="text", description="log lines: text, or one JSON object per line"
     )
+    health_interval: float = Field(
+        default=HEALTH_INTERVAL_S,
+        gt=0,
+        le=MAX_HEALTH_S,
+        description="seconds between two rounds of the service's health checks (bus, store...)",
+    )
+    health_timeout: float = Field(
+        default=HEALTH_TIMEOUT_S,
+        gt=0,
+        le=MAX_HEALTH_S,
+        description="seconds one health check may take before it counts as failed",
+    )
 
     _level = field_validator("log_level", mode="before")(_upper)
 
@@ -237,6 +261,27 @@ class GrpcServiceSettings(ServiceSettings):
     grpc_address: Address = Field(description="where gRPC listens")
     grpc_reflection: bool = Field(
         default=False, description="serve gRPC reflection (lists every method to any caller)"
+    )
+    grpc_workers: int = Field(
+        default=GRPC_WORKERS, ge=1, le=MAX_GRPC_CALLS, description="unary gRPC calls run at once"
+    )
+    grpc_streams: int = Field(
+        default=GRPC_STREAMS,
+        ge=0,
+        le=MAX_GRPC_CALLS,
+        description="gRPC streams held open at once, on workers besides the unary calls'",
+    )
+    grpc_streams_per_caller: int = Field(
+        default=GRPC_STREAMS_PER_CALLER,
+        ge=1,
+        le=MAX_GRPC_CALLS,
+        description="gRPC streams one caller may hold open at once",
+    )
+    grpc_queue: int = Field(
+        default=GRPC_QUEUE,
+        ge=0,
+        le=MAX_GRPC_CALLS,
+        description="gRPC calls that may wait for a worker; more are refused RESOURCE_EXHAUSTED",
     )
     token_public_key: Path | None = Field(
         default=None,
