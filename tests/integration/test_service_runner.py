@@ -6,6 +6,7 @@ import os
 import signal
 import socket
 import threading
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import ClassVar
@@ -259,3 +260,64 @@ def test_a_service_without_its_certificate_says_how_to_get_one(
     err = capsys.readouterr().err
     assert f"cannot read {tmp_path / 'ca.crt'}" in err and "ling certs init" in err
     assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_a_full_server_refuses_at_once_and_hung_workers_take_the_token(
+    ling_env: Env, bus: zenoh.Session, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """One unary worker, no stream slots, no queue: while a call holds the worker the next is
+    RESOURCE_EXHAUSTED at once, and the worker pool's health check withdraws the token until
+    the worker is free again."""
+    address = f"127.0.0.1:{free_port()}"
+    ling_env(
+        LING_GRPC_ADDRESS=address,
+        LING_GRPC_WORKERS="1",
+        LING_GRPC_STREAMS="0",
+        LING_GRPC_QUEUE="0",
+        LING_HEALTH_INTERVAL="0.1",
+        LING_HEALTH_TIMEOUT="0.5",
+    )
+    entered, release = threading.Event(), threading.Event()
+
+    def hold(request: bytes, context: grpc.ServicerContext) -> bytes:
+        if request == b"hold":
+            entered.set()
+            release.wait(30)
+        return request
+
+    def build(parts: Parts[EchoSettings]) -> None:
+        parts.serve(ECHO, add_echo, hold)
+
+    token = token_of("echo")
+    refused: list[tuple[grpc.StatusCode, str, float]] = []
+
+    def scenario() -> bool:
+        if not alive(bus, token, 0.5) or grpc_problem(address, ECHO, timeout=1.0):
+            return False
+        with open_channel(address) as link:
+            say = link.unary_unary(f"/{ECHO}/Say")
+            held = say.future(b"hold", timeout=30)
+            assert entered.wait(10)
+            started = time.monotonic()
+            with pytest.raises(grpc.RpcError) as full:
+                say(b"hi", timeout=10)
+            assert isinstance(full.value, grpc.Call)
+            refused.append((full.value.code(), full.value.details(), time.monotonic() - started))
+            assert wait_until(lambda: not alive(bus, token, 0.3), 10), "the token stayed"
+            release.set()
+            assert held.result() == b"hold"
+            assert wait_until(lambda: alive(bus, token, 0.3), 10), "the token did not return"
+            assert say(b"hi", timeout=5) == b"hi"
+        return True
+
+    watcher = StopWhen(scenario)
+    assert run(EchoSettings, build, "echo", argv=[]) == 0
+    watcher.join()
+    assert not watcher.late
+    ((code, details, seconds),) = refused
+    assert code == grpc.StatusCode.RESOURCE_EXHAUSTED and seconds < 2.0
+    assert details == "Concurrent RPC limit exceeded!"  # grpc's words: LING_GRPC_QUEUE
+    said = [line for line in capsys.readouterr().err.splitlines() if " ling.checks: " in line]
+    assert len(said) == 2, said
+    assert "WARNING echo ling.checks: health check grpc workers failed: no answer within" in said[0]
+    assert said[1].endswith("INFO echo ling.checks: health check grpc workers passes again; SERVING")

@@ -39,15 +39,15 @@ class Admission:
         """A slot for one stream of ``caller`` while the context lasts; ResourceExhausted, naming
         the limit, when none is free."""
         with self._lock:
+            if self._held[caller] >= self.per_caller:  # first: the caller can do something
+                raise ResourceExhausted(
+                    f"{caller} holds {self.per_caller} streams open, as many as one caller may "
+                    "(LING_GRPC_STREAMS_PER_CALLER); end one first"
+                )
             if self._held.total() >= self.streams:
                 raise ResourceExhausted(
                     f"the server holds {self.streams} streams open, as many as it may at once "
                     "(LING_GRPC_STREAMS); try again when one has ended"
-                )
-            if self._held[caller] >= self.per_caller:
-                raise ResourceExhausted(
-                    f"{caller} holds {self.per_caller} streams open, as many as one caller may "
-                    "(LING_GRPC_STREAMS_PER_CALLER); end one first"
                 )
             self._held[caller] += 1
         try:
