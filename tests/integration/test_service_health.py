@@ -69,9 +69,11 @@ def test_knowledge_is_not_serving_and_unheard_while_its_redis_is_down(
     assert code == 0, text
     checks = [line for line in text.splitlines() if " ling.checks: " in line]
     assert len(checks) == 2, text
-    assert "WARNING knowledge ling.checks: health check store failed: Unavailable: the " in (
-        checks[0]
+    assert (
+        "WARNING knowledge ling.checks: health check store failed: Unavailable: the " in (checks[0])
     )
     assert "Redis cannot be reached" in checks[0] and "NOT_SERVING until it passes" in checks[0]
-    assert checks[1].endswith("INFO knowledge ling.checks: health check store passes again; SERVING")
+    assert checks[1].endswith(
+        "INFO knowledge ling.checks: health check store passes again; SERVING"
+    )
     assert "Traceback" not in text and "kn0w" not in text  # no password either

@@ -295,7 +295,7 @@ def test_a_full_server_refuses_at_once_and_hung_workers_take_the_token(
         if not alive(bus, token, 0.5) or grpc_problem(address, ECHO, timeout=1.0):
             return False
         with open_channel(address) as link:
-            say = link.unary_unary(f"/{ECHO}/Say")
+            say = link.unary_unary(f"/{ECHO}/Say", None, None)
             held = say.future(b"hold", timeout=30)
             assert entered.wait(10)
             started = time.monotonic()
@@ -320,4 +320,6 @@ def test_a_full_server_refuses_at_once_and_hung_workers_take_the_token(
     said = [line for line in capsys.readouterr().err.splitlines() if " ling.checks: " in line]
     assert len(said) == 2, said
     assert "WARNING echo ling.checks: health check grpc workers failed: no answer within" in said[0]
-    assert said[1].endswith("INFO echo ling.checks: health check grpc workers passes again; SERVING")
+    assert said[1].endswith(
+        "INFO echo ling.checks: health check grpc workers passes again; SERVING"
+    )

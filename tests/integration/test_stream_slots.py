@@ -81,7 +81,7 @@ def opened(client: KnowledgeClient) -> grpc.CallIterator[knowledge_pb2.WatchResp
 
 def refusal(stream: grpc.CallIterator[knowledge_pb2.WatchResponse]) -> grpc.RpcError:
     with pytest.raises(grpc.RpcError) as refused:
-        next(stream)
+        next(iter(stream))
     return refused.value
 
 
@@ -110,7 +110,7 @@ def admitted(
         stream = opened(client)
         command = put(client, trainer)
         try:
-            while next(stream).change.entry.command != command:
+            while next(iter(stream)).change.entry.command != command:
                 pass
         except grpc.RpcError as exc:
             assert exc.code() == grpc.StatusCode.RESOURCE_EXHAUSTED, exc
@@ -135,7 +135,7 @@ def test_unary_calls_answer_while_streams_hold_more_workers_than_they_have(
         assert grpc_problem(knowledge.address, SERVICE, PROMPT_S, operator()) is None
     finally:
         for stream in streams:
-            stream.cancel()  # type: ignore[attr-defined]
+            stream.cancel()  # type: ignore[no-untyped-call]
 
 
 def test_the_next_stream_past_a_limit_is_refused_and_a_freed_slot_admits_one(
@@ -156,9 +156,9 @@ def test_the_next_stream_past_a_limit_is_refused_and_a_freed_slot_admits_one(
             f"the server holds {STREAMS} streams open, as many as it may at once "
             "(LING_GRPC_STREAMS); try again when one has ended"
         )
-        held[TRAINERS[0]].pop().cancel()  # type: ignore[attr-defined]
+        held[TRAINERS[0]].pop().cancel()  # type: ignore[no-untyped-call]
         held[TRAINERS[0]].append(admitted(clients[TRAINERS[0]], TRAINERS[0]))
     finally:
         for streams in held.values():
             for stream in streams:
-                stream.cancel()  # type: ignore[attr-defined]
+                stream.cancel()  # type: ignore[no-untyped-call]

@@ -23,14 +23,14 @@ SERVICE = "test.Streams"
 def test_a_server_holds_at_most_its_streams_and_a_caller_at_most_its_share() -> None:
     admission = Admission(streams=3, per_caller=2)
     with admission.stream("ann"), admission.stream("ann"):
-        with pytest.raises(ResourceExhausted, match="ann holds 2 streams open.*PER_CALLER"):
-            with admission.stream("ann"):
-                pass
+        mine = r"ann holds 2 streams open.*PER_CALLER"
+        with pytest.raises(ResourceExhausted, match=mine), admission.stream("ann"):
+            pass
         with admission.stream("bob"):
             assert admission.open == 3
-            with pytest.raises(ResourceExhausted, match="holds 3 streams.*LING_GRPC_STREAMS"):
-                with admission.stream("cy"):
-                    pass
+            full = r"server holds 3 streams.*\(LING_GRPC_STREAMS\)"
+            with pytest.raises(ResourceExhausted, match=full), admission.stream("cy"):
+                pass
         with admission.stream("cy"):  # bob's slot is free again
             assert admission.open == 3
     assert admission.open == 0
@@ -114,18 +114,18 @@ def test_the_next_stream_is_refused_at_once_and_a_cancelled_one_frees_its_slot(
     served: tuple[Streams, Admission, grpc.Channel],
 ) -> None:
     streams, admission, channel = served
-    follow = channel.unary_stream(f"/{SERVICE}/Follow")
+    follow = channel.unary_stream(f"/{SERVICE}/Follow", None, None)
     first = follow(b"", timeout=30)
-    assert next(first) == b"hello"
-    second = follow(b"", timeout=5)
+    assert next(iter(first)) == b"hello"
     with pytest.raises(grpc.RpcError) as refused:
-        next(second)
+        next(iter(follow(b"", timeout=5)))
+    assert isinstance(refused.value, grpc.Call)
     assert refused.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
-    assert "127.0.0.1 holds 1 streams open" in refused.value.details()
+    assert "127.0.0.1 holds 1 streams open" in (refused.value.details() or "")
     # the one unary worker is free for calls while the stream holds its own
-    assert channel.unary_unary(f"/{SERVICE}/Call")(b"ping", timeout=5) == b"ping"
+    assert channel.unary_unary(f"/{SERVICE}/Call", None, None)(b"ping", timeout=5) == b"ping"
     first.cancel()
     assert wait_until(lambda: streams.ended == 1 and admission.open == 0, 10)
     again = follow(b"", timeout=30)
-    assert next(again) == b"hello"
+    assert next(iter(again)) == b"hello"
     again.cancel()

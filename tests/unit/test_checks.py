@@ -57,7 +57,10 @@ def test_a_failing_check_takes_the_service_down_once_and_up_again_once(
             "health check store failed: ConnectionError: Error 111 connecting to "
             "127.0.0.1:6380. Connection refused.; NOT_SERVING until it passes",
         ),
-        ("WARNING", "health check bus failed: ConnectionError: closed; NOT_SERVING until it passes"),
+        (
+            "WARNING",
+            "health check bus failed: ConnectionError: closed; NOT_SERVING until it passes",
+        ),
         ("INFO", "health check store passes again; still failing: bus"),
         ("INFO", "health check bus passes again; SERVING"),
     ]
