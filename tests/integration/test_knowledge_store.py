@@ -412,3 +412,12 @@ def test_a_replica_reads_its_writes_and_counts_uses(open_store: OpenStore) -> No
         assert list(replica.subscribe("home")) == []  # after the end, closed at once
     finally:
         replica.close()
+
+
+def test_ping_answers_while_the_backend_can_be_reached(open_store: OpenStore) -> None:
+    store = open_store()
+    store.ping()  # the service's health check; a stopped Redis: test_service_health.py
+    if isinstance(store, SqliteStore):
+        store.close()
+        with pytest.raises(sqlite3.ProgrammingError):
+            store.ping()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sqlite3
 import subprocess
 import sys
 import uuid
@@ -14,6 +15,9 @@ import redis
 
 from learner.store import RedisStore, SqliteStore, Store
 from ling.settings import RedisTarget
+from ling_tools.launcher import free_port
+
+from .test_redis_auth import LEARNER_PASSWORD, redis_server
 
 REDIS = "redis://127.0.0.1:6379/0"
 
@@ -79,3 +83,19 @@ def test_the_service_refuses_bad_settings_and_an_unreachable_store(tmp_path: Pat
         [sys.executable, "-m", "learner", "--help"], capture_output=True, text=True, check=True
     )
     assert "LING_LEARNER_TOP_P" in helped.stdout
+
+
+def test_ping_answers_while_the_store_can_be_reached(tmp_path: Path) -> None:
+    sqlite = SqliteStore(tmp_path / "sessions.db")
+    sqlite.ping()
+    sqlite.close()
+    with pytest.raises(sqlite3.ProgrammingError):
+        sqlite.ping()
+    port = free_port()
+    with redis_server(tmp_path / "redis", ["--port", str(port)]):
+        target = RedisTarget(f"redis://learner:{LEARNER_PASSWORD}@127.0.0.1:{port}/0")
+        store = RedisStore(target)
+        store.ping()
+    with pytest.raises(redis.ConnectionError):
+        store.ping()  # the learner's health check fails: NOT_SERVING
+    store.close()
