@@ -62,11 +62,6 @@ class Checks:
             raise ValueError(f"a health check named {name!r} exists already")
         self._checks[name] = check
 
-    @property
-    def failing(self) -> dict[str, str]:
-        """The checks that failed in the last round, and why."""
-        return dict(self._failing)
-
     def start(self, on_change: Callable[[bool], object]) -> None:
         """Run the checks from now on; ``on_change`` hears the service go down and up."""
         self._on_change = on_change
