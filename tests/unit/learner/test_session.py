@@ -16,7 +16,7 @@ from learner.session import (
     Task,
     TeachingSession,
 )
-from ling.env import LIVING_ROOM, Cell
+from ling.env import LIVING_ROOM, Action, Cell
 from ling.gltl.formula import normal_form, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
@@ -214,6 +214,56 @@ def test_a_pending_command_was_executed_only_if_the_robot_counted_it_for_this_se
     assert not session.executed(own, pending.sequence - 1)
     assert not session.executed("mallory-1", MAX_SEQUENCE)
     assert not session.executed("", 0)  # a robot that restarted counts nothing
+
+
+def test_a_state_it_did_not_expect_surprises_the_session() -> None:
+    session = make()
+    session.boot_id = "boot-1"
+    walk(session, 3)
+    here = session.cell
+    assert session.surprise("boot-1", here) == ""
+    assert "restarted" in session.surprise("boot-2", here)
+    assert "restarted" in session.surprise("", here)  # an adapter that says no boot id now
+    elsewhere = next(c for c in [(0, 0), (3, 3)] if abs(c[0] - here[0]) + abs(c[1] - here[1]) > 1)
+    assert "not in" in session.surprise("boot-1", elsewhere)
+    session.next_action()  # in flight: one move away is where the robot may be now
+    neighbour = LIVING_ROOM.move(here, Action.UP if here[1] < 3 else Action.DOWN)
+    assert session.surprise("boot-1", neighbour) == ""
+    assert "more than one move" in session.surprise("boot-1", elsewhere)
+    unknown = make()  # a checkpoint of before boot ids: the first one seen is taken up
+    assert unknown.surprise("boot-1", (3, 0)) == ""
+
+
+def test_a_restarted_robot_ends_the_episode_where_it_came_back() -> None:
+    session = make()
+    session.boot_id = "boot-1"
+    walk(session, 3)
+    session.feedback(1.0)
+    before = session.to_bytes()
+    step, episode, count = session.step, session.episode, session.feedback_count
+    session.next_action()  # in flight when the robot restarted
+    session.rejoin("boot-2", (3, 0), "", 0)
+    assert session.pending is None and session.cell == (3, 0) and session.boot_id == "boot-2"
+    assert (session.step, session.episode, session.feedback_count) == (step, episode + 1, count)
+    assert session.next_action().sequence == 1  # the robot counts anew
+    assert (
+        session.to_bytes() != before
+        and TeachingSession.from_bytes(session.to_bytes()).boot_id == "boot-2"
+    )
+
+
+def test_a_paused_session_sends_nothing_shows_paused_and_takes_feedback() -> None:
+    session = make()
+    walk(session, 2)
+    session.pause("robot kuri-1 left the bus")
+    assert not session.acting and session.shown_status == Status.PAUSED
+    assert session.status == Status.RUNNING  # its own, taken up again on return
+    session.feedback(-1.0)
+    assert session.feedback_count == 1
+    assert TeachingSession.from_bytes(session.to_bytes()).paused == ""  # a fact of the bus
+    session.problem = "robot kuri-1 gave no result for command 3 within 30 s"
+    session.resume()
+    assert session.acting and session.shown_status == Status.RUNNING and not session.problem
 
 
 def test_no_command_is_numbered_past_the_range() -> None:

@@ -6,7 +6,7 @@ violations it found (an empty list when the robot keeps it):
 
 1. ``.../env`` answers with a valid Environment;
 2. a RobotState arrives on ``.../state``, its cell inside the grid and its propositions those
-   of the cell;
+   of the cell, with a ``boot_id`` that every later state repeats (the robot did not restart);
 3. every action, and a walk into a corner and against both edges, gives an ActionResult with
    the command's session and sequence number, DONE and the expected cell, or BLOCKED and the
    same cell at an edge; a RobotState follows with that cell, ``last_session_id`` and
@@ -91,6 +91,7 @@ class _Check:
         self.action_key = robot_key(robot_id, "action")
         self.sequence = 0
         self.step: int | None = None
+        self.boot_id: str | None = None  # of the first state
 
     def close(self) -> None:
         self.states.subscriber.undeclare()
@@ -119,6 +120,9 @@ class _Check:
             return None
         self.check_state(env, state, None, "first state")
         self.step = state.step
+        if not state.boot_id:
+            self.problems.append("first state: no boot_id")
+        self.boot_id = state.boot_id
         return state
 
     def check_state(
@@ -137,6 +141,8 @@ class _Check:
             )
         if state.robot_id != self.robot_id:
             self.problems.append(f"{what}: state names robot {state.robot_id!r}")
+        if self.boot_id is not None and state.boot_id != self.boot_id:
+            self.problems.append(f"{what}: boot_id {state.boot_id!r}, not {self.boot_id!r}")
 
     def send(
         self, action: int, sequence: int, robot_id: str | None = None, session_id: str = SESSION

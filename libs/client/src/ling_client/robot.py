@@ -2,8 +2,9 @@
 
 ``environment``, ``state`` and ``place`` ask the robot's queryables; ``execute`` publishes an
 ActionCommand and waits for the ActionResult of its session and sequence number (another
-session's command of the same number, a forged one say, is not taken for it). A robot that does
-not answer within the timeout raises ``RobotUnreachable``; one that refuses raises
+session's command of the same number, a forged one say, is not taken for it), or until an
+``abort`` future completes (a learner's: the robot left the bus). A robot that does not answer
+within the timeout, or an abort, raises ``RobotUnreachable``; one that refuses raises
 ``RobotRefused`` with its reason. Results are read on a thread of the client's own (never in a
 Zenoh callback) and handed to the waiting caller.
 """
@@ -12,8 +13,8 @@ from __future__ import annotations
 
 import logging
 import threading
-from concurrent.futures import Future
-from concurrent.futures import TimeoutError as FutureTimeout
+from concurrent.futures import FIRST_COMPLETED, Future, wait
+from typing import Any
 
 import zenoh
 from google.protobuf.message import DecodeError
@@ -85,8 +86,11 @@ class RobotClient(Closing):
             self.ask("place", cell_to_proto(cell).SerializeToString())
         )
 
-    def execute(self, action: Action, sequence: int, session_id: str) -> robot_pb2.ActionResult:
-        """Send one command and wait for its result; BLOCKED and TIMED_OUT are results too."""
+    def execute(
+        self, action: Action, sequence: int, session_id: str, abort: Future[str] | None = None
+    ) -> robot_pb2.ActionResult:
+        """Send one command and wait for its result; BLOCKED and TIMED_OUT are results too.
+        ``abort`` completing, with a reason, ends the wait at once."""
         future: Future[robot_pb2.ActionResult] = Future()
         with self._lock:
             self._waiting[session_id, sequence] = future
@@ -98,15 +102,18 @@ class RobotClient(Closing):
         )
         key = robot_key(self.robot_id, "action")
         self.session.put(key, command.SerializeToString(), encoding=PROTOBUF)
-        try:
-            result = future.result(timeout=self.timeout)
-        except FutureTimeout:
+        ends: list[Future[Any]] = [future] if abort is None else [future, abort]
+        wait(ends, self.timeout, FIRST_COMPLETED)
+        if not future.done():
             with self._lock:
                 self._waiting.pop((session_id, sequence), None)
+            if abort is not None and abort.done():
+                raise RobotUnreachable(f"command {sequence} not answered: {abort.result()}")
             raise RobotUnreachable(
                 f"robot {self.robot_id} gave no result for command {sequence} within "
                 f"{self.timeout:g} s"
-            ) from None
+            )
+        result = future.result()
         if result.status == robot_pb2.ACTION_STATUS_REFUSED:
             raise RobotRefused(f"robot {self.robot_id} refused command {sequence}: {result.reason}")
         return result

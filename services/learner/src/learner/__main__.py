@@ -14,6 +14,7 @@ import sys
 from learner.config import LearnerSettings
 from learner.manager import SessionManager
 from learner.peers import KnowledgeClient, TranslatorClient
+from learner.presence import Presence
 from learner.robots import Robots
 from learner.servicer import LearnerServicer
 from learner.store import open_store
@@ -43,7 +44,10 @@ def build(parts: Parts[LearnerSettings]) -> None:
     parts.on_close(knowledge.close)
     robots = Robots(parts.session, settings.robot_timeout)
     parts.on_close(robots.close)
-    manager = SessionManager(store, robots, translator, knowledge, settings.teaching)
+    presence = Presence()
+    presence.follow(parts.session)
+    parts.on_close(presence.close)
+    manager = SessionManager(store, robots, translator, knowledge, settings.teaching, presence)
     parts.on_close(manager.stop)
     resumed = manager.resume()
     log.info("teaching fleet %s, %d sessions resumed", settings.fleet, resumed)

@@ -9,6 +9,13 @@ flight if the robot executed it. A robot that refuses a command (a forged one mo
 it restarted, or it counts another session now) is asked for its state, and the session numbers
 its commands on from there (``TeachingSession.resync``): no number a robot gives or refuses ends
 a session's thread.
+
+A robot whose liveliness token goes (``learner.presence``) pauses its session at once, a command
+waiting for its result included; the command stays pending and, once the robot is back, its
+state says whether it was executed. A state the session did not expect (another boot id: the
+robot restarted; a cell it cannot have reached), in a result or when the session takes up the
+robot's state, ends the episode there and begins one where the robot is (``rejoin``). No command
+is sent twice: a pending one is resolved from the robot's state, never sent again.
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ from learner.peers import (
     PeerUnavailable,
     TranslatorClient,
 )
+from learner.presence import Presence
 from learner.robots import Robots
 from learner.session import (
     OutOfNumbers,
@@ -90,14 +98,14 @@ class Snapshot:
     def of(cls, session: TeachingSession) -> Snapshot:
         return cls(
             session.task,
-            session.status,
+            session.shown_status,
             session.step,
             session.episode,
             session.feedback_count,
             tuple(session.learned),
             session.cell,
             session.env.name,
-            session.problem,
+            session.paused or session.problem,
             tuple(session.ranked(32)),
         )
 
@@ -133,6 +141,10 @@ class _Runner:
                 f"session {self.session.task.session_id} took no request within {timeout:g} s"
             ) from None
 
+    def presence_changed(self) -> None:
+        """The robot came or went: the session's thread looks between two actions."""
+        self.inbox.put((lambda _: self._look_for_robot(), Future()))
+
     def publish(self, event: StepRecord | None = None) -> None:
         """Checkpoint, refresh the snapshot and tell the watchers."""
         self.manager.checkpoint(self.session)
@@ -149,6 +161,7 @@ class _Runner:
     def _run(self) -> None:
         session = self.session
         with logged(session.task):
+            self._look_for_robot()  # it may be away already
             while not self.stopping.is_set() and session.status != Status.FINISHED:
                 if not session.acting:
                     self._serve_inbox(None)
@@ -185,6 +198,10 @@ class _Runner:
 
     def _act(self) -> None:
         session = self.session
+        departure = self.manager.presence.departure(session.task.robot_id)
+        if departure.done():  # gone since the thread last looked
+            self._look_for_robot()
+            return
         try:
             pending = session.next_action()
         except OutOfNumbers as exc:
@@ -193,10 +210,16 @@ class _Runner:
         self.manager.checkpoint(session)  # the command is about to leave: remember it
         try:
             result = self.manager.robots.execute(
-                session.task.robot_id, pending.action, pending.sequence, session.task.session_id
+                session.task.robot_id,
+                pending.action,
+                pending.sequence,
+                session.task.session_id,
+                departure,
             )
-        except RobotUnreachable as exc:
-            self._failed(str(exc), resync=False)
+        except RobotUnreachable as exc:  # it may yet have executed it: its state says (_recover)
+            session.problem = str(exc)
+            log.warning("%s", exc)
+            self.publish()
             return
         except RobotRefused as exc:  # perhaps of its number: take up the robot's count
             self._failed(str(exc), resync=True)
@@ -206,13 +229,15 @@ class _Runner:
     def _arrive(self, state: robot_pb2.RobotState) -> None:
         """The pending action was executed and the robot is where ``state`` says."""
         session = self.session
-        cell = (state.cell.x, state.cell.y)
-        try:
-            session.env.check_cell(cell)
-        except EnvironmentSpecError as exc:
-            problem = f"robot {session.task.robot_id} reported a cell off the grid: {exc}"
-            self._failed(problem, resync=False)
+        cell = self._cell(state)
+        if cell is None:
             return
+        surprise = session.surprise(state.boot_id, cell)
+        if surprise:
+            self._rejoin(state, cell, surprise)
+            self.publish()
+            return
+        session.boot_id = state.boot_id
         step = session.arrived(cell, self.manager.teaching.episode_steps)
         log.debug("step %d: %s", step.step, step.action)
         self.publish(step)
@@ -226,9 +251,33 @@ class _Runner:
             self._resync()
         self.publish()
 
+    def _cell(self, state: robot_pb2.RobotState) -> Cell | None:
+        """The robot's cell; None, the problem said, when it is off the grid."""
+        cell = (state.cell.x, state.cell.y)
+        try:
+            self.session.env.check_cell(cell)
+        except EnvironmentSpecError as exc:
+            problem = f"robot {self.session.task.robot_id} reported a cell off the grid: {exc}"
+            self._failed(problem, resync=False)
+            return None
+        return cell
+
+    def _look_for_robot(self) -> None:
+        """Pause while the robot is away; once it is back, take up its state."""
+        session = self.session
+        away = self.manager.presence.away(session.task.robot_id)
+        if away and not session.paused:
+            session.pause(away)
+            log.warning("%s", away)
+        elif not away and session.paused:
+            session.resume()
+            log.info("robot %s is back", session.task.robot_id)
+            self._recover()
+
     def _recover(self) -> None:
-        """After a restart: the action in flight was executed if the robot counted it for this
-        session; if not, the session numbers on from the robot's count."""
+        """After a restart of the learner, or the robot's return: the action in flight was
+        executed if the robot counted it for this session; if not, the session numbers on from
+        the robot's count, and from where the robot is."""
         session = self.session
         state = self._robot_state()
         if state is None:
@@ -238,6 +287,7 @@ class _Runner:
             return
         session.abandon()
         self._take_up(state)
+        self.publish()
 
     def _resync(self) -> None:
         """Take up the robot's count of this session's commands."""
@@ -246,7 +296,17 @@ class _Runner:
             self._take_up(state)
 
     def _take_up(self, state: robot_pb2.RobotState) -> None:
+        """Number on from the robot's count; a robot elsewhere than the session believed
+        ends the episode there (``_rejoin``)."""
         session, before = self.session, self.session.sequence
+        cell = self._cell(state)
+        if cell is None:
+            return
+        surprise = session.surprise(state.boot_id, cell)
+        if surprise:
+            self._rejoin(state, cell, surprise)
+            return
+        session.boot_id = state.boot_id
         session.resync(state.last_session_id, state.last_sequence)
         if session.sequence != before:
             log.info(
@@ -256,6 +316,17 @@ class _Runner:
                 state.last_sequence,
                 state.last_session_id,
             )
+
+    def _rejoin(self, state: robot_pb2.RobotState, cell: Cell, surprise: str) -> None:
+        session = self.session
+        session.rejoin(state.boot_id, cell, state.last_session_id, state.last_sequence)
+        log.info(
+            "%s: episode %d begins at %s, commands numbered on from %d",
+            surprise,
+            session.episode,
+            cell,
+            session.sequence,
+        )
 
     def _robot_state(self) -> robot_pb2.RobotState | None:
         """The robot's state now; None, the problem said, when it does not give it."""
@@ -275,6 +346,7 @@ class SessionManager:
         translator: TranslatorClient,
         knowledge: KnowledgeClient,
         teaching: Teaching,
+        presence: Presence | None = None,
     ) -> None:
         self.store = store
         self.robots = robots
@@ -284,6 +356,8 @@ class SessionManager:
         self._runners: dict[str, _Runner] = {}
         self._by_robot: dict[str, str] = {}
         self._lock = threading.Lock()
+        self.presence = presence or Presence()  # none: every robot counts as present
+        self.presence.listen(self._robot_changed)
 
     # --- lifecycle -------------------------------------------------------------------------
 
@@ -312,6 +386,13 @@ class SessionManager:
             self._by_robot[session.task.robot_id] = session.task.session_id
         runner.thread.start()
         return runner
+
+    def _robot_changed(self, robot_id: str) -> None:
+        """The robot came or went (on the presence's thread): its running session looks."""
+        with self._lock:
+            runner = self._runners.get(self._by_robot.get(robot_id, ""))
+        if runner is not None and runner.thread.is_alive():
+            runner.presence_changed()
 
     def checkpoint(self, session: TeachingSession) -> None:
         active = session.status != Status.FINISHED
@@ -367,6 +448,7 @@ class SessionManager:
             known,
             translated,
             matches,
+            boot_id=state.boot_id,
         )
         log.info(
             "the robot learns %r from %d hypotheses (%d translated, %d known, %d of them "
@@ -466,6 +548,8 @@ class SessionManager:
         return runner.snapshot
 
     def _place(self, session: TeachingSession, cell: Cell) -> None:
+        if session.paused:  # at once, rather than after the robot timeout
+            raise RobotUnreachable(session.paused)
         try:
             arrived = self.robots.place(session.task.robot_id, cell)
         except (RobotUnreachable, RobotRefused) as exc:

@@ -4,6 +4,7 @@ a session has asked for, over the learner's Zenoh session."""
 from __future__ import annotations
 
 import threading
+from concurrent.futures import Future
 
 import zenoh
 
@@ -42,7 +43,13 @@ class Robots:
         return (state.cell.x, state.cell.y)
 
     def execute(
-        self, robot_id: str, action: Action, sequence: int, session_id: str
+        self,
+        robot_id: str,
+        action: Action,
+        sequence: int,
+        session_id: str,
+        abort: Future[str] | None = None,
     ) -> robot_pb2.ActionResult:
-        """Send one command and wait for its result; BLOCKED and TIMED_OUT are results too."""
-        return self._client(robot_id).execute(action, sequence, session_id)
+        """Send one command and wait for its result, or until ``abort`` completes (the robot
+        left the bus); BLOCKED and TIMED_OUT are results too."""
+        return self._client(robot_id).execute(action, sequence, session_id, abort)

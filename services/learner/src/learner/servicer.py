@@ -41,6 +41,7 @@ _STATUS = {
     Status.RESTARTING: learner_pb2.SESSION_STATUS_RESTARTING,
     Status.WAITING: learner_pb2.SESSION_STATUS_WAITING,
     Status.FINISHED: learner_pb2.SESSION_STATUS_FINISHED,
+    Status.PAUSED: learner_pb2.SESSION_STATUS_PAUSED,
 }
 # The session's names for where a hypothesis came from (learner.session), as the enum says them.
 _SOURCES = {

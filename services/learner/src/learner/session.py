@@ -21,6 +21,12 @@ session never takes up another's count, and after a refusal or a restart the ses
 from what the robot says it last executed of this session (``resync``), never trusting a number
 that would end its range.
 
+The robot's state says where it is and which run of its adapter it is (``boot_id``). A state
+the session did not expect, another boot id (the robot restarted, at its start cell) or a cell
+it cannot have reached, ends the episode there and begins one where the robot is (``rejoin``),
+as a Replace would. While the robot is off the bus the session is paused (``pause``): it sends
+nothing, takes feedback, and shows PAUSED over its own status, which it keeps.
+
 No I/O here: ``manager`` drives the robot and the peers and calls these methods from one thread
 per session. Everything round-trips through ``to_bytes`` so that a session survives a restart.
 """
@@ -56,6 +62,7 @@ class Status(enum.Enum):
     RESTARTING = "restarting"  # acting in an episode the learner asked for (sec. 4.3.7)
     WAITING = "waiting"  # every plausible task ended, or the episode hit its step limit
     FINISHED = "finished"
+    PAUSED = "paused"  # only shown (``shown_status``): the robot is away, the session keeps its own
 
 
 class SessionError(FailedPrecondition):
@@ -118,6 +125,10 @@ class TeachingSession:
     sequence: int = 0  # of the last command sent, of this session's count
     pending: Pending | None = None
     problem: str = ""
+    boot_id: str = ""  # of the robot's adapter, from the last state the session took up
+    # Why the session is paused (its robot is off the bus), empty when not: a fact of the bus,
+    # not of the session, so never checkpointed (a resumed session learns it anew).
+    paused: str = ""
 
     @classmethod
     def create(
@@ -128,6 +139,7 @@ class TeachingSession:
         known: Sequence[Formula],
         translated: Sequence[Formula],
         matches: Sequence[Match],
+        boot_id: str = "",
     ) -> TeachingSession:
         # one operand order for every source: templates write both, and two orders of one
         # formula would split its votes (the manager's peers already read formulas in normal
@@ -159,7 +171,7 @@ class TeachingSession:
             i = index[match.formula]
             learner.reward[i] = max(learner.reward[i], KNOWLEDGE_PRIOR * match.score)
         learner.begin_episode(start)
-        return cls(task, learner, sources)
+        return cls(task, learner, sources, boot_id=boot_id)
 
     @property
     def env(self) -> Environment:
@@ -171,7 +183,12 @@ class TeachingSession:
 
     @property
     def acting(self) -> bool:
-        return self.status in (Status.RUNNING, Status.RESTARTING)
+        return self.status in (Status.RUNNING, Status.RESTARTING) and not self.paused
+
+    @property
+    def shown_status(self) -> Status:
+        """The status a trainer sees: PAUSED over the session's own while the robot is away."""
+        return Status.PAUSED if self.paused and self.status != Status.FINISHED else self.status
 
     # --- steps -------------------------------------------------------------------------
 
@@ -222,6 +239,40 @@ class TeachingSession:
             self.sequence = 0
         elif robot_sequence < MAX_SEQUENCE:
             self.sequence = robot_sequence
+
+    def surprise(self, boot_id: str, cell: Cell) -> str:
+        """Why the robot's state (its boot id and cell) is not what the session expects, empty
+        when it is: right after an action (one pending) the robot is at most one move from
+        where it was, else where the session saw it last."""
+        if self.boot_id and boot_id != self.boot_id:
+            return f"the robot restarted (boot {boot_id or '(none)'}, not {self.boot_id})"
+        if self.pending is not None:
+            start = self.pending.cell
+            if abs(cell[0] - start[0]) + abs(cell[1] - start[1]) > 1:
+                return f"the robot is in {cell}, more than one move from {start}"
+        elif cell != self.cell:
+            return f"the robot is in {cell}, not in {self.cell}"
+        return ""
+
+    def rejoin(self, boot_id: str, cell: Cell, robot_session: str, robot_sequence: int) -> None:
+        """The robot is not where the session believed (it restarted, or was moved): the
+        pending action is dropped, the episode ends and one begins at ``cell`` (as after a
+        Replace; feedback already taken stays credited), and commands are numbered on from the
+        robot's count."""
+        self.abandon()
+        self.begin_episode(cell)
+        self.boot_id = boot_id
+        self.resync(robot_session, robot_sequence)
+
+    def pause(self, reason: str) -> None:
+        """The robot left the bus: no action until ``resume``. A command in flight stays
+        pending: the robot's state says, once it is back, whether it was executed."""
+        self.paused = reason
+
+    def resume(self) -> None:
+        """The robot is back; the problems of its absence are over."""
+        self.paused = ""
+        self.problem = ""
 
     def _vote_share(self, action: Action) -> float:
         weights = self.learner.weights()
@@ -325,6 +376,7 @@ class TeachingSession:
                 self.pending.vote_share,
             ],
             "problem": self.problem,
+            "boot_id": self.boot_id,
         }
         return json.dumps(data, separators=(",", ":")).encode()
 
@@ -349,4 +401,5 @@ class TeachingSession:
             if pending is None
             else Pending(pending[0], Action(pending[1]), cell_of(pending[2]), pending[3]),
             problem=data["problem"],
+            boot_id=data.get("boot_id", ""),  # checkpoints of before boot ids have none
         )

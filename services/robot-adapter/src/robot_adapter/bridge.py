@@ -9,7 +9,9 @@
 * ``.../place`` takes a Cell: the robot is picked up and put there (a trainer's hands in the
   simulation, sec. 4.3.7's restarts), answered with the RobotState after it, in order with the
   queued commands;
-* is alive on the bus as ``ling/v1/alive/robot-adapter/<id>`` (the token of ``ling.service``).
+* is alive on the bus as ``ling/v1/alive/robot-adapter/<id>`` (the token of ``ling.service``);
+* says in every RobotState a ``boot_id`` drawn when the bridge is made, once per process: a
+  learner that sees another one knows the robot restarted (at its start cell, counting anew).
 
 Refused with a reason (status REFUSED, nothing moves): a payload that is not an ActionCommand,
 another robot's id, an unknown action, a sequence number out of order or out of range
@@ -23,6 +25,7 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -114,6 +117,7 @@ class RobotBridge:
         self._executed = ("", 0)  # session and sequence number of the last command executed
         self._steps = 0
         self.fleet = fleet
+        self.boot_id = uuid.uuid4().hex
         self._state = robot_pb2.RobotState()
         self._threads: list[threading.Thread] = []
 
@@ -150,7 +154,11 @@ class RobotBridge:
             self._threads.append(thread)
         self._publish_state()
         log.info(
-            "robot %s ready in %s at cell %s", self.robot_id, self.body.env.name, self.body.cell()
+            "robot %s ready in %s at cell %s, boot %s",
+            self.robot_id,
+            self.body.env.name,
+            self.body.cell(),
+            self.boot_id,
         )
 
     def stop(self) -> None:
@@ -286,6 +294,7 @@ class RobotBridge:
                 y_m=pose.y,
                 last_session_id=self._executed[0],
                 fleet=self.fleet,
+                boot_id=self.boot_id,
             )
             return self._state
 

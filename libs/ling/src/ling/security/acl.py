@@ -9,7 +9,8 @@ session whose certificate the roster does not name may do nothing at all:
 - a robot ``robot-adapter/<id>`` publishes its own state, result and camera, answers on its own
   queryables (env, state, camera, place), hears its own action key and nobody else's, and holds
   the liveliness token ``ling/v1/alive/robot-adapter/<id>`` only;
-- ``learner`` alone puts actions, and asks the robots and hears their state and results;
+- ``learner`` alone puts actions, and asks the robots and hears their state and results and
+  follows their liveliness tokens (it pauses a session whose robot left the bus);
 - ``knowledge`` alone publishes the change feed, which only ``translator`` hears;
 - ``translator`` answers on its translate queryable;
 - an operator's machine (``operator``, ``operator/<name>``: ``ling status``, the demo's views)
@@ -37,7 +38,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ling.bus import CHANGES_KEY, PREFIX, TRANSLATE_KEY, alive_key, robot_key, tls_settings
+from ling.bus import (
+    CHANGES_KEY,
+    PREFIX,
+    TRANSLATE_KEY,
+    alive_key,
+    alive_keys,
+    robot_key,
+    tls_settings,
+)
 from ling.limits import check_id
 from ling.security import pki
 from ling.settings import SettingsError
@@ -104,17 +113,18 @@ def _grant(sends: Allowed, hears: Allowed) -> Grant:
     return Grant(sends, {m: keys for m, keys in merged.items() if keys})
 
 
-def _own_token(key: str, sends: Allowed, hears: Allowed) -> Grant:
-    """``_grant``, plus holding the liveliness token ``key`` and looking for it."""
-    own = [key]
+def _own_token(key: str, sends: Allowed, hears: Allowed, follows: Sequence[str] = ()) -> Grant:
+    """``_grant``, plus holding the liveliness token ``key`` and looking for it, and for the
+    tokens ``follows`` names."""
+    own, seen = [key], [key, *follows]
     return _grant(
         {
             **sends,
             "liveliness_token": own,
-            "declare_liveliness_subscriber": own,
-            "liveliness_query": own,
+            "declare_liveliness_subscriber": seen,
+            "liveliness_query": seen,
         },
-        {**hears, "liveliness_token": own},
+        {**hears, "liveliness_token": seen},
     )
 
 
@@ -149,6 +159,7 @@ def service_grants() -> dict[str, Grant]:
                 "declare_subscriber": _robots(WATCHED),
             },
             hears={"put": _robots(WATCHED), "reply": _robots(QUERYABLES)},
+            follows=[alive_keys(ROBOT)],
         ),
         KNOWLEDGE: _own_token(token(KNOWLEDGE), sends={"put": [CHANGES_KEY]}, hears={}),
         TRANSLATOR: _own_token(

@@ -1,0 +1,85 @@
+"""Which robots are on the bus, by their liveliness tokens (``ling/v1/alive/robot-adapter/<id>``):
+one liveliness subscriber, with history, for all the robots of the learner.
+
+A robot counts as away from the moment its token goes until it comes back. One never heard
+counts as present: a session opened a moment ago may not be routed yet, and a robot that just
+answered StartTask is there (a command's timeout still covers one that never was). Only the
+robots someone asked about (``departure``: the robots of sessions) are remembered, so that
+tokens of others, forged ones included, leave nothing behind.
+
+``departure(robot)`` is a future that completes, with why, when the robot goes: a session waits
+for its command's result or for that, whichever comes first, and so pauses at once rather than
+after the robot timeout. Listeners hear the robot's id after every change, on the subscriber's
+own thread (never in a Zenoh callback).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import Future
+
+import zenoh
+
+from ling.bus import alive_keys, serve_channel
+from ling.security.pki import ROBOT
+
+log = logging.getLogger(__name__)
+
+
+class Presence:
+    """Until ``follow``, every robot counts as present."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._departures: dict[str, Future[str]] = {}  # pending: present; done: away
+        self._listeners: list[Callable[[str], None]] = []
+        self._subscriber: zenoh.Subscriber[zenoh.Handler[zenoh.Sample]] | None = None
+
+    def follow(self, session: zenoh.Session) -> None:
+        """Follow the robots' tokens on ``session`` until ``close``."""
+        key = alive_keys(ROBOT)
+        self._subscriber = session.liveliness().declare_subscriber(key, history=True)
+        serve_channel(self._subscriber.handler, self._on_sample, key, log)
+
+    def close(self) -> None:
+        if self._subscriber is not None:
+            self._subscriber.undeclare()
+
+    def listen(self, listener: Callable[[str], None]) -> None:
+        """Call ``listener(robot_id)`` after each change of a robot's presence."""
+        with self._lock:
+            self._listeners.append(listener)
+
+    def departure(self, robot_id: str) -> Future[str]:
+        """Done, with why, once the robot is away; a new one after each return."""
+        with self._lock:
+            return self._departures.setdefault(robot_id, Future())
+
+    def away(self, robot_id: str) -> str:
+        """Why the robot is away; empty when it is present."""
+        departure = self.departure(robot_id)
+        return departure.result() if departure.done() else ""
+
+    def heard(self, robot_id: str, alive: bool) -> None:
+        """The robot's token came (``alive``) or went."""
+        with self._lock:
+            departure = self._departures.get(robot_id)
+            if departure is None or departure.done() != alive:
+                return  # nobody asked about it, or no change
+            if alive:
+                self._departures[robot_id] = Future()
+            else:
+                departure.set_result(
+                    f"robot {robot_id} left the bus at {time.strftime('%H:%M:%S')} (its "
+                    "liveliness token went): paused until it is back"
+                )
+            listeners = list(self._listeners)
+        for listener in listeners:
+            listener(robot_id)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        robot_id = str(sample.key_expr).rsplit("/", 1)[-1]
+        self.heard(robot_id, sample.kind == zenoh.SampleKind.PUT)
