@@ -98,9 +98,10 @@ def test_json_logs_carry_the_service_and_the_robot(
     finally:
         assert stop_service(process) == 0, log.read_text()
     lines = [json.loads(line) for line in log.read_text().splitlines()]
-    assert {"robot kuri-4 ready in living_room at cell (0, 0)", "stopping"} <= {
-        line["message"] for line in lines
-    }
+    messages = {line["message"] for line in lines}
+    assert "stopping" in messages
+    ready = "robot kuri-4 ready in living_room at cell (0, 0), boot "  # and its boot id
+    assert any(message.startswith(ready) for message in messages), messages
     for line in lines:
         assert {"time", "level", "logger", "message"} <= set(line)
         assert (line["service"], line["robot_id"]) == ("robot-adapter", "kuri-4")

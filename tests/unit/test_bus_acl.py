@@ -82,6 +82,15 @@ def test_only_the_learner_puts_actions_and_only_knowledge_the_change_feed() -> N
     assert rules_of(config, "translator")[("egress", "put")] == ["ling/v1/knowledge/changes"]
 
 
+def test_the_learner_follows_the_robots_tokens_and_holds_only_its_own() -> None:
+    rules = rules_of(acl.access_control(acl.Roster(["kuri-1"])), "learner")
+    own, robots = "ling/v1/alive/learner/**", "ling/v1/alive/robot-adapter/*"
+    assert rules[("ingress", "liveliness_token")] == [own]
+    assert rules[("ingress", "declare_liveliness_subscriber")] == [own, robots]
+    assert rules[("egress", "liveliness_token")] == [own, robots]
+    assert rules[("ingress", "liveliness_query")] == [own]
+
+
 def test_the_router_config_is_one_zenoh_takes() -> None:
     config = acl.router_config(acl.Roster(["kuri-1"]), ["tls/127.0.0.1:0"], CREDENTIALS)
     loaded = zenoh.Config.from_json5(json.dumps(config))

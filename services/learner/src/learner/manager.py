@@ -265,6 +265,8 @@ class _Runner:
     def _look_for_robot(self) -> None:
         """Pause while the robot is away; once it is back, take up its state."""
         session = self.session
+        if session.status == Status.FINISHED:
+            return
         away = self.manager.presence.away(session.task.robot_id)
         if away and not session.paused:
             session.pause(away)

@@ -1,5 +1,5 @@
 """Which robots are on the bus, by their liveliness tokens (``ling/v1/alive/robot-adapter/<id>``):
-one liveliness subscriber, with history, for all the robots of the learner.
+one liveliness subscriber for all the robots of the learner.
 
 A robot counts as away from the moment its token goes until it comes back. One never heard
 counts as present: a session opened a moment ago may not be routed yet, and a robot that just
@@ -41,7 +41,7 @@ class Presence:
     def follow(self, session: zenoh.Session) -> None:
         """Follow the robots' tokens on ``session`` until ``close``."""
         key = alive_keys(ROBOT)
-        self._subscriber = session.liveliness().declare_subscriber(key, history=True)
+        self._subscriber = session.liveliness().declare_subscriber(key)
         serve_channel(self._subscriber.handler, self._on_sample, key, log)
 
     def close(self) -> None:

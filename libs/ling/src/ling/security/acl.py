@@ -114,15 +114,15 @@ def _grant(sends: Allowed, hears: Allowed) -> Grant:
 
 
 def _own_token(key: str, sends: Allowed, hears: Allowed, follows: Sequence[str] = ()) -> Grant:
-    """``_grant``, plus holding the liveliness token ``key`` and looking for it, and for the
-    tokens ``follows`` names."""
+    """``_grant``, plus holding the liveliness token ``key`` and looking for it, and following
+    the tokens ``follows`` names as they come and go."""
     own, seen = [key], [key, *follows]
     return _grant(
         {
             **sends,
             "liveliness_token": own,
             "declare_liveliness_subscriber": seen,
-            "liveliness_query": seen,
+            "liveliness_query": own,
         },
         {**hears, "liveliness_token": seen},
     )
