@@ -143,7 +143,9 @@ class _Runner:
 
     def presence_changed(self) -> None:
         """The robot came or went: the session's thread looks between two actions."""
-        self.inbox.put((lambda _: self._look_for_robot(), Future()))
+        looked: Future[None] = Future()
+        looked.add_done_callback(_logged_failure)  # nobody waits for it
+        self.inbox.put((lambda _: self._look_for_robot(), looked))
 
     def publish(self, event: StepRecord | None = None) -> None:
         """Checkpoint, refresh the snapshot and tell the watchers."""
@@ -271,6 +273,7 @@ class _Runner:
         if away and not session.paused:
             session.pause(away)
             log.warning("%s", away)
+            self.publish()
         elif not away and session.paused:
             session.resume()
             log.info("robot %s is back", session.task.robot_id)
@@ -615,6 +618,12 @@ class SessionManager:
         finally:
             with runner.lock:
                 runner.watchers.remove(events)
+
+
+def _logged_failure(future: Future[None]) -> None:
+    exc = future.exception()
+    if exc is not None:
+        log.error("while looking for the robot", exc_info=exc)
 
 
 def usable(formulas: Sequence[Formula], env: Environment) -> list[Formula]:
