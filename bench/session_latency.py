@@ -1,16 +1,16 @@
 """State-to-action latency of a teaching session over Zenoh, next to a bare Zenoh round trip.
 
-The learner runs as its own process (``python -m learner``, real gRPC, real store); the robot
-is played by this script on the bus: it answers the learner's env, state and place queries,
-and answers every ActionCommand with an ActionResult. The latency is from the moment a result
-leaves here to the moment the next command arrives: the learner observes the action,
-checkpoints, tells its watchers, chooses the next action (over ~110 hypotheses), checkpoints
-again and sends it. The reference is the same path without the learner: a state to an echo
-process (joined as the learner) through the same router, and an action back. Both travel here
--> router -> process -> router -> here, over mutual TLS and the router's access control, so the
-ratio is what the learner adds. Rows for the SQLite and the Redis store, and the bare round
-trip and the SQLite learner's step through a plain-TCP router without access control too, the
-learner insecure (what TLS and the ACL cost, side by side in one run).
+The learner runs as its own process (``python -m learner``, real gRPC, real store); the robot is
+played by this script on the bus: it holds the robot's liveliness token, answers the learner's
+env, state and place queries, and answers every ActionCommand with an ActionResult. The latency
+is from the moment a result leaves here to the moment the next command arrives: the learner
+observes the action, checkpoints, tells its watchers, chooses the next action (over ~110
+hypotheses), checkpoints again and sends it. The reference is the same path without the learner:
+a state to an echo process (joined as the learner) through the same router, and an action back.
+Both travel here -> router -> process -> router -> here, over mutual TLS and the router's access
+control, so the ratio is what the learner adds. Rows for the SQLite and the Redis store, and the
+bare round trip and the SQLite learner's step through a plain-TCP router without access control
+too, the learner insecure (what TLS and the ACL cost, side by side in one run).
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ from ling.bus import (
     PROTOBUF,
     BusConfig,
     action_from_proto,
+    alive_key,
     cell_to_proto,
     environment_to_proto,
     open_session,
@@ -72,6 +73,8 @@ class PlayedRobot:
             serve_channel(queryable.handler, self._answer, "bench-query", log)
         self.actions = session.declare_subscriber(robot_key(ROBOT, "action"))
         serve_channel(self.actions.handler, self._on_command, "bench-action", log)
+        # the learner teaches a robot whose token it hears, as the adapter's (ling.service)
+        self.token = session.liveliness().declare_token(alive_key("robot-adapter", ROBOT))
 
     def state(self) -> robot_pb2.RobotState:
         return robot_pb2.RobotState(
@@ -118,6 +121,7 @@ class PlayedRobot:
         self.results.put(result.SerializeToString())
 
     def close(self) -> None:
+        self.token.undeclare()
         self.actions.undeclare()
         self.results.undeclare()
         for queryable in self.declared:

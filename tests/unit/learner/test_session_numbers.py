@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Iterator
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -80,6 +81,17 @@ class Robot:
 
     def environment(self, robot_id: str) -> Environment:
         return LIVING_ROOM
+
+    def present(self, robot_id: str) -> bool:
+        return True
+
+    def hold(self, robot_id: str) -> None:
+        pass
+
+    release = hold
+
+    def held(self, robot_id: str) -> AbstractContextManager[None]:
+        return nullcontext()
 
     def place(self, robot_id: str, cell: Cell) -> Cell:
         self.body.place(cell)

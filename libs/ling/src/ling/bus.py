@@ -48,6 +48,11 @@ def alive_key(service: str, instance: str) -> str:
     return f"{PREFIX}/alive/{service}/{instance}"
 
 
+def alive_keys(service: str) -> str:
+    """The key expression of every instance's liveliness token of ``service``."""
+    return f"{PREFIX}/alive/{service}/*"
+
+
 def tls_settings(credentials: pki.Credentials) -> dict[str, object]:
     """The Zenoh settings of mutual TLS with ``credentials``, by key path: links are TLS only,
     each side shows its certificate and checks the other's against the fleet's CA, and a

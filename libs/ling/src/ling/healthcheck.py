@@ -121,10 +121,14 @@ class Alive:
         with self._lock:
             return sorted(self._present)
 
-    def wait(self, timeout: float) -> bool:
-        """Whether a token is alive within ``timeout`` s."""
+    def wait(self, timeout: float, key: str | None = None) -> bool:
+        """Whether a token (the one of ``key``, when given) is alive within ``timeout`` s."""
+
+        def heard() -> bool:
+            return key in self._present if key is not None else bool(self._present)
+
         with self._changed:
-            return self._changed.wait_for(lambda: bool(self._present), timeout)
+            return self._changed.wait_for(heard, timeout)
 
     def close(self) -> None:
         self._subscriber.undeclare()

@@ -51,6 +51,17 @@ MAX_DEPTH = 40
 MAX_SEQUENCE_GAP = 100
 #: The largest sequence number an ActionCommand can carry (a uint64).
 MAX_SEQUENCE = 2**64 - 1
+#: Seconds the learner listens for a robot's liveliness token (``ling.bus.alive_key``) before a
+#: StartTask of it is NOT_FOUND: a robot on the bus is heard within milliseconds, also by a
+#: learner that joined a moment ago (it listens with history); one that is not costs the caller
+#: this long, and nothing stays behind.
+ROBOT_PRESENCE_SECONDS = 2.0
+#: Sessions one trainer may have running on a learner at once (LING_LEARNER_TRAINER_SESSIONS,
+#: at most this).
+MAX_TRAINER_SESSIONS = 16
+#: Entries one trainer of a fleet may hold in knowledge, whatever the backend
+#: (LING_KNOWLEDGE_TRAINER_ENTRIES, at most this); counting a put again takes none.
+MAX_TRAINER_ENTRIES = 10_000
 
 
 def check_text(field: str, value: str) -> str:

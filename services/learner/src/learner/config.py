@@ -8,7 +8,7 @@ from typing import ClassVar
 
 from pydantic import Field
 
-from ling.limits import MAX_CANDIDATES, MAX_MATCHES, MAX_STEP_SECONDS
+from ling.limits import MAX_CANDIDATES, MAX_MATCHES, MAX_STEP_SECONDS, MAX_TRAINER_SESSIONS
 from ling.settings import Address, Identifier, RedisSettings
 from ling_client import addresses
 
@@ -25,6 +25,7 @@ class Teaching:
     top_k: int
     top_q: int
     robot_timeout: float
+    trainer_sessions: int = MAX_TRAINER_SESSIONS  # running at once, per trainer
 
 
 class LearnerSettings(RedisSettings):
@@ -74,6 +75,12 @@ class LearnerSettings(RedisSettings):
     robot_timeout: float = Field(
         default=30.0, ge=0.1, le=3_600, description="seconds to wait for a robot's answer"
     )
+    learner_trainer_sessions: int = Field(
+        default=MAX_TRAINER_SESSIONS,
+        ge=1,
+        le=MAX_TRAINER_SESSIONS,
+        description="sessions one trainer may have running on this learner at once",
+    )
     grpc_address: Address = Field(default=addresses.LEARNER, description="where gRPC listens")
 
     @property
@@ -86,4 +93,5 @@ class LearnerSettings(RedisSettings):
             top_k=self.learner_top_k,
             top_q=self.learner_top_q,
             robot_timeout=self.robot_timeout,
+            trainer_sessions=self.learner_trainer_sessions,
         )

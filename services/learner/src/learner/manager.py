@@ -9,6 +9,12 @@ flight if the robot executed it. A robot that refuses a command (a forged one mo
 it restarted, or it counts another session now) is asked for its state, and the session numbers
 its commands on from there (``TeachingSession.resync``): no number a robot gives or refuses ends
 a session's thread.
+
+A session starts only for a robot that is on the bus (its liveliness token heard, else NOT_FOUND
+at once) and within its trainer's share of the learner (``Teaching.trainer_sessions`` running at
+once, else RESOURCE_EXHAUSTED). Its runner, and the robot's client with it, lives while the
+session runs: once finished and checkpointed its thread ends and the runner is evicted, and the
+session is read from the store like any other finished one.
 """
 
 from __future__ import annotations
@@ -45,14 +51,24 @@ from learner.session import (
     TeachingSession,
 )
 from learner.store import Store
+from ling.bus import alive_key
 from ling.env import Cell, Environment, EnvironmentSpecError
-from ling.errors import DeadlineExceeded, InvalidArgument, NotFound, PermissionDenied, quote
+from ling.errors import (
+    DeadlineExceeded,
+    InvalidArgument,
+    NotFound,
+    PermissionDenied,
+    ResourceExhausted,
+    quote,
+)
 from ling.gltl.formula import Formula, FormulaError, normal_form, propositions, size, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
+from ling.limits import ROBOT_PRESENCE_SECONDS
 from ling.logs import log_context
 from ling.robot.v1 import robot_pb2
+from ling.security.pki import ROBOT
 from ling_client import RobotRefused, RobotUnreachable
 
 log = logging.getLogger(__name__)
@@ -160,6 +176,8 @@ class _Runner:
                 else:
                     self._act()
                     self._serve_inbox(session.task.step_seconds)
+            if session.status == Status.FINISHED:  # checkpointed, and the watchers told
+                self.manager.evict(self)
 
     def _serve_inbox(self, wait: float | None) -> None:
         """Take the trainer's requests for ``wait`` seconds, or until one arrives (None)."""
@@ -283,6 +301,7 @@ class SessionManager:
         self.teaching = teaching
         self._runners: dict[str, _Runner] = {}
         self._by_robot: dict[str, str] = {}
+        self._starting: dict[str, Task] = {}  # by session id: admitted, not running yet
         self._lock = threading.Lock()
 
     # --- lifecycle -------------------------------------------------------------------------
@@ -307,11 +326,25 @@ class SessionManager:
 
     def _run(self, session: TeachingSession) -> _Runner:
         runner = _Runner(self, session)
+        task = session.task
+        self.robots.hold(task.robot_id)  # released by ``evict``
         with self._lock:
-            self._runners[session.task.session_id] = runner
-            self._by_robot[session.task.robot_id] = session.task.session_id
+            self._runners[task.session_id] = runner
+            self._by_robot[task.robot_id] = task.session_id
+            self._starting.pop(task.session_id, None)
         runner.thread.start()
         return runner
+
+    def evict(self, runner: _Runner) -> None:
+        """Forget a finished session's runner (the store has its end) and release its robot."""
+        task = runner.session.task
+        with self._lock:
+            if self._runners.get(task.session_id) is not runner:
+                return
+            del self._runners[task.session_id]
+            if self._by_robot.get(task.robot_id) == task.session_id:
+                del self._by_robot[task.robot_id]  # ``latest`` reads the store from now on
+        self.robots.release(task.robot_id)
 
     def checkpoint(self, session: TeachingSession) -> None:
         active = session.status != Status.FINISHED
@@ -324,12 +357,45 @@ class SessionManager:
             return self._start(task)
 
     def _start(self, task: Task) -> Snapshot:
-        with self._lock:
-            busy = self._by_robot.get(task.robot_id)
-            if busy and self._runners[busy].snapshot.status != Status.FINISHED:
-                raise SessionError(
-                    f"robot {task.robot_id} is busy with session {busy}: finish it first"
+        self._admit(task)
+        try:
+            if not self.robots.present(task.robot_id):
+                raise UnknownRobot(
+                    f"robot {quote(task.robot_id)} is not on the bus: no liveliness token "
+                    f"{alive_key(ROBOT, task.robot_id)} within {ROBOT_PRESENCE_SECONDS:g} s"
                 )
+            with self.robots.held(task.robot_id):
+                return self._begin(task)
+        finally:
+            with self._lock:
+                self._starting.pop(task.session_id, None)
+
+    def _admit(self, task: Task) -> None:
+        """Count ``task`` as one of its robot's and its trainer's while it starts: SessionError
+        when the robot is busy, ResourceExhausted when the trainer runs as many sessions here
+        as one may."""
+        limit = self.teaching.trainer_sessions
+        with self._lock:
+            active = [
+                runner.session.task
+                for runner in self._runners.values()
+                if runner.snapshot.status != Status.FINISHED
+            ]
+            active += self._starting.values()
+            busy = next((t.session_id for t in active if t.robot_id == task.robot_id), None)
+            if busy is not None:
+                raise SessionError(
+                    f"robot {quote(task.robot_id)} is busy with session {busy}: finish it first"
+                )
+            if sum(t.trainer == task.trainer for t in active) >= limit:
+                raise ResourceExhausted(
+                    f"trainer {quote(task.trainer)} runs {limit} sessions on this learner, as "
+                    "many as one trainer may (LING_LEARNER_TRAINER_SESSIONS): finish one first"
+                )
+            self._starting[task.session_id] = task
+
+    def _begin(self, task: Task) -> Snapshot:
+        """The session of ``task``, asked of the robot and the peers, checkpointed, running."""
         try:
             env = self.robots.environment(task.robot_id)
         except RobotUnreachable as exc:
@@ -395,6 +461,8 @@ class SessionManager:
         with self._lock:
             runner = self._runners.get(session_id)
         if runner is None:
+            if self.get(session_id).status == Status.FINISHED:  # evicted: the store has it
+                raise SessionError(f"session {quote(session_id)} is finished")
             raise UnknownSession(f"no session {quote(session_id)} on this learner")
         return runner
 

@@ -1,14 +1,26 @@
-"""The robots as the learner sees them: one SDK client (``ling_client.RobotClient``) per robot
-a session has asked for, over the learner's Zenoh session."""
+"""The robots as the learner sees them, over the learner's Zenoh session.
+
+A robot is on the bus when its liveliness token is heard (``present``: one subscriber with
+history for every robot's token, so a robot that does not exist costs a request
+``ROBOT_PRESENCE_SECONDS`` and leaves nothing behind). It is asked through an SDK client
+(``ling_client.RobotClient``: a result subscriber and its thread) that exists only while
+something holds the robot (``hold``/``release``, ``held``): a starting or running session.
+"""
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import zenoh
 
+from ling.bus import alive_key, alive_keys
 from ling.env import Action, Cell, Environment
+from ling.healthcheck import Alive
+from ling.limits import ROBOT_PRESENCE_SECONDS
 from ling.robot.v1 import robot_pb2
+from ling.security.pki import ROBOT
 from ling_client import RobotClient
 
 
@@ -16,20 +28,49 @@ class Robots:
     def __init__(self, session: zenoh.Session, timeout: float) -> None:
         self.session = session
         self.timeout = timeout
-        self._clients: dict[str, RobotClient] = {}
+        self._alive = Alive(session, alive_keys(ROBOT))
+        self._clients: dict[str, tuple[RobotClient, int]] = {}  # and how many hold it
         self._lock = threading.Lock()
 
     def close(self) -> None:
+        self._alive.close()
         with self._lock:
-            for client in self._clients.values():
+            for client, _ in self._clients.values():
                 client.close()
             self._clients.clear()
 
+    def present(self, robot_id: str) -> bool:
+        """Whether the robot's liveliness token is heard within ROBOT_PRESENCE_SECONDS."""
+        return self._alive.wait(ROBOT_PRESENCE_SECONDS, alive_key(ROBOT, robot_id))
+
+    def hold(self, robot_id: str) -> None:
+        """Keep a client of the robot until as many ``release``."""
+        with self._lock:
+            if robot_id in self._clients:
+                client, holders = self._clients[robot_id]
+            else:
+                client, holders = RobotClient(self.session, robot_id, self.timeout), 0
+            self._clients[robot_id] = client, holders + 1
+
+    def release(self, robot_id: str) -> None:
+        with self._lock:
+            client, holders = self._clients.pop(robot_id)
+            if holders > 1:
+                self._clients[robot_id] = client, holders - 1
+                return
+        client.close()
+
+    @contextmanager
+    def held(self, robot_id: str) -> Iterator[None]:
+        self.hold(robot_id)
+        try:
+            yield
+        finally:
+            self.release(robot_id)
+
     def _client(self, robot_id: str) -> RobotClient:
         with self._lock:
-            if robot_id not in self._clients:
-                self._clients[robot_id] = RobotClient(self.session, robot_id, self.timeout)
-            return self._clients[robot_id]
+            return self._clients[robot_id][0]
 
     def environment(self, robot_id: str) -> Environment:
         return self._client(robot_id).environment()

@@ -9,7 +9,8 @@ session whose certificate the roster does not name may do nothing at all:
 - a robot ``robot-adapter/<id>`` publishes its own state, result and camera, answers on its own
   queryables (env, state, camera, place), hears its own action key and nobody else's, and holds
   the liveliness token ``ling/v1/alive/robot-adapter/<id>`` only;
-- ``learner`` alone puts actions, and asks the robots and hears their state and results;
+- ``learner`` alone puts actions, and asks the robots and hears their state, results and
+  liveliness tokens;
 - ``knowledge`` alone publishes the change feed, which only ``translator`` hears;
 - ``translator`` answers on its translate queryable;
 - an operator's machine (``operator``, ``operator/<name>``: ``ling status``, the demo's views)
@@ -37,7 +38,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ling.bus import CHANGES_KEY, PREFIX, TRANSLATE_KEY, alive_key, robot_key, tls_settings
+from ling.bus import (
+    CHANGES_KEY,
+    PREFIX,
+    TRANSLATE_KEY,
+    alive_key,
+    alive_keys,
+    robot_key,
+    tls_settings,
+)
 from ling.limits import check_id
 from ling.security import pki
 from ling.settings import SettingsError
@@ -106,15 +115,13 @@ def _grant(sends: Allowed, hears: Allowed) -> Grant:
 
 def _own_token(key: str, sends: Allowed, hears: Allowed) -> Grant:
     """``_grant``, plus holding the liveliness token ``key`` and looking for it."""
-    own = [key]
+
+    def plus(allowed: Allowed, messages: Sequence[str]) -> dict[str, Sequence[str]]:
+        return {**allowed, **{m: [*allowed.get(m, []), key] for m in messages}}
+
     return _grant(
-        {
-            **sends,
-            "liveliness_token": own,
-            "declare_liveliness_subscriber": own,
-            "liveliness_query": own,
-        },
-        {**hears, "liveliness_token": own},
+        plus(sends, ("liveliness_token", "declare_liveliness_subscriber", "liveliness_query")),
+        plus(hears, ("liveliness_token",)),
     )
 
 
@@ -140,6 +147,8 @@ def service_grants() -> dict[str, Grant]:
     def token(service: str) -> str:
         return f"{PREFIX}/alive/{service}/**"
 
+    robots_alive = alive_keys(ROBOT)  # the learner teaches only a robot that is on the bus
+
     return {
         LEARNER: _own_token(
             token(LEARNER),
@@ -147,8 +156,14 @@ def service_grants() -> dict[str, Grant]:
                 "put": _robots(["action"]),
                 "query": _robots(QUERYABLES),
                 "declare_subscriber": _robots(WATCHED),
+                "declare_liveliness_subscriber": [robots_alive],
+                "liveliness_query": [robots_alive],
             },
-            hears={"put": _robots(WATCHED), "reply": _robots(QUERYABLES)},
+            hears={
+                "put": _robots(WATCHED),
+                "reply": _robots(QUERYABLES),
+                "liveliness_token": [robots_alive],
+            },
         ),
         KNOWLEDGE: _own_token(token(KNOWLEDGE), sends={"put": [CHANGES_KEY]}, hears={}),
         TRANSLATOR: _own_token(
