@@ -31,6 +31,8 @@ pytestmark = pytest.mark.slow
 SERVICE = "ling.knowledge.v1.KnowledgeService"
 INVALID = "INVALID_ARGUMENT"
 CHANGES = CHANGES_KEY
+#: The service's LING_KNOWLEDGE_TRAINER_ENTRIES: each test's own trainers put fewer entries.
+QUOTA = 5
 
 
 @dataclass
@@ -73,6 +75,7 @@ def service(
                 "LING_GRPC_ADDRESS": address,
                 "LING_ZENOH_CONNECT": endpoint,
                 "LING_GRPC_REFLECTION": "true",
+                "LING_KNOWLEDGE_TRAINER_ENTRIES": str(QUOTA),
                 **backend,
             },
             log,
@@ -242,6 +245,27 @@ def test_bad_requests_get_the_right_code_and_a_reason(
     assert error.value.code() == getattr(grpc.StatusCode, code)
     assert error.value.details()
     assert list(field_violations(error.value)) == ([field] if field else [])
+
+
+def test_a_put_beyond_the_trainers_quota_is_resource_exhausted(service: Service) -> None:
+    alice, bob, fleet = names()
+
+    def put(trainer: str, n: int) -> knowledge_pb2.PutResponse:
+        return service.stub.Put(
+            knowledge_pb2.PutRequest(entry=entry(f"go to place {n}", "F table", trainer, fleet))
+        )
+
+    ids = [put(alice, n).entry.id for n in range(QUOTA)]
+    with pytest.raises(grpc.RpcError) as error:
+        put(alice, QUOTA)
+    assert error.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
+    details = str(error.value.details())
+    assert f"holds {QUOTA} entries" in details and "LING_KNOWLEDGE_TRAINER_ENTRIES" in details
+    again = put(alice, 0)  # the same entry again only counts
+    assert not again.created and again.entry.taught_count == 2
+    assert put(bob, QUOTA).created  # another trainer's quota
+    service.stub.Delete(knowledge_pb2.DeleteRequest(id=ids[0], trainer=alice))
+    assert put(alice, QUOTA).created
 
 
 def test_only_the_trainer_may_share_revoke_or_delete(service: Service) -> None:

@@ -33,13 +33,14 @@ from knowledge.entries import (
 from knowledge.redis_store import RedisStore
 from knowledge.replica import Replica
 from knowledge.sqlite_store import _UPSERT, SqliteStore
-from knowledge.store import Store, taught
+from knowledge.store import QuotaExceeded, Store, taught
 from ling.errors import FailedPrecondition, NotFound, PermissionDenied
+from ling.limits import MAX_TRAINER_ENTRIES
 from ling.settings import RedisTarget
 from ling.waiting import wait_until
 
 REDIS_URL = "redis://127.0.0.1:6379/0"
-OpenStore = Callable[[], Store]
+OpenStore = Callable[..., Store]  # quota=MAX_TRAINER_ENTRIES
 
 
 @contextmanager
@@ -61,11 +62,11 @@ def open_store(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[OpenS
     opened: list[Store] = []
     with redis_prefix() as prefix:
 
-        def open_one() -> Store:
+        def open_one(quota: int = MAX_TRAINER_ENTRIES) -> Store:
             store: Store = (
-                SqliteStore(tmp_path / "knowledge.db")
+                SqliteStore(tmp_path / "knowledge.db", quota)
                 if request.param == "sqlite"
-                else RedisStore(RedisTarget(REDIS_URL), prefix)
+                else RedisStore(RedisTarget(REDIS_URL), prefix, quota)
             )
             opened.append(store)
             return store
@@ -118,6 +119,47 @@ def test_concurrent_puts_of_one_entry_are_all_counted(open_store: OpenStore) -> 
         thread.join()
     entry = stores[0].get(entry_id(teaching()))
     assert entry is not None and entry.taught_count == 60
+
+
+def test_a_trainer_holds_at_most_the_quota_of_entries(open_store: OpenStore) -> None:
+    store = open_store(quota=3)
+    ids = [store.put(teaching(f"go to place {n}"))[0].entry.id for n in range(3)]
+    with pytest.raises(QuotaExceeded, match=r"holds 3 entries.*LING_KNOWLEDGE_TRAINER_ENTRIES"):
+        store.put(teaching("go to place 3"))
+    again, created = store.put(teaching("go to place 0"))  # counted again: no new entry
+    assert not created and again.entry.taught_count == 2
+    assert store.put(teaching("go to place 3", trainer="bob"))[1]  # bob's own quota
+    assert store.put(teaching("go to place 3", fleet="work"))[1]  # alice of another fleet
+    store.delete(ids[0], "alice")
+    assert store.put(teaching("go to place 3"))[1]  # room again
+    assert store.get(entry_id(teaching("go to place 4"))) is None
+
+
+def test_concurrent_puts_never_pass_the_quota(open_store: OpenStore) -> None:
+    """Two replicas' writers racing with new entries of one trainer: the count is taken in the
+    write's transaction, so exactly the quota is stored and every other put refused."""
+    stores = [open_store(quota=12), open_store(quota=12)]
+    outcomes: list[bool] = []
+    lock = threading.Lock()
+
+    def put_many(store: Store, writer: int) -> None:
+        for n in range(6):
+            try:
+                store.put(teaching(f"go to place {writer}-{n}"))
+                stored = True
+            except QuotaExceeded:
+                stored = False
+            with lock:
+                outcomes.append(stored)
+
+    threads = [threading.Thread(target=put_many, args=(stores[w % 2], w)) for w in range(4)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert outcomes.count(True) == 12 and len(outcomes) == 24
+    listed, _ = stores[0].list_entries("alice", "home", 100, "")
+    assert len(listed) == 12
 
 
 def test_sharing_takes_the_trainers_consent(open_store: OpenStore) -> None:

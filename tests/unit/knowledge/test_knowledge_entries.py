@@ -20,8 +20,14 @@ from knowledge.entries import (
     revision_order,
     trusted,
 )
-from knowledge.store import confirmed, rescoped, taught
-from ling.errors import FailedPrecondition, InvalidArgument, NotFound, PermissionDenied
+from knowledge.store import QuotaExceeded, admitted, confirmed, rescoped, taught
+from ling.errors import (
+    FailedPrecondition,
+    InvalidArgument,
+    NotFound,
+    PermissionDenied,
+    ResourceExhausted,
+)
 from ling.limits import MAX_CONFIRMATIONS, MAX_TEXT
 
 
@@ -207,3 +213,14 @@ def test_fields_round_trip_and_revisions_compare_as_numbers() -> None:
     assert Entry.from_fields(before) == entry  # stored before confirmations existed
     assert revision_order("10") > revision_order("9")
     assert revision_order("1734-10") > revision_order("1734-9") > revision_order("999-0")
+
+
+def test_a_new_entry_is_admitted_below_its_trainers_quota_only() -> None:
+    entry = teach(trainer="m" * 150)
+    admitted(entry, 2, 3)
+    with pytest.raises(QuotaExceeded) as refused:
+        admitted(entry, 3, 3)
+    assert isinstance(refused.value, ResourceExhausted)  # RESOURCE_EXHAUSTED
+    message = str(refused.value)
+    assert "holds 3 entries" in message and "LING_KNOWLEDGE_TRAINER_ENTRIES = 3" in message
+    assert "(150 characters)" in message and len(message) < 300  # the name quoted, cut

@@ -32,8 +32,10 @@ WORKERS = 16
 
 def open_store(settings: KnowledgeSettings) -> Store:
     if settings.redis is not None:
-        return RedisStore(settings.redis, settings.knowledge_redis_prefix)
-    return SqliteStore(settings.knowledge_db)
+        return RedisStore(
+            settings.redis, settings.knowledge_redis_prefix, settings.knowledge_trainer_entries
+        )
+    return SqliteStore(settings.knowledge_db, settings.knowledge_trainer_entries)
 
 
 def build(parts: Parts[KnowledgeSettings]) -> None:

@@ -7,7 +7,7 @@ from typing import ClassVar
 
 from pydantic import Field
 
-from ling.limits import MAX_CONFIRMATIONS
+from ling.limits import MAX_CONFIRMATIONS, MAX_TRAINER_ENTRIES
 from ling.settings import Address, RedisSettings, allowed
 from ling_client import addresses
 
@@ -31,5 +31,12 @@ class KnowledgeSettings(RedisSettings):
         le=MAX_CONFIRMATIONS,
         description="other trainers' confirmations a shared entry needs before another "
         "trainer's robot carries it out without feedback (0: sharing is enough)",
+    )
+    knowledge_trainer_entries: int = Field(
+        default=MAX_TRAINER_ENTRIES,
+        ge=1,
+        le=MAX_TRAINER_ENTRIES,
+        description="entries one trainer of a fleet may hold: a put of another one is "
+        "RESOURCE_EXHAUSTED (counting one again takes none)",
     )
     grpc_address: Address = Field(default=addresses.KNOWLEDGE, description="where gRPC listens")

@@ -18,7 +18,8 @@ can pass for another.
 A write is an optimistic transaction: WATCH the entry, read it, decide, then MULTI: write, index,
 XADD (trimmed to about ``FEED_LENGTH``); EXEC, and again from the read if the entry changed in
 between, after a random pause that doubles with each conflict (so that writers racing for one
-entry spread out instead of colliding again in step). The revision is the stream id.
+entry spread out instead of colliding again in step). A new entry WATCHes its owner's sorted set
+too, whose size is the count its quota is held to. The revision is the stream id.
 """
 
 from __future__ import annotations
@@ -34,8 +35,9 @@ import redis
 from redis.typing import EncodableT, FieldT
 
 from knowledge.entries import Change, ChangeKind, Entry, Scope
-from knowledge.store import FEED_LENGTH, Decision, Store
+from knowledge.store import FEED_LENGTH, Decision, Store, admitted
 from ling.errors import Aborted, Unavailable
+from ling.limits import MAX_TRAINER_ENTRIES
 from ling.settings import RedisTarget
 
 _BATCH = 1_000
@@ -94,7 +96,8 @@ _SCHEMA = "2"
 
 
 class RedisStore(Store):
-    def __init__(self, target: RedisTarget, prefix: str) -> None:
+    def __init__(self, target: RedisTarget, prefix: str, quota: int = MAX_TRAINER_ENTRIES) -> None:
+        super().__init__(quota)
         self._redis = redis.Redis.from_url(target.url, decode_responses=True, **target.options())
         self._prefix = prefix
         self._stream = self._key("changes")
@@ -162,6 +165,10 @@ class RedisStore(Store):
                     if decision is None:
                         return before, None
                     kind, entry = decision
+                    if before is None:
+                        owner = self._owner(entry.trainer, entry.fleet)
+                        pipe.watch(owner)  # type: ignore[no-untyped-call]
+                        admitted(entry, cast(int, pipe.zcard(owner)), self.quota)
                     pipe.multi()
                     self._index(pipe, kind, entry)
                     pipe.xadd(

@@ -13,9 +13,9 @@ token the server did not make) is INVALID_ARGUMENT naming the field; an unknown 
 interceptor); a trainer acting for another (unless an admin of that fleet) PERMISSION_DENIED, an
 entry they may not see NOT_FOUND, as if it did not exist; sharing, revoking or deleting another
 trainer's entry, or confirming an entry of another fleet, PERMISSION_DENIED; sharing an entry
-that has no fleet, confirming one's own or a private entry FAILED_PRECONDITION; a watcher too
-slow to keep up is dropped with
-RESOURCE_EXHAUSTED.
+that has no fleet, confirming one's own or a private entry FAILED_PRECONDITION; a put of a new
+entry beyond its trainer's quota (the store's, LING_KNOWLEDGE_TRAINER_ENTRIES) and a watcher too
+slow to keep up (dropped) RESOURCE_EXHAUSTED.
 """
 
 from __future__ import annotations

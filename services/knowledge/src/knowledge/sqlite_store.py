@@ -18,7 +18,8 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from knowledge.entries import Change, ChangeKind, Entry, Scope
-from knowledge.store import FEED_LENGTH, Decision, Store
+from knowledge.store import FEED_LENGTH, Decision, Store, admitted
+from ling.limits import MAX_TRAINER_ENTRIES
 from ling.waiting import poll
 
 POLL_S = 0.05
@@ -45,7 +46,8 @@ _CONFIRMATIONS = "ALTER TABLE entries ADD COLUMN confirmations TEXT NOT NULL DEF
 
 
 class SqliteStore(Store):
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, quota: int = MAX_TRAINER_ENTRIES) -> None:
+        super().__init__(quota)
         path.parent.mkdir(parents=True, exist_ok=True)
         # autocommit mode: transactions are explicit (BEGIN IMMEDIATE)
         self._db = sqlite3.connect(path, isolation_level=None, check_same_thread=False)
@@ -72,6 +74,12 @@ class SqliteStore(Store):
             if decision is None:
                 return before, None
             kind, entry = decision
+            if before is None:
+                (held,) = self._db.execute(
+                    "SELECT count(*) FROM entries WHERE trainer = ? AND fleet = ?",
+                    (entry.trainer, entry.fleet),
+                ).fetchone()
+                admitted(entry, held, self.quota)
             if kind is ChangeKind.DELETE:
                 self._db.execute("DELETE FROM entries WHERE id = ?", (entry_id,))
             else:

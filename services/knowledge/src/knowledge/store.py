@@ -4,7 +4,9 @@ What a put, a scope change, a confirmation or a delete does to an entry is decid
 for every backend; a backend only provides the atomic read-decide-write-append (``_write``) and
 reads. Every write appends a ``Change`` to the feed; its revision increases
 (``revision_order``). The feed keeps about the last ``FEED_LENGTH`` changes: a replica further
-behind must restart.
+behind must restart. A write that makes a new entry (a put) counts its trainer's entries in the
+same transaction and is refused beyond the store's ``quota`` (``admitted``); a put counted on an
+existing entry takes none.
 """
 
 from __future__ import annotations
@@ -25,13 +27,27 @@ from knowledge.entries import (
     legacy_id,
     owns,
 )
-from ling.errors import FailedPrecondition, NotFound, PermissionDenied, quote
-from ling.limits import DEFAULT_PAGE, MAX_CONFIRMATIONS, MAX_PAGE
+from ling.errors import FailedPrecondition, NotFound, PermissionDenied, ResourceExhausted, quote
+from ling.limits import DEFAULT_PAGE, MAX_CONFIRMATIONS, MAX_PAGE, MAX_TRAINER_ENTRIES
 
 FEED_LENGTH = 1_000_000
 
 #: Given the entry as stored (None if absent), what to write, or None to write nothing.
 Decision = Callable[[Entry | None], tuple[ChangeKind, Entry] | None]
+
+
+class QuotaExceeded(ResourceExhausted):
+    """A trainer holds as many entries as one may: a new one is refused until one is deleted."""
+
+
+def admitted(entry: Entry, held: int, quota: int) -> None:
+    """QuotaExceeded unless the trainer of ``entry``, a new one, holds fewer than ``quota``."""
+    if held >= quota:
+        raise QuotaExceeded(
+            f"trainer {quote(entry.trainer)} of fleet {quote(entry.fleet)} holds {held:,} "
+            f"entries, the quota of one trainer (LING_KNOWLEDGE_TRAINER_ENTRIES = {quota:,}): "
+            "delete one first"
+        )
 
 
 def now_us() -> int:
@@ -125,8 +141,13 @@ def _owns(existing: Entry | None, draft: Draft) -> bool:
 class Store(abc.ABC):
     """Entries and their change feed. Thread-safe; several processes may share one backend."""
 
+    def __init__(self, quota: int = MAX_TRAINER_ENTRIES) -> None:
+        #: Entries one trainer of a fleet may hold.
+        self.quota = quota
+
     def put(self, draft: Draft) -> tuple[Change, bool]:
-        """Store or count a teaching; True when the entry is new.
+        """Store or count a teaching; True when the entry is new (QuotaExceeded when the
+        trainer holds ``quota`` entries already).
 
         An entry of the same trainer of the same fleet under the teaching's ``legacy_id`` (put
         before the fleet was part of the id) is counted there; one of the same name in another
@@ -201,7 +222,8 @@ class Store(abc.ABC):
     def _write(self, entry_id: str, decide: Decision) -> tuple[Entry | None, Change | None]:
         """Atomically: read the entry, decide, write it (or delete it), append the change.
 
-        ``decide`` may raise to refuse, and may run more than once (optimistic retries).
+        ``decide`` may raise to refuse, and may run more than once (optimistic retries). A new
+        entry is ``admitted`` against its trainer's entries as counted in the same transaction.
         Returns the entry as it was and the change appended (None when nothing was written).
         """
 
