@@ -6,9 +6,10 @@ its fleet, or a service) reads it, watches it, or sends it Feedback, Replace and
 anything else is PERMISSION_DENIED. Requests are checked here against ``ling.limits``; what is
 refused raises a ``ling.errors`` class (here, in the manager, the session, the robots and the
 peers) and the server's interceptor gives its code: a bad request is INVALID_ARGUMENT naming the
-field, an unknown session or robot NOT_FOUND, a request the session cannot take now (busy robot,
-finished session, late feedback) FAILED_PRECONDITION, an unreachable robot or peer UNAVAILABLE,
-a session that takes no request in time DEADLINE_EXCEEDED.
+field, an unknown session or robot (one not on the bus) NOT_FOUND, a request the session cannot
+take now (busy robot, finished session, late feedback) FAILED_PRECONDITION, a session beyond its
+trainer's share of the learner RESOURCE_EXHAUSTED, an unreachable robot or peer UNAVAILABLE, a
+session that takes no request in time DEADLINE_EXCEEDED.
 """
 
 from __future__ import annotations
