@@ -171,7 +171,7 @@ def test_a_robot_not_on_the_bus_is_not_found_and_holds_nothing(
 ) -> None:
     manager, robots = managed
     for n in range(5):
-        with pytest.raises(UnknownRobot, match="no liveliness token ling/v1/alive/robot-adapter/"):
+        with pytest.raises(UnknownRobot, match="no liveliness token of it"):
             start(manager, f"ghost-{n}")
     assert robots.holding() == 0 and running(manager) == 0 and not manager._starting
 

@@ -51,7 +51,7 @@ from learner.session import (
     TeachingSession,
 )
 from learner.store import Store
-from ling.bus import alive_key
+from ling.bus import alive_keys
 from ling.env import Cell, Environment, EnvironmentSpecError
 from ling.errors import (
     DeadlineExceeded,
@@ -361,8 +361,8 @@ class SessionManager:
         try:
             if not self.robots.present(task.robot_id):
                 raise UnknownRobot(
-                    f"robot {quote(task.robot_id)} is not on the bus: no liveliness token "
-                    f"{alive_key(ROBOT, task.robot_id)} within {ROBOT_PRESENCE_SECONDS:g} s"
+                    f"robot {quote(task.robot_id)} is not on the bus: no liveliness token of it "
+                    f"({alive_keys(ROBOT)}) within {ROBOT_PRESENCE_SECONDS:g} s"
                 )
             with self.robots.held(task.robot_id):
                 return self._begin(task)
