@@ -1,7 +1,8 @@
 """What requests leave behind in a real learner, on the fleet's bus (the launcher's router with
 its access control), beside a real robot adapter (grid body) and knowledge, each its own
-process: StartTask for robots that do not exist answers NOT_FOUND at once and leaves no thread,
-and many short sessions leave the learner's threads and memory where they were."""
+process: a learner just started teaches the robot, StartTask for robots that do not exist
+answers NOT_FOUND at once and leaves no thread, and many short sessions leave the learner's
+threads and memory where they were."""
 
 from __future__ import annotations
 
@@ -77,6 +78,12 @@ def start(learner: Learner, robot_id: str) -> learner_pb2.Session:
         robot_id=robot_id, command="go to the window", trainer="ann"
     )
     return learner.client.start_task(request, timeout=60)
+
+
+def test_a_learner_that_just_started_teaches_a_robot_on_the_bus(learner: Learner) -> None:
+    """The first request of a learner serving a moment ago: it heard the robot's token."""
+    session = start(learner, ROBOT)
+    assert learner.client.finish(session.session_id).status == learner_pb2.SESSION_STATUS_FINISHED
 
 
 def unknown(learner: Learner, robot_id: str) -> float:
