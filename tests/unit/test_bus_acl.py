@@ -88,7 +88,7 @@ def test_the_learner_follows_the_robots_tokens_and_holds_only_its_own() -> None:
     assert rules[("ingress", "liveliness_token")] == [own]
     assert rules[("ingress", "declare_liveliness_subscriber")] == [own, robots]
     assert rules[("egress", "liveliness_token")] == [own, robots]
-    assert rules[("ingress", "liveliness_query")] == [own]
+    assert rules[("ingress", "liveliness_query")] == [own, robots]  # history: those there now
 
 
 def test_the_router_config_is_one_zenoh_takes() -> None:

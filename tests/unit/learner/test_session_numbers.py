@@ -10,6 +10,7 @@ import threading
 import time
 from collections.abc import Iterator
 from concurrent.futures import Future, wait
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -114,6 +115,14 @@ class Robot:
 
     def environment(self, robot_id: str) -> Environment:
         return LIVING_ROOM
+
+    def hold(self, robot_id: str) -> None:
+        pass
+
+    release = hold
+
+    def held(self, robot_id: str) -> AbstractContextManager[None]:
+        return nullcontext()
 
     def place(self, robot_id: str, cell: Cell) -> Cell:
         self.body.place(cell)

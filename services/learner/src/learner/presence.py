@@ -1,5 +1,9 @@
 """Which robots are on the bus, by their liveliness tokens (``ling/v1/alive/robot-adapter/<id>``):
-one liveliness subscriber for all the robots of the learner.
+one liveliness subscriber, with history, for all the robots of the learner.
+
+``here(robot, timeout)``: whether the robot's token is heard within ``timeout``, which StartTask
+asks before it teaches a robot (one that does not exist costs a bounded wait and leaves nothing
+behind). The robots heard are those whose tokens are on the bus now: each goes with its token.
 
 A robot counts as away from the moment its token goes until it comes back. One never heard
 counts as present: a session opened a moment ago may not be routed yet, and a robot that just
@@ -34,6 +38,8 @@ class Presence:
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
+        self._changed = threading.Condition(self._lock)
+        self._here: set[str] = set()  # the robots whose tokens are heard now
         self._departures: dict[str, Future[str]] = {}  # pending: present; done: away
         self._listeners: list[Callable[[str], None]] = []
         self._subscriber: zenoh.Subscriber[zenoh.Handler[zenoh.Sample]] | None = None
@@ -41,7 +47,7 @@ class Presence:
     def follow(self, session: zenoh.Session) -> None:
         """Follow the robots' tokens on ``session`` until ``close``."""
         key = alive_keys(ROBOT)
-        self._subscriber = session.liveliness().declare_subscriber(key)
+        self._subscriber = session.liveliness().declare_subscriber(key, history=True)
         serve_channel(self._subscriber.handler, self._on_sample, key, log)
 
     def close(self) -> None:
@@ -58,6 +64,14 @@ class Presence:
         with self._lock:
             return self._departures.setdefault(robot_id, Future())
 
+    def here(self, robot_id: str, timeout: float) -> bool:
+        """Whether the robot's token is heard within ``timeout`` s (at once: True, when the
+        presence follows no bus)."""
+        with self._changed:
+            if self._subscriber is None:
+                return True
+            return self._changed.wait_for(lambda: robot_id in self._here, timeout)
+
     def away(self, robot_id: str) -> str:
         """Why the robot is away; empty when it is present."""
         departure = self.departure(robot_id)
@@ -65,7 +79,12 @@ class Presence:
 
     def heard(self, robot_id: str, alive: bool) -> None:
         """The robot's token came (``alive``) or went."""
-        with self._lock:
+        with self._changed:
+            if alive:
+                self._here.add(robot_id)
+            else:
+                self._here.discard(robot_id)
+            self._changed.notify_all()
             departure = self._departures.get(robot_id)
             if departure is None or departure.done() != alive:
                 return  # nobody asked about it, or no change

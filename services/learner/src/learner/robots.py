@@ -1,10 +1,16 @@
-"""The robots as the learner sees them: one SDK client (``ling_client.RobotClient``) per robot
-a session has asked for, over the learner's Zenoh session."""
+"""The robots as the learner sees them, over the learner's Zenoh session.
+
+A robot is asked through an SDK client (``ling_client.RobotClient``: a result subscriber and
+its thread) that exists only while something holds the robot (``hold``/``release``, ``held``):
+a starting or running session. Whether a robot is on the bus at all is ``learner.presence``'s.
+"""
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator
 from concurrent.futures import Future
+from contextlib import contextmanager
 
 import zenoh
 
@@ -17,20 +23,43 @@ class Robots:
     def __init__(self, session: zenoh.Session, timeout: float) -> None:
         self.session = session
         self.timeout = timeout
-        self._clients: dict[str, RobotClient] = {}
+        self._clients: dict[str, tuple[RobotClient, int]] = {}  # and how many hold it
         self._lock = threading.Lock()
 
     def close(self) -> None:
         with self._lock:
-            for client in self._clients.values():
+            for client, _ in self._clients.values():
                 client.close()
             self._clients.clear()
 
+    def hold(self, robot_id: str) -> None:
+        """Keep a client of the robot until as many ``release``."""
+        with self._lock:
+            if robot_id in self._clients:
+                client, holders = self._clients[robot_id]
+            else:
+                client, holders = RobotClient(self.session, robot_id, self.timeout), 0
+            self._clients[robot_id] = client, holders + 1
+
+    def release(self, robot_id: str) -> None:
+        with self._lock:
+            client, holders = self._clients.pop(robot_id)
+            if holders > 1:
+                self._clients[robot_id] = client, holders - 1
+                return
+        client.close()
+
+    @contextmanager
+    def held(self, robot_id: str) -> Iterator[None]:
+        self.hold(robot_id)
+        try:
+            yield
+        finally:
+            self.release(robot_id)
+
     def _client(self, robot_id: str) -> RobotClient:
         with self._lock:
-            if robot_id not in self._clients:
-                self._clients[robot_id] = RobotClient(self.session, robot_id, self.timeout)
-            return self._clients[robot_id]
+            return self._clients[robot_id][0]
 
     def environment(self, robot_id: str) -> Environment:
         return self._client(robot_id).environment()

@@ -122,7 +122,7 @@ def _own_token(key: str, sends: Allowed, hears: Allowed, follows: Sequence[str] 
             **sends,
             "liveliness_token": own,
             "declare_liveliness_subscriber": seen,
-            "liveliness_query": own,
+            "liveliness_query": seen,  # a subscriber with history asks for the tokens there
         },
         {**hears, "liveliness_token": seen},
     )
