@@ -7,9 +7,9 @@ behind). The robots heard are those whose tokens are on the bus now: each goes w
 
 A robot counts as away from the moment its token goes until it comes back. One never heard
 counts as present: a session opened a moment ago may not be routed yet, and a robot that just
-answered StartTask is there (a command's timeout still covers one that never was). Only the
-robots someone asked about (``departure``: the robots of sessions) are remembered, so that
-tokens of others, forged ones included, leave nothing behind.
+answered StartTask is there (a command's timeout still covers one that never was). Departures
+are kept only for the robots someone asked about (``departure``: the robots of sessions), so
+that the coming and going of other tokens leaves nothing behind.
 
 ``departure(robot)`` is a future that completes, with why, when the robot goes: a session waits
 for its command's result or for that, whichever comes first, and so pauses at once rather than
