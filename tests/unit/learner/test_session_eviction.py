@@ -205,3 +205,26 @@ def test_a_busy_robot_is_refused(managed: tuple[SessionManager, Robots]) -> None
     with pytest.raises(SessionError, match="is busy"):
         start(manager, "kuri-1", trainer="bob")
     assert robots.holders["kuri-1"] == 1
+
+
+def test_a_failed_checkpoint_does_not_end_the_sessions_thread(
+    managed: tuple[SessionManager, Robots], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A store that refuses writes for a while (Redis restarting) costs the session a retry;
+    its thread lives on, and the session finishes once the store is back."""
+    manager, _ = managed
+    monkeypatch.setattr("learner.manager.RETRY_SECONDS", 0.05)
+    session_id = start(manager, "kuri-1")
+    put = manager.store.put
+    refused = threading.Event()
+
+    def refusing(*args: Any, **kwargs: Any) -> None:
+        refused.set()
+        raise ConnectionError("the store is restarting")
+
+    monkeypatch.setattr(manager.store, "put", refusing)
+    assert refused.wait(10)
+    assert wait_until(lambda: "cannot go on" in manager.get(session_id).problem, 10)
+    assert session_threads() == 1
+    monkeypatch.setattr(manager.store, "put", put)
+    assert manager.finish(session_id).status == Status.FINISHED

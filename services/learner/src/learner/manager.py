@@ -140,6 +140,7 @@ class _Runner:
         self.lock = threading.Lock()  # guards snapshot and watchers
         self.snapshot = Snapshot.of(session)
         self.stopping = threading.Event()
+        self.failing = False  # the last part of its thread failed (``_guarded``)
         self.thread = threading.Thread(
             target=self._run, name=f"session-{session.task.session_id}", daemon=True
         )
@@ -166,6 +167,10 @@ class _Runner:
     def publish(self, event: StepRecord | None = None) -> None:
         """Checkpoint, refresh the snapshot and tell the watchers."""
         self.manager.checkpoint(self.session)
+        self._tell(event)
+
+    def _tell(self, event: StepRecord | None = None) -> None:
+        """Refresh the snapshot and tell the watchers."""
         snapshot = Snapshot.of(self.session)
         with self.lock:
             self.snapshot = snapshot
@@ -179,20 +184,42 @@ class _Runner:
     def _run(self) -> None:
         session = self.session
         with logged(session.task):
-            self._look_for_robot()  # it may be away already
+            self._guarded(self._look_for_robot)  # it may be away already
             while not self.stopping.is_set() and session.status != Status.FINISHED:
-                if not session.acting:
-                    self._serve_inbox(None)
-                elif session.problem:  # the robot failed: try again a little later
-                    self._serve_inbox(RETRY_SECONDS)
-                    session.problem = ""
-                elif session.pending is not None:  # sent before a restart
-                    self._recover()
-                else:
-                    self._act()
-                    self._serve_inbox(session.task.step_seconds)
+                self._guarded(self._step)
             if session.status == Status.FINISHED:  # checkpointed, and the watchers told
                 self.manager.evict(self)
+
+    def _guarded(self, part: Callable[[], None]) -> None:
+        """``part``, and when it fails (a checkpoint the store refused, a bug) the session says
+        so and tries again ``RETRY_SECONDS`` later, as after a robot's failure: its thread, the
+        only one that drives it, never dies of it."""
+        try:
+            part()
+        except Exception as exc:
+            if self.failing:  # the traceback once, not at every retry
+                log.warning("the session still cannot go on: %s: %s", type(exc).__name__, exc)
+            else:
+                log.exception("the session cannot go on; it tries again in %g s", RETRY_SECONDS)
+            self.failing = True
+            self.session.problem = "the learner cannot go on (its log says why); retrying"
+            self._tell()  # not checkpointed: that may be what failed
+        else:
+            self.failing = False
+
+    def _step(self) -> None:
+        """What the session does next: wait for the trainer, retry, recover, or act."""
+        session = self.session
+        if not session.acting:
+            self._serve_inbox(None)
+        elif session.problem:  # the robot failed: try again a little later
+            self._serve_inbox(RETRY_SECONDS)
+            session.problem = ""
+        elif session.pending is not None:  # sent before a restart
+            self._recover()
+        else:
+            self._act()
+            self._serve_inbox(session.task.step_seconds)
 
     def _serve_inbox(self, wait: float | None) -> None:
         """Take the trainer's requests for ``wait`` seconds, or until one arrives (None)."""
