@@ -34,6 +34,7 @@ def test_a_robots_token_going_and_coming_back_is_heard(
     assert following()
     try:
         token = server_session.liveliness().declare_token(alive_key("robot-adapter", "kuri-7"))
+        assert presence.here("kuri-7", 5)  # StartTask's question
         departure = presence.departure("kuri-7")  # a session's robot: asked about
         assert presence.away("kuri-7") == ""
         stranger = server_session.liveliness().declare_token(alive_key("robot-adapter", "kuri-8"))
@@ -49,6 +50,10 @@ def test_a_robots_token_going_and_coming_back_is_heard(
         assert set(presence._departures) == {"kuri-7"}  # kuri-8's coming and going: nothing
         token.undeclare()
         assert wait_until(lambda: bool(presence.away("kuri-7")), 5, interval=0.01)
+        assert not presence.here("kuri-8", 0.1)
+        assert "not on the bus" in presence.away("kuri-8")  # gone before it was asked about
+        presence.forget("kuri-8")
+        assert set(presence._departures) == {"kuri-7"}
     finally:
         presence.close()
     assert wait_until(lambda: not following(), 5, interval=0.01)  # closed: its thread ends

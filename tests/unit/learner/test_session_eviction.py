@@ -21,7 +21,7 @@ from learner.session import SessionError, Status, StepRecord, Task
 from learner.store import SqliteStore
 from ling.bus import cell_to_proto
 from ling.env import LIVING_ROOM, Action, Cell, Environment
-from ling.errors import ResourceExhausted
+from ling.errors import ResourceExhausted, Unavailable
 from ling.robot.v1 import robot_pb2
 from ling.waiting import wait_until
 
@@ -228,3 +228,31 @@ def test_a_failed_checkpoint_does_not_end_the_sessions_thread(
     assert session_threads() == 1
     monkeypatch.setattr(manager.store, "put", put)
     assert manager.finish(session_id).status == Status.FINISHED
+
+
+def test_a_change_the_store_does_not_take_is_not_made(
+    managed: tuple[SessionManager, Robots], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Feedback and Finish whose checkpoint fails are UNAVAILABLE and leave the session as it
+    was: a trainer who tries again is counted once, and the session ends only once its end is
+    in the store."""
+    manager, _ = managed
+    monkeypatch.setattr("learner.manager.RETRY_SECONDS", 0.05)
+    session_id = start(manager, "kuri-1")
+    put = manager.store.put
+
+    def refusing(*args: Any, **kwargs: Any) -> None:  # as the stores say it (ling.storage)
+        raise Unavailable("the session store cannot be reached: it is restarting")
+
+    monkeypatch.setattr(manager.store, "put", refusing)
+    with pytest.raises(Unavailable, match="not made"):  # the feedback, then its checkpoint
+        manager.feedback(session_id, 1.0, None, 0)
+    with pytest.raises(Unavailable, match="cannot be reached"):  # the robot's curriculum
+        manager.finish(session_id)
+    assert running(manager) == 1 and session_threads() == 1  # not evicted: not in the store
+    monkeypatch.setattr(manager.store, "put", put)
+    assert wait_until(lambda: "cannot go on" not in manager.get(session_id).problem, 10)
+    assert manager.feedback(session_id, 1.0, None, 0).feedback_count == 1
+    assert manager.finish(session_id).status == Status.FINISHED
+    assert wait_until(lambda: running(manager) == 0, 10)
+    assert manager.get(session_id).status == Status.FINISHED  # from the store

@@ -67,6 +67,7 @@ from ling.errors import (
     NotFound,
     PermissionDenied,
     ResourceExhausted,
+    Unavailable,
     quote,
 )
 from ling.gltl.formula import Formula, FormulaError, normal_form, propositions, size, to_infix
@@ -140,17 +141,19 @@ class _Runner:
         self.lock = threading.Lock()  # guards snapshot and watchers
         self.snapshot = Snapshot.of(session)
         self.stopping = threading.Event()
-        self.failing = False  # the last part of its thread failed (``_guarded``)
+        self.failing = False  # since the last checkpoint, a part of its thread failed
+        self.closed = False  # the thread takes no more requests (under ``lock``)
         self.thread = threading.Thread(
             target=self._run, name=f"session-{session.task.session_id}", daemon=True
         )
 
     def call(self, change: Callable[[TeachingSession], T], timeout: float) -> T:
         """Apply ``change`` on the session's thread between two actions."""
-        if not self.thread.is_alive():
-            raise SessionError(f"session {self.session.task.session_id} is finished")
         future: Future[T] = Future()
-        self.inbox.put((change, future))
+        with self.lock:  # never queued after the thread's last look at its inbox
+            if self.closed or not self.thread.is_alive():
+                raise SessionError(f"session {self.session.task.session_id} is finished")
+            self.inbox.put((change, future))
         try:
             return future.result(timeout=timeout)
         except FutureTimeout:
@@ -167,6 +170,7 @@ class _Runner:
     def publish(self, event: StepRecord | None = None) -> None:
         """Checkpoint, refresh the snapshot and tell the watchers."""
         self.manager.checkpoint(self.session)
+        self.failing = False
         self._tell(event)
 
     def _tell(self, event: StepRecord | None = None) -> None:
@@ -182,13 +186,26 @@ class _Runner:
                     watcher.put(None)
 
     def _run(self) -> None:
-        session = self.session
-        with logged(session.task):
+        with logged(self.session.task):
             self._guarded(self._look_for_robot)  # it may be away already
-            while not self.stopping.is_set() and session.status != Status.FINISHED:
+            while not self.stopping.is_set() and self.session.status != Status.FINISHED:
                 self._guarded(self._step)
-            if session.status == Status.FINISHED:  # checkpointed, and the watchers told
+            self._close()
+            if self.session.status == Status.FINISHED:  # checkpointed, and the watchers told
                 self.manager.evict(self)
+
+    def _close(self) -> None:
+        """Take no more requests; those queued are answered that the session is over."""
+        with self.lock:
+            self.closed = True
+        while True:
+            try:
+                _, future = self.inbox.get_nowait()
+            except queue.Empty:
+                return
+            future.set_exception(
+                SessionError(f"session {self.session.task.session_id} is finished")
+            )
 
     def _guarded(self, part: Callable[[], None]) -> None:
         """``part``, and when it fails (a checkpoint the store refused, a bug) the session says
@@ -197,15 +214,13 @@ class _Runner:
         try:
             part()
         except Exception as exc:
-            if self.failing:  # the traceback once, not at every retry
+            if self.failing:  # the traceback once until a checkpoint succeeds again
                 log.warning("the session still cannot go on: %s: %s", type(exc).__name__, exc)
             else:
                 log.exception("the session cannot go on; it tries again in %g s", RETRY_SECONDS)
             self.failing = True
             self.session.problem = "the learner cannot go on (its log says why); retrying"
             self._tell()  # not checkpointed: that may be what failed
-        else:
-            self.failing = False
 
     def _step(self) -> None:
         """What the session does next: wait for the trainer, retry, recover, or act."""
@@ -214,7 +229,7 @@ class _Runner:
             self._serve_inbox(None)
         elif session.problem:  # the robot failed: try again a little later
             self._serve_inbox(RETRY_SECONDS)
-            session.problem = ""
+            self.session.problem = ""  # a request may have restored another (``_apply``)
         elif session.pending is not None:  # sent before a restart
             self._recover()
         else:
@@ -232,16 +247,36 @@ class _Runner:
                 change, future = self.inbox.get(timeout=left)
             except queue.Empty:
                 continue
-            try:
-                result = change(self.session)
-            except Exception as exc:
-                self.publish()
-                future.set_exception(exc)
-            else:
-                self.publish()  # before answering: the caller reads the snapshot next
-                future.set_result(result)
+            self._apply(change, future)
             if deadline is None:
                 return  # the state may have changed: the loop decides what comes next
+
+    def _apply(self, change: Callable[[TeachingSession], Any], future: Future[Any]) -> None:
+        """One request, all or nothing: applied and checkpointed before it is answered (the
+        caller reads the snapshot next); one that fails, or whose checkpoint fails, leaves the
+        session as it was, so that a caller who tries again is not counted twice."""
+        before = self.session.to_bytes()
+        try:
+            result = change(self.session)
+        except Exception as exc:
+            self._restore(before)
+            future.set_exception(exc)
+            return
+        try:
+            self.publish()
+        except Exception as exc:
+            self._restore(before)
+            future.set_exception(
+                Unavailable(f"the session store did not take the change, so it was not made: {exc}")
+            )
+            raise  # the thread says so, and tries again later (``_guarded``)
+        future.set_result(result)
+
+    def _restore(self, raw: bytes) -> None:
+        """The session as checkpointed in ``raw``; whether its robot is away is the bus's."""
+        paused = self.session.paused
+        self.session = TeachingSession.from_bytes(raw)
+        self.session.paused = paused
 
     def _act(self) -> None:
         session = self.session
@@ -279,12 +314,9 @@ class _Runner:
         cell = self._cell(state)
         if cell is None:
             return
-        surprise = session.surprise(state.boot_id, cell)
-        if surprise:
-            self._rejoin(state, cell, surprise)
+        if self._rejoined(state, cell):
             self.publish()
             return
-        session.boot_id = state.boot_id
         step = session.arrived(cell, self.manager.teaching.episode_steps)
         log.debug("step %d: %s", step.step, step.action)
         self.publish(step)
@@ -350,13 +382,8 @@ class _Runner:
         ends the episode there (``_rejoin``)."""
         session, before = self.session, self.session.sequence
         cell = self._cell(state)
-        if cell is None:
+        if cell is None or self._rejoined(state, cell):
             return
-        surprise = session.surprise(state.boot_id, cell)
-        if surprise:
-            self._rejoin(state, cell, surprise)
-            return
-        session.boot_id = state.boot_id
         session.resync(state.last_session_id, state.last_sequence)
         if session.sequence != before:
             log.info(
@@ -367,8 +394,15 @@ class _Runner:
                 state.last_session_id,
             )
 
-    def _rejoin(self, state: robot_pb2.RobotState, cell: Cell, surprise: str) -> None:
+    def _rejoined(self, state: robot_pb2.RobotState, cell: Cell) -> bool:
+        """Whether ``state`` is one the session did not expect (``TeachingSession.surprise``),
+        and so its episode ended and one begins where the robot is; if not, the robot's boot
+        id is taken up."""
         session = self.session
+        surprise = session.surprise(state.boot_id, cell)
+        if not surprise:
+            session.boot_id = state.boot_id
+            return False
         session.rejoin(state.boot_id, cell, state.last_session_id, state.last_sequence)
         log.info(
             "%s: episode %d begins at %s, commands numbered on from %d",
@@ -377,6 +411,7 @@ class _Runner:
             cell,
             session.sequence,
         )
+        return True
 
     def _robot_state(self) -> robot_pb2.RobotState | None:
         """The robot's state now; None, the problem said, when it does not give it."""
@@ -457,7 +492,10 @@ class SessionManager:
             del self._runners[task.session_id]
             if self._by_robot.get(task.robot_id) == task.session_id:
                 del self._by_robot[task.robot_id]  # ``latest`` reads the store from now on
+            idle = task.robot_id not in self._by_robot
         self.robots.release(task.robot_id)
+        if idle:
+            self.presence.forget(task.robot_id)
 
     def checkpoint(self, session: TeachingSession) -> None:
         active = session.status != Status.FINISHED

@@ -5,11 +5,11 @@ one liveliness subscriber, with history, for all the robots of the learner.
 asks before it teaches a robot (one that does not exist costs a bounded wait and leaves nothing
 behind). The robots heard are those whose tokens are on the bus now: each goes with its token.
 
-A robot counts as away from the moment its token goes until it comes back. One never heard
-counts as present: a session opened a moment ago may not be routed yet, and a robot that just
-answered StartTask is there (a command's timeout still covers one that never was). Departures
-are kept only for the robots someone asked about (``departure``: the robots of sessions), so
-that the coming and going of other tokens leaves nothing behind.
+A robot counts as away from the moment its token goes, or, first asked about while its token
+is not heard (a session resumed before its robot came back, or before the history arrived),
+until it is heard. Departures are kept only for the robots someone asks about (``departure``,
+until ``forget``: the robots of running sessions), so that the coming and going of other tokens
+leaves nothing behind. Until ``follow``, every robot counts as present.
 
 ``departure(robot)`` is a future that completes, with why, when the robot goes: a session waits
 for its command's result or for that, whichever comes first, and so pauses at once rather than
@@ -62,7 +62,20 @@ class Presence:
     def departure(self, robot_id: str) -> Future[str]:
         """Done, with why, once the robot is away; a new one after each return."""
         with self._lock:
-            return self._departures.setdefault(robot_id, Future())
+            departure = self._departures.get(robot_id)
+            if departure is None:
+                departure = self._departures[robot_id] = Future()
+                if self._subscriber is not None and robot_id not in self._here:
+                    departure.set_result(
+                        f"robot {robot_id} is not on the bus (no liveliness token of it is "
+                        "heard): paused until it is"
+                    )
+            return departure
+
+    def forget(self, robot_id: str) -> None:
+        """No session asks about the robot any more: its departures are not kept."""
+        with self._lock:
+            self._departures.pop(robot_id, None)
 
     def here(self, robot_id: str, timeout: float) -> bool:
         """Whether the robot's token is heard within ``timeout`` s (at once: True, when the
