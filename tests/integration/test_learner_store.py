@@ -14,6 +14,7 @@ import pytest
 import redis
 
 from learner.store import RedisStore, SqliteStore, Store
+from ling.errors import Unavailable
 from ling.settings import RedisTarget
 from ling_tools.launcher import free_port
 
@@ -96,6 +97,6 @@ def test_ping_answers_while_the_store_can_be_reached(tmp_path: Path) -> None:
         target = RedisTarget(f"redis://learner:{LEARNER_PASSWORD}@127.0.0.1:{port}/0")
         store = RedisStore(target)
         store.ping()
-    with pytest.raises(redis.ConnectionError):
+    with pytest.raises(Unavailable, match="session store's Redis cannot be reached"):
         store.ping()  # the learner's health check fails: NOT_SERVING
     store.close()

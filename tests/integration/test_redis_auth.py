@@ -206,7 +206,7 @@ def test_tls_checks_the_servers_certificate_and_presents_the_clients(
         (RedisTarget(knowledge_url(port)), None),  # plaintext to a TLS port
     ):
         with (
-            redis.Redis.from_url(refused.url, socket_timeout=5, **refused.options()) as client,
+            redis.Redis.from_url(refused.url, **refused.options()) as client,
             pytest.raises(redis.ConnectionError, match=why),
         ):
             client.ping()

@@ -13,6 +13,7 @@ import zenoh
 from knowledge.config import KnowledgeSettings
 from learner.config import LearnerSettings
 from ling.bus import zenoh_config
+from ling.limits import REDIS_TIMEOUT_S
 from ling.security import pki
 from ling.settings import (
     BusConfig,
@@ -105,12 +106,14 @@ def test_redis_tls_files_go_with_a_rediss_url(ling_env: Env, tmp_path: Path) -> 
         path.write_text("PEM")
     ling_env(LING_REDIS_URL="rediss://redis:6380/0", LING_REDIS_CA=str(ca))
     assert load(LearnerSettings).redis == RedisTarget("rediss://redis:6380/0", ca)
+    timeouts = {"socket_timeout": REDIS_TIMEOUT_S, "socket_connect_timeout": REDIS_TIMEOUT_S}
     assert RedisTarget("rediss://r", ca, cert, key).options() == {
+        **timeouts,
         "ssl_ca_certs": str(ca),
         "ssl_certfile": str(cert),
         "ssl_keyfile": str(key),
     }
-    assert RedisTarget("redis://r").options() == {}
+    assert RedisTarget("redis://r").options() == timeouts
     for wrong, said in (
         ({"LING_REDIS_URL": "redis://redis:6379/0", "LING_REDIS_CA": str(ca)}, "rediss://"),
         ({"LING_REDIS_CA": str(tmp_path / "none.crt")}, "not a readable file"),

@@ -65,10 +65,11 @@ MAX_TRAINER_ENTRIES = 10_000
 
 # --- what one gRPC server holds at once (``ling.admission``; LING_GRPC_* settings) -----------
 
-#: Unary calls one server runs at once, each on a worker thread of its own.
+#: Worker threads one server keeps for unary calls, each call on one of its own.
 GRPC_WORKERS = 8
 #: Streams one server holds open at once (a streaming call holds a worker while it lasts; these
-#: workers come on top of GRPC_WORKERS, so that streams never take the unary calls' workers).
+#: workers come on top of GRPC_WORKERS, so that streams never hold more than these and the
+#: unary calls always have GRPC_WORKERS; a unary call may also run on a stream's idle worker).
 GRPC_STREAMS = 32
 #: Streams one caller (a principal; the peer's address on an insecure fleet) may hold open.
 GRPC_STREAMS_PER_CALLER = 8
@@ -76,6 +77,11 @@ GRPC_STREAMS_PER_CALLER = 8
 GRPC_QUEUE = 64
 #: The most an operator may set each of the above to.
 MAX_GRPC_CALLS = 10_000
+
+#: Seconds one Redis command, or a connection to Redis, may take (``RedisTarget.options``): a
+#: Redis that vanished is then UNAVAILABLE and NOT_SERVING, never a hang. Longer than any
+#: blocking read of ours (knowledge's change feed blocks 0.25 s at a time).
+REDIS_TIMEOUT_S = 5.0
 
 # --- how often a service checks itself (``ling.checks``; LING_HEALTH_* settings) --------------
 

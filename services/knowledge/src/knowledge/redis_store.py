@@ -24,11 +24,10 @@ too, whose size is the count its quota is held to. The revision is the stream id
 
 from __future__ import annotations
 
-import functools
 import json
 import random
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any, ParamSpec, TypeVar, cast
 
 import redis
@@ -36,9 +35,10 @@ from redis.typing import EncodableT, FieldT
 
 from knowledge.entries import Change, ChangeKind, Entry, Scope
 from knowledge.store import FEED_LENGTH, Decision, Store, admitted
-from ling.errors import Aborted, Unavailable
+from ling.errors import Aborted
 from ling.limits import MAX_TRAINER_ENTRIES
 from ling.settings import RedisTarget
+from ling.storage import reachable
 
 _BATCH = 1_000
 _RETRIES = 30
@@ -72,18 +72,7 @@ P = ParamSpec("P")
 R = TypeVar("R")
 
 
-def _reachable(method: Callable[P, R]) -> Callable[P, R]:
-    """``method``, with a Redis that cannot be reached said as Unavailable (the caller's
-    UNAVAILABLE: retry later), not as an internal error with a traceback per call."""
-
-    @functools.wraps(method)
-    def call(*args: P.args, **kwargs: P.kwargs) -> R:
-        try:
-            return method(*args, **kwargs)
-        except (redis.ConnectionError, redis.TimeoutError) as exc:
-            raise Unavailable(f"the knowledge store's Redis cannot be reached: {exc}") from None
-
-    return call
+_reachable = reachable("the knowledge store's Redis")
 
 
 def _pause(attempt: int) -> None:

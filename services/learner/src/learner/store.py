@@ -17,6 +17,7 @@ from typing import Protocol
 import redis
 
 from ling.settings import RedisTarget
+from ling.storage import reachable
 
 
 class Store(Protocol):
@@ -34,6 +35,10 @@ class Store(Protocol):
     def close(self) -> None: ...
 
 
+_sqlite_reachable = reachable("the session store (SQLite)")
+_redis_reachable = reachable("the session store's Redis")
+
+
 class SqliteStore:
     """One file; safe for the threads of one process (a lock around one connection)."""
 
@@ -48,6 +53,7 @@ class SqliteStore:
         )
         self._lock = threading.Lock()
 
+    @_sqlite_reachable
     def put(self, kind: str, key: str, data: bytes, active: bool = False) -> None:
         with self._lock:
             self._db.execute(
@@ -56,6 +62,7 @@ class SqliteStore:
                 (kind, key, int(active), data),
             )
 
+    @_sqlite_reachable
     def get(self, kind: str, key: str) -> bytes | None:
         with self._lock:
             row = self._db.execute(
@@ -63,6 +70,7 @@ class SqliteStore:
             ).fetchone()
         return None if row is None else bytes(row[0])
 
+    @_sqlite_reachable
     def active(self, kind: str) -> list[bytes]:
         with self._lock:
             rows = self._db.execute(
@@ -70,6 +78,7 @@ class SqliteStore:
             ).fetchall()
         return [bytes(r[0]) for r in rows]
 
+    @_sqlite_reachable
     def ping(self) -> None:
         with self._lock:
             self._db.execute("SELECT 1 FROM records LIMIT 1").fetchall()
@@ -93,6 +102,7 @@ class RedisStore:
     def _active(self, kind: str) -> str:
         return f"{self._prefix}:active:{kind}"
 
+    @_redis_reachable
     def put(self, kind: str, key: str, data: bytes, active: bool = False) -> None:
         with self._redis.pipeline(transaction=True) as pipe:
             pipe.set(self._key(kind, key), data)
@@ -102,15 +112,18 @@ class RedisStore:
                 pipe.srem(self._active(kind), key)
             pipe.execute()
 
+    @_redis_reachable
     def get(self, kind: str, key: str) -> bytes | None:
         data = self._redis.get(self._key(kind, key))
         return None if data is None else bytes(data)  # type: ignore[arg-type]
 
+    @_redis_reachable
     def active(self, kind: str) -> list[bytes]:
         keys = sorted(k.decode() for k in self._redis.smembers(self._active(kind)))  # type: ignore[union-attr]
         values = self._redis.mget([self._key(kind, k) for k in keys]) if keys else []
         return [bytes(v) for v in values if v is not None]  # type: ignore[union-attr]
 
+    @_redis_reachable
     def ping(self) -> None:
         self._redis.ping()
 

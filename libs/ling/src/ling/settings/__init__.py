@@ -44,6 +44,7 @@ from ling.limits import (
     MAX_GRPC_CALLS,
     MAX_HEALTH_S,
     MAX_NAME,
+    REDIS_TIMEOUT_S,
     check_id,
 )
 from ling.security import pki, tokens
@@ -332,10 +333,15 @@ class RedisTarget:
         """The URL without its password."""
         return redacted(self.url)
 
-    def options(self) -> dict[str, str]:
-        """The TLS files as keyword arguments of ``redis.Redis.from_url``."""
+    def options(self) -> dict[str, str | float]:
+        """The keyword arguments of ``redis.Redis.from_url``: the TLS files, and timeouts so
+        that a Redis that vanished without closing its connection is an error, not a hang."""
         files = {"ssl_ca_certs": self.ca, "ssl_certfile": self.cert, "ssl_keyfile": self.key}
-        return {name: str(path) for name, path in files.items() if path is not None}
+        return {
+            "socket_timeout": REDIS_TIMEOUT_S,
+            "socket_connect_timeout": REDIS_TIMEOUT_S,
+            **{name: str(path) for name, path in files.items() if path is not None},
+        }
 
 
 _TLS_FILE = allowed("a readable PEM file, with a rediss:// LING_REDIS_URL")
