@@ -319,7 +319,7 @@ def test_a_full_server_refuses_at_once_and_hung_workers_take_the_token(
     assert details == "Concurrent RPC limit exceeded!"  # grpc's words: LING_GRPC_QUEUE
     said = [line for line in capsys.readouterr().err.splitlines() if " ling.checks: " in line]
     assert len(said) == 2, said
-    assert "WARNING echo ling.checks: health check grpc workers failed: no answer within" in said[0]
+    assert "health check grpc workers failed: RuntimeError: no gRPC worker took a call" in said[0]
     assert said[1].endswith(
         "INFO echo ling.checks: health check grpc workers passes again; SERVING"
     )

@@ -1,14 +1,18 @@
 """Health checks (``ling.checks``): down while one fails or hangs, up once all pass; one WARNING
-when a check starts failing, one INFO when it passes again; nothing said after stop."""
+when a check starts failing, one INFO when it passes again; nothing said after stop. And the
+runner's check of its gRPC workers: busy is not broken."""
 
 from __future__ import annotations
 
 import logging
+import re
 import threading
+import time
 
 import pytest
 
 from ling.checks import Checks
+from ling.service import _Workers
 from ling.waiting import wait_until
 
 
@@ -79,8 +83,8 @@ def test_a_check_that_hangs_fails_and_is_not_started_again_while_it_hangs() -> N
     said: list[bool] = []
     checks.start(said.append)
     try:
-        assert checks.run_once()["store"].startswith("no answer within 0.")
-        assert checks.run_once()["store"].startswith("no answer within 0.")  # still the first
+        assert re.fullmatch(r"no answer within [\d.]+ s", checks.run_once()["store"])
+        assert re.fullmatch(r"no answer within [\d.]+ s", checks.run_once()["store"])  # the first
         assert len(runs) == 1 and said == [False]
         release.set()
         assert wait_until(lambda: checks.run_once() == {}, 5)
@@ -120,3 +124,21 @@ def test_two_checks_cannot_share_a_name() -> None:
     checks.add("store", lambda: None)
     with pytest.raises(ValueError, match="store"):
         checks.add("store", lambda: None)
+
+
+def test_busy_workers_that_finish_calls_pass_and_stuck_ones_fail() -> None:
+    """The gRPC workers' check: all busy is healthy while calls finish, not when none does."""
+    workers = _Workers(1, thread_name_prefix="test")
+    try:
+        for _ in range(8):  # a queue of short calls: the probe waits behind them
+            workers.submit(time.sleep, 0.1)
+        workers.check(0.3)
+        workers.check(5.0)  # the queue drained
+        stuck = threading.Event()
+        workers.submit(stuck.wait, 10)
+        with pytest.raises(RuntimeError, match="none finished one"):
+            workers.check(0.3)
+        stuck.set()
+        workers.check(2.0)
+    finally:
+        workers.shutdown(wait=True)

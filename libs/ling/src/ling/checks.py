@@ -91,7 +91,10 @@ class Checks:
 
     def _loop(self) -> None:
         while not self._stopped.wait(self.interval):
-            self.run_once()
+            try:
+                self.run_once()
+            except Exception:  # no thread for a check, say: the next round tries again
+                log.exception("a round of health checks failed")
 
     def _judge(self, failures: dict[str, str]) -> None:
         with self._lock:

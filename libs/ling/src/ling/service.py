@@ -11,8 +11,10 @@ A failure to start (an address in use, a store out of reach) is logged on one li
 after closing what was opened.
 
 The gRPC server has ``LING_GRPC_WORKERS`` threads for unary calls and ``LING_GRPC_STREAMS``
-more for streams (``ling.admission``: a stream is refused, not queued, when they are taken or
-its caller holds ``LING_GRPC_STREAMS_PER_CALLER``), and refuses a call at once when
+more for streams, in one pool (``ling.admission``: a stream is refused, not queued, when the
+streams' share is taken or its caller holds ``LING_GRPC_STREAMS_PER_CALLER``, so streams never
+hold the unary calls' workers; unary calls may run on idle streams' workers, and an admitted
+stream may then wait for one like any call), and refuses a call at once when
 ``LING_GRPC_QUEUE`` calls are waiting for a worker: overload is RESOURCE_EXHAUSTED, never a hang.
 """
 
@@ -27,7 +29,7 @@ from concurrent import futures
 from contextlib import ExitStack
 from pathlib import Path
 from types import FrameType
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 import grpc
 import zenoh
@@ -81,7 +83,7 @@ class _GrpcServer:
             authenticate = Authenticator(TokenVerifier(readable_key(settings.token_key)))
         self.streams = Admission(settings.grpc_streams, settings.grpc_streams_per_caller)
         threads = settings.grpc_workers + settings.grpc_streams
-        self.executor = futures.ThreadPoolExecutor(threads, thread_name_prefix="grpc")
+        self.executor = _Workers(threads, thread_name_prefix="grpc")
         # Without SO_REUSEPORT a second process on the same port fails instead of sharing it.
         self.server = grpc.server(
             self.executor,
@@ -119,13 +121,40 @@ class _GrpcServer:
         for name in ("", *self.names):
             self.health.set(name, status)
 
-    def check_workers(self) -> None:
-        """Returns once a worker is free to run a call (a health check: none may be for long)."""
-        self.executor.submit(lambda: None).result()
-
     def stop(self) -> None:
         """Calls in progress get ``GRACE_S`` seconds; new ones are refused."""
         self.server.stop(grace=GRACE_S).wait()
+
+
+class _Workers(futures.ThreadPoolExecutor):
+    """The gRPC server's threads, counting the calls they finished: workers that are all busy
+    yet finish calls are working, workers that finish none are stuck."""
+
+    def __init__(self, threads: int, thread_name_prefix: str) -> None:
+        super().__init__(threads, thread_name_prefix=thread_name_prefix)
+        self.finished = 0
+        self._count = threading.Lock()
+
+    def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> futures.Future[T]:
+        future = super().submit(fn, *args, **kwargs)
+        future.add_done_callback(self._done)
+        return future
+
+    def _done(self, future: futures.Future[Any]) -> None:
+        with self._count:
+            self.finished += 1
+
+    def check(self, wait: float) -> None:
+        """Returns when a worker takes a call within ``wait`` s, or the workers finished calls
+        meanwhile (busy, but working); raises when none did (a health check)."""
+        before = self.finished
+        try:
+            self.submit(lambda: None).result(timeout=wait)
+        except futures.TimeoutError:
+            if self.finished == before:
+                raise RuntimeError(
+                    f"no gRPC worker took a call within {wait:g} s, and none finished one"
+                ) from None
 
 
 def readable(credentials: Credentials) -> Credentials:
@@ -286,7 +315,8 @@ def _serve(
             checks = Checks(settings.health_interval, settings.health_timeout)
             checks.add("bus", lambda: check_session(session, settings.zenoh))
             if server is not None:
-                checks.add("grpc workers", server.check_workers)
+                wait = settings.health_timeout / 2  # within the check's own timeout
+                checks.add("grpc workers", lambda: server.executor.check(wait))
             parts = Parts(settings, session, stack, server, checks)
             build(parts)
             if server is not None:
