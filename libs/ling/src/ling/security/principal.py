@@ -13,7 +13,7 @@ import contextvars
 from dataclasses import dataclass
 from enum import Enum
 
-from ling.errors import PermissionDenied
+from ling.errors import PermissionDenied, quote
 
 
 class Kind(Enum):
@@ -58,7 +58,9 @@ class Principal:
     def check_acts_for(self, trainer: str, fleet: str, what: str) -> None:
         """PermissionDenied unless ``may_act_for``; ``what`` says what was asked."""
         if not self.may_act_for(trainer, fleet):
-            raise PermissionDenied(f"{self} may not {what} for trainer {trainer} of fleet {fleet}")
+            raise PermissionDenied(
+                f"{self} may not {what} for trainer {quote(trainer)} of fleet {quote(fleet)}"
+            )
 
 
 _current: contextvars.ContextVar[Principal | None] = contextvars.ContextVar(

@@ -1,0 +1,84 @@
+"""Every gRPC method of every service, fuzzed with random and mutated requests (tests/fuzz).
+
+A method answers every request that parses with OK or a code its domain refuses with
+(docs/errors.md): never INTERNAL or UNKNOWN (a bug), never DEADLINE_EXCEEDED from the client's
+deadline (a hang), never RESOURCE_EXHAUSTED from gRPC itself (an answer too big to send). A
+request that does not parse at all is ``test_an_undecodable_request``'s.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import grpc
+import pytest
+from google.protobuf.descriptor import MethodDescriptor
+from hypothesis import given, settings
+
+
+from .conftest import METHODS, FuzzFleet, method_path, share
+from .messages import decodes, payloads
+
+#: What a domain may refuse with (ling.status.CODES), and CANCELLED: a stream that stayed open
+#: until the tier cancelled it.
+REFUSALS = {
+    grpc.StatusCode.INVALID_ARGUMENT,
+    grpc.StatusCode.NOT_FOUND,
+    grpc.StatusCode.PERMISSION_DENIED,
+    grpc.StatusCode.FAILED_PRECONDITION,
+    grpc.StatusCode.ABORTED,
+    grpc.StatusCode.RESOURCE_EXHAUSTED,
+    grpc.StatusCode.UNAVAILABLE,
+    grpc.StatusCode.DEADLINE_EXCEEDED,
+    grpc.StatusCode.CANCELLED,
+}
+#: What gRPC itself says when a call ran out of time or an answer was too big to send.
+TRANSPORT = ("Deadline Exceeded", "metadata", "larger than max")
+def refused_well(code: grpc.StatusCode, details: str) -> bool:
+    """OK, or a domain's refusal; never a bug's, a hang's or gRPC's own."""
+    if code == grpc.StatusCode.OK:
+        return True
+    return code in REFUSALS and not any(words in details for words in TRANSPORT)
+
+
+@pytest.mark.parametrize("method", METHODS, ids=method_path)
+def test_every_method_answers_every_request(fuzz_fleet: FuzzFleet, method: MethodDescriptor) -> None:
+    request, target = method.input_type, method_path(method)
+    seeds = fuzz_fleet.seeds.get(request.full_name, [])
+    inputs = share(target)
+    before, offsets = fuzz_fleet.sent[target], fuzz_fleet.offsets()
+
+    @inputs
+    @given(payloads(request, seeds).filter(partial(decodes, request)))
+    def answers(data: bytes) -> None:
+        code, details = fuzz_fleet.call(method, data)
+        assert refused_well(code, details), f"{code.name}: {details}"
+
+    answers()
+    assert fuzz_fleet.sent[target] - before >= inputs.max_examples
+    fuzz_fleet.fuzzed.add(target)
+    fuzz_fleet.check(offsets)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: gRPC answers a request it cannot parse INTERNAL 'Exception deserializing "
+    "request!' and the service logs a traceback (grpc._common.deserialize); the edge, "
+    "ling.status / ling.service, should refuse it INVALID_ARGUMENT without one",
+)
+@pytest.mark.parametrize("method", METHODS, ids=method_path)
+def test_an_undecodable_request_is_refused_as_invalid(
+    fuzz_fleet: FuzzFleet, method: MethodDescriptor
+) -> None:
+    request, offsets = method.input_type, fuzz_fleet.offsets()
+
+    @settings(share(method_path(method)), max_examples=5)
+    @given(payloads(request, []).filter(lambda data: not decodes(request, data)))
+    def refused(data: bytes) -> None:
+        code, details = fuzz_fleet.call(method, data)
+        assert code == grpc.StatusCode.INVALID_ARGUMENT, f"{code.name}: {details}"
+
+    try:
+        refused()
+    finally:
+        fuzz_fleet.check(offsets)
