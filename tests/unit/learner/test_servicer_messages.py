@@ -37,6 +37,14 @@ def test_a_pause_outside_zero_to_sixty_seconds_is_refused(pause: timedelta) -> N
         task_of(start(pause), "home", SERVER_PAUSE)
 
 
+@pytest.mark.parametrize("seconds", [-(2**63), 2**63 - 1])
+def test_a_pause_at_the_ends_of_a_duration_is_refused_not_a_crash(seconds: int) -> None:
+    request = start()
+    request.step_pause.seconds = seconds  # beyond what a timedelta holds (found by tests/fuzz)
+    with pytest.raises(ValueError, match="step_pause"):
+        task_of(request, "home", SERVER_PAUSE)
+
+
 def test_every_source_of_a_session_has_its_enum_value() -> None:
     names = ("template", "translator", "knowledge", "instruction")
     snapshot = Snapshot(

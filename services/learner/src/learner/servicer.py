@@ -67,7 +67,8 @@ def task_of(request: learner_pb2.StartTaskRequest, fleet: str, step_seconds: flo
         )
     trainer, _ = on_behalf(request.trainer, fleet, f"teach robot {request.robot_id}")
     if request.HasField("step_pause"):
-        pause = request.step_pause.ToTimedelta().total_seconds()
+        # nanoseconds, an int of any size: a timedelta overflows on a Duration's far ends
+        pause = request.step_pause.ToNanoseconds() / 1e9
         step_seconds = check_range("step_pause", pause, 0.0, MAX_STEP_SECONDS)
     return Task(
         session_id=new_session_id(request.robot_id),
