@@ -11,7 +11,7 @@ each service still answered.
 How many inputs a run sends is the hypothesis profile's (``LING_FUZZ_PROFILE``): ``ci``, the
 default, derandomized, at least ``MIN_INPUTS`` in all; ``long`` for a night on a workstation::
 
-    LING_FUZZ_PROFILE=long .venv/bin/python -m pytest -m fuzz tests/fuzz
+    LING_FUZZ_PROFILE=long .venv/bin/python -m pytest --timeout 0 -m fuzz tests/fuzz
 """
 
 from __future__ import annotations
@@ -24,11 +24,13 @@ from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import grpc
 import pytest
 import zenoh
 from google.protobuf.descriptor import Descriptor, MethodDescriptor
+from google.protobuf.descriptor_pool import Default
 from google.protobuf.message import Message
 from hypothesis import HealthCheck, settings
 
@@ -39,7 +41,8 @@ from ling.learner.v1 import learner_pb2, learner_pb2_grpc
 from ling.robot.v1 import robot_pb2
 from ling.security import acl, pki
 from ling.translator.v1 import translator_pb2, translator_pb2_grpc
-from ling_client.channel import open_channel
+from ling.waiting import wait_until
+from ling_client.channel import ChannelSettings, open_channel
 from ling_tools.launcher import FleetPlan, Launcher, free_port, router
 
 #: Inputs one run of the ci profile sends at least, over every method and key.
@@ -48,6 +51,9 @@ MIN_INPUTS = 10_000
 RSS_GROWTH = 1.5
 ROBOT = "kuri-1"
 TRAINER = "fuzz"
+#: Who calls: trainer TRAINER with a token, and the learner's certificate, which acts for any
+#: trainer and alone may teach the translator (docs/security.md).
+CALLERS = (TRAINER, acl.LEARNER)
 GRPC_SERVICES = ("knowledge", "translator", "learner")
 
 _COMMON = settings(
@@ -60,13 +66,6 @@ _COMMON = settings(
 settings.register_profile("ci", _COMMON, max_examples=MIN_INPUTS)
 settings.register_profile("long", _COMMON, max_examples=40 * MIN_INPUTS, derandomize=False)
 PROFILE = settings.get_profile(os.environ.get("LING_FUZZ_PROFILE", "ci"))
-
-
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    for item in items:
-        if item.path.is_relative_to(Path(__file__).parent):
-            item.add_marker(pytest.mark.fuzz)
-            item.add_marker(pytest.mark.slow)
 
 
 @dataclass
@@ -101,18 +100,20 @@ STREAM_GRACE = 0.1
 class FuzzFleet:
     plan: FleetPlan
     launcher: Launcher
-    channels: dict[str, grpc.Channel]  # by service, as trainer TRAINER
+    channels: dict[tuple[str, str], grpc.Channel]  # by service and caller (CALLERS)
     watched: list[Watched]
     seeds: dict[str, list[Message]] = field(default_factory=dict)  # by full message name
     sent: Counter[str] = field(default_factory=Counter)  # inputs by target
     fuzzed: set[str] = field(default_factory=set)  # targets whose share was sent
     answers: Counter[tuple[str, str]] = field(default_factory=Counter)  # (method, code)
 
-    def call(self, method: MethodDescriptor, data: bytes) -> tuple[grpc.StatusCode, str]:
-        """Send ``data`` as the request of ``method``; the status and details it ends with (a
-        stream still open after STREAM_GRACE is cancelled: CANCELLED)."""
+    def call(
+        self, method: MethodDescriptor, data: bytes, caller: str = TRAINER
+    ) -> tuple[grpc.StatusCode, str]:
+        """Send ``data`` as the request of ``method`` as ``caller``; the status and details it
+        ends with (a stream still open after STREAM_GRACE is cancelled: CANCELLED)."""
         service = method.containing_service
-        channel = self.channels[service.full_name.split(".")[1]]
+        channel = self.channels[service.full_name.split(".")[1], caller]
         path = method_path(method)
         self.sent[path] += 1
         code, details = self._call(channel, path, method.server_streaming, data)
@@ -125,9 +126,10 @@ class FuzzFleet:
     ) -> tuple[grpc.StatusCode, str]:
         try:
             if not streaming:
-                channel.unary_unary(path)(data, timeout=DEADLINE)
+                channel.unary_unary(path, None, None)(data, timeout=DEADLINE)
                 return grpc.StatusCode.OK, ""
-            call = channel.unary_stream(path)(data, timeout=DEADLINE)
+            # a rendezvous: the stream's iterator, its Call and a Future at once
+            call: Any = channel.unary_stream(path, None, None)(data, timeout=DEADLINE)
             done = threading.Event()
             call.add_done_callback(lambda _: done.set())
             if not done.wait(STREAM_GRACE):
@@ -136,6 +138,15 @@ class FuzzFleet:
         except grpc.RpcError as error:
             assert isinstance(error, grpc.Call)
             return error.code(), error.details() or ""
+
+    def learnt(self) -> None:
+        """Wait until the translator has learned every pair it took."""
+        stub = translator_pb2_grpc.TranslatorServiceStub(self.channels["translator", TRAINER])
+
+        def idle() -> bool:
+            return not stub.ModelInfo(translator_pb2.ModelInfoRequest(), timeout=DEADLINE).learning
+
+        assert wait_until(idle, 120), "the translator is still learning after 2 minutes"
 
     def bus(self, identity: str) -> zenoh.Session:
         """A session on the fleet's bus as ``identity`` (the router's access control applies)."""
@@ -161,13 +172,13 @@ class FuzzFleet:
 
     def still_answers(self) -> None:
         """A valid request of each service answered: the fleet still works, not just runs."""
-        translator_pb2_grpc.TranslatorServiceStub(self.channels["translator"]).Translate(
+        translator_pb2_grpc.TranslatorServiceStub(self.channels["translator", TRAINER]).Translate(
             translator_pb2.TranslateRequest(text="go to the fridge"), timeout=DEADLINE
         )
-        knowledge_pb2_grpc.KnowledgeServiceStub(self.channels["knowledge"]).Lookup(
+        knowledge_pb2_grpc.KnowledgeServiceStub(self.channels["knowledge", TRAINER]).Lookup(
             knowledge_pb2.LookupRequest(command="go to the fridge", k=1), timeout=DEADLINE
         )
-        learner_pb2_grpc.LearnerServiceStub(self.channels["learner"]).GetSession(
+        learner_pb2_grpc.LearnerServiceStub(self.channels["learner", TRAINER]).GetSession(
             learner_pb2.GetSessionRequest(robot_id=ROBOT), timeout=DEADLINE
         )
         with self.bus(pki.OPERATOR) as operator:
@@ -186,10 +197,10 @@ def seeds(fleet: FuzzFleet) -> list[Message]:
         robot=ROBOT,
         scope=kn.SCOPE_FLEET,
     )
-    knowledge = knowledge_pb2_grpc.KnowledgeServiceStub(fleet.channels["knowledge"])
+    knowledge = knowledge_pb2_grpc.KnowledgeServiceStub(fleet.channels["knowledge", TRAINER])
     entry = knowledge.Put(kn.PutRequest(entry=entry), timeout=DEADLINE).entry
     task = le.StartTaskRequest(robot_id=ROBOT, command="go to the fridge")
-    learner = learner_pb2_grpc.LearnerServiceStub(fleet.channels["learner"])
+    learner = learner_pb2_grpc.LearnerServiceStub(fleet.channels["learner", TRAINER])
     sid, eid = learner.StartTask(task, timeout=DEADLINE).session.session_id, entry.id
     return [
         kn.PutRequest(entry=entry),
@@ -239,22 +250,30 @@ class BusTarget:
     topic: str  # a robot topic, or a whole key
     identity: str
     query: bool
-    request: Descriptor | None
+    request: str | None  # the full name of a message
+
+    @property
+    def descriptor(self) -> Descriptor | None:
+        return None if self.request is None else Default().FindMessageTypeByName(self.request)
 
     @property
     def key(self) -> str:
         return self.topic if "/" in self.topic else robot_key(ROBOT, self.topic)
 
 
+def _name(message: type[Message]) -> str:
+    return message.DESCRIPTOR.full_name
+
+
 #: Every key the services listen on (ling.bus, ling.security.acl).
 BUS = [
-    BusTarget("place", acl.LEARNER, True, robot_pb2.Cell.DESCRIPTOR),
+    BusTarget("place", acl.LEARNER, True, _name(robot_pb2.Cell)),
     *(BusTarget(topic, acl.LEARNER, True, None) for topic in ("state", "env", "camera")),
-    BusTarget("result", pki.robot_identity(ROBOT), False, robot_pb2.ActionResult.DESCRIPTOR),
-    BusTarget(TRANSLATE_KEY, pki.OPERATOR, True, translator_pb2.TranslateRequest.DESCRIPTOR),
-    BusTarget(CHANGES_KEY, acl.KNOWLEDGE, False, knowledge_pb2.KnowledgeChange.DESCRIPTOR),
+    BusTarget("result", pki.robot_identity(ROBOT), False, _name(robot_pb2.ActionResult)),
+    BusTarget(TRANSLATE_KEY, pki.OPERATOR, True, _name(translator_pb2.TranslateRequest)),
+    BusTarget(CHANGES_KEY, acl.KNOWLEDGE, False, _name(knowledge_pb2.KnowledgeChange)),
     # last: what it leaves behind in the robot's memory stays (see test_zenoh's xfail)
-    BusTarget("action", acl.LEARNER, False, robot_pb2.ActionCommand.DESCRIPTOR),
+    BusTarget("action", acl.LEARNER, False, _name(robot_pb2.ActionCommand)),
 ]
 #: Targets that cost more than a few milliseconds an input: their share of the run is smaller.
 WEIGHTS = {
@@ -298,7 +317,13 @@ def fuzz_fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> It
     plan.prepare()
     with router(plan) as bus:
         launcher = Launcher(var / "logs", bus, plan.credentials())
-        channels = {n: open_channel(plan.address(n), plan.channel(TRAINER)) for n in GRPC_SERVICES}
+        learner = ChannelSettings.secured(pki.credentials(plan.pki_dir, acl.LEARNER))
+        callers = {TRAINER: plan.channel(TRAINER), acl.LEARNER: learner}
+        channels = {
+            (name, caller): open_channel(plan.address(name), settings)
+            for name in GRPC_SERVICES
+            for caller, settings in callers.items()
+        }
         try:
             for service in plan.services():
                 launcher.start(service, timeout=120)
@@ -308,7 +333,9 @@ def fuzz_fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> It
                 fleet.seeds.setdefault(message.DESCRIPTOR.full_name, []).append(message)
             for method in METHODS:
                 for seed in fleet.seeds.get(method.input_type.full_name, []):
-                    fleet.call(method, seed.SerializeToString())
+                    for caller in CALLERS:
+                        fleet.call(method, seed.SerializeToString(), caller)
+            fleet.learnt()  # the translator's first Learn loads what training needs, once
             for w in watched:
                 w.rss = w.resident()
             yield fleet

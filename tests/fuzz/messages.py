@@ -6,7 +6,8 @@ fuzzed without an edit here. ``payloads`` mixes, in the wire bytes a client can 
 - random messages: every field drawn from values at and past the edges (numbers at their
   type's limits, NaN and infinities, names and texts around ``ling.limits`` and far beyond,
   odd unicode, key-expression characters, unknown enum values, long repeated fields);
-- mutations of a valid message (a seed): one or more of its fields replaced by such values;
+- mutations of a valid message (a seed): one, or any number, of its fields replaced by such
+  values;
 - wire-level damage to either: truncated, a byte flipped, an unknown field or a known field
   number with the wrong wire type appended, random bytes.
 
@@ -63,8 +64,10 @@ _INTS = {
 def integers(low: int, high: int) -> st.SearchStrategy[int]:
     """Integers of a range, its ends and the small numbers near 0 often."""
     edges = sorted({low, high, 0, 1, -1 if low < 0 else 2, high - 1, low + 1})
-    return st.sampled_from(edges) | st.integers(-3, 100).filter(lambda n: low <= n) | st.integers(
-        low, high
+    return (
+        st.sampled_from(edges)
+        | st.integers(-3, 100).filter(lambda n: low <= n)
+        | st.integers(low, high)
     )
 
 
@@ -96,7 +99,7 @@ def _scalars(field: FieldDescriptor) -> st.SearchStrategy[object]:
         return texts()
     if kind == FieldDescriptor.TYPE_BYTES:
         return st.binary(max_size=64)
-    if kind == FieldDescriptor.TYPE_ENUM:
+    if kind == FieldDescriptor.TYPE_ENUM and field.enum_type is not None:
         return enums(field.enum_type)
     raise TypeError(f"no strategy for field {field.full_name} of type {kind}")
 
@@ -107,7 +110,7 @@ def enums(enum: EnumDescriptor) -> st.SearchStrategy[int]:
 
 
 def _values(field: FieldDescriptor, depth: int) -> st.SearchStrategy[object]:
-    if field.type == FieldDescriptor.TYPE_MESSAGE:
+    if field.message_type is not None:
         return messages(field.message_type, depth + 1)
     return _scalars(field)
 
@@ -132,7 +135,7 @@ def _assign(message: Message, field: FieldDescriptor, value: object) -> None:
             for item in value:  # type: ignore[attr-defined]
                 target.add().CopyFrom(item)
         else:
-            target.extend(value)  # type: ignore[arg-type]
+            target.extend(value)
     elif field.type == FieldDescriptor.TYPE_MESSAGE:
         getattr(message, field.name).CopyFrom(value)
     else:
@@ -157,8 +160,26 @@ def messages(
             _assign(message, descriptor.fields_by_name[name], value)
         return message
 
-    chosen = st.fixed_dictionaries({}, optional=fields)  # type: ignore[arg-type]
+    chosen = st.fixed_dictionaries({}, optional=fields)
     return chosen.map(build)
+
+
+def mutants(descriptor: Descriptor, base: Message) -> st.SearchStrategy[Message]:
+    """``base`` (a valid message) with one field replaced by a drawn value: past the checks of
+    the others, to the one that must refuse it."""
+    cls = message_factory.GetMessageClass(descriptor)
+
+    def replaced(field: FieldDescriptor, value: object) -> Message:
+        message = cls()
+        message.CopyFrom(base)
+        _assign(message, field, value)
+        return message
+
+    if not descriptor.fields:
+        return st.just(base)
+    return st.sampled_from(list(descriptor.fields)).flatmap(
+        lambda field: _field(field, 0).map(lambda value: replaced(field, value))
+    )
 
 
 def _varint(n: int) -> bytes:
@@ -198,10 +219,14 @@ def payloads(descriptor: Descriptor, seeds: list[Message]) -> st.SearchStrategy[
     """Wire bytes for a receiver of ``descriptor``: random messages, mutations of ``seeds``,
     and either damaged."""
     fresh = messages(descriptor)
-    valid = [*seeds, message_factory.GetMessageClass(descriptor)()]
-    mutated = st.sampled_from(valid).flatmap(lambda seed: messages(descriptor, base=seed))
+    valid = st.sampled_from([*seeds, message_factory.GetMessageClass(descriptor)()])
+    mutated = valid.flatmap(
+        lambda seed: mutants(descriptor, seed) | messages(descriptor, base=seed)
+    )
     whole = (fresh | mutated).map(lambda m: m.SerializeToString())
-    return st.one_of(whole, mutated.map(lambda m: m.SerializeToString()), damaged(whole, descriptor))
+    return st.one_of(
+        whole, mutated.map(lambda m: m.SerializeToString()), damaged(whole, descriptor)
+    )
 
 
 def decodes(descriptor: Descriptor, data: bytes) -> bool:

@@ -13,11 +13,13 @@ from functools import partial
 import grpc
 import pytest
 from google.protobuf.descriptor import MethodDescriptor
-from hypothesis import given, settings
+from hypothesis import Phase, given, settings
+from hypothesis import strategies as st
 
-
-from .conftest import METHODS, FuzzFleet, method_path, share
+from .conftest import CALLERS, METHODS, FuzzFleet, method_path, share
 from .messages import decodes, payloads
+
+pytestmark = [pytest.mark.slow, pytest.mark.fuzz]
 
 #: What a domain may refuse with (ling.status.CODES), and CANCELLED: a stream that stayed open
 #: until the tier cancelled it.
@@ -34,6 +36,8 @@ REFUSALS = {
 }
 #: What gRPC itself says when a call ran out of time or an answer was too big to send.
 TRANSPORT = ("Deadline Exceeded", "metadata", "larger than max")
+
+
 def refused_well(code: grpc.StatusCode, details: str) -> bool:
     """OK, or a domain's refusal; never a bug's, a hang's or gRPC's own."""
     if code == grpc.StatusCode.OK:
@@ -42,16 +46,18 @@ def refused_well(code: grpc.StatusCode, details: str) -> bool:
 
 
 @pytest.mark.parametrize("method", METHODS, ids=method_path)
-def test_every_method_answers_every_request(fuzz_fleet: FuzzFleet, method: MethodDescriptor) -> None:
+def test_every_method_answers_every_request(
+    fuzz_fleet: FuzzFleet, method: MethodDescriptor
+) -> None:
     request, target = method.input_type, method_path(method)
     seeds = fuzz_fleet.seeds.get(request.full_name, [])
     inputs = share(target)
     before, offsets = fuzz_fleet.sent[target], fuzz_fleet.offsets()
 
     @inputs
-    @given(payloads(request, seeds).filter(partial(decodes, request)))
-    def answers(data: bytes) -> None:
-        code, details = fuzz_fleet.call(method, data)
+    @given(payloads(request, seeds).filter(partial(decodes, request)), st.sampled_from(CALLERS))
+    def answers(data: bytes, caller: str) -> None:
+        code, details = fuzz_fleet.call(method, data, caller)
         assert refused_well(code, details), f"{code.name}: {details}"
 
     answers()
@@ -62,6 +68,7 @@ def test_every_method_answers_every_request(fuzz_fleet: FuzzFleet, method: Metho
 
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="bug: gRPC answers a request it cannot parse INTERNAL 'Exception deserializing "
     "request!' and the service logs a traceback (grpc._common.deserialize); the edge, "
     "ling.status / ling.service, should refuse it INVALID_ARGUMENT without one",
@@ -72,7 +79,7 @@ def test_an_undecodable_request_is_refused_as_invalid(
 ) -> None:
     request, offsets = method.input_type, fuzz_fleet.offsets()
 
-    @settings(share(method_path(method)), max_examples=5)
+    @settings(share(method_path(method)), max_examples=5, phases=[Phase.generate])
     @given(payloads(request, []).filter(lambda data: not decodes(request, data)))
     def refused(data: bytes) -> None:
         code, details = fuzz_fleet.call(method, data)

@@ -18,6 +18,8 @@ from ling.waiting import poll
 from .conftest import BUS, DEADLINE, ROBOT, BusTarget, FuzzFleet, share
 from .messages import payloads
 
+pytestmark = [pytest.mark.slow, pytest.mark.fuzz]
+
 #: Seconds a service's log must stay still before the flood counts as handled.
 QUIET = 1.0
 
@@ -52,14 +54,18 @@ KNOWN = {
         pytest.param(
             t,
             id=t.key,
-            marks=[pytest.mark.xfail(strict=True, reason=KNOWN[t.key])] if t.key in KNOWN else [],
+            marks=[pytest.mark.xfail(strict=True, raises=AssertionError, reason=KNOWN[t.key])]
+            if t.key in KNOWN
+            else [],
         )
         for t in BUS
     ],
 )
 def test_every_key_takes_every_payload(fuzz_fleet: FuzzFleet, target: BusTarget) -> None:
-    seeds = fuzz_fleet.seeds.get(target.request.full_name, []) if target.request else []
-    drawn = payloads(target.request, seeds) if target.request else st.binary(max_size=4096)
+    drawn = st.binary(max_size=4096)  # what a queryable that reads no payload is sent
+    if target.descriptor is not None:
+        seeds = fuzz_fleet.seeds.get(target.descriptor.full_name, [])
+        drawn = payloads(target.descriptor, seeds)
     inputs = share(target.key)
     before, offsets = fuzz_fleet.sent[target.key], fuzz_fleet.offsets()
     with fuzz_fleet.bus(target.identity) as session:
