@@ -9,7 +9,8 @@ tiny model), one grid robot ``kuri-1`` and the learner. A fuzz test sends its in
 each service still answered.
 
 How many inputs a run sends is the hypothesis profile's (``LING_FUZZ_PROFILE``): ``ci``, the
-default, derandomized, at least ``MIN_INPUTS`` in all; ``long`` for a night on a workstation::
+default, derandomized, at least ``MIN_INPUTS`` in all; ``random``, as many, new ones each run;
+``long``, forty times as many, new ones each run, for an hour or more on a workstation::
 
     LING_FUZZ_PROFILE=long .venv/bin/python -m pytest --timeout 0 -m fuzz tests/fuzz
 """
@@ -64,6 +65,7 @@ _COMMON = settings(
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
 settings.register_profile("ci", _COMMON, max_examples=MIN_INPUTS)
+settings.register_profile("random", _COMMON, max_examples=MIN_INPUTS, derandomize=False)
 settings.register_profile("long", _COMMON, max_examples=40 * MIN_INPUTS, derandomize=False)
 PROFILE = settings.get_profile(os.environ.get("LING_FUZZ_PROFILE", "ci"))
 
