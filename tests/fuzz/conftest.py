@@ -4,8 +4,8 @@ One fleet for the whole tier, as ``ling up`` runs it (``ling_tools.launcher``: t
 its access control, every service a process, mutual TLS and tokens): knowledge, translator (the
 tiny model), one grid robot ``kuri-1`` and the learner. A fuzz test sends its inputs, then
 ``FuzzFleet.check`` holds the fleet to the tier's properties: every process still running, no
-'Traceback' in any log since the test began, each service's resident memory within
-``RSS_GROWTH`` of what it was after the warm-up, grpc health SERVING, and a valid request of
+'Traceback' in any log since the test began, each service's resident memory and threads within
+``GROWTH`` of what they were after the warm-up, grpc health SERVING, and a valid request of
 each service still answered.
 
 How many inputs a run sends is the hypothesis profile's (``LING_FUZZ_PROFILE``): ``ci``, the
@@ -48,8 +48,9 @@ from ling_tools.launcher import FleetPlan, Launcher, free_port, router
 
 #: Inputs one run of the ci profile sends at least, over every method and key.
 MIN_INPUTS = 10_000
-#: How much a service's resident memory may grow after the warm-up.
-RSS_GROWTH = 1.5
+#: How much a service's resident memory, and its number of threads, may grow after the
+#: warm-up: what a request takes must not outlive it.
+GROWTH = 1.5
 ROBOT = "kuri-1"
 TRAINER = "fuzz"
 #: Who calls: trainer TRAINER with a token, and the learner's certificate, which acts for any
@@ -78,13 +79,14 @@ class Watched:
     process: subprocess.Popen[bytes]
     log: Path
     rss: int = 0  # kB after the warm-up
+    threads: int = 0  # after the warm-up
 
-    def resident(self) -> int:
-        """Resident memory now, kB (Linux's /proc)."""
+    def status(self, name: str) -> int:
+        """A number of the process's /proc status now: VmRSS (kB), Threads."""
         for line in Path(f"/proc/{self.process.pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
+            if line.startswith(f"{name}:"):
                 return int(line.split()[1])
-        raise AssertionError(f"{self.name} has no VmRSS")
+        raise AssertionError(f"{self.name} has no {name}")
 
     def since(self, offset: int) -> str:
         with self.log.open("rb") as handle:
@@ -164,8 +166,12 @@ class FuzzFleet:
             assert w.process.poll() is None, f"{w.name} exited with {w.process.returncode}"
             logged = w.since(offsets[w.name])
             assert "Traceback" not in logged, f"{w.name} logged a traceback:\n{logged[-4000:]}"
-            rss = w.resident()
-            assert rss <= RSS_GROWTH * w.rss, f"{w.name}: {w.rss} kB after warm-up, {rss} kB now"
+            rss = w.status("VmRSS")
+            assert rss <= GROWTH * w.rss, f"{w.name}: {w.rss} kB after warm-up, {rss} kB now"
+            threads = w.status("Threads")
+            assert threads <= GROWTH * w.threads, (
+                f"{w.name}: {w.threads} threads after warm-up, {threads} now"
+            )
         credentials = self.plan.credentials()
         for name in GRPC_SERVICES:
             problem = grpc_problem(self.plan.address(name), timeout=5, credentials=credentials)
@@ -216,6 +222,7 @@ def seeds(fleet: FuzzFleet) -> list[Message]:
         kn.WatchRequest(),
         kn.KnowledgeChange(kind=kn.CHANGE_KIND_PUT, entry=entry, revision="1"),
         task,
+        le.StartTaskRequest(robot_id="kuri-9", command="go to the oven"),  # no such robot
         le.FeedbackRequest(session_id=sid, value=1.0),
         le.FeedbackRequest(session_id=sid, text="good job!"),
         le.ReplaceRequest(session_id=sid, cell=robot_pb2.Cell(x=1, y=1)),
@@ -339,7 +346,7 @@ def fuzz_fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> It
                         fleet.call(method, seed.SerializeToString(), caller)
             fleet.learnt()  # the translator's first Learn loads what training needs, once
             for w in watched:
-                w.rss = w.resident()
+                w.rss, w.threads = w.status("VmRSS"), w.status("Threads")
             yield fleet
         finally:
             for channel in channels.values():

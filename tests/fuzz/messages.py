@@ -216,17 +216,14 @@ def damaged(draw: st.DrawFn, payloads: st.SearchStrategy[bytes], descriptor: Des
 
 
 def payloads(descriptor: Descriptor, seeds: list[Message]) -> st.SearchStrategy[bytes]:
-    """Wire bytes for a receiver of ``descriptor``: random messages, mutations of ``seeds``,
-    and either damaged."""
-    fresh = messages(descriptor)
-    valid = st.sampled_from([*seeds, message_factory.GetMessageClass(descriptor)()])
-    mutated = valid.flatmap(
-        lambda seed: mutants(descriptor, seed) | messages(descriptor, base=seed)
-    )
-    whole = (fresh | mutated).map(lambda m: m.SerializeToString())
-    return st.one_of(
-        whole, mutated.map(lambda m: m.SerializeToString()), damaged(whole, descriptor)
-    )
+    """Wire bytes for a receiver of ``descriptor``: mutations of ``seeds`` (of the empty
+    message when there are none), one field most often, and random messages; a quarter of
+    them damaged."""
+    valid = st.sampled_from([*seeds] or [message_factory.GetMessageClass(descriptor)()])
+    one = valid.flatmap(lambda seed: mutants(descriptor, seed))
+    many = valid.flatmap(lambda seed: messages(descriptor, base=seed))
+    whole = st.one_of(one, one, many, messages(descriptor)).map(lambda m: m.SerializeToString())
+    return st.one_of(whole, whole, whole, damaged(whole, descriptor))
 
 
 def decodes(descriptor: Descriptor, data: bytes) -> bool:

@@ -13,7 +13,7 @@ from functools import partial
 import grpc
 import pytest
 from google.protobuf.descriptor import MethodDescriptor
-from hypothesis import Phase, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from .conftest import CALLERS, METHODS, FuzzFleet, method_path, share
@@ -34,6 +34,8 @@ REFUSALS = {
     grpc.StatusCode.DEADLINE_EXCEEDED,
     grpc.StatusCode.CANCELLED,
 }
+#: Wire bytes no message parses: a field cut short, a tag cut short, a varint without an end.
+UNDECODABLE = (b"\x0a\x05ab", b"\x08", b"\xff\xff\xff")
 #: What gRPC itself says when a call ran out of time or an answer was too big to send.
 TRANSPORT = ("Deadline Exceeded", "metadata", "larger than max")
 
@@ -77,15 +79,11 @@ def test_every_method_answers_every_request(
 def test_an_undecodable_request_is_refused_as_invalid(
     fuzz_fleet: FuzzFleet, method: MethodDescriptor
 ) -> None:
-    request, offsets = method.input_type, fuzz_fleet.offsets()
-
-    @settings(share(method_path(method)), max_examples=5, phases=[Phase.generate])
-    @given(payloads(request, []).filter(lambda data: not decodes(request, data)))
-    def refused(data: bytes) -> None:
-        code, details = fuzz_fleet.call(method, data)
-        assert code == grpc.StatusCode.INVALID_ARGUMENT, f"{code.name}: {details}"
-
+    offsets = fuzz_fleet.offsets()
     try:
-        refused()
+        for data in UNDECODABLE:
+            assert not decodes(method.input_type, data)
+            code, details = fuzz_fleet.call(method, data)
+            assert code == grpc.StatusCode.INVALID_ARGUMENT, f"{code.name}: {details}"
     finally:
         fuzz_fleet.check(offsets)
