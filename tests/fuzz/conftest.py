@@ -103,7 +103,6 @@ STREAM_GRACE = 0.1
 @dataclass
 class FuzzFleet:
     plan: FleetPlan
-    launcher: Launcher
     channels: dict[tuple[str, str], grpc.Channel]  # by service and caller (CALLERS)
     watched: list[Watched]
     seeds: dict[str, list[Message]] = field(default_factory=dict)  # by full message name
@@ -337,7 +336,7 @@ def fuzz_fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> It
             for service in plan.services():
                 launcher.start(service, timeout=120)
             watched = [Watched(r.service.name, r.process, r.log) for r in launcher.running]
-            fleet = FuzzFleet(plan, launcher, channels, watched)
+            fleet = FuzzFleet(plan, channels, watched)
             for message in seeds(fleet):
                 fleet.seeds.setdefault(message.DESCRIPTOR.full_name, []).append(message)
             for method in METHODS:
