@@ -13,6 +13,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from ling.bus import robot_key
+from ling.robot.v1 import robot_pb2
+from ling.security import acl
 from ling.waiting import poll
 
 from .conftest import BUS, DEADLINE, ROBOT, BusTarget, FuzzFleet, share
@@ -37,15 +39,20 @@ def settled(fuzz_fleet: FuzzFleet) -> None:
     assert poll(still, 60, interval=QUIET), "the fleet kept logging for a minute"
 
 
-#: What the fuzzing found and left to the module's owner (issue 16), by key: the target fails
-#: until it is fixed (then strict xfail fails: remove the entry).
+#: What the fuzzing found and left to the module's owner (issue 16), by key: the target is
+#: expected to fail until it is fixed (test_a_refused_command_quotes_its_session_id, strict, is
+#: the deterministic part).
 KNOWN = {
-    robot_key(ROBOT, "action"): "bug (robot_adapter.bridge): every refused ActionCommand's "
-    "session_id is echoed whole, unbounded, in the robot's warning and in the result's reason "
-    "(7 MB of log for 420 commands), and the robot's resident memory grows with each flood "
-    "(87 -> 139 -> 173 -> 189 MB over three); session_id needs ling.limits.check_id at the bus "
-    "edge and quote() in the messages",
+    robot_key(ROBOT, "action"): "bug (robot_adapter.bridge): after the rest of the tier, the "
+    "robot's resident memory grows past 1.5 times its warm-up (87 -> 155 MB) under 420 fuzzed "
+    "ActionCommands, whose refusals echo session ids of up to 65,536 characters whole into its "
+    "log (6 MB) and each result's reason; run alone, the growth stays under 1.5 times",
 }
+ECHO = (
+    "bug (robot_adapter.bridge): a refused ActionCommand's session_id is echoed whole, with no "
+    "limit, in the robot's warning and the result's reason; it needs ling.limits.check_id at "
+    "the bus edge and ling.errors.quote in the messages"
+)
 
 
 @pytest.mark.parametrize(
@@ -54,7 +61,7 @@ KNOWN = {
         pytest.param(
             t,
             id=t.key,
-            marks=[pytest.mark.xfail(strict=True, raises=AssertionError, reason=KNOWN[t.key])]
+            marks=[pytest.mark.xfail(raises=AssertionError, reason=KNOWN[t.key])]
             if t.key in KNOWN
             else [],
         )
@@ -91,3 +98,23 @@ def test_every_key_takes_every_payload(fuzz_fleet: FuzzFleet, target: BusTarget)
     fuzz_fleet.fuzzed.add(target.key)
     settled(fuzz_fleet)
     fuzz_fleet.check(offsets)
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=ECHO)
+def test_a_refused_command_quotes_its_session_id(fuzz_fleet: FuzzFleet) -> None:
+    robot = next(w for w in fuzz_fleet.watched if w.name == f"robot-adapter/{ROBOT}")
+    session_id = "s" * 65_536
+    command = robot_pb2.ActionCommand(
+        robot_id=ROBOT, action=robot_pb2.ACTION_STAY, sequence=0, session_id=session_id
+    )  # sequence 0 is never above the last: refused
+    offset = robot.log.stat().st_size
+
+    def refused(_: float) -> str | None:
+        session.put(robot_key(ROBOT, "action"), command.SerializeToString())
+        logged = robot.since(offset)
+        return logged if "refused seq 0" in logged else None
+
+    with fuzz_fleet.bus(acl.LEARNER) as session:
+        logged = poll(refused, DEADLINE, interval=0.5)
+    assert logged is not None, f"{ROBOT} never refused the command"
+    assert session_id not in logged, "the robot logged the whole session id"
