@@ -280,7 +280,7 @@ BUS = [
     BusTarget("result", pki.robot_identity(ROBOT), False, _name(robot_pb2.ActionResult)),
     BusTarget(TRANSLATE_KEY, pki.OPERATOR, True, _name(translator_pb2.TranslateRequest)),
     BusTarget(CHANGES_KEY, acl.KNOWLEDGE, False, _name(knowledge_pb2.KnowledgeChange)),
-    # last: what it leaves behind in the robot's memory stays (see test_zenoh's xfail)
+    # last: its flood of refused commands weighs most on the robot
     BusTarget("action", acl.LEARNER, False, _name(robot_pb2.ActionCommand)),
 ]
 #: Targets that cost more than a few milliseconds an input: their share of the run is smaller.

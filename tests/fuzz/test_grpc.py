@@ -68,13 +68,6 @@ def test_every_method_answers_every_request(
     fuzz_fleet.check(offsets)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="bug: gRPC answers a request it cannot parse INTERNAL 'Exception deserializing "
-    "request!' and the service logs a traceback (grpc._common.deserialize); the edge, "
-    "ling.status / ling.service, should refuse it INVALID_ARGUMENT without one",
-)
 @pytest.mark.parametrize("method", METHODS, ids=method_path)
 def test_an_undecodable_request_is_refused_as_invalid(
     fuzz_fleet: FuzzFleet, method: MethodDescriptor

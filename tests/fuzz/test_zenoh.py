@@ -39,35 +39,7 @@ def settled(fuzz_fleet: FuzzFleet) -> None:
     assert poll(still, 60, interval=QUIET), "the fleet kept logging for a minute"
 
 
-#: What the fuzzing found and left to the module's owner (issue 16), by key: the target is
-#: expected to fail until it is fixed (test_a_refused_command_quotes_its_session_id, strict, is
-#: the deterministic part).
-KNOWN = {
-    robot_key(ROBOT, "action"): "bug (robot_adapter.bridge): after the rest of the tier, the "
-    "robot's resident memory grows past 1.5 times its warm-up (87 -> 155 MB) under 420 fuzzed "
-    "ActionCommands, whose refusals echo session ids of up to 65,536 characters whole into its "
-    "log (6 MB) and each result's reason; run alone, the growth stays under 1.5 times",
-}
-ECHO = (
-    "bug (robot_adapter.bridge): a refused ActionCommand's session_id is echoed whole, with no "
-    "limit, in the robot's warning and the result's reason; it needs ling.limits.check_id at "
-    "the bus edge and ling.errors.quote in the messages"
-)
-
-
-@pytest.mark.parametrize(
-    "target",
-    [
-        pytest.param(
-            t,
-            id=t.key,
-            marks=[pytest.mark.xfail(raises=AssertionError, reason=KNOWN[t.key])]
-            if t.key in KNOWN
-            else [],
-        )
-        for t in BUS
-    ],
-)
+@pytest.mark.parametrize("target", BUS, ids=[t.key for t in BUS])
 def test_every_key_takes_every_payload(fuzz_fleet: FuzzFleet, target: BusTarget) -> None:
     drawn = st.binary(max_size=4096)  # what a queryable that reads no payload is sent
     if target.descriptor is not None:
@@ -100,7 +72,6 @@ def test_every_key_takes_every_payload(fuzz_fleet: FuzzFleet, target: BusTarget)
     fuzz_fleet.check(offsets)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=ECHO)
 def test_a_refused_command_quotes_its_session_id(fuzz_fleet: FuzzFleet) -> None:
     robot = next(w for w in fuzz_fleet.watched if w.name == f"robot-adapter/{ROBOT}")
     session_id = "s" * 65_536

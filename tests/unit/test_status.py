@@ -9,6 +9,7 @@ from concurrent import futures
 
 import grpc
 import pytest
+from grpc_health.v1 import health_pb2
 
 from ling.errors import (
     DomainError,
@@ -39,6 +40,12 @@ class Handlers(grpc.GenericRpcHandler):  # type: ignore[type-arg]
             return grpc.unary_unary_rpc_method_handler(self._call)
         if handler_call_details.method == f"/{SERVICE}/Stream":
             return grpc.unary_stream_rpc_method_handler(self._stream)
+        if handler_call_details.method == f"/{SERVICE}/Parse":  # a protobuf request
+            return grpc.unary_unary_rpc_method_handler(
+                lambda request, context: request,
+                request_deserializer=health_pb2.HealthCheckRequest.FromString,
+                response_serializer=health_pb2.HealthCheckRequest.SerializeToString,
+            )
         return None
 
     def _call(self, request: bytes, context: grpc.ServicerContext) -> bytes:
@@ -185,3 +192,18 @@ def test_field_violations_of_a_stream_name_the_field(
     with pytest.raises(grpc.RpcError) as caught:
         list(channel.unary_stream(f"/{SERVICE}/Stream", None, None)(b"", timeout=10))
     assert field_violations(caught.value) == {"k": "must lie in [1, 50], not 0"}
+
+
+def test_a_request_that_does_not_parse_is_invalid_argument_without_a_traceback(
+    served: tuple[Handlers, grpc.Channel], caplog: pytest.LogCaptureFixture
+) -> None:
+    _, channel = served
+    parse = channel.unary_unary(f"/{SERVICE}/Parse", None, None)
+    valid = health_pb2.HealthCheckRequest(service="x").SerializeToString()
+    assert parse(valid, timeout=10) == valid
+    with caplog.at_level(logging.DEBUG), pytest.raises(grpc.RpcError) as caught:
+        parse(b"\x08", timeout=10)  # a varint field's tag, and no value
+    assert code(caught.value) == grpc.StatusCode.INVALID_ARGUMENT
+    (said,) = field_violations(caught.value).values()
+    assert said.startswith("is not a grpc.health.v1.HealthCheckRequest message")
+    assert not [r for r in caplog.records if r.exc_info is not None]

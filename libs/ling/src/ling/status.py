@@ -5,7 +5,8 @@ the caller (``ling.security.transport.Authenticator``, when the fleet runs secur
 for the handler (``ling.security.principal.current``); a handler
 raises a ``ling.errors.DomainError`` and the client gets its class's code (``CODES``) with the
 error's message; INVALID_ARGUMENT also carries a ``google.rpc.BadRequest`` naming the field, which
-``field_violations`` reads back on the client. Any other exception is a bug: the client gets
+``field_violations`` reads back on the client; a request whose bytes do not parse is
+INVALID_ARGUMENT on ``request`` (not grpc's INTERNAL and traceback). Any other exception is a bug: the client gets
 INTERNAL with a short message, the log one record with the traceback. With an ``Admission``, a
 streaming call runs only in a free stream slot (``ling.admission``), else RESOURCE_EXHAUSTED.
 """
@@ -24,6 +25,7 @@ from grpc_status import rpc_status
 
 from ling.admission import Admission, caller_of
 from ling.errors import (
+    QUOTE_LENGTH,
     Aborted,
     DeadlineExceeded,
     DomainError,
@@ -135,10 +137,44 @@ def _answering(
         bind(None)
 
 
+class _Undecodable:
+    """A request whose bytes did not parse: its handler is not run, the caller is told."""
+
+    def __init__(self, message: str, reason: str) -> None:
+        self.message, self.reason = message, reason
+
+
+def _decoding(deserialize: Callable[[bytes], Any] | None) -> Callable[[bytes], Any] | None:
+    """``deserialize``, but bytes that are not its message give an ``_Undecodable`` instead of
+    raising, which grpc would answer INTERNAL with a traceback in the log."""
+    if deserialize is None:
+        return None
+    message = getattr(getattr(deserialize, "__self__", None), "DESCRIPTOR", None)
+    name = message.full_name if message is not None else "protobuf"
+
+    def decode(data: bytes) -> Any:
+        try:
+            return deserialize(data)
+        except Exception as exc:  # DecodeError, or anything a damaged message makes it raise
+            return _Undecodable(name, " ".join(str(exc).split()) or type(exc).__name__)
+
+    return decode
+
+
+def _decoded(request: Any) -> Any:
+    """``request``, or InvalidArgument when its bytes did not parse (after the caller is named:
+    a stranger learns nothing but UNAUTHENTICATED)."""
+    if isinstance(request, _Undecodable):
+        raise InvalidArgument(
+            "request", f"is not a {request.message} message: {request.reason[:QUOTE_LENGTH]}"
+        )
+    return request
+
+
 def _unary(behavior: Unary, method: str, authenticate: Authenticate | None) -> Unary:
     def handle(request: Any, context: grpc.ServicerContext) -> Any:
         with _answering(method, context, authenticate):
-            return behavior(request, context)
+            return behavior(_decoded(request), context)
 
     return handle
 
@@ -148,7 +184,7 @@ def _streaming(
 ) -> Streaming:
     def handle(request: Any, context: grpc.ServicerContext) -> Iterator[Any]:
         with _answering(method, context, authenticate, streams):
-            yield from behavior(request, context)
+            yield from behavior(_decoded(request), context)
 
     return handle
 
@@ -209,13 +245,13 @@ class ErrorInterceptor(grpc.ServerInterceptor):  # type: ignore[type-arg]
         if handler.unary_unary is not None:
             return grpc.unary_unary_rpc_method_handler(
                 _unary(handler.unary_unary, method, self.authenticate),
-                request_deserializer=handler.request_deserializer,
+                request_deserializer=_decoding(handler.request_deserializer),
                 response_serializer=handler.response_serializer,
             )
         if handler.unary_stream is not None:
             return grpc.unary_stream_rpc_method_handler(
                 _streaming(handler.unary_stream, method, self.authenticate, self.streams),
-                request_deserializer=handler.request_deserializer,
+                request_deserializer=_decoding(handler.request_deserializer),
                 response_serializer=handler.response_serializer,
             )
         # client streaming (reflection's): authenticated and counted too

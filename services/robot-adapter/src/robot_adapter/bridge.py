@@ -14,8 +14,9 @@
   learner that sees another one knows the robot restarted (at its start cell, counting anew).
 
 Refused with a reason (status REFUSED, nothing moves): a payload that is not an ActionCommand,
-another robot's id, an unknown action, a sequence number out of order or out of range
-(``Numbering``), and a command beyond the queue limit. Zenoh callbacks never run here: every
+another robot's id, a session id longer than ``MAX_NAME``, an unknown action, a sequence number
+out of order or out of range (``Numbering``), and a command beyond the queue limit; what the
+refusal says quotes the command's ids (``ling.errors.quote``), never whole. Zenoh callbacks never run here: every
 declaration uses a FIFO channel read by this bridge's own threads, and only the worker thread
 touches the body.
 """
@@ -42,7 +43,8 @@ from ling.bus import (
     serve_channel,
 )
 from ling.env import Action, Cell
-from ling.limits import MAX_SEQUENCE_GAP
+from ling.errors import InvalidArgument, quote
+from ling.limits import MAX_NAME, MAX_SEQUENCE_GAP, check_name
 from ling.robot.v1 import robot_pb2
 from robot_adapter.body import Body, NoCamera, Outcome, Status
 
@@ -72,9 +74,9 @@ class Numbering:
     def refusal(self, session_id: str, sequence: int) -> str | None:
         """Why the robot refuses the number, or None when it takes it."""
         if session_id == self.session_id:
-            last, where = self.last, f"the last accepted of session {session_id!r}"
+            last, where = self.last, f"the last accepted of session {quote(session_id)}"
         else:
-            last, where = 0, f"where the count of session {session_id!r}, new here, starts"
+            last, where = 0, f"where the count of session {quote(session_id)}, new here, starts"
         if sequence <= last:
             return f"sequence {sequence} is not above {last}, {where} (duplicate or out of order)"
         if sequence - last > MAX_SEQUENCE_GAP:
@@ -192,7 +194,11 @@ class RobotBridge:
 
     def _check(self, command: robot_pb2.ActionCommand, action: Action | None) -> str | None:
         if command.robot_id != self.robot_id:
-            return f"command for robot {command.robot_id!r} reached robot {self.robot_id!r}"
+            return f"command for robot {quote(command.robot_id)} reached robot {self.robot_id!r}"
+        try:  # a learner's session ids are ids: one longer is no learner's
+            check_name("session_id", command.session_id, required=False)
+        except InvalidArgument as exc:
+            return str(exc)
         if action is None:
             return f"unknown action {command.action}"
         reason = self._numbering.refusal(command.session_id, command.sequence)
@@ -322,10 +328,10 @@ class RobotBridge:
 
     def _refuse(self, command: robot_pb2.ActionCommand, reason: str) -> None:
         log.warning(
-            "robot %s refused seq %d of session %r: %s",
+            "robot %s refused seq %d of session %s: %s",
             self.robot_id,
             command.sequence,
-            command.session_id,
+            quote(command.session_id),
             reason,
         )
         with self._lock:
@@ -337,7 +343,8 @@ class RobotBridge:
             status=robot_pb2.ACTION_STATUS_REFUSED,
             reason=reason,
             state=state,
-            session_id=command.session_id,
+            # whose command it was, for its learner; an id no learner makes is not sent back
+            session_id=command.session_id if len(command.session_id) <= MAX_NAME else "",
         )
         self._result_pub.put(result.SerializeToString())
 
