@@ -9,7 +9,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ling.errors import InvalidArgument
+from ling.errors import InvalidArgument, ResourceExhausted
 from ling.gltl.formula import normal_form
 from ling.gltl.parser import parse, parse_prefix
 from ling.knowledge.v1 import knowledge_pb2
@@ -23,6 +23,7 @@ from translator.feedback import Kind, classify
 from translator.lifting import PLACEHOLDERS, lift
 from translator.macros import COUNTING, END, LENGTH, compress, expand, normalise_numbers, written
 from translator.model import ModelConfig, Seq2Seq, Vocabulary
+from translator.served import ServedModel
 from translator.training import fit, load, save, source_ids, train, train_ensemble, vocabularies
 
 PAIRS = corpus()
@@ -368,3 +369,17 @@ def test_ensemble_members_train_in_processes_as_their_seeds_do_alone(
             assert torch.equal(a, b)
     assert not torch.equal(members[0].decoder.out.weight, members[1].decoder.out.weight)
     assert sorted(line.split(":")[0] for line in lines) == [f"member {i}/3" for i in (1, 2, 3)]
+
+
+def test_learn_refuses_pairs_beyond_what_may_wait(monkeypatch: pytest.MonkeyPatch) -> None:
+    """More taught pairs than MAX_LEARN_PENDING waiting is RESOURCE_EXHAUSTED at once, and
+    nothing of the refused request is queued."""
+    monkeypatch.setattr("translator.served.MAX_LEARN_PENDING", 2)
+    served = ServedModel(Translator([random_model(3)], SOURCE, TARGET, {}), replay=lambda: [])
+    try:
+        taught = [("go to the table", parse("F table"), ["table"])] * 3
+        with pytest.raises(ResourceExhausted, match="MAX_LEARN_PENDING"):
+            served.learn(taught)
+        assert not served.learning
+    finally:
+        served.stop()

@@ -40,6 +40,9 @@ MAX_STEP_SECONDS = 60.0
 #: The largest size of one numeric feedback signal: a trainer's +1 or -1, a little stronger at
 #: most, so that no one signal outweighs every later one.
 MAX_FEEDBACK = 10.0
+#: Taught pairs a translator holds waiting to be learned (each fine-tuning takes seconds): a
+#: Learn beyond them is refused at once rather than queued without end.
+MAX_LEARN_PENDING = 1_000
 #: Characters of a formula's text; nodes and nesting depth of a formula.
 MAX_FORMULA_TEXT = 4_000
 MAX_NODES = 200

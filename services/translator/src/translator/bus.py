@@ -20,7 +20,7 @@ import zenoh
 from google.protobuf.message import DecodeError
 
 from ling.bus import CHANGES_KEY, PROTOBUF, TRANSLATE_KEY, serve_channel
-from ling.errors import InvalidArgument
+from ling.errors import InvalidArgument, ResourceExhausted
 from ling.gltl.formula import FormulaError, propositions
 from ling.gltl.parser import parse
 from ling.knowledge.v1 import knowledge_pb2
@@ -119,6 +119,9 @@ def attach(
             served.learn([(entry.command, formula, sorted(propositions(formula)))])
         except InvalidArgument as exc:  # the store holds it, but it teaches nothing
             log.warning("knowledge entry %s not learned: %s", entry.id, exc.description)
+            return
+        except ResourceExhausted as exc:  # the fleet teaches faster than it learns
+            log.warning("knowledge entry %s not learned: %s", entry.id, exc)
             return
         log.info("learning the fleet's %r -> %s", entry.command, entry.formula)
 

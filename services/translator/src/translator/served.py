@@ -12,7 +12,8 @@ import queue
 import threading
 from collections.abc import Callable
 
-from ling.errors import within
+from ling.errors import ResourceExhausted, within
+from ling.limits import MAX_LEARN_PENDING
 from ling.gltl.formula import Formula
 from translator.corpus import Pair, corpus
 from translator.engine import Translator, learn, lift_taught
@@ -50,11 +51,18 @@ class ServedModel:
     def learn(self, taught: list[Taught]) -> tuple[int, int]:
         """Queue pairs; (version that will hold them, pairs waiting). A pair that cannot be
         learned is refused now (InvalidArgument naming ``pairs[i].formula``), not in the
-        background after the caller was told it would be."""
+        background after the caller was told it would be; ResourceExhausted when they would
+        make more than MAX_LEARN_PENDING wait."""
         for i, (text, formula, props) in enumerate(taught):
             with within(f"pairs[{i}]"):
                 lift_taught(text, formula, props)
         with self._lock:
+            if self._pending + len(taught) > MAX_LEARN_PENDING:
+                raise ResourceExhausted(
+                    f"{self._pending:,} pairs wait to be learned; {len(taught)} more would pass "
+                    f"the {MAX_LEARN_PENDING:,} a translator holds (MAX_LEARN_PENDING): try "
+                    "again when it has learned some"
+                )
             self._pending += len(taught)
             pending = self._pending
             target = int(self._translator.meta.get("version", 1)) + self._queue.qsize() + 1
