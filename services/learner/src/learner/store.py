@@ -16,6 +16,7 @@ from typing import Protocol
 
 import redis
 
+from ling.ownership import Ownership
 from ling.settings import RedisTarget
 
 
@@ -32,10 +33,12 @@ class Store(Protocol):
 
 
 class SqliteStore:
-    """One file; safe for the threads of one process (a lock around one connection)."""
+    """One file; safe for the threads of one process (a lock around one connection), and
+    owned by that process (``<file>.lock``): a second learner on the file would resume and
+    drive the same sessions, so it gets ``ling.ownership.InUse`` naming the first."""
 
     def __init__(self, path: Path) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        self._owner = Ownership(path.with_name(path.name + ".lock"), "a learner")
         self._db = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=NORMAL")  # durable across process crashes
@@ -70,6 +73,7 @@ class SqliteStore:
     def close(self) -> None:
         with self._lock:
             self._db.close()
+        self._owner.release()
 
 
 class RedisStore:
