@@ -6,7 +6,6 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -15,39 +14,11 @@ import zenoh
 
 from ling.bus import BusConfig, open_session
 from ling.healthcheck import grpc_problem
-from ling.waiting import wait_until
 from ling_tools.launcher import free_port
 
+from .ling_up import Up
+
 pytestmark = pytest.mark.slow
-
-
-class Up:
-    """`ling up` as its own process, its output collected line by line."""
-
-    def __init__(self, args: list[str], environ: dict[str, str]) -> None:
-        self.lines: list[str] = []
-        self.process = subprocess.Popen(
-            [sys.executable, "-m", "ling_tools.cli", "up", *args],
-            env=environ,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.process.stdout is not None
-        for line in self.process.stdout:
-            self.lines.append(line)
-
-    def wait_for(self, text: str, timeout: float) -> None:
-        def ready() -> bool:
-            if self.process.poll() is not None:
-                pytest.fail("ling up exited:\n" + "".join(self.lines))
-            return any(text in line for line in self.lines)
-
-        if not wait_until(ready, timeout):
-            pytest.fail("ling up did not get ready:\n" + "".join(self.lines))
 
 
 @pytest.fixture

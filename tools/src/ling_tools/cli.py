@@ -1,6 +1,7 @@
 """``ling``: the operator's command line for a LING fleet.
 
-    ling up                         start every service on this machine (Ctrl-C stops them)
+    ling up                         start every service on this machine (Ctrl-C, SIGTERM or
+                                    SIGHUP stops them; they die with it if it is killed)
     ling teach ROBOT "COMMAND"      start teaching a robot a task
     ling say ROBOT "TEXT"           spoken feedback: praise, blame or an instruction
     ling good ROBOT / ling bad ROBOT    +1 / -1
@@ -31,6 +32,7 @@ bad value of any of them stops the command with exit status 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import os
 import signal
@@ -40,6 +42,7 @@ import time
 from collections.abc import Callable, Sequence
 from datetime import UTC, timedelta
 from pathlib import Path
+from types import FrameType
 
 import grpc
 import zenoh
@@ -170,6 +173,14 @@ def describe(session: learner_pb2.Session, hypotheses: int = 5) -> str:
 # --- commands ------------------------------------------------------------------------------
 
 
+#: What stops `ling up`: Ctrl-C, a service manager's SIGTERM, the terminal closing (SIGHUP).
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def _interrupt(signum: int, _: FrameType | None) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
 def cmd_up(args: argparse.Namespace) -> int:
     ports = dict(zip(("translator", "knowledge", "learner"), args.ports, strict=True))
     insecure = args.insecure or operator().insecure
@@ -182,8 +193,21 @@ def cmd_up(args: argparse.Namespace) -> int:
         body=args.body,
         insecure=insecure,
     )
-    logs = Path(args.var) / "logs"
-    stop = threading.Event()
+    try:
+        held = plan.claim()  # before the PKI is made: another fleet's launcher may be making it
+    except LaunchError as exc:
+        print(f"ling up: {exc}", file=sys.stderr)
+        return 1
+    for signum in STOP_SIGNALS[1:]:
+        signal.signal(signum, _interrupt)
+    try:
+        return up(plan, Path(args.var) / "logs", args.timeout)
+    finally:
+        held.release()
+
+
+def up(plan: FleetPlan, logs: Path, timeout: float) -> int:
+    """Start the plan's fleet, run it until a stop signal, stop it in order."""
     issued = plan.prepare()
     if plan.insecure:
         print("INSECURE: plaintext gRPC and Zenoh, and nobody is authenticated", flush=True)
@@ -194,7 +218,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         try:
             for service in plan.services():
                 print(f"starting {service.name} (log: {logs / service.log_name})", flush=True)
-                launcher.start(service, timeout=args.timeout, progress=print)
+                launcher.start(service, timeout=timeout, progress=print)
             print(f"every service is up; the bus is {plan.zenoh}. Ctrl-C stops them all.")
             first = plan.robots[0]
             if not plan.insecure:
@@ -202,19 +226,21 @@ def cmd_up(args: argparse.Namespace) -> int:
                     f"as a trainer: export LING_PKI_DIR={plan.pki_dir} "
                     f'LING_TOKEN="$(ling token issue $USER)"'
                 )
-            print(f'try: ling teach {first} "go to the window" && ling watch {first}')
-            try:
-                stop.wait()
-            except KeyboardInterrupt:
-                print("\nstopping")
+            print(f'try: ling teach {first} "go to the window" && ling watch {first}', flush=True)
+            threading.Event().wait()
         except LaunchError as exc:
             print(f"ling up: {exc}", file=sys.stderr)
             return 1
-        except KeyboardInterrupt:
-            print("\nstopping")
+        except KeyboardInterrupt as stop:
+            with contextlib.suppress(OSError):  # after SIGHUP the terminal may be gone
+                print(f"\nstopping ({stop or 'SIGINT'})", flush=True)
         finally:
-            for name, code in launcher.stop().items():
-                print(f"  {name} exited with {code}")
+            for signum in STOP_SIGNALS:  # a second signal must not cut the ordered stop short
+                signal.signal(signum, signal.SIG_IGN)
+            codes = launcher.stop()
+            with contextlib.suppress(OSError):
+                for name, code in codes.items():
+                    print(f"  {name} exited with {code}", flush=True)
     return 0
 
 

@@ -12,10 +12,18 @@ the same environment variables a container would (docs/deploy.md), its output in
 robot, when the liveliness subscriber declared before it started hears its token; a process
 that exits while starting fails the start with the end of its log.
 ``stop()`` sends SIGTERM to all, newest first, and kills what has not stopped in time.
+
+The children are supervised: each runs in a process group of its own (a Ctrl-C in the terminal
+reaches the launcher only, which stops them in order; ``stop`` signals the whole group) and
+dies with the launcher even when it is killed (``ling_tools.supervised``: Linux's parent-death
+signal). ``FleetPlan.claim`` makes a fleet the only one on its var directory (a lock held
+while it runs, ``ling.ownership``) and checks that every port it listens on is free, before
+anything starts: two fleets on one store or one port would each answer for the other.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -32,6 +40,7 @@ import zenoh
 from ling.bus import alive_key, open_session
 from ling.healthcheck import Alive, grpc_serving
 from ling.limits import check_id
+from ling.ownership import InUse, Ownership
 from ling.security import acl, pki, principal, tokens
 from ling.settings import BusConfig
 from ling.waiting import poll
@@ -43,8 +52,10 @@ SERVICES = tuple(sorted(principal.SERVICES))
 ROUTER = pki.ROUTER
 OPERATOR = pki.OPERATOR  # the identity of this machine's `ling`, the launcher and the demo
 DEFAULT_PORTS = addresses.PORTS
+FLEET_LOCK = "fleet.lock"  # in the var directory, held by the fleet's launcher while it runs
 # Where the launcher puts state unless the environment says otherwise (as for a container).
 OVERRIDABLE = ("LING_TRANSLATOR_CHECKPOINT", "LING_KNOWLEDGE_DB", "LING_LEARNER_DB")
+SUPERVISED = "ling_tools.supervised"  # runs a service so that it dies with the launcher
 
 
 class LaunchError(RuntimeError):
@@ -91,6 +102,26 @@ class FleetPlan:
         """Every certificate the fleet needs: services, robots, the router, the operator."""
         robots = [pki.robot_identity(robot) for robot in (*self.robots, *self.visitors)]
         return [*SERVICES, *robots, ROUTER, OPERATOR]
+
+    def claim(self) -> Ownership:
+        """The var directory for this process's fleet, held until released or the process ends,
+        once no other fleet holds it and nothing listens on the plan's ports; else LaunchError
+        naming what is in use."""
+        try:
+            held = Ownership(self.var / FLEET_LOCK, "ling up")
+        except InUse as exc:
+            raise LaunchError(
+                f"{self.var} is in use by a running fleet: its launcher is {exc.holder}"
+            ) from None
+        listens = [(f"{name}'s gRPC", self.address(name)) for name in sorted(self.ports)]
+        listens.append(("the Zenoh router", self.zenoh.split("/", 1)[-1].split("#")[0]))
+        for what, address in listens:
+            if not bindable(address):
+                held.release()
+                raise LaunchError(
+                    f"{address} ({what}) is in use: another fleet or program listens there"
+                )
+        return held
 
     def prepare(self) -> list[str]:
         """The development CA, certificates and token key, made where missing (first run);
@@ -243,11 +274,11 @@ class Launcher:
         try:
             with log.open("ab") as out:  # a restarted service's log goes on
                 process = subprocess.Popen(
-                    [sys.executable, "-m", service.module],
+                    [sys.executable, "-m", SUPERVISED, str(os.getpid()), service.module],
                     env={**os.environ, **service.environ},
                     stdout=out,
                     stderr=subprocess.STDOUT,
-                    start_new_session=True,  # Ctrl-C reaches the launcher: it stops them in order
+                    start_new_session=True,  # a group of its own: Ctrl-C reaches the launcher
                 )
             self.running.append(_Running(service, process, log))
             told = time.monotonic()
@@ -284,11 +315,11 @@ class Launcher:
         for running in reversed(self.running):
             process = running.process
             if process.poll() is None:
-                process.send_signal(signal.SIGTERM)
+                signal_group(process, signal.SIGTERM)
                 try:
                     process.wait(timeout=timeout)
                 except subprocess.TimeoutExpired:
-                    process.kill()
+                    signal_group(process, signal.SIGKILL)
                     process.wait()
             codes[running.service.name] = process.returncode
         self.running.clear()
@@ -299,6 +330,25 @@ class Launcher:
             if running.service.name == name:
                 return running.process
         raise KeyError(name)
+
+
+def signal_group(process: subprocess.Popen[bytes], signum: int) -> None:
+    """``signum`` to the process group of a child the launcher started (it leads its own)."""
+    with contextlib.suppress(ProcessLookupError):  # the whole group has gone already
+        os.killpg(process.pid, signum)
+
+
+def bindable(address: str) -> bool:
+    """Whether a server could listen on ``host:port`` now (a port in TIME_WAIT counts as free,
+    as it does for the services)."""
+    host, _, port = address.rpartition(":")
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host.strip("[]"), int(port)))
+        except OSError:
+            return False
+    return True
 
 
 def free_port() -> int:
