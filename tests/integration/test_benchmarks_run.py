@@ -1,11 +1,13 @@
 """The benchmarks still run (tiny sizes): a benchmark that rots is worse than none.
 
 bench/ch3_cliff.py and bench/translate_eval.py take minutes at any size worth running and are
-left to ``make bench`` and their own command lines.
+left to ``make bench`` and their own command lines. bench/soak.py runs its short mode (a
+minute of faults against a fleet with the tests' tiny model) and must meet its targets.
 """
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -38,3 +40,26 @@ def test_benchmark_runs(script: str, args: list[str], expect: str) -> None:
     )
     assert done.returncode == 0, done.stderr
     assert expect in done.stdout
+
+
+def test_the_soak_loses_no_feedback_and_executes_no_action_twice(tiny_model: Path) -> None:
+    short = ["--minutes", "1", "--fault-every", "6", "--model", str(tiny_model)]
+    done = subprocess.run(
+        [sys.executable, str(BENCH / "soak.py"), *short],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    table = done.stdout
+
+    def measured(name: str) -> int:
+        found = re.search(rf"^\| {re.escape(name)} \| (\d+) \|", table, re.MULTILINE)
+        assert found, table
+        return int(found[1])
+
+    assert measured("sessions completed (FINISHED within 120 s)") > 0, table
+    assert measured("feedback acknowledged") > 0, table
+    assert measured("feedback lost (acknowledged, not shown)") == 0, table
+    assert measured("actions executed twice (session, sequence)") == 0, table
