@@ -15,7 +15,8 @@ target 0; counted beyond the acknowledged: a signal whose answer was lost and th
 did not send again, since Feedback is never retried); actions executed twice (target 0): the
 (session, sequence) pairs of every ActionResult the robots published (not refused), heard by a
 subscriber on the router (an action executed just before a kill -9, whose result never left,
-is not seen). Seeds fixed: the faults, their times and the trainers' choices; what the
+is not seen; the robots' own count of the actions they logged executing is printed beside).
+Seeds fixed: the faults, their times and the trainers' choices; what the
 services do in between is not seeded, so two runs differ in detail.
 """
 
@@ -25,6 +26,7 @@ import argparse
 import collections
 import functools
 import random
+import re
 import shutil
 import signal
 import statistics
@@ -60,6 +62,7 @@ FINISHED = learner_pb2.SESSION_STATUS_FINISHED
 RESTARTING = learner_pb2.SESSION_STATUS_RESTARTING
 GIVE_UP_S = 120.0  # a session not finished by then counts as stalled (it is finished later)
 T = TypeVar("T")
+EXECUTED = re.compile(r"robot \S+ seq \d+ ", re.MULTILINE)  # robot_adapter.bridge's line
 
 
 @dataclass
@@ -243,11 +246,20 @@ def main() -> None:
         for service in plan.services():
             launcher.start(service, timeout=900)
         results.listen(launcher.session, plan.robots)
-        report(plan, launcher, results, args)
+        soak(plan, launcher, results, args)
     finally:
         launcher.stop()
         launcher.session.close()
         held.release()
+
+
+def logged_actions(logs: Path) -> int:
+    """The actions the robot adapters' logs say they executed (a line per action, without its
+    session): more than the results heard when a result never left or was not routed."""
+    return sum(
+        len(EXECUTED.findall(log.read_text(errors="replace")))
+        for log in logs.glob("robot-adapter-*.log")
+    )
 
 
 def counted(client: LearnerClient, sid: str) -> int:
@@ -259,7 +271,8 @@ def counted(client: LearnerClient, sid: str) -> int:
         return 0
 
 
-def report(plan: FleetPlan, launcher: Launcher, results: Results, args: argparse.Namespace) -> None:
+def soak(plan: FleetPlan, launcher: Launcher, results: Results, args: argparse.Namespace) -> None:
+    """Trainers on threads, faults from this thread until the time is up; then the tables."""
     stop = threading.Event()
     faults = Faults(plan, launcher, results, args.seed)
     with LearnerClient(plan.address("learner"), plan.channel("soak")) as client:
@@ -302,6 +315,7 @@ def report(plan: FleetPlan, launcher: Launcher, results: Results, args: argparse
         ("feedback lost (acknowledged, not shown)", lost, 0),
         ("feedback shown beyond the acknowledged", extra, ""),
         ("actions executed (results heard)", sum(results.executed.values()), ""),
+        ("actions the robots logged executing", logged_actions(launcher.logs), ""),
         ("actions executed twice (session, sequence)", twice, 0),
     ]
     for name, value, target in rows:

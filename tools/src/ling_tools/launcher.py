@@ -9,7 +9,8 @@ secure unless the plan says insecure: ``prepare`` makes a development CA, a cert
 identity and the token key in ``<var>/pki`` on first run (docs/security.md). Each process gets
 the same environment variables a container would (docs/deploy.md), its output in
 ``<logs>/<name>.log``. A service counts as up when its gRPC health says SERVING, or, for a
-robot, when the liveliness subscriber declared before it started hears its token; a process
+robot, when the liveliness subscriber declared before it started hears its token (once the
+token of a process before it, killed a moment ago, has gone from the bus); a process
 that exits while starting fails the start with the end of its log.
 ``stop()`` sends SIGTERM to all, newest first, and kills what has not stopped in time.
 
@@ -56,6 +57,7 @@ FLEET_LOCK = "fleet.lock"  # in the var directory, held by the fleet's launcher 
 # Where the launcher puts state unless the environment says otherwise (as for a container).
 OVERRIDABLE = ("LING_TRANSLATOR_CHECKPOINT", "LING_KNOWLEDGE_DB", "LING_LEARNER_DB")
 SUPERVISED = "ling_tools.supervised"  # runs a service so that it dies with the launcher
+FORGET_S = 15.0  # how long a dead robot's token may stay on the bus (longer than a link's lease)
 
 
 class LaunchError(RuntimeError):
@@ -270,7 +272,10 @@ class Launcher:
             raise LaunchError(f"{service.name} is running already")
         self.running = [r for r in self.running if r.service.name != service.name]
         log = self.logs / service.log_name
-        heard = Alive(self.session, service.alive) if service.alive is not None else None
+        heard = None
+        if service.alive is not None:
+            self._forgotten(service.name, service.alive)
+            heard = Alive(self.session, service.alive)
         try:
             with log.open("ab") as out:  # a restarted service's log goes on
                 process = subprocess.Popen(
@@ -308,6 +313,18 @@ class Launcher:
         finally:
             if heard is not None:
                 heard.close()
+
+    def _forgotten(self, name: str, key: str, timeout: float = FORGET_S) -> None:
+        """Wait until the bus has no token of ``key``: a process killed a moment ago leaves
+        its token until the router sees the link closed, and that token would count the new
+        process as up before it is. LaunchError if one stays (another process holds it)."""
+
+        def gone(left: float) -> bool | None:
+            replies = self.session.liveliness().get(key, timeout=max(0.1, min(left, 1.0)))
+            return True if not any(reply.ok is not None for reply in replies) else None
+
+        if poll(gone, timeout, interval=0.2) is None:
+            raise LaunchError(f"{name}: {key} is alive on the bus already, held by another process")
 
     def stop(self, timeout: float = 20.0) -> dict[str, int]:
         """Stop every process, newest first; their exit codes by name (-9: killed)."""
