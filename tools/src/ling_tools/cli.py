@@ -416,7 +416,13 @@ def parser(settings: OperatorSettings) -> argparse.ArgumentParser:
         p.set_defaults(run=run)
         return p
 
-    up = command("up", cmd_up, "start every service locally with embedded defaults")
+    up = command(
+        "up",
+        cmd_up,
+        "start every service locally with embedded defaults; Ctrl-C, SIGTERM or SIGHUP stops "
+        "them in order, and they die with it if it is killed. Refuses (exit 1) a var folder "
+        "or a port that a running fleet uses",
+    )
     up.add_argument("--robots", default="kuri-1,kuri-2", help="robot ids, comma-separated")
     up.add_argument("--environment", default="living_room", help="the robots' environment")
     up.add_argument("--body", choices=("pybullet", "grid"), default="pybullet")
