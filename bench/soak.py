@@ -62,7 +62,9 @@ FINISHED = learner_pb2.SESSION_STATUS_FINISHED
 RESTARTING = learner_pb2.SESSION_STATUS_RESTARTING
 GIVE_UP_S = 120.0  # a session not finished by then counts as stalled (it is finished later)
 T = TypeVar("T")
-EXECUTED = re.compile(r"robot \S+ seq \d+ ", re.MULTILINE)  # robot_adapter.bridge's line
+EXECUTED = re.compile(r"robot \S+ seq \d+ ")  # robot_adapter.bridge's line per action
+TIMED_OUT = re.compile(r"gave no result for command \d+")  # ling_client.robot's, logged
+ROBOT_TIMEOUT_S = 5  # LING_ROBOT_TIMEOUT: how long the learner waits for an action's result
 
 
 @dataclass
@@ -235,7 +237,10 @@ def main() -> None:
         body="grid",
         extra={
             "translator": {"LING_TRANSLATOR_CHECKPOINT": str(args.model.resolve())},
-            "learner": {"LING_LEARNER_EPISODE_STEPS": "15", "LING_ROBOT_TIMEOUT": "5"},
+            "learner": {
+                "LING_LEARNER_EPISODE_STEPS": "15",
+                "LING_ROBOT_TIMEOUT": str(ROBOT_TIMEOUT_S),
+            },
         },
     )
     held = plan.claim()
@@ -260,6 +265,12 @@ def logged_actions(logs: Path) -> int:
         len(EXECUTED.findall(log.read_text(errors="replace")))
         for log in logs.glob("robot-adapter-*.log")
     )
+
+
+def waited_out(logs: Path) -> int:
+    """The commands whose result the learner waited for in vain (its warning per command): a
+    robot gone, or restarted and no longer where the learner believes it is."""
+    return len(TIMED_OUT.findall((logs / "learner.log").read_text(errors="replace")))
 
 
 def counted(client: LearnerClient, sid: str) -> int:
@@ -317,6 +328,11 @@ def soak(plan: FleetPlan, launcher: Launcher, results: Results, args: argparse.N
         ("actions executed (results heard)", sum(results.executed.values()), ""),
         ("actions the robots logged executing", logged_actions(launcher.logs), ""),
         ("actions executed twice (session, sequence)", twice, 0),
+        (
+            f"commands the learner waited out (no result in {ROBOT_TIMEOUT_S} s)",
+            waited_out(launcher.logs),
+            "",
+        ),
     ]
     for name, value, target in rows:
         print(f"| {name} | {value} | {target} |")
