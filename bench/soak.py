@@ -13,8 +13,11 @@ Reported: sessions started and completed (FINISHED); feedback the learner acknow
 against what each session's final checkpoint counts (lost: acknowledged but not counted,
 target 0; counted beyond the acknowledged: a signal whose answer was lost and that the trainer
 did not send again, since Feedback is never retried); actions executed twice (target 0): the
-(session, sequence) pairs of every ActionResult the robots published (not refused), heard by a
-subscriber on the router (an action executed just before a kill -9, whose result never left,
+(session, sequence) pairs of every ActionResult the robots published (not refused) that one run
+of a robot (its boot id) executed more than once, heard by a subscriber on the router; beside
+it, the pairs that a restarted robot executed again under the same number (a session numbers
+its commands on from a restarted robot's count, which starts again at 0: new commands, old
+numbers) (an action executed just before a kill -9, whose result never left,
 is not seen; the robots' own count of the actions they logged executing is printed beside).
 Seeds fixed: the faults, their times and the trainers' choices; what the
 services do in between is not seeded, so two runs differ in detail.
@@ -141,10 +144,11 @@ class Trainer(threading.Thread):
 
 
 class Results:
-    """Every ActionResult the robots publish, heard on the router: (session, sequence) counts."""
+    """Every ActionResult the robots publish, heard on the router: counts by the robot's boot
+    id, session and sequence."""
 
     def __init__(self) -> None:
-        self.executed: collections.Counter[tuple[str, int]] = collections.Counter()
+        self.executed: collections.Counter[tuple[str, str, int]] = collections.Counter()
         self._subscribers: list[zenoh.Subscriber[None]] = []
 
     def listen(self, session: zenoh.Session, robots: Sequence[str]) -> None:
@@ -156,7 +160,16 @@ class Results:
     def _heard(self, sample: zenoh.Sample) -> None:
         result = robot_pb2.ActionResult.FromString(sample.payload.to_bytes())
         if result.status != robot_pb2.ACTION_STATUS_REFUSED:
-            self.executed[result.session_id, result.sequence] += 1
+            self.executed[result.state.boot_id, result.session_id, result.sequence] += 1
+
+    def twice(self) -> int:
+        """Commands one run of a robot executed more than once."""
+        return sum(1 for n in self.executed.values() if n > 1)
+
+    def renumbered(self) -> int:
+        """(session, sequence) pairs executed by more than one run of a robot."""
+        boots = collections.Counter((session, sequence) for _, session, sequence in self.executed)
+        return sum(1 for n in boots.values() if n > 1)
 
 
 @dataclass
@@ -311,7 +324,6 @@ def soak(plan: FleetPlan, launcher: Launcher, results: Results, args: argparse.N
     acknowledged = {sid: n for t in tallies for sid, n in t.acknowledged.items()}
     lost = sum(max(0, n - shown.get(sid, 0)) for sid, n in acknowledged.items())
     extra = sum(max(0, shown.get(sid, 0) - n) for sid, n in acknowledged.items())
-    twice = sum(1 for n in results.executed.values() if n > 1)
     seconds = [s for t in tallies for s in t.seconds]
     print(f"\n{minutes:.1f} minutes, {len(plan.robots)} robots, seed {args.seed}\n")
     print("| measure | value | target |")
@@ -327,7 +339,8 @@ def soak(plan: FleetPlan, launcher: Launcher, results: Results, args: argparse.N
         ("feedback shown beyond the acknowledged", extra, ""),
         ("actions executed (results heard)", sum(results.executed.values()), ""),
         ("actions the robots logged executing", logged_actions(launcher.logs), ""),
-        ("actions executed twice (session, sequence)", twice, 0),
+        ("actions executed twice (one robot run, session, sequence)", results.twice(), 0),
+        ("numbers executed again by a restarted robot (new commands)", results.renumbered(), ""),
         (
             f"commands the learner waited out (no result in {ROBOT_TIMEOUT_S} s)",
             waited_out(launcher.logs),

@@ -62,4 +62,4 @@ def test_the_soak_loses_no_feedback_and_executes_no_action_twice(tiny_model: Pat
     assert measured("sessions completed (FINISHED within 120 s)") > 0, table
     assert measured("feedback acknowledged") > 0, table
     assert measured("feedback lost (acknowledged, not shown)") == 0, table
-    assert measured("actions executed twice (session, sequence)") == 0, table
+    assert measured("actions executed twice (one robot run, session, sequence)") == 0, table

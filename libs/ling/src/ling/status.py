@@ -6,9 +6,10 @@ for the handler (``ling.security.principal.current``); a handler
 raises a ``ling.errors.DomainError`` and the client gets its class's code (``CODES``) with the
 error's message; INVALID_ARGUMENT also carries a ``google.rpc.BadRequest`` naming the field, which
 ``field_violations`` reads back on the client; a request whose bytes do not parse is
-INVALID_ARGUMENT on ``request`` (not grpc's INTERNAL and traceback). Any other exception is a bug: the client gets
-INTERNAL with a short message, the log one record with the traceback. With an ``Admission``, a
-streaming call runs only in a free stream slot (``ling.admission``), else RESOURCE_EXHAUSTED.
+INVALID_ARGUMENT on ``request`` (not grpc's INTERNAL and traceback). Any other exception is a
+bug: the client gets INTERNAL with a short message, the log one record with the traceback. With
+an ``Admission``, a streaming call runs only in a free stream slot (``ling.admission``), else
+RESOURCE_EXHAUSTED.
 """
 
 from __future__ import annotations

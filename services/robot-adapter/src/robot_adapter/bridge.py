@@ -16,9 +16,9 @@
 Refused with a reason (status REFUSED, nothing moves): a payload that is not an ActionCommand,
 another robot's id, a session id longer than ``MAX_NAME``, an unknown action, a sequence number
 out of order or out of range (``Numbering``), and a command beyond the queue limit; what the
-refusal says quotes the command's ids (``ling.errors.quote``), never whole. Zenoh callbacks never run here: every
-declaration uses a FIFO channel read by this bridge's own threads, and only the worker thread
-touches the body.
+refusal says quotes the command's ids (``ling.errors.quote``), never whole. Zenoh callbacks
+never run here: every declaration uses a FIFO channel read by this bridge's own threads, and
+only the worker thread touches the body.
 """
 
 from __future__ import annotations

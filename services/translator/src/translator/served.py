@@ -13,8 +13,8 @@ import threading
 from collections.abc import Callable
 
 from ling.errors import ResourceExhausted, within
-from ling.limits import MAX_LEARN_PENDING
 from ling.gltl.formula import Formula
+from ling.limits import MAX_LEARN_PENDING
 from translator.corpus import Pair, corpus
 from translator.engine import Translator, learn, lift_taught
 
