@@ -40,6 +40,7 @@ from dataclasses import dataclass, replace
 from typing import Any, TypeVar
 
 from learner.config import Teaching
+from learner.outbox import Outbox, Pair
 from learner.peers import (
     Kind,
     KnowledgeClient,
@@ -437,6 +438,7 @@ class SessionManager:
         self.robots = robots
         self.translator = translator
         self.knowledge = knowledge
+        self.outbox = Outbox(store, knowledge)
         self.teaching = teaching
         self._runners: dict[str, _Runner] = {}
         self._by_robot: dict[str, str] = {}
@@ -448,7 +450,9 @@ class SessionManager:
     # --- lifecycle -------------------------------------------------------------------------
 
     def resume(self) -> int:
-        """Resume every session the store marks active; returns how many."""
+        """Resume every session the store marks active, and the outbox's retries; returns how
+        many sessions."""
+        self.outbox.start()
         sessions = [TeachingSession.from_bytes(raw) for raw in self.store.active("session")]
         for session in sessions:
             session.problem = ""
@@ -458,6 +462,7 @@ class SessionManager:
         return len(sessions)
 
     def stop(self) -> None:
+        self.outbox.stop()
         with self._lock:
             runners = list(self._runners.values())
         for runner in runners:
@@ -697,24 +702,27 @@ class SessionManager:
         session.begin_episode(arrived)
 
     def _remember(self, session: TeachingSession) -> None:
-        """The learned pair goes to knowledge, and joins the robot's curriculum (K_{i+1})."""
+        """The learned pair goes to knowledge (now, or from the outbox once knowledge is back),
+        and joins the robot's curriculum (K_{i+1})."""
         task = session.task
         known, rounds = self.curriculum(task.robot_id, session.env.propositions)
         for text in session.learned:
             formula = parse(text)
             if formula not in known:
                 known.append(formula)
+            pair = Pair(
+                task.command,
+                to_infix(formula),
+                session.env.name,
+                task.trainer,
+                task.robot_id,
+                task.fleet,
+                task.share,
+            )
             try:
-                self.knowledge.put(
-                    task.command,
-                    formula,
-                    session.env.name,
-                    task.trainer,
-                    task.robot_id,
-                    task.fleet,
-                    task.share,
-                )
-            except (PeerUnavailable, PeerRejected) as exc:
+                if not self.outbox.send(pair):
+                    session.problem = "knowledge is out of reach: the learned pair is stored later"
+            except PeerRejected as exc:
                 session.problem = f"the learned pair was not stored: {exc}"
                 log.error("%s", session.problem)
         record = {"known": [to_infix(f) for f in known], "rounds": rounds + 1}
