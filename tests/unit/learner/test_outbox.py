@@ -28,8 +28,8 @@ class Knowledge:
     def put(self, command: str, *rest: Any) -> str:
         if not self.up:
             raise PeerUnavailable("knowledge: UNAVAILABLE: connection refused")
-        if command in self.refused:
-            raise PeerRejected("knowledge: trainer 'ann' holds 10,000 entries")
+        if command in self.refused:  # a quota: RESOURCE_EXHAUSTED, which asking again keeps
+            raise PeerUnavailable("knowledge failed (RESOURCE_EXHAUSTED): quota", retryable=False)
         self.stored.append((command, *rest))
         return "e1"
 
@@ -40,9 +40,9 @@ def test_a_pair_waits_while_knowledge_is_down_and_is_stored_once_it_is_back(
     knowledge = Knowledge()
     store = SqliteStore(tmp_path / "sessions.db")
     outbox = Outbox(store, knowledge)  # type: ignore[arg-type]
-    assert outbox.send(PAIR) and len(knowledge.stored) == 1 and outbox.waiting() == 0
+    assert outbox.send("s-1/0", PAIR) and len(knowledge.stored) == 1 and outbox.waiting() == 0
     knowledge.up = False
-    assert not outbox.send(PAIR)
+    assert not outbox.send("s-2/0", PAIR)
     outbox.retry()
     assert outbox.waiting() == 1 and len(knowledge.stored) == 1
     store.close()
@@ -62,12 +62,22 @@ def test_a_pair_knowledge_refuses_leaves_the_box(
     store = SqliteStore(tmp_path / "sessions.db")
     outbox = Outbox(store, knowledge)  # type: ignore[arg-type]
     knowledge.up = False
-    outbox.send(PAIR)
+    outbox.send("s-1/0", PAIR)
     knowledge.up, knowledge.refused = True, {PAIR.command}
     with caplog.at_level(logging.ERROR, logger="learner.outbox"):
         outbox.retry()
     assert outbox.waiting() == 0 and not knowledge.stored
     assert "was refused, not stored" in caplog.text
     with pytest.raises(PeerRejected):
-        outbox.send(PAIR)
+        outbox.send("s-1/0", PAIR)
+    store.close()
+
+
+def test_a_finish_tried_again_keeps_its_pair_once(tmp_path: Path) -> None:
+    knowledge = Knowledge()
+    knowledge.up = False
+    store = SqliteStore(tmp_path / "sessions.db")
+    outbox = Outbox(store, knowledge)  # type: ignore[arg-type]
+    assert not outbox.send("s-1/0", PAIR) and not outbox.send("s-1/0", PAIR)
+    assert outbox.waiting() == 1
     store.close()

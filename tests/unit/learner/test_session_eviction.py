@@ -21,7 +21,7 @@ from learner.session import SessionError, Status, StepRecord, Task
 from learner.store import SqliteStore
 from ling.bus import cell_to_proto
 from ling.env import LIVING_ROOM, Action, Cell, Environment
-from ling.errors import ResourceExhausted, Unavailable
+from ling.errors import DeadlineExceeded, ResourceExhausted, Unavailable
 from ling.robot.v1 import robot_pb2
 from ling.waiting import wait_until
 
@@ -256,3 +256,27 @@ def test_a_change_the_store_does_not_take_is_not_made(
     assert manager.finish(session_id).status == Status.FINISHED
     assert wait_until(lambda: running(manager) == 0, 10)
     assert manager.get(session_id).status == Status.FINISHED  # from the store
+
+
+def test_a_request_that_timed_out_is_not_applied(
+    managed: tuple[SessionManager, Robots], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A Feedback the session's thread did not take in time is DEADLINE_EXCEEDED and never
+    applied later: the trainer who tries again is counted once."""
+    manager, robots = managed
+    session_id = start(manager, "kuri-1")
+    acting, release = threading.Event(), threading.Event()
+    execute = robots.execute
+
+    def slow(*args: Any, **kwargs: Any) -> robot_pb2.ActionResult:
+        acting.set()
+        release.wait(10)
+        return execute(*args, **kwargs)
+
+    monkeypatch.setattr(robots, "execute", slow)
+    assert acting.wait(10)
+    with pytest.raises(DeadlineExceeded, match="not applied"):
+        manager.feedback(session_id, 1.0, None, 0)  # robot_timeout is 1 s
+    monkeypatch.setattr(robots, "execute", execute)
+    release.set()
+    assert manager.feedback(session_id, 1.0, None, 0).feedback_count == 1

@@ -18,6 +18,8 @@ N = TypeVar("N", int, float)
 MAX_TEXT = 1_000
 #: Characters of a name or an id: trainer, robot, fleet, environment, entry, instance.
 MAX_NAME = 200
+#: Characters of a session id: its robot's id, '-' and 8 hex digits (``learner.manager``).
+MAX_SESSION_ID = MAX_NAME + 9
 #: Characters an id may not contain: each would change the Zenoh key expressions it is part of.
 ID_FORBIDDEN = "/*$?#"
 #: Praise examples, and blame examples, a trainer gives at the start of a session.

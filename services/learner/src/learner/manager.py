@@ -158,8 +158,11 @@ class _Runner:
         try:
             return future.result(timeout=timeout)
         except FutureTimeout:
+            if not future.cancel():  # the thread took it meanwhile: its answer comes
+                return future.result()
             raise DeadlineExceeded(
-                f"session {self.session.task.session_id} took no request within {timeout:g} s"
+                f"session {self.session.task.session_id} took no request within {timeout:g} s;"
+                " it was not applied"
             ) from None
 
     def presence_changed(self) -> None:
@@ -204,9 +207,10 @@ class _Runner:
                 _, future = self.inbox.get_nowait()
             except queue.Empty:
                 return
-            future.set_exception(
-                SessionError(f"session {self.session.task.session_id} is finished")
-            )
+            if future.set_running_or_notify_cancel():
+                future.set_exception(
+                    SessionError(f"session {self.session.task.session_id} is finished")
+                )
 
     def _guarded(self, part: Callable[[], None]) -> None:
         """``part``, and when it fails (a checkpoint the store refused, a bug) the session says
@@ -256,6 +260,8 @@ class _Runner:
         """One request, all or nothing: applied and checkpointed before it is answered (the
         caller reads the snapshot next); one that fails, or whose checkpoint fails, leaves the
         session as it was, so that a caller who tries again is not counted twice."""
+        if not future.set_running_or_notify_cancel():
+            return  # its caller gave up waiting (``call``): not applied
         before = self.session.to_bytes()
         try:
             result = change(self.session)
@@ -497,10 +503,9 @@ class SessionManager:
             del self._runners[task.session_id]
             if self._by_robot.get(task.robot_id) == task.session_id:
                 del self._by_robot[task.robot_id]  # ``latest`` reads the store from now on
-            idle = task.robot_id not in self._by_robot
+            if task.robot_id not in self._by_robot:  # under the lock: no new session's look
+                self.presence.forget(task.robot_id)
         self.robots.release(task.robot_id)
-        if idle:
-            self.presence.forget(task.robot_id)
 
     def checkpoint(self, session: TeachingSession) -> None:
         active = session.status != Status.FINISHED
@@ -706,7 +711,7 @@ class SessionManager:
         and joins the robot's curriculum (K_{i+1})."""
         task = session.task
         known, rounds = self.curriculum(task.robot_id, session.env.propositions)
-        for text in session.learned:
+        for i, text in enumerate(session.learned):
             formula = parse(text)
             if formula not in known:
                 known.append(formula)
@@ -720,7 +725,7 @@ class SessionManager:
                 task.share,
             )
             try:
-                if not self.outbox.send(pair):
+                if not self.outbox.send(f"{task.session_id}/{i}", pair):
                     session.problem = "knowledge is out of reach: the learned pair is stored later"
             except PeerRejected as exc:
                 session.problem = f"the learned pair was not stored: {exc}"

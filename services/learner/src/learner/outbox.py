@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import logging
 import threading
-import uuid
 from dataclasses import asdict, dataclass
 
 from learner.peers import KnowledgeClient, PeerRejected, PeerUnavailable
@@ -56,13 +55,13 @@ class Outbox:
         if self._thread.is_alive():
             self._thread.join(timeout=10)
 
-    def send(self, pair: Pair) -> bool:
-        """Put ``pair`` now; if knowledge cannot take it now, keep it to be put later. Whether
-        knowledge holds it now. PeerRejected when knowledge refuses it."""
+    def send(self, key: str, pair: Pair) -> bool:
+        """Put ``pair`` now; if knowledge cannot take it now, keep it under ``key`` (one per
+        learned pair: a Finish tried again keeps it once) to be put later. Whether knowledge
+        holds it now. PeerRejected when knowledge refuses it."""
         try:
             self._put(pair)
         except PeerUnavailable as exc:
-            key = uuid.uuid4().hex
             self.store.put(KIND, key, json.dumps({"key": key, **asdict(pair)}).encode(), True)
             log.warning("the learned pair %r is kept to be stored later: %s", pair.command, exc)
             return False
@@ -77,27 +76,35 @@ class Outbox:
         for raw in self.store.active(KIND):
             record = json.loads(raw)
             key = record.pop("key")
-            pair = Pair(**record)
             try:
+                pair = Pair(**record)
                 self._put(pair)
             except PeerUnavailable:
                 return  # knowledge is still away: the next round
             except PeerRejected as exc:
                 log.error("the learned pair %r was refused, not stored: %s", pair.command, exc)
+            except Exception:  # a record this learner cannot read: never blocks the others
+                log.exception("the outbox record %s cannot be sent; it is dropped", key)
             else:
                 log.info("the learned pair %r is stored now", pair.command)
             self.store.put(KIND, key, raw, active=False)
 
     def _put(self, pair: Pair) -> None:
-        self.knowledge.put(
-            pair.command,
-            parse(pair.formula),
-            pair.environment,
-            pair.trainer,
-            pair.robot,
-            pair.fleet,
-            pair.share,
-        )
+        """Knowledge's Put; a refusal that asking again cannot change is PeerRejected."""
+        try:
+            self.knowledge.put(
+                pair.command,
+                parse(pair.formula),
+                pair.environment,
+                pair.trainer,
+                pair.robot,
+                pair.fleet,
+                pair.share,
+            )
+        except PeerUnavailable as exc:
+            if exc.retryable:
+                raise
+            raise PeerRejected(str(exc)) from None
 
     def _retry_forever(self) -> None:
         while not self._stop.wait(RETRY_SECONDS):
@@ -105,3 +112,5 @@ class Outbox:
                 self.retry()
             except DomainError as exc:  # the learner's own store out of reach: next round
                 log.warning("the outbox could not be read: %s", exc)
+            except Exception:  # never the thread: the next round tries again
+                log.exception("a round of the outbox failed")

@@ -29,7 +29,12 @@ log = logging.getLogger(__name__)
 
 
 class PeerUnavailable(Unavailable):
-    pass
+    """A peer did not do what was asked; ``retryable`` when asking again later may succeed
+    (it was down, slow, or lost a race), not when it refused (a quota, a permission)."""
+
+    def __init__(self, message: str, retryable: bool = True) -> None:
+        super().__init__(message)
+        self.retryable = retryable
 
 
 class PeerRejected(ValueError):
@@ -65,6 +70,14 @@ class Match:
     trusted: bool  # may the robot carry it out without feedback (LookupMatch.trusted)
 
 
+#: What a peer answers when asking again later may go through.
+RETRYABLE = {
+    grpc.StatusCode.UNAVAILABLE,
+    grpc.StatusCode.DEADLINE_EXCEEDED,
+    grpc.StatusCode.ABORTED,
+}
+
+
 @contextmanager
 def _calling(peer: str) -> Iterator[None]:
     try:
@@ -73,7 +86,9 @@ def _calling(peer: str) -> Iterator[None]:
         code, details = exc.code(), exc.details()
         if code == grpc.StatusCode.INVALID_ARGUMENT:
             raise PeerRejected(f"{peer}: {details}") from None
-        raise PeerUnavailable(f"{peer} failed ({code.name}): {details}") from None
+        raise PeerUnavailable(
+            f"{peer} failed ({code.name}): {details}", retryable=code in RETRYABLE
+        ) from None
 
 
 def readable_scored(scored: Iterable[tuple[str, float]]) -> list[tuple[Formula, float]]:

@@ -14,9 +14,9 @@
   learner that sees another one knows the robot restarted (at its start cell, counting anew).
 
 Refused with a reason (status REFUSED, nothing moves): a payload that is not an ActionCommand,
-another robot's id, a session id longer than ``MAX_NAME``, an unknown action, a sequence number
-out of order or out of range (``Numbering``), and a command beyond the queue limit; what the
-refusal says quotes the command's ids (``ling.errors.quote``), never whole. Zenoh callbacks
+another robot's id, a session id longer than ``MAX_SESSION_ID``, an unknown action, a sequence
+number out of order or out of range (``Numbering``), and a command beyond the queue limit; what
+the refusal says quotes the command's ids (``ling.errors.quote``), never whole. Zenoh callbacks
 never run here: every declaration uses a FIFO channel read by this bridge's own threads, and
 only the worker thread touches the body.
 """
@@ -43,8 +43,8 @@ from ling.bus import (
     serve_channel,
 )
 from ling.env import Action, Cell
-from ling.errors import InvalidArgument, quote
-from ling.limits import MAX_NAME, MAX_SEQUENCE_GAP, check_name
+from ling.errors import quote
+from ling.limits import MAX_SEQUENCE_GAP, MAX_SESSION_ID
 from ling.robot.v1 import robot_pb2
 from robot_adapter.body import Body, NoCamera, Outcome, Status
 
@@ -195,10 +195,11 @@ class RobotBridge:
     def _check(self, command: robot_pb2.ActionCommand, action: Action | None) -> str | None:
         if command.robot_id != self.robot_id:
             return f"command for robot {quote(command.robot_id)} reached robot {self.robot_id!r}"
-        try:  # a learner's session ids are ids: one longer is no learner's
-            check_name("session_id", command.session_id, required=False)
-        except InvalidArgument as exc:
-            return str(exc)
+        if len(command.session_id) > MAX_SESSION_ID:  # no learner makes one so long
+            return (
+                f"session_id has {len(command.session_id):,} characters; at most "
+                f"{MAX_SESSION_ID} are allowed"
+            )
         if action is None:
             return f"unknown action {command.action}"
         reason = self._numbering.refusal(command.session_id, command.sequence)
@@ -344,7 +345,7 @@ class RobotBridge:
             reason=reason,
             state=state,
             # whose command it was, for its learner; an id no learner makes is not sent back
-            session_id=command.session_id if len(command.session_id) <= MAX_NAME else "",
+            session_id=command.session_id if len(command.session_id) <= MAX_SESSION_ID else "",
         )
         self._result_pub.put(result.SerializeToString())
 
