@@ -109,14 +109,12 @@ def check_text(field: str, value: str) -> str:
     return value
 
 
-def check_name(field: str, value: str, *, required: bool) -> str:
-    """A name of at most MAX_NAME characters; empty only when not ``required``."""
+def check_name(field: str, value: str, *, required: bool, limit: int = MAX_NAME) -> str:
+    """A name of at most ``limit`` characters; empty only when not ``required``."""
     if required and not value.strip():
         raise InvalidArgument(field, "must not be empty")
-    if len(value) > MAX_NAME:
-        raise InvalidArgument(
-            field, f"has {len(value):,} characters; at most {MAX_NAME} are allowed"
-        )
+    if len(value) > limit:
+        raise InvalidArgument(field, f"has {len(value):,} characters; at most {limit} are allowed")
     return value
 
 

@@ -43,8 +43,8 @@ from ling.bus import (
     serve_channel,
 )
 from ling.env import Action, Cell
-from ling.errors import quote
-from ling.limits import MAX_SEQUENCE_GAP, MAX_SESSION_ID
+from ling.errors import InvalidArgument, quote
+from ling.limits import MAX_SEQUENCE_GAP, MAX_SESSION_ID, check_name
 from ling.robot.v1 import robot_pb2
 from robot_adapter.body import Body, NoCamera, Outcome, Status
 
@@ -195,11 +195,10 @@ class RobotBridge:
     def _check(self, command: robot_pb2.ActionCommand, action: Action | None) -> str | None:
         if command.robot_id != self.robot_id:
             return f"command for robot {quote(command.robot_id)} reached robot {self.robot_id!r}"
-        if len(command.session_id) > MAX_SESSION_ID:  # no learner makes one so long
-            return (
-                f"session_id has {len(command.session_id):,} characters; at most "
-                f"{MAX_SESSION_ID} are allowed"
-            )
+        try:  # no learner makes a longer one
+            check_name("session_id", command.session_id, required=False, limit=MAX_SESSION_ID)
+        except InvalidArgument as exc:
+            return str(exc)
         if action is None:
             return f"unknown action {command.action}"
         reason = self._numbering.refusal(command.session_id, command.sequence)
