@@ -132,6 +132,11 @@ def _answering(
             yield
     except DomainError as exc:
         context.abort_with_status(status_of(exc))
+    except grpc.RpcError:
+        if context.is_active():  # a handler's own call failed: a bug of the handler
+            _internal(method, context)
+        else:  # the client's requests ended with the call: cancelled, nobody to answer
+            log.debug("%s: the call ended while its requests were read", method)
     except Exception:
         _internal(method, context)
     finally:
