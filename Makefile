@@ -25,7 +25,10 @@ NPM_STAMP := node_modules/.installed
 BUF_MAIN = $(if $(shell git rev-parse --verify --quiet refs/heads/main),branch=main,ref=origin/main)
 BUF_AGAINST ?= .git\#$(BUF_MAIN)
 
-.PHONY: setup lock proto docs lint type test bench demo model clean
+.PHONY: setup lock proto docs lint type test test-containers images bench demo model clean
+
+# Podman's settings for this machine kind (runc, ulimits): deploy/podman/containers.conf.
+export CONTAINERS_CONF := $(CURDIR)/deploy/podman/containers.conf
 
 setup: $(STAMP) $(NPM_STAMP) $(PROTO_STAMP)
 
@@ -95,6 +98,16 @@ docs: proto
 
 test: setup
 	$(BIN)/pytest
+
+# Every image of the fleet with podman, no registry needed (deploy/podman/images: the base
+# images from debootstrap, cached; the translator's model baked in). Needs root.
+images: setup var/translator/model.pt
+	deploy/podman/images
+
+# The container tier: the fleet of deploy/compose.yaml in containers on a loopback-only network
+# namespace (ling_tools.pod), with the teaching, restart and replica scenarios. Needs root.
+test-containers: images
+	$(BIN)/pytest -m containers tests/containers
 
 bench: setup var/translator/model.pt
 	$(BIN)/python bench/solve.py

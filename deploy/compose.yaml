@@ -46,7 +46,9 @@ x-robot: &robot
 
 services:
   zenohd:
-    image: eclipse/zenoh:1.10.2
+    # Eclipse's image where a registry is reachable; `make images` builds ling/zenohd (the
+    # same router on eclipse-zenoh's wheel, python -m ling.router) for where none is.
+    image: ${LING_ZENOH_IMAGE:-eclipse/zenoh:1.10.2}
     command: ["-c", "/etc/zenoh/config/router.json5"]
     restart: unless-stopped
     init: true
@@ -66,7 +68,7 @@ services:
       retries: 12
 
   redis:
-    image: redis:7.4
+    image: ${LING_REDIS_IMAGE:-redis:7.4}  # or ling/redis:dev, Debian's redis-server
     command: ["redis-server", "--appendonly", "yes", "--appendfsync", "everysec"]
     restart: unless-stopped
     volumes:
@@ -91,9 +93,7 @@ services:
       <<: *on-router
       knowledge:  # it checks each shared pair with knowledge before it learns it
         condition: service_healthy
-    volumes:
-      # var/translator/model.pt: trained on the first start (minutes), kept across restarts.
-      - translator-model:/srv/ling/var
+    volumes:  # the model is in the image (make images bakes var/translator/model.pt)
       - ./var/pki/ca.crt:/etc/ling/tls/ca.crt:ro
       - ./var/pki/translator.crt:/etc/ling/tls/tls.crt:ro
       - ./var/pki/translator.key:/etc/ling/tls/tls.key:ro
@@ -178,4 +178,3 @@ services:
 
 volumes:
   redis-data:
-  translator-model:

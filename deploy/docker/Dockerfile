@@ -1,51 +1,73 @@
-# syntax=docker/dockerfile:1
-# One Dockerfile for the four LING services; the build argument SERVICE picks one:
+# One Dockerfile for every image of the LING fleet; the build argument SERVICE picks one:
+#
+#   translator, knowledge, learner, robot-adapter   the four LING services
+#   zenohd                                          the Zenoh router (python -m ling.router)
+#   redis                                           Debian's redis-server
 #
 #   docker build -f deploy/docker/Dockerfile --build-arg SERVICE=knowledge -t ling/knowledge:dev .
-#   docker build -f deploy/docker/Dockerfile --build-arg SERVICE=translator -t ling/translator:dev .
 #
-# The build context is the repository root. SERVICE is a folder of services/ (translator,
-# learner, knowledge, robot-adapter) and names the final stage: the last line of this file is
-# `FROM ${SERVICE}`, so a build runs the shared builder and runtime stages and that service's
-# few lines, nothing else. The translator's wheel carries its Lang2LTL corpus with the corpus's
-# LICENSE.txt (MIT). BuildKit (Docker 23 and later) or Buildah/Podman is required (RUN --mount).
-# See deploy/README.md.
+# The build context is the repository root. SERVICE names the final stage: the last line of this
+# file is `FROM ${SERVICE}`, so a build runs that stage and those it needs, nothing else. The
+# builder is the same for every image, so it is built once. `make images` builds them all with
+# podman, here with no registry (deploy/podman/images); deploy/README.md has the commands for
+# Docker (BuildKit: Docker 23 or later) and Kubernetes. No `# syntax=` line: BuildKit would
+# fetch that frontend from a registry.
+#
+# Build arguments:
+#   PYTHON_IMAGE   a Debian-based Python 3.11 with pip first on PATH (python:3.11-slim; here the
+#                  local base made by deploy/podman/base-image)
+#   DEBIAN_IMAGE   the Debian of the Redis image (debian:bookworm-slim; here ling/debian)
+#   TORCH_INDEX    the index of the CPU torch that the lock pins (2.13.0+cpu); empty where it
+#                  cannot be reached, then the wheel must lie in deploy/docker/wheels/
+#   TRANSLATOR_MODEL  the translator's checkpoint, baked into its image (make model writes it)
 
 ARG SERVICE
 ARG PYTHON_IMAGE=python:3.11-slim
+ARG DEBIAN_IMAGE=debian:bookworm-slim
 
-# --- builder: protobuf code, then wheels of ling, the service and everything they need -------
+# --- builder: protobuf code, then wheels of ling, the SDK, every service and what they need ---
 FROM ${PYTHON_IMAGE} AS builder
-ARG SERVICE
+ARG TORCH_INDEX=https://download.pytorch.org/whl/cpu
 ENV PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_NO_CACHE_DIR=1
 WORKDIR /src
 # Every version comes from the repository's lock (its hashes dropped: pip takes no hashes in a
-# constraints file), so that an image holds what `make setup` and CI tested. torch is pinned
-# there to the CPU build (2.13.0+cpu), which only PyTorch's CPU index has: PyPI's pulls CUDA.
+# constraints file), so that an image holds what `make setup` and CI tested. Wheels that no
+# reachable index has (torch's CPU build, where PyTorch's index is out of reach) lie in
+# deploy/docker/wheels/.
 COPY requirements.lock requirements.lock
-RUN sed -E '/^ *(#|--hash)/d; s/ *\\$//' requirements.lock > /constraints.txt
-RUN pip install --constraint /constraints.txt grpcio-tools
+COPY deploy/docker/wheels /extra-wheels
+RUN sed -E '/^ *(#|--hash)/d; s/ *\\$//' requirements.lock > /constraints.txt \
+    && pip install --constraint /constraints.txt grpcio-tools
 COPY proto proto
-COPY libs/ling libs/ling
-COPY libs/client libs/client
+COPY libs libs
 RUN python -m grpc_tools.protoc -Iproto --python_out=libs/ling/src --pyi_out=libs/ling/src \
         --grpc_python_out=libs/ling/src proto/ling/*/v1/*.proto
-COPY services/${SERVICE} services/${SERVICE}
-RUN pip wheel --wheel-dir /wheels --constraint /constraints.txt \
-        --extra-index-url https://download.pytorch.org/whl/cpu \
-        ./libs/ling ./libs/client ./services/${SERVICE}
+COPY services services
+RUN pip wheel --wheel-dir /wheels --constraint /constraints.txt --find-links /extra-wheels \
+        ${TORCH_INDEX:+--extra-index-url "$TORCH_INDEX"} \
+        ./libs/ling ./libs/client ./services/*
 
-# --- runtime: the wheels installed (not kept), a non-root user, a writable var/ --------------
-FROM ${PYTHON_IMAGE} AS runtime
+# --- venv: the service's distribution installed from the wheels into /opt/ling --------------
+# (COPY --from rather than RUN --mount=from, which podman 4.3's buildah mounts empty when the
+# stage it names comes from its cache.) Only the venv goes on to the runtime, not the wheels.
+FROM ${PYTHON_IMAGE} AS venv
 ARG SERVICE
-ENV PYTHONUNBUFFERED=1 PYTHONDONTWRITEBYTECODE=1 PIP_DISABLE_PIP_VERSION_CHECK=1
-# hadolint ignore=DL3013
-RUN --mount=type=bind,from=builder,source=/wheels,target=/wheels \
-    pip install --no-cache-dir --no-index --find-links /wheels "ling-${SERVICE}"
+COPY --from=builder /wheels /wheels
+RUN python -m venv /opt/ling \
+    && /opt/ling/bin/pip install --no-cache-dir --no-index --find-links /wheels "ling-${SERVICE}"
+
+# --- python: the runtime's base, a non-root user ---------------------------------------------
+FROM ${PYTHON_IMAGE} AS python
+ENV PATH=/opt/ling/bin:$PATH PYTHONUNBUFFERED=1 PYTHONDONTWRITEBYTECODE=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1
 RUN groupadd --system --gid 10001 ling \
     && useradd --system --uid 10001 --gid 10001 --home-dir /srv/ling --no-create-home ling
+
+# --- runtime: a service's venv, its writable var/ ---------------------------------------------
+FROM python AS runtime
+COPY --from=venv /opt/ling /opt/ling
 WORKDIR /srv/ling
-# Services keep their state under var/ (relative defaults: var/translator/model.pt, ...).
+# Services keep their state under var/ (relative defaults: var/knowledge/knowledge.db, ...).
 RUN mkdir var && chown 10001:10001 var
 VOLUME /srv/ling/var
 USER 10001:10001
@@ -55,14 +77,17 @@ FROM runtime AS grpc
 # Shell form on purpose: the port is read from LING_GRPC_ADDRESS when the check runs. The check
 # speaks mutual TLS with the service's own certificate: LING_PROBE_IDENTITY (set per service
 # below) names it, and LING_TLS_* (mounted by Compose or Kubernetes) are its files. The start
-# period covers a translator that trains its model first (minutes); it only forgives failures,
-# a service that answers SERVING earlier is healthy at once.
-# hadolint ignore=DL3025
-HEALTHCHECK --interval=15s --timeout=10s --start-period=20m --retries=3 \
+# period only forgives failures: a service that answers SERVING earlier is healthy at once.
+HEALTHCHECK --interval=15s --timeout=10s --start-period=2m --retries=3 \
     CMD python -m ling.healthcheck grpc "127.0.0.1:${LING_GRPC_ADDRESS##*:}" --timeout 5
 
 FROM grpc AS translator
-ENV LING_GRPC_ADDRESS=0.0.0.0:50051 LING_PROBE_IDENTITY=translator
+# The model is baked in, read-only: a translator starts in seconds and every replica serves
+# the same version. What it learns from the fleet it keeps in memory.
+ARG TRANSLATOR_MODEL=var/translator/model.pt
+COPY ${TRANSLATOR_MODEL} /srv/ling/model/model.pt
+ENV LING_GRPC_ADDRESS=0.0.0.0:50051 LING_PROBE_IDENTITY=translator \
+    LING_TRANSLATOR_CHECKPOINT=/srv/ling/model/model.pt
 EXPOSE 50051
 ENTRYPOINT ["python", "-m", "translator"]
 
@@ -80,10 +105,48 @@ ENTRYPOINT ["python", "-m", "learner"]
 FROM runtime AS robot-adapter
 # The check joins the bus as the robot itself (the router lets an identity look for its own
 # token only), with the robot's certificate: LING_PROBE_IDENTITY is robot-adapter/<id>.
-# hadolint ignore=DL3025
 HEALTHCHECK --interval=15s --timeout=15s --start-period=60s --retries=3 \
     CMD LING_PROBE_IDENTITY="robot-adapter/${LING_ROBOT_ID:-kuri-1}" \
         python -m ling.healthcheck alive "robot-adapter/${LING_ROBOT_ID:-kuri-1}" --timeout 5
 ENTRYPOINT ["python", "-m", "robot_adapter"]
+
+# --- the router: eclipse-zenoh in router mode, started as zenohd is (-c, -l, -e) -------------
+# ling.router needs eclipse-zenoh alone: the library's code without its dependencies (numpy,
+# grpc, ...) keeps the image small.
+FROM ${PYTHON_IMAGE} AS router-venv
+COPY --from=builder /wheels /wheels
+RUN python -m venv /opt/ling \
+    && /opt/ling/bin/pip install --no-cache-dir --no-index --find-links /wheels eclipse-zenoh \
+    && /opt/ling/bin/pip install --no-cache-dir --no-index --find-links /wheels --no-deps ling-core
+
+FROM python AS zenohd
+COPY --from=router-venv /opt/ling /opt/ling
+# netcat for the health check that Compose also runs on eclipse/zenoh (busybox nc there).
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends netcat-openbsd \
+    && apt-get clean && rm -rf /var/lib/apt/lists/*
+USER 10001:10001
+HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD nc -z 127.0.0.1 7447
+EXPOSE 7447
+ENTRYPOINT ["python", "-m", "ling.router"]
+
+# --- Redis: Debian's server, as the official image runs it ------------------------------------
+FROM ${DEBIAN_IMAGE} AS redis
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends redis-server \
+    && apt-get clean && rm -rf /var/lib/apt/lists/* \
+    && mkdir /data && chown redis:redis /data
+# Like the official image: protected mode off (the network policy decides who reaches Redis),
+# and a command of `redis-server ...` runs with the arguments it is given.
+RUN printf '#!/bin/sh\n[ "$1" = redis-server ] && shift && set -- redis-server --protected-mode no "$@"\nexec "$@"\n' \
+        > /usr/local/bin/redis-entrypoint \
+    && chmod 755 /usr/local/bin/redis-entrypoint
+WORKDIR /data
+VOLUME /data
+USER redis
+EXPOSE 6379
+HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD redis-cli ping
+ENTRYPOINT ["/usr/local/bin/redis-entrypoint"]
+CMD ["redis-server"]
 
 FROM ${SERVICE}
