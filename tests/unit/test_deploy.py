@@ -2,25 +2,30 @@
 
 Settings: every environment variable that deploy/compose.yaml, the Kubernetes base or the image
 sets for a service is one that service reads: a variable of its settings model
-(``ling.settings.variables``, the bus's ``LING_ZENOH_*`` included). Images: one stage per service
-in deploy/docker/Dockerfile, non-root, with a health check, listening where its
-LING_GRPC_ADDRESS says. Compose and Kubernetes: ports, probes and addresses agree with the
-images; file lists are complete. Security: the router's config is ling.security.acl's output
-(``make docs``); every container joins the bus over TLS and serves and calls gRPC over mutual
-TLS with its own certificate, key and the fleet's CA (gRPC services: the token key too), mounted
-read-only and nothing else of the PKI; health checks show the container's own identity, and
-none is a plaintext native gRPC probe.
-"""
+(``ling.settings.variables``, the bus's ``LING_ZENOH_*`` included). Images: one Dockerfile, a
+stage per image (the four services, zenohd, Redis), each built on earlier stages or a base image
+that a build argument names; service images non-root, with a health check, listening where their
+LING_GRPC_ADDRESS says; the translator's model baked in outside every volume; the router and
+Redis images started and checked as Compose and Kubernetes start and check theirs. Compose
+(read after ``${VAR:-default}`` is filled in) and Kubernetes: ports, probes and addresses agree
+with the images; file lists are complete. Security: the router's config is ling.security.acl's
+output (``make docs``); every container joins the bus over TLS and serves and calls gRPC over
+mutual TLS with its own certificate, key and the fleet's CA (gRPC services: the token key too),
+mounted read-only and nothing else of the PKI; health checks show the container's own identity,
+and none is a plaintext native gRPC probe. The rendered base (``kubectl kustomize``): each object
+matches its kind's schema, and every name it refers to exists."""
 
 from __future__ import annotations
 
+import copy
 import json
+import re
 import shlex
 import shutil
-import subprocess
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
+from importlib.metadata import version
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 import pytest
@@ -28,9 +33,12 @@ import yaml  # type: ignore[import-untyped]
 
 from knowledge.config import KnowledgeSettings
 from learner.config import LearnerSettings
+from ling import router
 from ling.healthcheck import ProbeSettings
 from ling.security import acl, pki
 from ling.settings import Settings, variables
+from ling_tools.manifests import PROBES, Doc, named, reference_problems, render, schema_problems
+from ling_tools.pod import LOCAL_IMAGES, interpolate
 from robot_adapter.config import RobotAdapterSettings
 from translator.config import TranslatorSettings
 
@@ -55,6 +63,8 @@ SETTINGS: dict[str, type[Settings]] = {
     "robot-adapter": RobotAdapterSettings,
 }
 GRPC = ("translator", "knowledge", "learner")
+#: Every image the Dockerfile builds, a stage each: the services, the router and Redis.
+IMAGES = (*PACKAGES, "zenohd", "redis")
 BUS_CONNECT = "tls/zenohd:7447"
 ROUTER_HOST = "zenohd"
 #: The settings that point a process at its own credentials.
@@ -100,8 +110,8 @@ class Stage:
     instructions: list[tuple[str, str]] = field(default_factory=list)
 
 
-def dockerfile_stages() -> tuple[dict[str, Stage], list[str]]:
-    """The named stages, and every FROM's base in order."""
+def dockerfile_lines() -> list[str]:
+    """The Dockerfile's instructions, continuation lines joined, comments left out."""
     logical: list[str] = []
     pending = ""
     for raw in DOCKERFILE.read_text().splitlines():
@@ -113,10 +123,28 @@ def dockerfile_stages() -> tuple[dict[str, Stage], list[str]]:
             continue
         logical.append(pending + line)
         pending = ""
+    return logical
+
+
+def global_args() -> dict[str, str]:
+    """The ARGs before the first FROM (those a FROM may use): name -> default ('' if none)."""
+    found: dict[str, str] = {}
+    for line in dockerfile_lines():
+        keyword, _, rest = line.partition(" ")
+        if keyword.upper() == "FROM":
+            break
+        if keyword.upper() == "ARG":
+            name, _, default = rest.strip().partition("=")
+            found[name] = default
+    return found
+
+
+def dockerfile_stages() -> tuple[dict[str, Stage], list[str]]:
+    """The named stages, in order, and every FROM's base in order."""
     stages: dict[str, Stage] = {}
     bases: list[str] = []
     current: Stage | None = None
-    for line in logical:
+    for line in dockerfile_lines():
         keyword, _, rest = line.partition(" ")
         keyword = keyword.upper()
         if keyword == "FROM":
@@ -132,12 +160,17 @@ def dockerfile_stages() -> tuple[dict[str, Stage], list[str]]:
 
 @dataclass
 class Image:
-    env: dict[str, str]
-    expose: list[int]
-    user: str | None
-    healthcheck: str | None
-    entrypoint: list[str] | None
-    copies: list[str]
+    env: dict[str, str] = field(default_factory=dict)
+    args: dict[str, str] = field(default_factory=dict)
+    expose: list[int] = field(default_factory=list)
+    user: str | None = None
+    healthcheck: str | None = None
+    entrypoint: list[str] | None = None
+    cmd: list[str] | None = None
+    workdir: str | None = None
+    volumes: list[str] = field(default_factory=list)
+    #: Each COPY's words, its build arguments' defaults filled in.
+    copies: list[list[str]] = field(default_factory=list)
 
 
 def image(service: str) -> Image:
@@ -149,13 +182,16 @@ def image(service: str) -> Image:
     while name in stages:
         chain.insert(0, stages[name])
         name = stages[name].base
-    result = Image({}, [], None, None, None, [])
+    result = Image()
     for stage in chain:
         for keyword, rest in stage.instructions:
             if keyword == "ENV":
                 for word in shlex.split(rest):
                     name, _, value = word.partition("=")
                     result.env[name] = value
+            elif keyword == "ARG":
+                name, _, value = rest.partition("=")
+                result.args[name] = value
             elif keyword == "EXPOSE":
                 result.expose += [int(p.split("/")[0]) for p in rest.split()]
             elif keyword == "USER":
@@ -164,9 +200,46 @@ def image(service: str) -> Image:
                 result.healthcheck = rest
             elif keyword == "ENTRYPOINT":
                 result.entrypoint = json.loads(rest)
+            elif keyword == "CMD":
+                result.cmd = json.loads(rest)
+            elif keyword == "WORKDIR":
+                result.workdir = rest
+            elif keyword == "VOLUME":
+                result.volumes += json.loads(rest) if rest.startswith("[") else rest.split()
             elif keyword == "COPY":
-                result.copies.append(rest)
+                result.copies.append(shlex.split(interpolate(rest, result.args)))
     return result
+
+
+@dataclass(frozen=True)
+class HealthCheck:
+    options: dict[str, str]
+    argv: list[str]
+
+
+def health_check(built: Image) -> HealthCheck:
+    """An image's HEALTHCHECK: its options (interval=15s, ...) and its command's words."""
+    assert built.healthcheck is not None, "the image has no HEALTHCHECK"
+    head, _, command = built.healthcheck.partition("CMD ")
+    options = dict(word.removeprefix("--").split("=", 1) for word in head.split())
+    argv = json.loads(command) if command.startswith("[") else shlex.split(command)
+    return HealthCheck(options, argv)
+
+
+def seconds(duration: str) -> float:
+    """A Docker duration (90s, 2m, 1h30m) in seconds."""
+    parts = re.findall(r"([0-9.]+)(ms|s|m|h)", duration)
+    assert parts and "".join(n + u for n, u in parts) == duration, f"not a duration: {duration}"
+    unit = {"ms": 0.001, "s": 1, "m": 60, "h": 3600}
+    return sum(float(number) * unit[suffix] for number, suffix in parts)
+
+
+def assert_non_root(user: str | None, numeric: bool = True) -> None:
+    assert user is not None, "no USER: the image would run as root"
+    uid = user.split(":")[0]
+    assert uid not in ("0", "root"), f"USER {user} is root"
+    # Kubernetes' runAsNonRoot can check a numeric user only.
+    assert uid.isdigit() or not numeric, f"USER {user} is not numeric"
 
 
 def grpc_address(service: str, env: dict[str, Any]) -> str:
@@ -174,20 +247,30 @@ def grpc_address(service: str, env: dict[str, Any]) -> str:
     return str(env.get("LING_GRPC_ADDRESS", image(service).env["LING_GRPC_ADDRESS"]))
 
 
-def test_one_dockerfile_picks_the_service_stage() -> None:
+def test_one_dockerfile_a_stage_per_image() -> None:
     stages, bases = dockerfile_stages()
     assert bases[-1] == "${SERVICE}", "the last stage must be FROM ${SERVICE}"
-    assert set(PACKAGES) <= set(stages)
+    assert "SERVICE" in global_args(), "FROM ${SERVICE} needs a global ARG SERVICE"
+    assert set(IMAGES) <= set(stages), set(IMAGES) - set(stages)
+    assert bases.count("${SERVICE}") == 1 and len(bases) == len(stages) + 1, "an unnamed stage"
+    earlier: set[str] = set()
+    for name, stage in stages.items():
+        if stage.base in stages:
+            assert stage.base in earlier, f"{name} builds on {stage.base}, a later stage"
+        else:  # an image of a registry only through a build argument (make images sets them)
+            arg = stage.base.removeprefix("${").removesuffix("}")
+            assert global_args().get(arg), f"{name} is FROM {stage.base}, no global ARG default"
+        for keyword, rest in stage.instructions:
+            source = re.search(r"--from=(\S+)", rest) if keyword == "COPY" else None
+            assert source is None or source[1] in earlier, f"{name} copies from {source}"
+        earlier.add(name)
 
 
 @pytest.mark.parametrize("service", PACKAGES)
 def test_image_runs_the_service_as_non_root_with_a_health_check(service: str) -> None:
     built = image(service)
     assert built.entrypoint == ["python", "-m", PACKAGES[service]]
-    assert built.user is not None, "no USER: the image would run as root"
-    uid = built.user.split(":")[0]
-    # Kubernetes' runAsNonRoot can check a numeric user only.
-    assert uid.isdigit() and int(uid) != 0, f"USER {built.user} is root or not numeric"
+    assert_non_root(built.user)
     assert built.healthcheck is not None and "python -m ling.healthcheck" in built.healthcheck
     if service in GRPC:
         assert "ling.healthcheck grpc" in built.healthcheck
@@ -220,12 +303,82 @@ def test_image_sets_documented_settings_only(service: str) -> None:
     assert names <= allowed, names - allowed
 
 
+def is_under(path: str, folder: str) -> bool:
+    return PurePosixPath(path).is_relative_to(folder)
+
+
+def test_translator_image_has_its_model_baked_in_outside_every_volume() -> None:
+    built = image("translator")
+    checkpoint = built.env["LING_TRANSLATOR_CHECKPOINT"]
+    assert PurePosixPath(checkpoint).is_absolute(), "the image's model must not depend on WORKDIR"
+    sources = {words[-1]: words[:-1] for words in built.copies}
+    # The build context's file that `make model` writes, the translator's default checkpoint.
+    made = service_settings("translator")["LING_TRANSLATOR_CHECKPOINT"]
+    assert sources.get(checkpoint) == [made], f"the image copies no model to {checkpoint}"
+    assert f"--out {made}" in MAKEFILE.read_text(), "make model writes the model elsewhere"
+    hiding = [v for v in built.volumes if is_under(checkpoint, v)]
+    hiding += [t for s in compose_services_of("translator").values() for t in compose_targets(s)]
+    hiding += [
+        m["mountPath"] for s, _, c in workloads() if s == "translator" for m in c["volumeMounts"]
+    ]
+    assert not [v for v in hiding if is_under(checkpoint, v)], f"a volume hides {checkpoint}"
+    # A baked model loads in seconds: the image does not wait minutes for training.
+    assert seconds(health_check(built).options["start-period"]) <= 300
+
+
+def test_router_image_starts_and_is_checked_as_eclipse_zenoh() -> None:
+    built = image(ROUTER_HOST)
+    assert built.entrypoint == ["python", "-m", "ling.router"]
+    assert_non_root(built.user)
+    assert built.expose == [port_of(BUS_CONNECT)]
+    check = health_check(built)
+    assert check.argv == ["nc", "-z", "127.0.0.1", str(port_of(BUS_CONNECT))]
+    zenohd = compose()["services"][ROUTER_HOST]
+    assert compose_check(zenohd) == check.argv, "Compose checks either router image alike"
+    # Compose's and Kubernetes' arguments, written for zenohd, are ling.router's too.
+    (k8s,) = [c for d in manifests() if d["metadata"]["name"] == ROUTER_HOST for c in containers(d)]
+    for command in (zenohd["command"], k8s["args"]):
+        assert router._parser().parse_args(command).config == command[-1]
+
+
+def test_redis_image_runs_as_compose_and_kubernetes_run_redis() -> None:
+    built = image("redis")
+    # Debian's redis user: a name (no fixed uid); Kubernetes sets runAsUser for its image.
+    assert_non_root(built.user, numeric=False)
+    redis = compose()["services"]["redis"]
+    check = health_check(built)
+    assert check.argv == ["redis-cli", "ping"] == compose_check(redis)
+    assert built.workdir in built.volumes, "Redis writes its AOF to WORKDIR: a volume"
+    assert compose_targets(redis) == [built.workdir], "Compose keeps no volume at /data"
+    assert built.cmd is not None and redis["command"][0] == built.cmd[0] == "redis-server"
+    (k8s,) = [c for d in manifests() if d["metadata"]["name"] == "redis" for c in containers(d)]
+    assert [p["containerPort"] for p in k8s["ports"]] == built.expose == [6379]
+    assert k8s["readinessProbe"]["exec"]["command"] == check.argv
+    assert k8s["args"][0] == "redis-server"
+
+
 # --- Compose ----------------------------------------------------------------------------------
 
 
-def compose() -> dict[str, Any]:
-    data: dict[str, Any] = yaml.safe_load(COMPOSE.read_text())
+def compose(env: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """compose.yaml as Compose reads it: ``${VAR:-default}`` filled in from ``env`` (else the
+    defaults)."""
+    data: dict[str, Any] = yaml.safe_load(interpolate(COMPOSE.read_text(), env or {}))
     return data
+
+
+def compose_targets(spec: dict[str, Any]) -> list[str]:
+    """Where a Compose service's volumes (bind mounts and named volumes) are in the container."""
+    return [volume.split(":")[1] for volume in spec.get("volumes", [])]
+
+
+def compose_check(spec: dict[str, Any]) -> list[str]:
+    """The words of a Compose health check's command."""
+    test = spec["healthcheck"]["test"]
+    if isinstance(test, str) or test[0] == "CMD-SHELL":
+        return shlex.split(test if isinstance(test, str) else test[1])
+    assert test[0] == "CMD", test
+    return list(test[1:])
 
 
 def compose_services_of(service: str) -> dict[str, dict[str, Any]]:
@@ -310,6 +463,29 @@ def test_compose_bus_and_robots() -> None:
     assert ROUTER_HOST in services
     redis = services["redis"]["command"]
     assert "--appendonly" in redis and redis[redis.index("--appendonly") + 1] == "yes"
+
+
+#: The images Compose pulls where a registry is reachable: the variable that replaces each.
+REGISTRY_IMAGES = {ROUTER_HOST: "LING_ZENOH_IMAGE", "redis": "LING_REDIS_IMAGE"}
+
+
+@pytest.mark.parametrize("service", REGISTRY_IMAGES)
+def test_compose_pulls_the_router_and_redis_or_runs_the_ones_make_images_builds(
+    service: str,
+) -> None:
+    variable = REGISTRY_IMAGES[service]
+    default = compose()["services"][service]["image"]
+    written = yaml.safe_load(COMPOSE.read_text())["services"][service]["image"]
+    assert written == f"${{{variable}:-{default}}}", f"{service}: {written}"
+    local = LOCAL_IMAGES[variable]
+    assert compose({variable: local})["services"][service]["image"] == local
+    assert local.removeprefix("localhost/").split(":")[0] == f"ling/{service}", local
+    assert service in dockerfile_stages()[0], f"the Dockerfile builds no {local}"
+    (k8s,) = [c for d in manifests() if d["metadata"]["name"] == service for c in containers(d)]
+    assert k8s["image"] == default, "Kubernetes runs the registry's image, as Compose does"
+    if service == ROUTER_HOST:  # the router of the sessions' Zenoh release
+        release = default.rsplit(":", 1)[1].split(".")[:2]
+        assert release == version("eclipse-zenoh").split(".")[:2], default
 
 
 def router_args() -> list[str]:
@@ -417,12 +593,19 @@ def config_maps() -> dict[str, dict[str, str]]:
     return maps
 
 
+def containers(doc: dict[str, Any]) -> list[dict[str, Any]]:
+    """A workload's containers; none for other kinds."""
+    pod = doc.get("spec", {}).get("template", {}).get("spec", {})
+    found: list[dict[str, Any]] = pod.get("containers", [])
+    return found
+
+
 def workloads() -> Iterator[tuple[str, dict[str, Any], dict[str, Any]]]:
     """(LING service, workload, its container) for every workload that runs a LING image."""
     for doc in manifests():
         if doc["kind"] not in ("Deployment", "StatefulSet"):
             continue
-        for container in doc["spec"]["template"]["spec"]["containers"]:
+        for container in containers(doc):
             repository = container["image"].split(":")[0]
             if repository.startswith("ling/"):
                 yield repository.removeprefix("ling/"), doc, container
@@ -577,9 +760,6 @@ def test_k8s_router_mounts_its_certificate_where_its_config_says() -> None:
         assert keys[name] == {"router.crt": "tls.crt", "router.key": "tls.key"}.get(name, name)
 
 
-PROBES = ("readinessProbe", "livenessProbe", "startupProbe")
-
-
 def probe_command(container: dict[str, Any], probe: str, service: str) -> list[str]:
     """An exec probe's command: ling.healthcheck run as the container's own identity."""
     command: list[str] = container[probe]["exec"]["command"]
@@ -618,21 +798,178 @@ def test_k8s_bus_redis_and_pods_are_safe_and_bounded() -> None:
                 assert args[args.index("--appendonly") + 1] == "yes"
 
 
-def test_kustomize_renders() -> None:
-    kubectl = shutil.which("kubectl")
-    if kubectl is None:
+def test_k8s_startup_probes_allow_the_images_start_period() -> None:
+    checked = []
+    for service, _, container in workloads():
+        if "startupProbe" in container:
+            probe = container["startupProbe"]
+            window = probe.get("periodSeconds", 10) * probe.get("failureThreshold", 3)
+            start = seconds(health_check(image(service)).options["start-period"])
+            assert window == start, f"{service}: the probe allows {window} s, the image {start} s"
+            checked.append(service)
+    assert "translator" in checked, "the translator has no startup probe"
+
+
+# --- the rendered base (ling_tools.manifests checks it) ---------------------------------------
+
+
+@pytest.fixture(scope="module")
+def rendered() -> list[Doc]:
+    """``kubectl kustomize`` of the base: what ``kubectl apply -k`` would send."""
+    if shutil.which("kubectl") is None:
         pytest.skip("kubectl is not installed: the kustomization was not rendered")
-    rendered = subprocess.run(
-        [kubectl, "kustomize", str(K8S)], capture_output=True, text=True, timeout=60, check=True
-    ).stdout
-    docs = [d for d in yaml.safe_load_all(rendered) if d]
-    generated = {d["metadata"]["name"] for d in docs if d["kind"] == "ConfigMap"}
-    for doc in docs:
-        if doc["kind"] != "Namespace":
-            assert doc["metadata"]["namespace"] == "ling", doc["metadata"]["name"]
-        if doc["kind"] in ("Deployment", "StatefulSet"):
-            pod = doc["spec"]["template"]["spec"]
-            refs = [v["configMap"]["name"] for v in pod.get("volumes", []) if "configMap" in v]
-            for container in pod["containers"]:
-                refs += [s["configMapRef"]["name"] for s in container.get("envFrom", [])]
-            assert set(refs) <= generated, set(refs) - generated
+    return render(K8S)
+
+
+def test_kustomize_renders_every_manifest(rendered: list[Doc]) -> None:
+    written = {(d["kind"], d["metadata"]["name"]) for d in manifests()}
+    assert written <= {(d["kind"], d["metadata"]["name"]) for d in rendered}
+    generated = [g["name"] for g in kustomization()["configMapGenerator"]]
+    maps = set(named(rendered, "ConfigMap")) - set(named(list(manifests()), "ConfigMap"))
+    # Generated ConfigMaps carry a hash of their data, so that pods restart when it changes.
+    assert sorted(m.rsplit("-", 1)[0] for m in maps) == sorted(generated), maps
+
+
+def test_rendered_objects_match_their_kinds_schema(rendered: list[Doc]) -> None:
+    assert schema_problems(rendered) == []
+
+
+def test_rendered_objects_refer_to_objects_that_exist(rendered: list[Doc]) -> None:
+    assert reference_problems(rendered) == []
+
+
+#: A field removed by a fault.
+DROP = object()
+#: Faults put into the rendered base: the object, the dotted path of a field (``pod.`` is the
+#: workload's pod, ``container.`` its first container), its new value, and what the validation
+#: must say of it.
+FAULTS: dict[str, tuple[str, str, object, str]] = {
+    "Service selector": (
+        "Service translator",
+        "spec.selector",
+        {"app.kubernetes.io/name": "translater"},
+        "matches no workload's pods",
+    ),
+    "Service targetPort": (
+        "Service knowledge",
+        "spec.ports.0.targetPort",
+        "grcp",
+        "targetPort grcp is no port of knowledge",
+    ),
+    "ConfigMap volume": (
+        "Deployment zenohd",
+        "pod.volumes.0.configMap.name",
+        "zenohd-conf",
+        "the ConfigMap zenohd-conf is neither",
+    ),
+    "Secret volume": (
+        "Deployment translator",
+        "pod.volumes.2.secret.secretName",
+        "translator-cert",
+        "the Secret translator-cert is neither",
+    ),
+    "Secret key": (
+        "Deployment zenohd",
+        "pod.volumes.1.secret.items.0.key",
+        "ca.pem",
+        "has no key ca.pem",
+    ),
+    "envFrom": (
+        "StatefulSet kuri-1",
+        "container.envFrom.0.configMapRef.name",
+        "ling-bux",
+        "the ConfigMap ling-bux is neither",
+    ),
+    "volumeMount": (
+        "StatefulSet learner",
+        "container.volumeMounts.0.name",
+        "vars",
+        "mounts vars, no volume of its pod",
+    ),
+    "serviceName": (
+        "StatefulSet learner",
+        "spec.serviceName",
+        "learners",
+        "serviceName names no headless Service",
+    ),
+    "Issuer": ("Certificate kuri-1", "spec.issuerRef.name", "ca", "no Issuer ca"),
+    "port range": (
+        "Deployment knowledge",
+        "container.ports.0.containerPort",
+        70000,
+        "70000 is not an integer in 1..65535",
+    ),
+    "two probe handlers": (
+        "Deployment translator",
+        "container.readinessProbe.tcpSocket",
+        {"port": "grpc"},
+        "handlers: ['exec', 'tcpSocket'], exactly one wanted",
+    ),
+    "probe port": (
+        "Deployment zenohd",
+        "container.livenessProbe.tcpSocket.port",
+        "zenohd",
+        "port 'zenohd' is no port name here",
+    ),
+    "env value": (
+        "Deployment knowledge",
+        "container.env.0.value",
+        DROP,
+        "value or valueFrom: none",
+    ),
+    "env number": ("StatefulSet kuri-2", "container.env.0.value", 2, "value=2 is not a str"),
+    "quantity": (
+        "Deployment translator",
+        "container.resources.limits.memory",
+        "3 GB",
+        "memory='3 GB' is not a quantity",
+    ),
+    "request over limit": (
+        "Deployment translator",
+        "container.resources.requests.cpu",
+        "3",
+        "the cpu request is more than its limit",
+    ),
+    "matchLabels": (
+        "Deployment knowledge",
+        "spec.selector.matchLabels",
+        {"app.kubernetes.io/name": "knowledge", "tier": "grpc"},
+        "are not the template's labels",
+    ),
+    "image": ("StatefulSet redis", "container.image", DROP, "image is missing"),
+    "name": ("Service redis", "metadata.name", "Redis", "'Redis' is not a DNS-1123 name"),
+    "apiVersion": (
+        "Deployment zenohd",
+        "apiVersion",
+        "extensions/v1beta1",
+        "apiVersion is not apps/v1",
+    ),
+    "unknown kind": ("Namespace ling", "kind", "Secret", "no schema for this kind"),
+    "usage": ("Certificate router", "spec.usages.0", "server", "unknown usages {'server'}"),
+}
+
+
+def put(doc: Doc, path: str, value: object) -> None:
+    """Set (or with DROP remove) the field at ``path`` of ``doc``."""
+    expanded = path.replace("container.", "pod.containers.0.").replace(
+        "pod.", "spec.template.spec."
+    )
+    *parents, last = [int(k) if k.isdigit() else k for k in expanded.split(".")]
+    target: Any = doc
+    for key in parents:
+        target = target[key]
+    if value is DROP:
+        del target[last]
+    else:
+        target[last] = value
+
+
+@pytest.mark.parametrize("fault", FAULTS)
+def test_validation_finds_a_broken_manifest(rendered: list[Doc], fault: str) -> None:
+    which, path, value, expected = FAULTS[fault]
+    docs = copy.deepcopy(rendered)
+    kind, name = which.split()
+    (doc,) = [d for d in docs if d["kind"] == kind and d["metadata"]["name"] == name]
+    put(doc, path, value)
+    problems = schema_problems(docs) + reference_problems(docs)
+    assert any(expected in problem for problem in problems), problems

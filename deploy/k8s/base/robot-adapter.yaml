@@ -2,9 +2,11 @@
 # (its Certificate in certificates.yaml, its rules in the router's access control), and a pod
 # can mount only the Secret its template names, so robots are listed one by one, as the router's
 # roster lists them (kuri-1, kuri-2); a StatefulSet of one never runs two pods of one robot at
-# once. Robots speak Zenoh only, so there is no Service. Health: the robot's liveliness token on
-# the bus, looked for as the robot itself (LING_PROBE_IDENTITY: the router lets a robot look for
-# its own token only). Another robot: a Certificate, a StatefulSet, and the router's roster.
+# once. Robots speak Zenoh only, so no Service routes to them: the headless Service kuri at the
+# end is only the StatefulSets' governing Service (their serviceName), with no ports. Health: the
+# robot's liveliness token on the bus, looked for as the robot itself (LING_PROBE_IDENTITY: the
+# router lets a robot look for its own token only). Another robot: a Certificate, a StatefulSet,
+# and the router's roster.
 apiVersion: apps/v1
 kind: StatefulSet
 metadata:
@@ -164,3 +166,14 @@ spec:
           secret:
             secretName: kuri-2-tls
             defaultMode: 0440
+---
+# The governing Service of the robots' StatefulSets (serviceName: kuri): headless and without
+# ports, it gives each pod its DNS name (kuri-1-0.kuri) and routes nothing.
+apiVersion: v1
+kind: Service
+metadata:
+  name: kuri
+spec:
+  clusterIP: None
+  selector:
+    app.kubernetes.io/name: robot-adapter

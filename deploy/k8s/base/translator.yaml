@@ -1,7 +1,10 @@
-# Translators are stateless replicas: each loads var/translator/model.pt, or trains it on its
-# first start (minutes, hence the startup probe), and each follows the knowledge changes on the
-# bus on its own, fetching each shared entry from knowledge before it learns it. The checkpoint lives in an emptyDir: a new pod trains again unless the image
-# or an overlay provides one (deploy/README.md).
+# Translators are stateless replicas. The model is baked into the image, read-only, at
+# /srv/ling/model/model.pt (the image's LING_TRANSLATOR_CHECKPOINT; outside var/, so the
+# emptyDir there does not hide it): a pod loads it in seconds and every replica starts from the
+# same version; the startup probe allows 2 minutes, the image's health-check start period.
+# Each replica follows the knowledge changes on the bus on its own, fetching each shared entry
+# from knowledge before it learns it, and keeps what it learns in memory. Another model: an
+# image built with another TRANSLATOR_MODEL (deploy/docker/Dockerfile).
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -54,7 +57,7 @@ spec:
               command: [env, LING_PROBE_IDENTITY=translator, python, -m, ling.healthcheck, grpc, "127.0.0.1:50051", --timeout, "5"]
             periodSeconds: 10
             timeoutSeconds: 10
-            failureThreshold: 120
+            failureThreshold: 12  # 2 minutes: loading the baked-in model takes seconds
           readinessProbe:
             exec:
               command: [env, LING_PROBE_IDENTITY=translator, python, -m, ling.healthcheck, grpc, "127.0.0.1:50051", --timeout, "5"]

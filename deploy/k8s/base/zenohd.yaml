@@ -25,6 +25,9 @@ spec:
           type: RuntimeDefault
       containers:
         - name: zenohd
+          # Eclipse's router (a registry is reachable from a cluster). Where none is, ling/zenohd
+          # (deploy/docker/Dockerfile, SERVICE=zenohd: the same router on eclipse-zenoh's wheel,
+          # python -m ling.router, the same -c) takes its place through an overlay's images:.
           image: eclipse/zenoh:1.10.2
           args: ["-c", "/etc/zenoh/config/router.json5"]
           ports:
