@@ -132,7 +132,10 @@ ENTRYPOINT ["python", "-m", "ling.router"]
 
 # --- Redis: Debian's server, as the official image runs it ------------------------------------
 FROM ${DEBIAN_IMAGE} AS redis
-RUN apt-get update \
+# uid and gid 999, the official image's, which the Kubernetes base runs Redis as.
+RUN groupadd --system --gid 999 redis \
+    && useradd --system --uid 999 --gid 999 --home-dir /var/lib/redis --shell /usr/sbin/nologin redis \
+    && apt-get update \
     && apt-get install -y --no-install-recommends redis-server \
     && apt-get clean && rm -rf /var/lib/apt/lists/* \
     && mkdir /data && chown redis:redis /data

@@ -86,7 +86,7 @@ def test_a_learner_killed_mid_session_resumes_with_its_feedback(pod: Pod) -> Non
     assert session.feedback_count == 4
     learner = pod.name("learner")
     podman("kill", learner)  # SIGKILL: nothing flushed, nothing said goodbye
-    assert pod.fleet.state(learner) == "exited"
+    assert podman("wait", learner).stdout.strip() == "137"  # 128 + SIGKILL
     podman("start", learner)
     pod.fleet.wait_healthy(learner, timeout=120)
     resumed = client.get_session(session_id=sid)
