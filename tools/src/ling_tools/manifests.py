@@ -532,7 +532,9 @@ def render(directory: Path) -> list[Doc]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m ling_tools.manifests", description=(__doc__ or "").split("\n\n")[0]
+        prog="python -m ling_tools.manifests",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("directory", nargs="?", type=Path, default=DEPLOY / "k8s" / "base")
     args = parser.parse_args(argv)

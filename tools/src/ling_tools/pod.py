@@ -314,11 +314,9 @@ def inside(name: str) -> Iterator[None]:
 
 
 def _parser() -> argparse.ArgumentParser:
-    doc = __doc__ or ""
     parser = argparse.ArgumentParser(
         prog="python -m ling_tools.pod",
-        description=doc.split("\n\n", 1)[0],
-        epilog=doc.split("\n\n", 1)[1],
+        description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("action", choices=("up", "ps", "down"))

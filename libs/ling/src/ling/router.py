@@ -44,11 +44,9 @@ def _json_list(items: list[str]) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    doc = __doc__ or ""
     parser = argparse.ArgumentParser(
         prog="python -m ling.router",
-        description=doc.split("\n\n", 1)[0],
-        epilog=doc.split("\n\n", 1)[1],
+        description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("-c", "--config", help="a Zenoh JSON5 config file (zenohd's format)")
