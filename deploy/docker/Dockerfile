@@ -30,21 +30,22 @@ FROM ${PYTHON_IMAGE} AS builder
 ARG TORCH_INDEX=https://download.pytorch.org/whl/cpu
 ENV PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_NO_CACHE_DIR=1
 WORKDIR /src
-# Every version comes from the repository's lock (its hashes dropped: pip takes no hashes in a
-# constraints file), so that an image holds what `make setup` and CI tested. Wheels that no
-# reachable index has (torch's CPU build, where PyTorch's index is out of reach) lie in
-# deploy/docker/wheels/.
+# Every third-party wheel is one the lock names, checked against its hashes: the files that
+# `make setup` and CI installed, whatever index serves them. Wheels that no reachable index
+# has (torch's CPU build, where PyTorch's index is out of reach) lie in deploy/docker/wheels/.
+# From then on nothing is downloaded: the repository's own packages build and resolve against
+# those wheels alone (--no-index), which proves the lock holds all they need.
 COPY requirements.lock requirements.lock
 COPY deploy/docker/wheels /extra-wheels
-RUN sed -E '/^ *(#|--hash)/d; s/ *\\$//' requirements.lock > /constraints.txt \
-    && pip install --constraint /constraints.txt grpcio-tools
+RUN pip wheel --wheel-dir /wheels --require-hashes --no-deps --find-links /extra-wheels \
+        ${TORCH_INDEX:+--extra-index-url "$TORCH_INDEX"} --requirement requirements.lock \
+    && pip install --no-index --find-links /wheels grpcio-tools
 COPY proto proto
 COPY libs libs
 RUN python -m grpc_tools.protoc -Iproto --python_out=libs/ling/src --pyi_out=libs/ling/src \
         --grpc_python_out=libs/ling/src proto/ling/*/v1/*.proto
 COPY services services
-RUN pip wheel --wheel-dir /wheels --constraint /constraints.txt --find-links /extra-wheels \
-        ${TORCH_INDEX:+--extra-index-url "$TORCH_INDEX"} \
+RUN pip wheel --wheel-dir /wheels --no-index --find-links /wheels --no-deps \
         ./libs/ling ./libs/client ./services/*
 
 # --- venv: the service's distribution installed from the wheels into /opt/ling --------------
@@ -146,7 +147,7 @@ RUN printf '#!/bin/sh\n[ "$1" = redis-server ] && shift && set -- redis-server -
     && chmod 755 /usr/local/bin/redis-entrypoint
 WORKDIR /data
 VOLUME /data
-USER redis
+USER 999:999
 EXPOSE 6379
 HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD redis-cli ping
 ENTRYPOINT ["/usr/local/bin/redis-entrypoint"]

@@ -1,8 +1,8 @@
 """The container tier: the fleet of deploy/compose.yaml in podman containers, as
 ``ling_tools.pod`` runs it (knowledge and translator with two replicas each), on a network
-namespace of its own that has a loopback and nothing else. ``make images`` builds what is
-missing first. The tests' own calls join that namespace (``inside``), so they reach the
-services at 127.0.0.1 on Compose's ports, as the services reach each other.
+namespace of its own that has a loopback and nothing else (``make test-containers`` builds
+the images first). Each test's thread joins that namespace (``inside``), so its calls reach
+the services at 127.0.0.1 on Compose's ports, as the services reach each other.
 
 Needs root and podman (``make test-containers``; ``.ci/run`` installs them). Whatever the
 tests do, the fleet's containers, volumes and namespace are removed at the end, and the run
@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import subprocess
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack
 from dataclasses import dataclass, field
@@ -23,13 +22,25 @@ import pytest
 
 from ling.security import pki
 from ling_client import ChannelSettings, KnowledgeClient, LearnerClient, TranslatorClient
-from ling_tools.pod import LOCAL_IMAGES, ROOT, PodFleet, inside, podman
+from ling_tools.pod import (
+    REPLICA_PORT_STEP,
+    ROOT,
+    PodFleet,
+    environment,
+    inside,
+    machine_state,
+    podman,
+)
 
 NAME = "ling-test"
 SCALE = {"knowledge": 2, "translator": 2}
+IMAGES = [
+    f"localhost/ling/{name}:dev"
+    for name in ("zenohd", "redis", "translator", "knowledge", "learner", "robot-adapter")
+]
 #: The services' gRPC ports in Compose (replica n: + 100 (n - 1), ling_tools.pod).
 PORTS = {"translator": 50051, "knowledge": 50052, "learner": 50053}
-#: The keys each container reads as uid 10001 (the images' user), besides the router's.
+#: The keys the containers read as uid 10001 (the images' user, ling/zenohd's too).
 SERVICE_KEYS = (
     "translator",
     "knowledge",
@@ -49,7 +60,7 @@ class Pod:
     _clients: ExitStack = field(default_factory=ExitStack)
 
     def address(self, service: str, replica: int = 1) -> str:
-        return f"127.0.0.1:{PORTS[service] + 100 * (replica - 1)}"
+        return f"127.0.0.1:{PORTS[service] + REPLICA_PORT_STEP * (replica - 1)}"
 
     def learner(self, trainer: str) -> LearnerClient:
         client = LearnerClient(self.address("learner"), self.channel(trainer))
@@ -85,28 +96,49 @@ def _project(directory: Path, fleet_pki: Path) -> Path:
     return directory
 
 
+@pytest.hookimpl(trylast=True)  # after -m has deselected what it deselects
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The tier runs on its own: its tests' threads join the fleet's namespace, and gRPC and
+    Zenoh threads they start stay there for the rest of the process."""
+    here = Path(__file__).parent
+    tiers = {Path(item.path).is_relative_to(here) for item in items}
+    if tiers == {True, False}:
+        raise pytest.UsageError(
+            "tests/containers runs alone: make test-containers (pytest -m containers "
+            "tests/containers), and the other tiers with make test"
+        )
+
+
 @pytest.fixture(scope="session")
 def pod(
     fleet_pki: Path,
     channel: Callable[..., ChannelSettings],
     tmp_path_factory: pytest.TempPathFactory,
 ) -> Iterator[Pod]:
-    subprocess.run(["make", "images"], cwd=ROOT, check=True)
+    """The fleet, up and healthy; afterwards removed, and nothing of it left."""
+    missing = [i for i in IMAGES if podman("image", "exists", i, check=False).returncode != 0]
+    if missing:
+        pytest.fail(f"images missing: {', '.join(missing)}; make test-containers builds them")
     project = _project(tmp_path_factory.mktemp("compose"), fleet_pki)
-    env = {**LOCAL_IMAGES, **os.environ}
-    fleet = PodFleet.from_compose(NAME, project_dir=project, scale=SCALE, env=env)
+    fleet = PodFleet.from_compose(NAME, project_dir=project, scale=SCALE, env=environment())
     fleet.down()  # what a run that was killed may have left
-    volumes = set(podman("volume", "ls", "--quiet").stdout.split())
+    before = machine_state()
     running = Pod(fleet, channel)
     try:
         fleet.up(timeout=300)
-        with inside(NAME):
-            yield running
-            running._clients.close()
+        yield running
+        running._clients.close()
         logs = {c.host: running.logs(c.host) for c in fleet.containers}
     finally:
         fleet.down()
     assert fleet.leftovers() == []
-    assert set(podman("volume", "ls", "--quiet").stdout.split()) <= volumes, "volumes left"
+    assert machine_state() <= before, machine_state() - before
     broken = [host for host, text in logs.items() if "Traceback" in text]
     assert not broken, {host: logs[host][-3000:] for host in broken}
+
+
+@pytest.fixture(autouse=True)
+def inside_the_fleet(pod: Pod) -> Iterator[None]:
+    """Each test on the fleet's loopback: its calls reach the services at 127.0.0.1."""
+    with inside(pod.fleet.name):
+        yield

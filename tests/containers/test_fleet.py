@@ -13,14 +13,14 @@ from ling.gltl.parser import parse
 from ling.knowledge.v1 import knowledge_pb2
 from ling.learner.v1 import learner_pb2
 from ling.translator.v1 import translator_pb2
-from ling.waiting import wait_until
+from ling.waiting import poll, wait_until
 from ling_client import LearnerClient
 from ling_tools.demo import Trainer, confirm
 from ling_tools.pod import podman
 
 from .conftest import Pod
 
-pytestmark = [pytest.mark.containers, pytest.mark.slow]
+pytestmark = pytest.mark.containers  # not slow too: `-m slow` must not pick the tier up
 
 LIVING_ROOM = ["fridge", "window", "oven", "couch"]
 
@@ -59,13 +59,14 @@ def test_replicas_answer_alike_and_learn_what_either_was_taught(pod: Pod) -> Non
     # Translator: each replica learns the pair once another trainer vouched for it, although
     # the change reached knowledge through one replica only.
     request = translator_pb2.TranslateRequest(text=entry.command, propositions=LIVING_ROOM)
-    before = [pod.translator(n).translate(request) for n in (1, 2)]
+    translators = {n: pod.translator(n) for n in (1, 2)}
+    before = [translator.translate(request) for translator in translators.values()]
     taught = parse(entry.formula)
     assert all(parse(b.candidates[0].formula) != taught for b in before), before
     pod.knowledge("dee", replica=2).confirm(put.entry.id, "dee", "home")
 
     def learned(replica: int) -> bool:
-        answer = pod.translator(replica).translate(request)
+        answer = translators[replica].translate(request)
         return parse(answer.candidates[0].formula) == taught
 
     for n, host in ((1, "translator"), (2, "translator-2")):
@@ -137,7 +138,12 @@ def test_robots_and_services_reconnect_after_the_router_restarts(pod: Pod) -> No
 
 
 def finish_and_wait(client: LearnerClient, sid: str) -> None:
-    finished = client.finish(sid, timeout=60)
-    while finished.status == learner_pb2.SESSION_STATUS_RESTARTING:
-        finished = client.finish(sid, timeout=60)
+    """The finish signal until the session finishes (a round that restarts asks again)."""
+
+    def finish(_: float) -> learner_pb2.Session | None:
+        session = client.finish(sid, timeout=60)
+        return None if session.status == learner_pb2.SESSION_STATUS_RESTARTING else session
+
+    finished = poll(finish, 180, interval=1)
+    assert finished is not None, "the session kept restarting rounds for 3 minutes"
     assert finished.status == learner_pb2.SESSION_STATUS_FINISHED and finished.learned

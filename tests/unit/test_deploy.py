@@ -343,8 +343,8 @@ def test_router_image_starts_and_is_checked_as_eclipse_zenoh() -> None:
 
 def test_redis_image_runs_as_compose_and_kubernetes_run_redis() -> None:
     built = image("redis")
-    # Debian's redis user: a name (no fixed uid); Kubernetes sets runAsUser for its image.
-    assert_non_root(built.user, numeric=False)
+    # uid 999, the official image's: the one the Kubernetes base runs Redis as.
+    assert_non_root(built.user)
     redis = compose()["services"]["redis"]
     check = health_check(built)
     assert check.argv == ["redis-cli", "ping"] == compose_check(redis)
@@ -355,6 +355,12 @@ def test_redis_image_runs_as_compose_and_kubernetes_run_redis() -> None:
     assert [p["containerPort"] for p in k8s["ports"]] == built.expose == [6379]
     assert k8s["readinessProbe"]["exec"]["command"] == check.argv
     assert k8s["args"][0] == "redis-server"
+    (pod,) = [
+        d["spec"]["template"]["spec"]
+        for d in manifests()
+        if d["kind"] == "StatefulSet" and d["metadata"]["name"] == "redis"
+    ]
+    assert str(pod["securityContext"]["runAsUser"]) == (built.user or "").split(":")[0] == "999"
 
 
 # --- Compose ----------------------------------------------------------------------------------

@@ -56,8 +56,11 @@ LOCAL_IMAGES = {
     "LING_ZENOH_IMAGE": "localhost/ling/zenohd:dev",
     "LING_REDIS_IMAGE": "localhost/ling/redis:dev",
 }
+#: How long a container may be seen not running, while waiting for it, before it counts as
+#: stopped for good (podman restarts a crashed one within a second or two).
+STOPPED_FOR = 10.0
 _CLONE_NEWNET = 0x40000000
-_VARIABLE = re.compile(r"\$\$|\$\{(\w+)(?::?-([^}]*))?\}")
+_VARIABLE = re.compile(r"\$\$|\$\{(\w+)(?:(:?[-?])([^}]*))?\}")
 
 
 class PodError(RuntimeError):
@@ -82,14 +85,28 @@ def _run(
 
 
 def interpolate(text: str, env: Mapping[str, str]) -> str:
-    """Compose's ``${NAME}``, ``${NAME:-default}`` and ``$$``."""
+    """Compose's ``${NAME}``, ``${NAME:-default}``, ``${NAME-default}``, ``${NAME:?error}``,
+    ``${NAME?error}`` and ``$$``; a ValueError with the error when a required one is unset."""
 
     def value(match: re.Match[str]) -> str:
         if match.group(0) == "$$":
             return "$"
-        return env.get(match.group(1)) or (match.group(2) or "")
+        name, operator, word = match.groups()
+        found = env.get(name)
+        missing = found is None or (found == "" and operator and operator.startswith(":"))
+        if operator and operator.endswith("?") and missing:
+            raise ValueError(f"{name} must be set: {word or 'required by the Compose file'}")
+        if operator and operator.endswith("-") and missing:
+            return word
+        return found or ""
 
     return _VARIABLE.sub(value, text)
+
+
+def environment() -> dict[str, str]:
+    """This process's environment, with the local router and Redis images where it names no
+    others (make images builds them)."""
+    return {**LOCAL_IMAGES, **os.environ}
 
 
 @dataclass(frozen=True)
@@ -191,16 +208,26 @@ class PodFleet:
         done = podman("inspect", "--format", "{{.State.Status}}", name, check=False)
         return done.stdout.strip() if done.returncode == 0 else "missing"
 
-    def healthy(self, name: str) -> bool:
-        return podman("healthcheck", "run", name, check=False, timeout=120).returncode == 0
+    def healthy(self, name: str, timeout: float = 60) -> bool:
+        """Whether the container's health check passes now (one run of it)."""
+        try:
+            done = podman("healthcheck", "run", name, check=False, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return False
+        return done.returncode == 0
 
     def wait_healthy(self, name: str, timeout: float = 300) -> None:
-        """Until the container's health check passes; a PodError with its last log lines if
-        it stops running or the time is up."""
+        """Until the container's health check passes; a PodError with its last log lines when
+        the time is up, or when it has not been running for ``STOPPED_FOR`` seconds (a
+        crashed container that its restart policy brings back is waited for)."""
         deadline = time.monotonic() + timeout
-        while not self.healthy(name):
+        running = time.monotonic()
+        while not self.healthy(name, timeout=max(1.0, deadline - time.monotonic())):
             state = self.state(name)
-            if state not in ("running", "created", "configured") or time.monotonic() > deadline:
+            now = time.monotonic()
+            if state == "running":
+                running = now
+            if now - running > STOPPED_FOR or now > deadline:
                 tail = podman("logs", "--tail", "30", name, check=False)
                 raise PodError(
                     f"{name} is not healthy ({state} after {timeout:.0f} s at most): "
@@ -221,15 +248,21 @@ class PodFleet:
         return [c.name for c in self.containers]
 
     def leftovers(self) -> list[str]:
-        """What of the fleet is still on the machine: containers, volumes, the namespace, and
-        any firewall rule of podman's (it makes some for its own networks, which the fleet
-        never uses)."""
+        """What of the fleet is still on the machine: containers, volumes, the namespace."""
         label = f"label={LABEL}={self.name}"
         found = podman("ps", "--all", "--filter", label, "--format", "{{.Names}}").stdout.split()
         found += podman("volume", "ls", "--filter", label, "--format", "{{.Name}}").stdout.split()
         if Path("/run/netns", self.name).exists():
             found.append(f"netns {self.name}")
-        return found + firewall_rules()
+        return found
+
+
+def machine_state() -> set[str]:
+    """Every podman volume (anonymous ones too: an image's VOLUME makes one per container)
+    and every firewall rule of podman's (netavark makes some for its own networks) on this
+    machine: what a run compares before and after to see that it left nothing."""
+    volumes = podman("volume", "ls", "--quiet").stdout.split()
+    return {f"volume {v}" for v in volumes} | set(firewall_rules())
 
 
 def firewall_rules() -> list[str]:
@@ -337,11 +370,16 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     scale = {s: int(n) for s, _, n in (item.partition("=") for item in args.scale)}
-    env = {**LOCAL_IMAGES, **os.environ}
-    fleet = PodFleet.from_compose(args.name, args.compose, args.project_dir, scale, env)
     try:
+        fleet = PodFleet.from_compose(
+            args.name, args.compose, args.project_dir, scale, environment()
+        )
         if args.action == "up":
-            fleet.up(args.timeout)
+            try:
+                fleet.up(args.timeout)
+            except (PodError, subprocess.TimeoutExpired):
+                fleet.down()  # all or nothing: no half-started fleet left behind
+                raise
             healthy = f"{len(fleet.containers)} containers healthy"
             print(f"{healthy}; reach them with: ip netns exec {fleet.name} COMMAND")
         elif args.action == "down":
@@ -349,7 +387,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             for container in fleet.containers:
                 print(f"{container.name}\t{fleet.state(container.name)}")
-    except PodError as exc:
+    except (PodError, ValueError, OSError, subprocess.TimeoutExpired) as exc:
         print(f"ling_tools.pod: {exc}", file=sys.stderr)
         return 1
     return 0

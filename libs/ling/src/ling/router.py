@@ -15,6 +15,7 @@ Exit status 0 after SIGTERM or SIGINT, 2 for a config Zenoh refuses.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import signal
 import sys
@@ -33,14 +34,10 @@ def config(path: str | None, listen: list[str], connect: list[str]) -> zenoh.Con
     conf = zenoh.Config.from_file(path) if path else zenoh.Config()
     conf.insert_json5("mode", '"router"')
     if listen:
-        conf.insert_json5("listen/endpoints", _json_list(listen))
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
     if connect:
-        conf.insert_json5("connect/endpoints", _json_list(connect))
+        conf.insert_json5("connect/endpoints", json.dumps(connect))
     return conf
-
-
-def _json_list(items: list[str]) -> str:
-    return "[" + ",".join(f'"{item}"' for item in items) + "]"
 
 
 def _parser() -> argparse.ArgumentParser:
