@@ -17,6 +17,11 @@ def test_interpolation_is_composes() -> None:
     assert interpolate("${SET} ${SET:-d} ${UNSET:-d} ${EMPTY:-d} ${UNSET} $$HOME", env) == (
         "x x d d  $HOME"
     )
+    assert interpolate("${EMPTY-d} ${SET:?must} ${EMPTY?must}", env) == " x "
+    with pytest.raises(ValueError, match="UNSET must be set: see deploy/.env"):
+        interpolate("${UNSET:?see deploy/.env}", env)
+    with pytest.raises(ValueError, match="EMPTY must be set"):
+        interpolate("${EMPTY:?}", env)
 
 
 def fleet(tmp_path: Path, **scale: int) -> PodFleet:
