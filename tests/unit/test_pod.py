@@ -18,7 +18,7 @@ def test_interpolation_is_composes() -> None:
         "x x d d  $HOME"
     )
     assert interpolate("${EMPTY-d} ${SET:?must} ${EMPTY?must}", env) == " x "
-    with pytest.raises(ValueError, match="UNSET must be set: see deploy/.env"):
+    with pytest.raises(ValueError, match=r"UNSET must be set: see deploy/\.env"):
         interpolate("${UNSET:?see deploy/.env}", env)
     with pytest.raises(ValueError, match="EMPTY must be set"):
         interpolate("${EMPTY:?}", env)
