@@ -42,6 +42,8 @@ from typing import Any
 
 import yaml  # type: ignore[import-untyped]
 
+from ling.waiting import poll
+
 ROOT = Path(__file__).resolve().parents[3]
 COMPOSE = ROOT / "deploy" / "compose.yaml"
 #: Podman's settings for this machine kind (runc, ulimits), unless CONTAINERS_CONF names others.
@@ -220,20 +222,24 @@ class PodFleet:
         """Until the container's health check passes; a PodError with its last log lines when
         the time is up, or when it has not been running for ``STOPPED_FOR`` seconds (a
         crashed container that its restart policy brings back is waited for)."""
-        deadline = time.monotonic() + timeout
-        running = time.monotonic()
-        while not self.healthy(name, timeout=max(1.0, deadline - time.monotonic())):
-            state = self.state(name)
-            now = time.monotonic()
-            if state == "running":
-                running = now
-            if now - running > STOPPED_FOR or now > deadline:
-                tail = podman("logs", "--tail", "30", name, check=False)
-                raise PodError(
-                    f"{name} is not healthy ({state} after {timeout:.0f} s at most): "
-                    f"{tail.stdout}{tail.stderr}"
-                )
-            time.sleep(1)
+        seen_running = time.monotonic()
+
+        def attempt(left: float) -> bool | None:
+            nonlocal seen_running
+            if self.healthy(name, timeout=max(1.0, left)):
+                return True
+            if self.state(name) == "running":
+                seen_running = time.monotonic()
+            elif time.monotonic() - seen_running > STOPPED_FOR:
+                raise self._unhealthy(name, f"not running for {STOPPED_FOR:.0f} s")
+            return None
+
+        if poll(attempt, timeout, interval=1) is None:
+            raise self._unhealthy(name, f"not healthy after {timeout:.0f} s")
+
+    def _unhealthy(self, name: str, why: str) -> PodError:
+        tail = podman("logs", "--tail", "30", name, check=False)
+        return PodError(f"{name} is {why} ({self.state(name)}): {tail.stdout}{tail.stderr}")
 
     def down(self) -> None:
         """Remove every container (with the anonymous volumes of its image's VOLUMEs), volume
