@@ -34,10 +34,6 @@ from ling_tools.pod import (
 
 NAME = "ling-test"
 SCALE = {"knowledge": 2, "translator": 2}
-IMAGES = [
-    f"localhost/ling/{name}:dev"
-    for name in ("zenohd", "redis", "translator", "knowledge", "learner", "robot-adapter")
-]
 #: The services' gRPC ports in Compose (replica n: + 100 (n - 1), ling_tools.pod).
 PORTS = {"translator": 50051, "knowledge": 50052, "learner": 50053}
 #: The keys the containers read as uid 10001 (the images' user, ling/zenohd's too).
@@ -116,11 +112,12 @@ def pod(
     tmp_path_factory: pytest.TempPathFactory,
 ) -> Iterator[Pod]:
     """The fleet, up and healthy; afterwards removed, and nothing of it left."""
-    missing = [i for i in IMAGES if podman("image", "exists", i, check=False).returncode != 0]
-    if missing:
-        pytest.fail(f"images missing: {', '.join(missing)}; make test-containers builds them")
     project = _project(tmp_path_factory.mktemp("compose"), fleet_pki)
     fleet = PodFleet.from_compose(NAME, project_dir=project, scale=SCALE, env=environment())
+    images = sorted({c.image for c in fleet.containers})
+    missing = [i for i in images if podman("image", "exists", i, check=False).returncode != 0]
+    if missing:
+        pytest.fail(f"images missing: {', '.join(missing)}; make test-containers builds them")
     fleet.down()  # what a run that was killed may have left
     before = machine_state()
     running = Pod(fleet, channel)
