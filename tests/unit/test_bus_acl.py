@@ -32,18 +32,18 @@ def test_a_robot_is_granted_its_own_keys_only() -> None:
     config = acl.access_control(acl.Roster(["kuri-1", "kuri-2"]))
     assert config["default_permission"] == "deny" and config["enabled"] is True
     own = "ling/v1/robot/kuri-1"
+    metrics = "ling/v1/metrics/robot-adapter/kuri-1"
+    asked = [f"{own}/{t}" for t in ("env", "state", "camera", "place")]
     assert rules_of(config, "robot-adapter/kuri-1") == {
         ("ingress", "put"): [f"{own}/state", f"{own}/result", f"{own}/camera"],
         ("ingress", "declare_subscriber"): [f"{own}/action"],
-        ("ingress", "declare_queryable"): [
-            f"{own}/{t}" for t in ("env", "state", "camera", "place")
-        ],
-        ("ingress", "reply"): [f"{own}/{t}" for t in ("env", "state", "camera", "place")],
+        ("ingress", "declare_queryable"): [*asked, metrics],
+        ("ingress", "reply"): [*asked, metrics],
         ("ingress", "liveliness_token"): ["ling/v1/alive/robot-adapter/kuri-1"],
         ("ingress", "declare_liveliness_subscriber"): ["ling/v1/alive/robot-adapter/kuri-1"],
         ("ingress", "liveliness_query"): ["ling/v1/alive/robot-adapter/kuri-1"],
         ("egress", "put"): [f"{own}/action"],
-        ("egress", "query"): [f"{own}/{t}" for t in ("env", "state", "camera", "place")],
+        ("egress", "query"): [*asked, metrics],
         ("egress", "liveliness_token"): ["ling/v1/alive/robot-adapter/kuri-1"],
         ("egress", "declare_subscriber"): [f"{own}/state", f"{own}/result", f"{own}/camera"],
     }

@@ -32,10 +32,10 @@ from typing import Any, cast
 import zenoh
 
 from ling.bus import (
-    PROTOBUF,
     action_to_proto,
     ask,
     environment_from_proto,
+    put,
     robot_key,
     serve_channel,
 )
@@ -153,7 +153,7 @@ class _Check:
             sequence=sequence,
             session_id=session_id,
         )
-        self.session.put(self.action_key, command.SerializeToString(), encoding=PROTOBUF)
+        put(self.session, self.action_key, command.SerializeToString())
 
     def result_for(
         self, sequence: int, what: str, session_id: str = SESSION

@@ -12,6 +12,8 @@ and credentials are decided once for the fleet:
 - keepalive: a long stream (WatchSession, Watch) pings its connection so that a peer that
   vanished is noticed, no more often than a gRPC server accepts by default (every 5 minutes),
   or the server would answer with GOAWAY ``too_many_pings``;
+- traces: every call carries the caller's trace context in its metadata and is a CLIENT span
+  (``ling.tracing.ClientTracing``), so that a service's calls to others are one trace;
 - credentials: the fleet's services accept only mutual TLS (``ChannelSettings.secured``: a
   process's certificate, and a trainer's token for a trainer's calls); None dials in plaintext,
   which only a fleet that runs with LING_INSECURE accepts.
@@ -31,6 +33,7 @@ import grpc
 from ling.security import pki
 from ling.security.pki import Credentials
 from ling.security.transport import channel_credentials
+from ling.tracing import ClientTracing
 from ling_client.closing import Closing
 
 DEFAULT_TIMEOUT = 10.0
@@ -129,8 +132,10 @@ def open_channel(
     else:
         options.append(("grpc.service_config", service_config(settings.retry, retryable)))
     if settings.credentials is None:
-        return grpc.insecure_channel(address, options=options)
-    return grpc.secure_channel(address, settings.credentials, options=options)
+        channel = grpc.insecure_channel(address, options=options)
+    else:
+        channel = grpc.secure_channel(address, settings.credentials, options=options)
+    return grpc.intercept_channel(channel, ClientTracing())
 
 
 class Client(Closing):

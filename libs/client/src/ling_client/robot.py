@@ -20,11 +20,11 @@ import zenoh
 from google.protobuf.message import DecodeError
 
 from ling.bus import (
-    PROTOBUF,
     action_to_proto,
     ask,
     cell_to_proto,
     environment_from_proto,
+    put,
     robot_key,
     serve_channel,
 )
@@ -101,7 +101,7 @@ class RobotClient(Closing):
             session_id=session_id,
         )
         key = robot_key(self.robot_id, "action")
-        self.session.put(key, command.SerializeToString(), encoding=PROTOBUF)
+        put(self.session, key, command.SerializeToString())
         ends: list[Future[Any]] = [future] if abort is None else [future, abort]
         wait(ends, self.timeout, FIRST_COMPLETED)
         if not future.done():

@@ -8,6 +8,10 @@ mode and endpoints). With the process's credentials the session runs mutual TLS 
 endpoints, the fleet's CA, the process's certificate on both sides of a link, so that the
 router knows every session by its certificate's name. Payloads are serialized protobuf
 (``application/protobuf``).
+
+Messages go out through ``put``, ``publish``, ``ask`` and ``reply`` and come in through
+``serve_channel``, so that each one is counted (``ling.metrics``, by the kind of its key) and
+carries the trace context in its attachment (``ling.tracing``) in one place.
 """
 
 from __future__ import annotations
@@ -19,9 +23,12 @@ from collections.abc import Callable
 from typing import TypeVar
 
 import zenoh
+from opentelemetry.trace import SpanKind
 
+from ling import tracing
 from ling.env import Action, Cell, Environment
 from ling.limits import check_id
+from ling.metrics import ZENOH_MESSAGES
 from ling.robot.v1 import robot_pb2
 from ling.security import pki
 from ling.settings import BusConfig as BusConfig  # open_session takes one: callers find it here
@@ -31,6 +38,7 @@ from ling.waiting import poll
 PREFIX = "ling/v1"
 CHANGES_KEY = f"{PREFIX}/knowledge/changes"  # every KnowledgeChange, from the replica that wrote it
 TRANSLATE_KEY = f"{PREFIX}/translator/translate"  # the translator's queryable
+METRICS_KEY = f"{PREFIX}/metrics"  # <service>/<instance>: each process's metrics, on query
 TLS = "transport/link/tls"
 T = TypeVar("T")
 PROTOBUF = zenoh.Encoding.APPLICATION_PROTOBUF
@@ -48,9 +56,28 @@ def alive_key(service: str, instance: str) -> str:
     return f"{PREFIX}/alive/{service}/{instance}"
 
 
+def metrics_key(service: str, instance: str) -> str:
+    """Where one service instance answers for its metrics: the twin of its liveliness token
+    (``ling status`` asks each token's instance there; the router lets an exact key through)."""
+    check_id(instance)
+    return f"{METRICS_KEY}/{service}/{instance}"
+
+
 def alive_keys(service: str) -> str:
     """The key expression of every instance's liveliness token of ``service``."""
     return f"{PREFIX}/alive/{service}/*"
+
+
+def kind_of(key: str) -> str:
+    """The kind of a key, a bounded label for metrics and span names: a robot's topic
+    (``state``, ``action``...), or the part after the prefix (``knowledge``, ``translator``,
+    ``alive``, ``metrics``)."""
+    parts = str(key).split("/")
+    if parts[:2] != PREFIX.split("/") or len(parts) < 3:
+        return "other"
+    if parts[2] == "robot" and len(parts) == 5:
+        return parts[4]
+    return {"knowledge": "changes", "translator": "translate"}.get(parts[2], parts[2])
 
 
 def tls_settings(credentials: pki.Credentials) -> dict[str, object]:
@@ -143,6 +170,30 @@ def check_session(session: zenoh.Session, bus: BusConfig) -> None:
         raise ConnectionError(f"connected to none of {', '.join(bus.connect) or 'the routers'}")
 
 
+def _sent(key: str) -> str:
+    kind = kind_of(key)
+    ZENOH_MESSAGES.labels("out", kind).inc()
+    return kind
+
+
+def put(session: zenoh.Session, key: str, payload: bytes) -> None:
+    """Put protobuf ``payload`` on ``key``, counted, with the trace context attached."""
+    with tracing.span(f"{_sent(key)} publish", SpanKind.PRODUCER):
+        session.put(key, payload, encoding=PROTOBUF, attachment=tracing.attachment())
+
+
+def publish(publisher: zenoh.Publisher, payload: bytes) -> None:
+    """``put`` through a declared publisher (its key and encoding)."""
+    with tracing.span(f"{_sent(str(publisher.key_expr))} publish", SpanKind.PRODUCER):
+        publisher.put(payload, attachment=tracing.attachment())
+
+
+def reply(query: zenoh.Query, payload: bytes, encoding: zenoh.Encoding = PROTOBUF) -> None:
+    """Answer ``query`` on its own key, counted, with the trace context attached."""
+    _sent(str(query.key_expr))
+    query.reply(query.key_expr, payload, encoding=encoding, attachment=tracing.attachment())
+
+
 def ask(
     session: zenoh.Session, key: str, payload: bytes = b"", timeout: float = 10.0
 ) -> zenoh.Reply | None:
@@ -153,13 +204,18 @@ def ask(
     """
 
     def attempt(left: float) -> zenoh.Reply | None:
-        for reply in session.get(key, payload=payload, timeout=min(1.0, max(left, 0.01))):
-            if reply.err is not None and reply.err.payload.to_bytes() == b"Timeout":
+        wait = min(1.0, max(left, 0.01))
+        _sent(key)
+        replies = session.get(key, payload=payload, timeout=wait, attachment=tracing.attachment())
+        for answer in replies:
+            if answer.err is not None and answer.err.payload.to_bytes() == b"Timeout":
                 continue  # Zenoh's own: a route that led to no answer in time
-            return reply
+            ZENOH_MESSAGES.labels("in", kind_of(key)).inc()
+            return answer
         return None
 
-    return poll(attempt, timeout, interval=0.05)
+    with tracing.span(f"{kind_of(key)} query", SpanKind.CLIENT):
+        return poll(attempt, timeout, interval=0.05)
 
 
 def serve_channel(
@@ -168,8 +224,12 @@ def serve_channel(
     """Handle every item of a Zenoh FIFO channel on a thread of its own, until undeclared.
 
     Zenoh callbacks must not block, so declarations use channels and this reads them; an item
-    that fails to handle is logged and the loop goes on.
+    that fails to handle is logged and the loop goes on. Each item is counted and handled in a
+    span continuing the trace its attachment carries (a sample's or a query's).
     """
+    kind = kind_of(where)
+    received = ZENOH_MESSAGES.labels("in", kind)
+    name = f"{kind} process"
 
     def loop() -> None:
         while True:
@@ -177,8 +237,12 @@ def serve_channel(
                 item = channel.recv()
             except zenoh.ZError:
                 return  # undeclared, or the session closed
+            received.inc()
+            attached = getattr(item, "attachment", None)
+            parent = tracing.from_attachment(None if attached is None else attached.to_bytes())
             try:
-                handle(item)
+                with tracing.span(name, SpanKind.CONSUMER, parent):
+                    handle(item)
             except Exception:
                 log.exception("while handling a message on %s", where)
 

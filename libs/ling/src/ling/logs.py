@@ -3,8 +3,9 @@
 Every line names the ``service``; ``log_context`` adds ``robot_id``, ``session_id`` and
 ``trainer`` to the lines logged inside it (a context variable: a thread starts without one, so
 a thread that works for a session enters its context first). Fields of the whole process, such
-as the robot of a robot adapter, are given to ``setup_logging``. Zenoh's own log goes to
-standard output as ``RUST_LOG`` says, errors only when it is unset.
+as the robot of a robot adapter, are given to ``setup_logging``. A line logged inside a traced
+span carries its ``trace_id`` and ``span_id`` (``ling.tracing``), which lead to the trace.
+Zenoh's own log goes to standard output as ``RUST_LOG`` says, errors only when it is unset.
 """
 
 from __future__ import annotations
@@ -19,6 +20,14 @@ from datetime import UTC, datetime
 from typing import Literal
 
 import zenoh
+
+try:  # the router's image runs Zenoh alone (ling.router): no traces there, and no ids
+    from ling.tracing import ids as trace_ids
+except ImportError:  # pragma: no cover - only where OpenTelemetry is not installed
+
+    def trace_ids() -> tuple[str, str] | None:
+        return None
+
 
 FIELDS = ("robot_id", "session_id", "trainer")
 _context: ContextVar[Mapping[str, str] | None] = ContextVar("ling_log_context", default=None)
@@ -46,7 +55,11 @@ class _Fields(logging.Filter):
         self.fields = {"service": service, **fields}
 
     def filter(self, record: logging.LogRecord) -> bool:
-        record.ling_fields = {**self.fields, **(_context.get() or {})}
+        fields = {**self.fields, **(_context.get() or {})}
+        traced = trace_ids()
+        if traced is not None:
+            fields["trace_id"], fields["span_id"] = traced
+        record.ling_fields = fields
         return True
 
 

@@ -1,12 +1,16 @@
 """``run``: what every service's ``__main__`` does, one way.
 
-settings (``--help``; exit 2 on a bad value) -> logging -> the Zenoh session -> the service's
-parts (its ``build``) -> the gRPC server (mutual TLS and authenticated callers unless
-LING_INSECURE; health, and reflection when enabled), for a service whose settings have a gRPC
-address -> the liveliness token -> the health checks (``ling.checks``: the bus, the gRPC
-workers, what the service added with ``Parts.check``; NOT_SERVING and no token while one fails)
--> SIGINT or SIGTERM -> ordered shutdown: NOT_SERVING and the token first, the service's stop
-hooks, the gRPC server with its grace, the parts in the reverse order of creation, the session.
+settings (``--help``; exit 2 on a bad value, an ``OTEL_*`` one too) -> logging and tracing
+(``ling.tracing``; off unless ``OTEL_TRACES_EXPORTER`` says) -> the Zenoh session -> the
+metrics (``ling.metrics``: HTTP at LING_METRICS_ADDRESS, and the bus's
+``ling/v1/metrics/<service>/<instance>``) -> the service's parts (its ``build``) -> the gRPC
+server (mutual TLS and authenticated callers unless LING_INSECURE; health, and reflection when
+enabled), for a service whose settings have a gRPC address -> the liveliness token -> the
+health checks (``ling.checks``: the bus, the gRPC workers, what the service added with
+``Parts.check``; NOT_SERVING and no token while one fails) -> SIGINT or SIGTERM -> ordered
+shutdown: NOT_SERVING and the token first, the service's stop hooks, the gRPC server with its
+grace, the parts in the reverse order of creation, the metrics, the session, and last the
+traces still to export.
 A failure to start (an address in use, a store out of reach) is logged on one line and exits 1,
 after closing what was opened.
 
@@ -36,8 +40,9 @@ import zenoh
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
+from ling import metrics
 from ling.admission import Admission
-from ling.bus import alive_key, check_session, open_session
+from ling.bus import alive_key, check_session, metrics_key, open_session, reply, serve_channel
 from ling.checks import Check, Checks
 from ling.logs import setup_logging
 from ling.security.pki import Credentials
@@ -52,6 +57,7 @@ from ling.settings import (
     zenoh_reason,
 )
 from ling.status import ErrorInterceptor
+from ling.tracing import TracingError, setup_tracing
 
 log = logging.getLogger(__name__)
 S = TypeVar("S", bound=ServiceSettings)
@@ -247,6 +253,29 @@ class _Presence:
             self._token = None
 
 
+def _expose_metrics(
+    service: str, settings: ServiceSettings, session: zenoh.Session, stack: ExitStack
+) -> None:
+    """The process's metrics over HTTP (unless off) and on the bus, its name and version among
+    them; both stop with the stack."""
+    metrics.SERVICE_INFO.labels(
+        service, metrics.version_of(f"ling-{service}"), settings.instance
+    ).set(1)
+    if settings.metrics_address is not None:
+        server = metrics.MetricsServer(settings.metrics_address)
+        stack.callback(server.close)
+        log.info("serving metrics on %s", server.url)
+    key = metrics_key(service, settings.instance)
+    queryable = session.declare_queryable(key)
+    stack.callback(queryable.undeclare)
+
+    def answer(query: zenoh.Query) -> None:
+        with query:
+            reply(query, metrics.exposition(), zenoh.Encoding.TEXT_PLAIN)
+
+    serve_channel(queryable.handler, answer, key, log)
+
+
 def run(
     model: type[S],
     build: Callable[[Parts[S]], None],
@@ -275,6 +304,11 @@ def run(
         print(f"{model.SERVICE}: bad configuration: {exc}", file=sys.stderr)
         return 2
     setup_logging(model.SERVICE, settings.log_level, settings.log_format, settings.log_fields)
+    try:
+        tracer = setup_tracing(model.SERVICE)
+    except TracingError as exc:
+        print(f"{model.SERVICE}: bad configuration: {exc}", file=sys.stderr)
+        return 2
     if settings.insecure:
         log.warning(
             "INSECURE (LING_INSECURE): plaintext gRPC and Zenoh, and no caller is authenticated;"
@@ -294,6 +328,8 @@ def run(
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        if tracer is not None:
+            tracer.shutdown()  # exports the spans still waiting
 
 
 def _serve(
@@ -309,6 +345,7 @@ def _serve(
             credentials = settings.credentials
             secured = None if credentials is None else readable(credentials)
             session = stack.enter_context(open_session(settings.zenoh, secured))
+            _expose_metrics(model.SERVICE, settings, session, stack)
             server = None
             if isinstance(settings, GrpcServiceSettings):
                 server = _GrpcServer(settings)

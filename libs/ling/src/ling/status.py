@@ -10,11 +10,16 @@ INVALID_ARGUMENT on ``request`` (not grpc's INTERNAL and traceback). Any other e
 bug: the client gets INTERNAL with a short message, the log one record with the traceback. With
 an ``Admission``, a streaming call runs only in a free stream slot (``ling.admission``), else
 RESOURCE_EXHAUSTED.
+
+Every call is also observed here, once for every service: counted and timed by method and code
+(``ling.metrics``), and run in a SERVER span that continues the trace its metadata carries
+(``ling.tracing``).
 """
 
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager, nullcontext
 from typing import Any
@@ -23,7 +28,9 @@ import grpc
 from google.protobuf import any_pb2
 from google.rpc import error_details_pb2, status_pb2
 from grpc_status import rpc_status
+from opentelemetry.trace import Span, SpanKind
 
+from ling import tracing
 from ling.admission import Admission, caller_of
 from ling.errors import (
     QUOTE_LENGTH,
@@ -38,6 +45,7 @@ from ling.errors import (
     Unauthenticated,
     Unavailable,
 )
+from ling.metrics import GRPC_HANDLED, GRPC_SECONDS, split_method
 from ling.security.principal import Principal, bind
 
 log = logging.getLogger(__name__)
@@ -103,9 +111,14 @@ def field_violations(error: grpc.RpcError) -> dict[str, str]:
     return violations
 
 
-def _internal(method: str, context: grpc.ServicerContext) -> None:
+def _internal(method: str, current: Span, exc: Exception) -> grpc.Status:
+    """A bug: the traceback in the log and the span, and a short INTERNAL for the client."""
     log.exception("%s failed", method)
-    context.abort(grpc.StatusCode.INTERNAL, f"internal error in {method}; see the server's log")
+    current.record_exception(exc)
+    message = f"internal error in {method}; see the server's log"
+    return rpc_status.to_status(
+        status_pb2.Status(code=grpc.StatusCode.INTERNAL.value[0], message=message)
+    )
 
 
 #: Names the caller of a call (method, context); raises Unauthenticated when it cannot.
@@ -121,26 +134,41 @@ def _answering(
 ) -> Iterator[None]:
     """One call of ``method``: its caller named and bound (or UNAUTHENTICATED), a stream slot
     held while it lasts when ``streams`` are counted (or RESOURCE_EXHAUSTED), what it raises
-    said as its status, and nothing after it run as its caller."""
-    try:
-        caller = authenticate(method, context) if authenticate else None
-        bind(caller)
-        slot: AbstractContextManager[None] = nullcontext()
-        if streams is not None:
-            slot = streams.stream(caller_of(caller, context.peer()))
-        with slot:
-            yield
-    except DomainError as exc:
-        context.abort_with_status(status_of(exc))
-    except grpc.RpcError:
-        if context.is_active():  # a handler's own call failed: a bug of the handler
-            _internal(method, context)
-        else:  # the client's requests ended with the call: cancelled, nobody to answer
-            log.debug("%s: the call ended while its requests were read", method)
-    except Exception:
-        _internal(method, context)
-    finally:
-        bind(None)
+    said as its status, nothing after it run as its caller; counted, timed and traced."""
+    service, name = split_method(method)
+    metadata = context.invocation_metadata() or ()
+    parent = tracing.extracted({k: v for k, v in metadata if isinstance(v, str)})
+    started = time.perf_counter()
+    code, answer = grpc.StatusCode.OK, None
+    attributes = {"rpc.system": "grpc", "rpc.service": service, "rpc.method": name}
+    with tracing.span(method.lstrip("/"), SpanKind.SERVER, parent, attributes) as current:
+        try:
+            caller = authenticate(method, context) if authenticate else None
+            bind(caller)
+            slot: AbstractContextManager[None] = nullcontext()
+            if streams is not None:
+                slot = streams.stream(caller_of(caller, context.peer()))
+            with slot:
+                yield
+        except DomainError as exc:
+            code, answer = code_of(exc), status_of(exc)
+        except grpc.RpcError as exc:
+            if context.is_active():  # a handler's own call failed: a bug of the handler
+                code, answer = grpc.StatusCode.INTERNAL, _internal(method, current, exc)
+            else:  # the client's requests ended with the call: cancelled, nobody to answer
+                code = grpc.StatusCode.CANCELLED
+                log.debug("%s: the call ended while its requests were read", method)
+        except Exception as exc:
+            code, answer = grpc.StatusCode.INTERNAL, _internal(method, current, exc)
+        finally:
+            bind(None)
+            current.set_attribute("rpc.grpc.status_code", code.value[0])
+            if answer is not None:
+                tracing.failed(current, answer.details)
+            GRPC_HANDLED.labels(service, name, code.name).inc()
+            GRPC_SECONDS.labels(service, name).observe(time.perf_counter() - started)
+    if answer is not None:  # outside the span: aborting raises, which is no failure of it
+        context.abort_with_status(answer)
 
 
 class _Undecodable:

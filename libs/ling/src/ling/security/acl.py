@@ -17,7 +17,9 @@ session whose certificate the roster does not name may do nothing at all:
   reads: robots' state and results, their env, state and camera, translations, and every
   liveliness token; it puts and publishes nothing;
 - a service holds liveliness tokens under ``ling/v1/alive/<service>/`` only, and every identity
-  may look for its own token (a container's health check runs as the container's identity).
+  may look for its own token (a container's health check runs as the container's identity);
+- every service answers queries for its metrics under ``ling/v1/metrics/<service>/`` (a robot
+  under its own id only), and an operator's machine may ask them all (``ling status``).
 
 Rules name both directions: what the router takes from an identity (ingress) and what it hands
 to it (egress), so that a robot never even hears another robot's actions.
@@ -40,6 +42,7 @@ from typing import Any
 
 from ling.bus import (
     CHANGES_KEY,
+    METRICS_KEY,
     PREFIX,
     TRANSLATE_KEY,
     alive_key,
@@ -113,18 +116,26 @@ def _grant(sends: Allowed, hears: Allowed) -> Grant:
     return Grant(sends, {m: keys for m, keys in merged.items() if keys})
 
 
-def _own_token(key: str, sends: Allowed, hears: Allowed, follows: Sequence[str] = ()) -> Grant:
-    """``_grant``, plus holding the liveliness token ``key`` and looking for it, and following
-    the tokens ``follows`` names as they come and go."""
+def _own_token(
+    key: str, metrics: str, sends: Allowed, hears: Allowed, follows: Sequence[str] = ()
+) -> Grant:
+    """``_grant``, plus holding the liveliness token ``key`` and looking for it, following the
+    tokens ``follows`` names as they come and go, and answering queries on ``metrics``."""
     own, seen = [key], [key, *follows]
+
+    def plus(allowed: Allowed, message: str, key: str) -> list[str]:
+        return [*allowed.get(message, []), key]
+
     return _grant(
         {
             **sends,
+            "declare_queryable": plus(sends, "declare_queryable", metrics),
+            "reply": plus(sends, "reply", metrics),
             "liveliness_token": own,
             "declare_liveliness_subscriber": seen,
             "liveliness_query": seen,  # a subscriber with history asks for the tokens there
         },
-        {**hears, "liveliness_token": seen},
+        {**hears, "query": plus(hears, "query", metrics), "liveliness_token": seen},
     )
 
 
@@ -134,6 +145,7 @@ def robot_grant(robot_id: str) -> Grant:
 
     return _own_token(
         alive_key(ROBOT, robot_id),
+        f"{METRICS_KEY}/{ROBOT}/{robot_id}",
         sends={
             "put": own(PUBLISHED),
             "declare_subscriber": own(["action"]),
@@ -150,9 +162,13 @@ def service_grants() -> dict[str, Grant]:
     def token(service: str) -> str:
         return f"{PREFIX}/alive/{service}/**"
 
+    def metrics(service: str) -> str:
+        return f"{METRICS_KEY}/{service}/**"
+
     return {
         LEARNER: _own_token(
             token(LEARNER),
+            metrics(LEARNER),
             sends={
                 "put": _robots(["action"]),
                 "query": _robots(QUERYABLES),
@@ -161,9 +177,12 @@ def service_grants() -> dict[str, Grant]:
             hears={"put": _robots(WATCHED), "reply": _robots(QUERYABLES)},
             follows=[alive_keys(ROBOT)],
         ),
-        KNOWLEDGE: _own_token(token(KNOWLEDGE), sends={"put": [CHANGES_KEY]}, hears={}),
+        KNOWLEDGE: _own_token(
+            token(KNOWLEDGE), metrics(KNOWLEDGE), sends={"put": [CHANGES_KEY]}, hears={}
+        ),
         TRANSLATOR: _own_token(
             token(TRANSLATOR),
+            metrics(TRANSLATOR),
             sends={
                 "declare_queryable": [TRANSLATE_KEY],
                 "reply": [TRANSLATE_KEY],
@@ -179,13 +198,13 @@ def operator_grant() -> Grant:
     return _grant(
         sends={
             "declare_subscriber": _robots(WATCHED),
-            "query": [*_robots(ASKED), TRANSLATE_KEY],
+            "query": [*_robots(ASKED), TRANSLATE_KEY, f"{METRICS_KEY}/**"],
             "declare_liveliness_subscriber": everyone,
             "liveliness_query": everyone,
         },
         hears={
             "put": _robots(WATCHED),
-            "reply": [*_robots(ASKED), TRANSLATE_KEY],
+            "reply": [*_robots(ASKED), TRANSLATE_KEY, f"{METRICS_KEY}/**"],
             "liveliness_token": everyone,
         },
     )

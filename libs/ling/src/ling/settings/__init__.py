@@ -202,6 +202,31 @@ class SecureSettings(Settings):
         )
 
 
+def _address(address: str) -> str:
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError("must be host:port")
+    return address
+
+
+#: A gRPC address, host:port.
+Address = Annotated[str, AfterValidator(_address), Field(json_schema_extra=allowed("host:port"))]
+
+
+def _metrics_address(address: str | None) -> str | None:
+    if address is None or address.strip().lower() == "off":
+        return None
+    return _address(address)
+
+
+#: Where metrics are served over HTTP, host:port; ``off`` (None) for nowhere.
+MetricsAddress = Annotated[
+    str | None,
+    AfterValidator(_metrics_address),
+    Field(json_schema_extra=allowed("host:port (port 0: any free one), or off")),
+]
+
+
 class ServiceSettings(SecureSettings):
     """The base of a service's settings: its name, logging, its credentials and the bus."""
 
@@ -213,6 +238,11 @@ class ServiceSettings(SecureSettings):
     )
     log_format: Literal["text", "json"] = Field(
         default="text", description="log lines: text, or one JSON object per line"
+    )
+    metrics_address: MetricsAddress = Field(
+        default="127.0.0.1:0",
+        description="where Prometheus reads the service's metrics over HTTP (/metrics); port 0:"
+        " any free one, which the log says; off: none (the bus still answers ling status)",
     )
     health_interval: float = Field(
         default=HEALTH_INTERVAL_S,
@@ -242,17 +272,6 @@ class ServiceSettings(SecureSettings):
     @property
     def identity(self) -> str:
         return self.SERVICE
-
-
-def _address(address: str) -> str:
-    host, _, port = address.rpartition(":")
-    if not host or not port.isdigit():
-        raise ValueError("must be host:port")
-    return address
-
-
-#: A gRPC address, host:port.
-Address = Annotated[str, AfterValidator(_address), Field(json_schema_extra=allowed("host:port"))]
 
 
 class GrpcServiceSettings(ServiceSettings):

@@ -1,0 +1,219 @@
+"""OpenTelemetry traces across both transports, so that one teaching step is one trace.
+
+The trace context travels in W3C ``traceparent``/``tracestate`` form: in gRPC metadata (the
+client interceptor of ``ling_client.channel`` injects it, ``ling.status``'s server interceptor
+continues it in a SERVER span) and in Zenoh attachments (``ling.bus``'s put, publish, ask and
+reply attach it; ``ling.bus.serve_channel`` handles each message in a CONSUMER span of that
+parent). A learner's step is a span, and inside it the action's publication; the robot
+executes the action in a span whose parent that is, and publishes its result from there; so
+state, decision, action and result share a trace.
+
+Off by default: ``setup_tracing`` reads the standard ``OTEL_*`` variables and installs a tracer
+provider only when ``OTEL_TRACES_EXPORTER`` names an exporter (``otlp``: OTLP over gRPC to
+``OTEL_EXPORTER_OTLP_ENDPOINT``; ``console``); the sampler is ``OTEL_TRACES_SAMPLER`` (for
+example ``parentbased_traceidratio`` with ``OTEL_TRACES_SAMPLER_ARG=0.1``), the service's name
+``OTEL_SERVICE_NAME`` or the service's own. Without a provider every span is a no-op, and a
+context that came in still goes out, so a process that does not trace does not break a trace.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import grpc
+from opentelemetry import context, propagate, trace
+from opentelemetry.sdk.resources import SERVICE_NAME, Resource
+from opentelemetry.sdk.trace import TracerProvider
+from opentelemetry.sdk.trace.export import (
+    BatchSpanProcessor,
+    ConsoleSpanExporter,
+    SpanExporter,
+)
+from opentelemetry.trace import SpanKind, Status, StatusCode
+
+EXPORTERS = ("otlp", "console", "none")
+TRACER = trace.get_tracer("ling")
+
+
+class TracingError(ValueError):
+    """An ``OTEL_*`` variable has a value this fleet cannot use; the message names it."""
+
+
+def _exporter(name: str) -> SpanExporter:
+    if name == "console":
+        return ConsoleSpanExporter()
+    protocol = (
+        os.environ.get("OTEL_EXPORTER_OTLP_TRACES_PROTOCOL")
+        or os.environ.get("OTEL_EXPORTER_OTLP_PROTOCOL")
+        or "grpc"
+    )
+    if protocol != "grpc":
+        raise TracingError(f"OTEL_EXPORTER_OTLP_PROTOCOL={protocol!r}: only grpc is supported")
+    from opentelemetry.exporter.otlp.proto.grpc.trace_exporter import OTLPSpanExporter
+
+    return OTLPSpanExporter()  # endpoint, headers, TLS: the OTEL_EXPORTER_OTLP_* variables
+
+
+def exporters_from_env() -> list[SpanExporter]:
+    """The exporters ``OTEL_TRACES_EXPORTER`` names (comma-separated); none when it is unset,
+    ``none``, or ``OTEL_SDK_DISABLED=true``."""
+    if os.environ.get("OTEL_SDK_DISABLED", "").strip().lower() == "true":
+        return []
+    names = [n.strip() for n in os.environ.get("OTEL_TRACES_EXPORTER", "none").split(",")]
+    unknown = [n for n in names if n not in EXPORTERS]
+    if unknown:
+        raise TracingError(
+            f"OTEL_TRACES_EXPORTER: {', '.join(unknown)} is not one of {', '.join(EXPORTERS)}"
+        )
+    return [_exporter(n) for n in names if n != "none"]
+
+
+def setup_tracing(
+    service: str, exporters: Sequence[SpanExporter] | None = None
+) -> TracerProvider | None:
+    """Install the process's tracer provider, exporting to ``exporters`` (by default those of
+    ``OTEL_TRACES_EXPORTER``); None, and tracing stays off, when there are none. The caller
+    shuts the provider down at the end, which exports what is left."""
+    chosen = exporters_from_env() if exporters is None else list(exporters)
+    if not chosen:
+        return None
+    named = {} if os.environ.get("OTEL_SERVICE_NAME") else {SERVICE_NAME: service}
+    provider = TracerProvider(resource=Resource.create(named), shutdown_on_exit=False)
+    for exporter in chosen:
+        provider.add_span_processor(BatchSpanProcessor(exporter))
+    trace.set_tracer_provider(provider)
+    return provider
+
+
+# --- carrying the context ---------------------------------------------------------------------
+
+
+def injected() -> dict[str, str]:
+    """The current trace context as W3C headers; empty when there is none to carry."""
+    carrier: dict[str, str] = {}
+    propagate.inject(carrier)
+    return carrier
+
+
+def attachment() -> bytes | None:
+    """The current trace context as a Zenoh attachment (JSON of the headers); None without one."""
+    carrier = injected()
+    return json.dumps(carrier, separators=(",", ":")).encode() if carrier else None
+
+
+def extracted(carrier: Mapping[str, str] | None) -> context.Context | None:
+    """The context that ``carrier`` (headers) carries; None when it carries none."""
+    if not carrier:
+        return None
+    return propagate.extract(carrier)
+
+
+def from_attachment(raw: bytes | None) -> context.Context | None:
+    """The context a Zenoh attachment carries; None for none, or for one that is not ours."""
+    if not raw:
+        return None
+    try:
+        carrier = json.loads(raw)
+    except ValueError:
+        return None
+    if not isinstance(carrier, dict):
+        return None
+    return extracted({str(k): str(v) for k, v in carrier.items()})
+
+
+@contextmanager
+def span(
+    name: str,
+    kind: SpanKind = SpanKind.INTERNAL,
+    parent: context.Context | None = None,
+    attributes: Mapping[str, str | int] | None = None,
+) -> Iterator[trace.Span]:
+    """A current span ``name``, child of ``parent`` (default: the current span); an exception
+    out of it marks the span an error."""
+    with TRACER.start_as_current_span(
+        name, context=parent, kind=kind, attributes=attributes, record_exception=True
+    ) as current:
+        yield current
+
+
+def failed(current: trace.Span, description: str) -> None:
+    """Mark ``current`` as failed with ``description`` (an answered error, not an exception)."""
+    current.set_status(Status(StatusCode.ERROR, description))
+
+
+def ids() -> tuple[str, str] | None:
+    """The current trace id and span id as hex (what a log line carries); None outside a span
+    that is recorded or carried."""
+    found = trace.get_current_span().get_span_context()
+    if not found.is_valid:
+        return None
+    return format(found.trace_id, "032x"), format(found.span_id, "016x")
+
+
+# --- gRPC clients -----------------------------------------------------------------------------
+
+
+class ClientTracing(
+    grpc.UnaryUnaryClientInterceptor,  # type: ignore[type-arg]
+    grpc.UnaryStreamClientInterceptor,  # type: ignore[type-arg]
+):
+    """A CLIENT span for every call, its context in the call's metadata (``traceparent``), so
+    that the server's span (``ling.status``) continues the caller's trace."""
+
+    def _start(self, details: grpc.ClientCallDetails) -> tuple[trace.Span, grpc.ClientCallDetails]:
+        method = details.method.decode() if isinstance(details.method, bytes) else details.method
+        service, _, name = method.lstrip("/").rpartition("/")
+        started = TRACER.start_span(
+            method.lstrip("/"),
+            kind=SpanKind.CLIENT,
+            attributes={"rpc.system": "grpc", "rpc.service": service, "rpc.method": name},
+        )
+        with trace.use_span(started, end_on_exit=False):
+            carrier = injected()
+        metadata = (*(details.metadata or ()), *carrier.items())
+        return started, _Details(
+            details.method,
+            details.timeout,
+            metadata,
+            details.credentials,
+            details.wait_for_ready,
+            details.compression,
+        )
+
+    def intercept_unary_unary(self, continuation: Any, details: Any, request: Any) -> Any:
+        started, details = self._start(details)
+        call = continuation(details, request)
+        call.add_done_callback(lambda done: _end(started, done))
+        return call
+
+    def intercept_unary_stream(self, continuation: Any, details: Any, request: Any) -> Any:
+        started, details = self._start(details)
+        call = continuation(details, request)
+        call.add_done_callback(lambda done: _end(started, done))
+        return call
+
+
+def _end(started: trace.Span, call: Any) -> None:
+    code = call.code()
+    if code is not None:
+        started.set_attribute("rpc.grpc.status_code", code.value[0])
+        if code != grpc.StatusCode.OK:
+            failed(started, f"{code.name}: {call.details()}")
+    started.end()
+
+
+@dataclass(frozen=True)
+class _Details(grpc.ClientCallDetails):
+    """A call's details with the trace context added to its metadata."""
+
+    method: str
+    timeout: float | None
+    metadata: tuple[tuple[str, str | bytes], ...] | None
+    credentials: grpc.CallCredentials | None
+    wait_for_ready: bool | None
+    compression: grpc.Compression | None

@@ -1,0 +1,219 @@
+"""Traces and metrics across the real transports, in one process: a gRPC server with the
+fleet's interceptor and a client through ``open_channel``, Zenoh sessions through a router;
+the spans land in the SDK's in-memory exporter, the counts in prometheus-client's registry."""
+
+from __future__ import annotations
+
+import logging
+import threading
+import urllib.request
+from collections.abc import Iterator
+from concurrent import futures
+from typing import Any
+
+import grpc
+import pytest
+import zenoh
+from opentelemetry import trace
+from opentelemetry.sdk.trace import ReadableSpan, TracerProvider
+from opentelemetry.sdk.trace.export.in_memory_span_exporter import InMemorySpanExporter
+from opentelemetry.trace import SpanKind, StatusCode
+from prometheus_client import REGISTRY
+
+from ling import tracing
+from ling.bus import put, robot_key, serve_channel
+from ling.errors import InvalidArgument
+from ling.logs import JsonFormatter, _Fields
+from ling.metrics import MetricsServer
+from ling.status import ErrorInterceptor
+from ling.waiting import poll
+from ling_client.channel import open_channel
+
+SERVICE = "ling.test.v1.Probe"
+
+
+@pytest.fixture(scope="module")
+def exported() -> Iterator[tuple[TracerProvider, InMemorySpanExporter]]:
+    """The process's tracer provider, exporting to memory (set once: OpenTelemetry allows one
+    per process)."""
+    memory = InMemorySpanExporter()
+    provider = tracing.setup_tracing("test", exporters=[memory])
+    assert provider is not None and trace.get_tracer_provider() is provider
+    yield provider, memory
+
+
+def finished(exported: tuple[TracerProvider, InMemorySpanExporter]) -> list[ReadableSpan]:
+    provider, memory = exported
+    provider.force_flush()
+    spans = list(memory.get_finished_spans())
+    memory.clear()
+    return spans
+
+
+def one(spans: list[ReadableSpan], kind: SpanKind) -> ReadableSpan:
+    found = [s for s in spans if s.kind is kind]
+    assert len(found) == 1, f"{kind}: {[s.name for s in spans]}"
+    return found[0]
+
+
+def parent_of(span: ReadableSpan) -> int | None:
+    return span.parent.span_id if span.parent is not None else None
+
+
+class Probe(grpc.GenericRpcHandler):  # type: ignore[misc]
+    """``Echo`` answers its request, remembering the trace ids it ran under and what a log
+    line said; ``Refuse`` raises InvalidArgument, as a servicer does on a bad request."""
+
+    def __init__(self) -> None:
+        self.ids: tuple[str, str] | None = None
+        self.logged: str = ""
+
+    def service(self, details: grpc.HandlerCallDetails) -> Any:
+        if details.method == f"/{SERVICE}/Echo":
+            return grpc.unary_unary_rpc_method_handler(self._echo)
+        if details.method == f"/{SERVICE}/Refuse":
+            return grpc.unary_unary_rpc_method_handler(self._refuse)
+        return None
+
+    def _echo(self, request: bytes, context: grpc.ServicerContext) -> bytes:
+        self.ids = tracing.ids()
+        record = logging.LogRecord("probe", logging.INFO, __file__, 1, "echo", None, None)
+        _Fields("probe", {}).filter(record)
+        self.logged = JsonFormatter().format(record)
+        return request
+
+    def _refuse(self, request: bytes, context: grpc.ServicerContext) -> bytes:
+        raise InvalidArgument("text", "must not be empty")
+
+
+@pytest.fixture
+def probe() -> Iterator[tuple[Probe, grpc.Channel]]:
+    handler = Probe()
+    server = grpc.server(
+        futures.ThreadPoolExecutor(max_workers=2), interceptors=[ErrorInterceptor()]
+    )
+    server.add_generic_rpc_handlers((handler,))
+    port = server.add_insecure_port("127.0.0.1:0")
+    server.start()
+    channel = open_channel(f"127.0.0.1:{port}")
+    try:
+        yield handler, channel
+    finally:
+        channel.close()
+        server.stop(grace=None)
+
+
+def handled(method: str, code: str) -> float:
+    labels = {"grpc_service": SERVICE, "grpc_method": method, "grpc_code": code}
+    return REGISTRY.get_sample_value("grpc_server_handled_total", labels) or 0.0
+
+
+def test_a_grpc_call_is_one_trace_from_the_client_to_the_handler_and_its_log_line(
+    exported: tuple[TracerProvider, InMemorySpanExporter], probe: tuple[Probe, grpc.Channel]
+) -> None:
+    handler, channel = probe
+    before = handled("Echo", "OK")
+    with tracing.span("caller") as caller:
+        assert channel.unary_unary(f"/{SERVICE}/Echo")(b"hi", timeout=10) == b"hi"
+    spans = finished(exported)
+    client = one(spans, SpanKind.CLIENT)
+    server = one(spans, SpanKind.SERVER)
+    assert client.name == server.name == f"{SERVICE}/Echo"
+    assert parent_of(client) == caller.get_span_context().span_id
+    assert parent_of(server) == client.context.span_id
+    assert {s.context.trace_id for s in spans} == {caller.get_span_context().trace_id}
+    assert server.attributes is not None and server.attributes["rpc.method"] == "Echo"
+    trace_id, span_id = handler.ids or ("", "")
+    assert (int(trace_id, 16), int(span_id, 16)) == (
+        server.context.trace_id,
+        server.context.span_id,
+    )
+    assert f'"trace_id": "{trace_id}"' in handler.logged
+    assert f'"span_id": "{span_id}"' in handler.logged
+    assert handled("Echo", "OK") == before + 1
+
+
+def test_a_refused_call_is_counted_by_its_code_and_its_span_failed_without_an_exception(
+    exported: tuple[TracerProvider, InMemorySpanExporter], probe: tuple[Probe, grpc.Channel]
+) -> None:
+    _, channel = probe
+    before = handled("Refuse", "INVALID_ARGUMENT")
+    with pytest.raises(grpc.RpcError) as refused:
+        channel.unary_unary(f"/{SERVICE}/Refuse")(b"", timeout=10)
+    assert isinstance(refused.value, grpc.Call)
+    assert refused.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+    spans = finished(exported)
+    server, client = one(spans, SpanKind.SERVER), one(spans, SpanKind.CLIENT)
+    assert server.status.status_code is StatusCode.ERROR
+    assert "text: must not be empty" in (server.status.description or "")
+    assert not server.events  # answered, not crashed: no exception recorded
+    assert client.status.status_code is StatusCode.ERROR
+    assert handled("Refuse", "INVALID_ARGUMENT") == before + 1
+    seconds = REGISTRY.get_sample_value(
+        "grpc_server_handling_seconds_count", {"grpc_service": SERVICE, "grpc_method": "Refuse"}
+    )
+    assert seconds is not None and seconds >= 1
+
+
+def messages(direction: str, kind: str) -> float:
+    labels = {"direction": direction, "kind": kind}
+    return REGISTRY.get_sample_value("ling_zenoh_messages_total", labels) or 0.0
+
+
+def test_a_zenoh_message_carries_its_trace_to_the_handler_on_the_other_side(
+    exported: tuple[TracerProvider, InMemorySpanExporter],
+    server_session: zenoh.Session,
+    client_session: zenoh.Session,
+) -> None:
+    key = robot_key("kuri-9", "state")
+    subscriber = server_session.declare_subscriber(key)
+    got: list[tuple[str, str] | None] = []
+    done = threading.Event()
+
+    def handle(sample: zenoh.Sample) -> None:
+        got.append(tracing.ids())
+        done.set()
+
+    serve_channel(subscriber.handler, handle, key, logging.getLogger(__name__))
+    before_out, before_in = messages("out", "state"), messages("in", "state")
+    try:
+
+        def delivered(_: float) -> bool:  # the route may need a moment: put until heard
+            with tracing.span("step"):
+                put(client_session, key, b"state")
+            return done.wait(0.2)
+
+        assert poll(delivered, 10, interval=0.05)
+    finally:
+        subscriber.undeclare()
+    spans = finished(exported)
+    consumer = next(s for s in spans if s.name == "state process")
+    producer = next(s for s in spans if s.context.span_id == parent_of(consumer))
+    assert producer.kind is SpanKind.PRODUCER and producer.name == "state publish"
+    step = next(s for s in spans if s.context.span_id == parent_of(producer))
+    assert step.name == "step" and consumer.kind is SpanKind.CONSUMER
+    assert got[0] == (
+        format(consumer.context.trace_id, "032x"),
+        format(consumer.context.span_id, "016x"),
+    )
+    assert messages("out", "state") >= before_out + 1
+    assert messages("in", "state") == before_in + 1
+
+
+def test_without_a_trace_a_message_goes_without_an_attachment() -> None:
+    assert tracing.attachment() is None
+    assert tracing.from_attachment(b"not json") is None
+    assert tracing.from_attachment(b"[1]") is None
+
+
+def test_the_metrics_endpoint_serves_the_registry_in_prometheus_text_format() -> None:
+    server = MetricsServer("127.0.0.1:0")
+    try:
+        with urllib.request.urlopen(server.url, timeout=10) as answer:
+            body = answer.read().decode()
+            kind = answer.headers["Content-Type"]
+    finally:
+        server.close()
+    assert kind.startswith("text/plain")
+    assert "# TYPE ling_zenoh_messages_total counter" in body
+    assert "# TYPE grpc_server_handling_seconds histogram" in body
