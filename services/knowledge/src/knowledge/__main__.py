@@ -13,6 +13,7 @@ import sys
 
 import redis
 
+from knowledge import metrics
 from knowledge.bus import ChangePublisher
 from knowledge.config import KnowledgeSettings
 from knowledge.redis_store import RedisStore
@@ -48,6 +49,7 @@ def build(parts: Parts[KnowledgeSettings]) -> None:
     except (OSError, sqlite3.Error, redis.RedisError) as exc:  # a wrong password, TLS refused
         raise StartupError(f"cannot load the knowledge from {where}: {redacted(str(exc))}") from exc
     parts.on_close(replica.close)
+    metrics.ENTRIES.track(lambda: len(replica.index))
     parts.check("store", store.ping)
     parts.on_stop(replica.end_watches)  # Watch streams end now; unary calls get the grace period
     log.info("%d entries loaded from %s", len(replica.index), where)

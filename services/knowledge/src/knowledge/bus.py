@@ -11,7 +11,7 @@ import zenoh
 
 from knowledge.entries import Change
 from knowledge.messages import change_to_proto
-from ling.bus import CHANGES_KEY, PROTOBUF
+from ling.bus import CHANGES_KEY, PROTOBUF, publish
 
 
 class ChangePublisher:
@@ -21,7 +21,7 @@ class ChangePublisher:
         )
 
     def publish(self, change: Change) -> None:
-        self._publisher.put(change_to_proto(change).SerializeToString())
+        publish(self._publisher, change_to_proto(change).SerializeToString())
 
     def close(self) -> None:
         self._publisher.undeclare()

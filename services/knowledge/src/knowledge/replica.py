@@ -15,8 +15,10 @@ import threading
 from collections.abc import Callable, Iterator
 from dataclasses import replace
 
+from knowledge import metrics
 from knowledge.entries import (
     Change,
+    ChangeKind,
     Draft,
     Entry,
     Lagged,
@@ -25,7 +27,7 @@ from knowledge.entries import (
     revision_order,
 )
 from knowledge.index import KnowledgeIndex, Match
-from knowledge.store import Store
+from knowledge.store import Store, now_us
 from ling.errors import NotFound, Unavailable, quote
 
 log = logging.getLogger(__name__)
@@ -112,6 +114,7 @@ class Replica:
     def lookup(self, query: Query) -> list[Match]:
         """The index's matches, each counted as used (the counts returned are the store's)."""
         matches = self.index.lookup(query)
+        metrics.LOOKUPS.labels("hit" if matches else "miss").inc()
         counts = self.store.mark_used([m.entry.id for m in matches])
         return [
             Match(replace(m.entry, used_count=counts[m.entry.id]), m.score)
@@ -186,6 +189,10 @@ class Replica:
                 continue
             for change in changes:
                 self.index.apply(change)
+            applied = now_us()
+            for change in changes:
+                if change.kind is not ChangeKind.DELETE:
+                    metrics.FEED_LAG.observe(max(applied - change.entry.updated, 0) / 1e6)
             with self._progress:
                 self._applied = changes[-1].revision
                 self._progress.notify_all()

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import sys
 
+from learner import metrics
 from learner.config import LearnerSettings
 from learner.manager import SessionManager
 from learner.peers import KnowledgeClient, TranslatorClient
@@ -48,6 +49,7 @@ def build(parts: Parts[LearnerSettings]) -> None:
     parts.on_close(presence.close)
     manager = SessionManager(store, robots, translator, knowledge, settings.teaching, presence)
     parts.on_close(manager.stop)
+    metrics.SESSIONS.track(manager.statuses, presence.count)
     resumed = manager.resume()
     log.info("teaching fleet %s, %d sessions resumed", settings.fleet, resumed)
     parts.serve(

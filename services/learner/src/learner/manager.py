@@ -32,6 +32,7 @@ import queue
 import threading
 import time
 import uuid
+from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
@@ -39,6 +40,7 @@ from contextlib import AbstractContextManager
 from dataclasses import dataclass, replace
 from typing import Any, TypeVar
 
+from learner import metrics
 from learner.config import Teaching
 from learner.outbox import Outbox, Pair
 from learner.peers import (
@@ -52,6 +54,7 @@ from learner.peers import (
 from learner.presence import Presence
 from learner.robots import Robots
 from learner.session import (
+    LateFeedback,
     OutOfNumbers,
     SessionError,
     Status,
@@ -60,6 +63,7 @@ from learner.session import (
     TeachingSession,
 )
 from learner.store import Store
+from ling import tracing
 from ling.bus import alive_keys
 from ling.env import Cell, Environment, EnvironmentSpecError
 from ling.errors import (
@@ -286,16 +290,25 @@ class _Runner:
         self.session.paused = paused
 
     def _act(self) -> None:
+        """One step, as one trace: the decision, the action to the robot, its result."""
+        started = time.perf_counter()
+        with tracing.span("learner step"):
+            if self._acted():
+                metrics.STEPS.inc()
+                metrics.STEP_SECONDS.observe(time.perf_counter() - started)
+
+    def _acted(self) -> bool:
+        """Send the next action and take its result; False when none was executed."""
         session = self.session
         departure = self.manager.presence.departure(session.task.robot_id)
         if departure.done():  # gone since the thread last looked
             self._look_for_robot()
-            return
+            return False
         try:
             pending = session.next_action()
         except OutOfNumbers as exc:
             self._failed(str(exc), resync=True)
-            return
+            return False
         self.manager.checkpoint(session)  # the command is about to leave: remember it
         try:
             result = self.manager.robots.execute(
@@ -309,11 +322,12 @@ class _Runner:
             session.problem = str(exc)
             log.warning("%s", exc)
             self.publish()
-            return
+            return False
         except RobotRefused as exc:  # perhaps of its number: take up the robot's count
             self._failed(str(exc), resync=True)
-            return
+            return False
         self._arrive(result.state)
+        return True
 
     def _arrive(self, state: robot_pb2.RobotState) -> None:
         """The pending action was executed and the robot is where ``state`` says."""
@@ -509,7 +523,14 @@ class SessionManager:
 
     def checkpoint(self, session: TeachingSession) -> None:
         active = session.status != Status.FINISHED
-        self.store.put("session", session.task.session_id, session.to_bytes(), active=active)
+        with metrics.CHECKPOINT_SECONDS.time():
+            self.store.put("session", session.task.session_id, session.to_bytes(), active=active)
+
+    def statuses(self) -> Counter[Status]:
+        """How many sessions this learner drives, by the status a trainer sees."""
+        with self._lock:
+            runners = list(self._runners.values())
+        return Counter(runner.snapshot.status for runner in runners)
 
     # --- requests ------------------------------------------------------------------------
 
@@ -607,6 +628,7 @@ class SessionManager:
         )
         self.checkpoint(session)
         self.store.put("latest", task.robot_id, task.session_id.encode())
+        metrics.HYPOTHESES.observe(len(session.learner.formulas))
         return self._run(session).snapshot
 
     def curriculum(self, robot_id: str, propositions: Any) -> tuple[list[Formula], int]:
@@ -664,14 +686,22 @@ class SessionManager:
             elif understood.kind == Kind.BLAME:
                 value = -1.0
             else:
-                runner.call(
-                    lambda s: s.instruct(understood.formulas, step, understood.log_probabilities),
-                    self.teaching.robot_timeout,
+                _credited(
+                    "instruction",
+                    lambda: runner.call(
+                        lambda s: s.instruct(
+                            understood.formulas, step, understood.log_probabilities
+                        ),
+                        self.teaching.robot_timeout,
+                    ),
                 )
                 return runner.snapshot
         assert value is not None
         signal = value
-        runner.call(lambda s: s.feedback(signal, step), self.teaching.robot_timeout)
+        _credited(
+            metrics.feedback_kind(signal),
+            lambda: runner.call(lambda s: s.feedback(signal, step), self.teaching.robot_timeout),
+        )
         return runner.snapshot
 
     def finish(self, session_id: str) -> Snapshot:
@@ -732,6 +762,8 @@ class SessionManager:
                 log.error("%s", session.problem)
         record = {"known": [to_infix(f) for f in known], "rounds": rounds + 1}
         self.store.put("robot", task.robot_id, json.dumps(record).encode())
+        metrics.TASKS_LEARNED.inc()
+        metrics.FEEDBACK_PER_LEARNED_TASK.observe(session.feedback_count)
         log.info(
             "the robot learned %r -> %s",
             task.command,
@@ -764,6 +796,19 @@ class SessionManager:
         finally:
             with runner.lock:
                 runner.watchers.remove(events)
+
+
+def _credited(kind: str, apply: Callable[[], object]) -> None:
+    """Apply one feedback signal of ``kind``, counted as credited or as refused and why."""
+    try:
+        apply()
+    except LateFeedback:
+        metrics.FEEDBACK_REFUSED.labels("late").inc()
+        raise
+    except SessionError:
+        metrics.FEEDBACK_REFUSED.labels("not_running").inc()
+        raise
+    metrics.FEEDBACK.labels(kind).inc()
 
 
 def _logged_failure(future: Future[None]) -> None:

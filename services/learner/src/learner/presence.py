@@ -72,6 +72,11 @@ class Presence:
                     )
             return departure
 
+    def count(self) -> int:
+        """How many robots' tokens are heard now."""
+        with self._lock:
+            return len(self._here)
+
     def forget(self, robot_id: str) -> None:
         """No session asks about the robot any more: its departures are not kept."""
         with self._lock:

@@ -69,6 +69,10 @@ class SessionError(FailedPrecondition):
     """A request this session cannot take in its state."""
 
 
+class LateFeedback(SessionError):
+    """Feedback about a step that is no longer the latest: it is not credited to another."""
+
+
 class OutOfNumbers(SessionError):
     """The session's count of commands reached the end of the sequence numbers' range."""
 
@@ -292,7 +296,7 @@ class TeachingSession:
         if self.status == Status.FINISHED:
             raise SessionError(f"session {self.task.session_id} is finished")
         if about_step and about_step != self.step:
-            raise SessionError(
+            raise LateFeedback(
                 f"feedback about step {about_step} arrived when step {self.step} was the "
                 "latest: it is not credited to another action"
             )

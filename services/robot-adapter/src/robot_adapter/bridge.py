@@ -26,6 +26,7 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -33,12 +34,16 @@ from dataclasses import dataclass
 import zenoh
 from google.protobuf.message import DecodeError
 from google.protobuf.timestamp_pb2 import Timestamp
+from opentelemetry import context
 
+from ling import tracing
 from ling.bus import (
     PROTOBUF,
     action_from_proto,
     cell_to_proto,
     environment_to_proto,
+    publish,
+    reply,
     robot_key,
     serve_channel,
 )
@@ -46,6 +51,7 @@ from ling.env import Action, Cell
 from ling.errors import InvalidArgument, quote
 from ling.limits import MAX_SEQUENCE_GAP, MAX_SESSION_ID, check_name
 from ling.robot.v1 import robot_pb2
+from robot_adapter import metrics
 from robot_adapter.body import Body, NoCamera, Outcome, Status
 
 log = logging.getLogger(__name__)
@@ -93,6 +99,8 @@ class _Work:
     action: Action | None = None
     camera: zenoh.Query | None = None
     place: tuple[zenoh.Query, Cell] | None = None
+    #: The trace the work belongs to (the command's), for the worker thread to continue.
+    trace: context.Context | None = None
 
 
 class RobotBridge:
@@ -190,7 +198,7 @@ class RobotBridge:
         if reason is not None:
             self._refuse(command, reason)
             return
-        self._work.put(_Work(command=command, action=action))
+        self._work.put(_Work(command=command, action=action, trace=context.get_current()))
 
     def _check(self, command: robot_pb2.ActionCommand, action: Action | None) -> str | None:
         if command.robot_id != self.robot_id:
@@ -210,18 +218,14 @@ class RobotBridge:
 
     def _on_env_query(self, query: zenoh.Query) -> None:
         with query:
-            query.reply(
-                self.key("env"),
-                environment_to_proto(self.body.env).SerializeToString(),
-                encoding=PROTOBUF,
-            )
+            reply(query, environment_to_proto(self.body.env).SerializeToString())
 
     def _on_camera_query(self, query: zenoh.Query) -> None:
         self._work.put(_Work(camera=query))  # the worker owns the body
 
     def _on_state_query(self, query: zenoh.Query) -> None:
         with query, self._lock:
-            query.reply(self.key("state"), self._state.SerializeToString(), encoding=PROTOBUF)
+            reply(query, self._state.SerializeToString())
 
     def _on_place_query(self, query: zenoh.Query) -> None:
         try:
@@ -245,11 +249,18 @@ class RobotBridge:
             elif work.place is not None:
                 self._place(*work.place)
             elif work.command is not None and work.action is not None:
-                self._execute(work.command, work.action)
+                with tracing.span("robot execute", parent=work.trace):
+                    self._execute(work.command, work.action)
 
     def _execute(self, command: robot_pb2.ActionCommand, action: Action) -> None:
         before = self.body.cell()
+        started = time.perf_counter()
         outcome = self.body.execute(action)
+        took = time.perf_counter() - started
+        metrics.ACTIONS.labels(outcome.status.name.lower()).inc()
+        metrics.ACTION_SECONDS.observe(took)
+        if outcome.physics_seconds > 0 and took > 0:
+            metrics.REAL_TIME_FACTOR.set(outcome.physics_seconds / took)
         with self._lock:
             self._steps += 1
             self._executed = (command.session_id, command.sequence)
@@ -272,7 +283,7 @@ class RobotBridge:
             self.body.place(cell)
             state = self._refresh_state()
             log.info("robot %s placed at %s", self.robot_id, cell)
-            query.reply(self.key("place"), state.SerializeToString(), encoding=PROTOBUF)
+            reply(query, state.SerializeToString())
         self._publish_state()
 
     def _answer_camera(self, query: zenoh.Query) -> None:
@@ -282,7 +293,7 @@ class RobotBridge:
             except NoCamera as exc:
                 query.reply_err(str(exc))
                 return
-            query.reply(self.key("camera"), png, encoding=zenoh.Encoding.IMAGE_PNG)
+            reply(query, png, zenoh.Encoding.IMAGE_PNG)
 
     # --- publishing -------------------------------------------------------------------
 
@@ -311,7 +322,7 @@ class RobotBridge:
         now = Timestamp()
         now.GetCurrentTime()
         state.time.CopyFrom(now)
-        self._state_pub.put(state.SerializeToString())
+        publish(self._state_pub, state.SerializeToString())
 
     def _publish_result(
         self, command: robot_pb2.ActionCommand, outcome: Outcome, state: robot_pb2.RobotState
@@ -324,7 +335,7 @@ class RobotBridge:
             state=state,
             session_id=command.session_id,
         )
-        self._result_pub.put(result.SerializeToString())
+        publish(self._result_pub, result.SerializeToString())
 
     def _refuse(self, command: robot_pb2.ActionCommand, reason: str) -> None:
         log.warning(
@@ -346,7 +357,8 @@ class RobotBridge:
             # whose command it was, for its learner; an id no learner makes is not sent back
             session_id=command.session_id if len(command.session_id) <= MAX_SESSION_ID else "",
         )
-        self._result_pub.put(result.SerializeToString())
+        metrics.ACTIONS.labels("refused").inc()
+        publish(self._result_pub, result.SerializeToString())
 
     def _heartbeat(self) -> None:
         while not self._stopping.wait(self.state_period):

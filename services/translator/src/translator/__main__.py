@@ -15,7 +15,7 @@ import torch
 from ling.service import Parts, run
 from ling.translator.v1 import translator_pb2, translator_pb2_grpc
 from ling_client import ChannelSettings, KnowledgeClient
-from translator import bus
+from translator import bus, metrics
 from translator.bootstrap import bootstrap
 from translator.config import TranslatorSettings
 from translator.engine import Translator
@@ -37,6 +37,7 @@ def build(parts: Parts[TranslatorSettings]) -> None:
         bootstrap(checkpoint, progress=log.info)
     served = ServedModel(Translator.load(checkpoint))
     parts.on_close(served.stop)
+    metrics.MODEL.track(lambda: served.version)
     log.info("model version %d loaded from %s", served.version, checkpoint)
     # what the fleet shares is learned once fetched from knowledge (bus.confirmed)
     # As the translator itself: it may read every entry, and learns only the shared ones.

@@ -19,7 +19,7 @@ import grpc
 import zenoh
 from google.protobuf.message import DecodeError
 
-from ling.bus import CHANGES_KEY, PROTOBUF, TRANSLATE_KEY, serve_channel
+from ling.bus import CHANGES_KEY, TRANSLATE_KEY, reply, serve_channel
 from ling.errors import InvalidArgument, ResourceExhausted
 from ling.gltl.formula import FormulaError, propositions
 from ling.gltl.parser import parse
@@ -97,7 +97,7 @@ def attach(
             except InvalidArgument as exc:
                 query.reply_err(str(exc))
                 return
-            query.reply(TRANSLATE_KEY, response.SerializeToString(), encoding=PROTOBUF)
+            reply(query, response.SerializeToString())
 
     def on_change(sample: zenoh.Sample) -> None:
         try:

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from ling.errors import ResourceExhausted, within
 from ling.gltl.formula import Formula
 from ling.limits import MAX_LEARN_PENDING
+from translator import metrics
 from translator.corpus import Pair, corpus
 from translator.engine import Translator, learn, lift_taught
 
@@ -81,12 +82,14 @@ class ServedModel:
                 with self._lock:
                     self._translator = updated
                     self._pending -= len(taught)
+                metrics.LEARNING_JOBS.labels("done").inc()
                 log.info(
                     "learned %d pair(s); serving version %s",
                     len(taught),
                     updated.meta.get("version"),
                 )
             except Exception:
+                metrics.LEARNING_JOBS.labels("failed").inc()
                 log.exception(
                     "learning %d pair(s) failed; the served model is unchanged", len(taught)
                 )

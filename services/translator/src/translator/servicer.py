@@ -27,8 +27,10 @@ from ling.limits import (
 )
 from ling.security.principal import authorize_delegate
 from ling.translator.v1 import translator_pb2, translator_pb2_grpc
-from translator.engine import Candidate
+from translator import metrics
+from translator.engine import Candidate, beam_width
 from translator.feedback import Kind, classify
+from translator.lifting import lift
 from translator.served import ServedModel
 
 _KIND = {
@@ -58,15 +60,32 @@ def check_propositions(names: list[str]) -> None:
 def translate(
     served: ServedModel, request: translator_pb2.TranslateRequest, default_k: int
 ) -> translator_pb2.TranslateResponse:
-    """Shared by gRPC and the Zenoh queryable; raises InvalidArgument on a bad request."""
+    """Shared by gRPC and the Zenoh queryable; raises InvalidArgument on a bad request.
+    Timed and counted by result (``translator.metrics``)."""
+    with metrics.TRANSLATE_SECONDS.time():
+        try:
+            response = _translate(served, request, default_k)
+        except InvalidArgument:
+            metrics.TRANSLATIONS.labels("error").inc()
+            raise
+    placed = response.kind != translator_pb2.UTTERANCE_KIND_INSTRUCTION or bool(
+        lift(request.text, request.propositions).placeholders
+    )
+    metrics.TRANSLATIONS.labels("ok" if placed else "unknown_place").inc()
+    return response
+
+
+def _translate(
+    served: ServedModel, request: translator_pb2.TranslateRequest, default_k: int
+) -> translator_pb2.TranslateResponse:
     check_propositions(list(request.propositions))
     check_name("environment", request.environment, required=False)
     check_texts("praise_examples", request.praise_examples, MAX_EXAMPLES)
     check_texts("blame_examples", request.blame_examples, MAX_EXAMPLES)
     model = served.current
-    candidates = model.translate(
-        request.text, list(request.propositions), request.top_k or default_k
-    )
+    k = request.top_k or default_k
+    candidates = model.translate(request.text, list(request.propositions), k)
+    metrics.BEAM_SIZE.set(beam_width(k))
     return translator_pb2.TranslateResponse(
         candidates=[candidate_to_proto(c) for c in candidates],
         kind=_KIND[
