@@ -4,8 +4,8 @@ secure as ``ling up`` runs it, with Redis behind knowledge and learner."""
 from __future__ import annotations
 
 import uuid
-from collections.abc import Iterator
-from contextlib import ExitStack
+from collections.abc import Iterator, Mapping
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -45,29 +45,36 @@ class Fleet:
         self._clients.close()
 
 
-@pytest.fixture(scope="module")
-def fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
-    var = tmp_path_factory.mktemp("fleet")
+MODULES = ("knowledge", "translator", "robot_adapter", "learner")
+
+
+@contextmanager
+def running_fleet(
+    tiny_model: Path, var: Path, environ: Mapping[str, str] | None = None
+) -> Iterator[Fleet]:
+    """The fleet, every service with ``environ`` besides its own settings; on leaving, every
+    service must exit 0 and no log may hold a traceback."""
     prefix = f"test:{uuid.uuid4().hex[:8]}"
+    own: dict[str, dict[str, str]] = {
+        "translator": {"LING_TRANSLATOR_CHECKPOINT": str(tiny_model)},
+        "knowledge": {
+            "LING_REDIS_URL": REDIS,
+            "LING_KNOWLEDGE_REDIS_PREFIX": f"{prefix}:knowledge",
+        },
+        "learner": {
+            "LING_REDIS_URL": REDIS,
+            "LING_LEARNER_REDIS_PREFIX": f"{prefix}:learner",
+            "LING_LEARNER_EPISODE_STEPS": "25",
+            "LING_ROBOT_TIMEOUT": "10",
+        },
+    }
     plan = FleetPlan(
         var=var,
         zenoh=f"tls/127.0.0.1:{free_port()}",
         ports={name: free_port() for name in ("translator", "knowledge", "learner")},
         body="grid",
         visitors=("kuri-3",),  # test_security's robot of another fleet
-        extra={
-            "translator": {"LING_TRANSLATOR_CHECKPOINT": str(tiny_model)},
-            "knowledge": {
-                "LING_REDIS_URL": REDIS,
-                "LING_KNOWLEDGE_REDIS_PREFIX": f"{prefix}:knowledge",
-            },
-            "learner": {
-                "LING_REDIS_URL": REDIS,
-                "LING_LEARNER_REDIS_PREFIX": f"{prefix}:learner",
-                "LING_LEARNER_EPISODE_STEPS": "25",
-                "LING_ROBOT_TIMEOUT": "10",
-            },
-        },
+        extra={module: {**(environ or {}), **own.get(module, {})} for module in MODULES},
     )
     plan.prepare()
     with router(plan) as bus:
@@ -86,3 +93,9 @@ def fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterato
     assert all(code == 0 for code in codes.values()), codes
     for log in (var / "logs").glob("*.log"):
         assert "Traceback" not in log.read_text(), log.name
+
+
+@pytest.fixture(scope="module")
+def fleet(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
+    with running_fleet(tiny_model, tmp_path_factory.mktemp("fleet")) as running:
+        yield running
