@@ -10,7 +10,9 @@
     ling watch ROBOT                the robot's session live: grid, steps, hypotheses
     ling knowledge list|share|revoke|confirm    the Learned Knowledge a trainer can see,
                                     who taught it where and when, and who confirmed it
-    ling status                     which services and robots are up
+    ling status                     which services and robots are up; per instance its
+                                    version, uptime, gRPC calls and key figures
+    ling top                        the same table live, with rates (ling status --watch)
     ling demo                       the full teaching demo (what `make demo` runs)
     ling gltl solve|hypotheses|demo the GLTL core alone: policies, first hypotheses, examples
 
@@ -40,16 +42,18 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from datetime import UTC, timedelta
 from pathlib import Path
 from types import FrameType
+from typing import TypeVar
 
 import grpc
 import zenoh
 from google.protobuf.timestamp_pb2 import Timestamp
 from pydantic import Field
 
-from ling.bus import PREFIX, BusConfig, action_from_proto, open_session
+from ling.bus import PREFIX, BusConfig, action_from_proto, ask, metrics_key, open_session
 from ling.healthcheck import Alive, grpc_problem
 from ling.knowledge.v1 import knowledge_pb2
 from ling.learner.v1 import learner_pb2
@@ -65,6 +69,7 @@ from ling_client import (
     addresses,
 )
 from ling_tools import certs, gltl
+from ling_tools.fleet_status import LEGEND, Reading, fleet_table, parse
 from ling_tools.gridview import render
 from ling_tools.launcher import (
     DEFAULT_PORTS,
@@ -367,6 +372,8 @@ def provenance(entry: knowledge_pb2.KnowledgeEntry) -> str:
 
 
 def cmd_status(args: argparse.Namespace) -> int:
+    if args.watch:
+        return cmd_top(args)
     down = 0
     for name, address in (
         ("translator", operator().translator_address),
@@ -378,8 +385,67 @@ def cmd_status(args: argparse.Namespace) -> int:
         print(f"{name:12} {address:22} {'up' if problem is None else 'DOWN: ' + problem}")
     with open_session(bus(), operator().credentials) as session:
         tokens = alive_tokens(session, args.timeout)
+        readings = instance_metrics(session, tokens, args.timeout)
     print(f"on the bus ({len(tokens)}): " + (", ".join(tokens) if tokens else "nobody"))
+    if tokens:
+        print("\n" + fleet_table(readings))
     return 1 if down else 0
+
+
+def cmd_top(args: argparse.Namespace) -> int:
+    with (
+        contextlib.suppress(KeyboardInterrupt),
+        open_session(bus(), operator().credentials) as session,
+    ):
+        heard = Alive(session, f"{PREFIX}/alive/**")
+        try:
+            top(session, heard, args.interval, args.frames, clear=sys.stdout.isatty())
+        finally:
+            heard.close()
+    return 0
+
+
+def top(
+    session: zenoh.Session, heard: Alive, interval: float, frames: int | None, clear: bool
+) -> None:
+    """A frame every ``interval`` s (the first after one, the time to hear the bus's tokens),
+    ``frames`` of them or until Ctrl-C, rates against the frame before."""
+    before: dict[str, Reading | None] = {}
+    due = time.monotonic() + interval
+    shown = 0
+    while frames is None or shown < frames:
+        time.sleep(max(0.0, due - time.monotonic()))
+        due = max(due + interval, time.monotonic())  # a slow frame delays, never bunches, the next
+        tokens = [key.removeprefix(f"{PREFIX}/alive/") for key in heard.tokens()]
+        readings = instance_metrics(session, tokens, interval)
+        header = (
+            f"ling top  {time.strftime('%H:%M:%S')}  every {interval:g} s, Ctrl-C stops  "
+            f"({len(tokens)} on the bus)"
+        )
+        start = "\x1b[2J\x1b[H" if clear else "\n" if shown else ""
+        print(start + header + "\n" + fleet_table(readings, before), flush=True)
+        before = readings
+        shown += 1
+
+
+def instance_metrics(
+    session: zenoh.Session, tokens: Sequence[str], timeout: float
+) -> dict[str, Reading | None]:
+    """Each token's instance's metrics by token, None where none came within ``timeout`` s;
+    asked all at once. Exact keys: the router drops a wildcard query on its way to them."""
+
+    def read(token: str) -> Reading | None:
+        service, _, instance = token.partition("/")
+        try:
+            answer = ask(session, metrics_key(service, instance), timeout=timeout)
+            if answer is None or answer.ok is None:
+                return None
+            return parse(answer.ok.payload.to_bytes().decode(), time.time())
+        except ValueError:  # an instance no key can name, or no exposition in the answer
+            return None
+
+    with ThreadPoolExecutor(max_workers=max(1, len(tokens))) as pool:
+        return dict(zip(tokens, pool.map(read, tokens), strict=True))
 
 
 def alive_tokens(session: zenoh.Session, timeout: float) -> list[str]:
@@ -400,6 +466,27 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 # --- parsing -------------------------------------------------------------------------------
+
+TOP_LEGEND = """
+The first frame comes after one interval, the time to hear the bus. On a terminal each frame
+replaces the one before; written to a pipe or a file, frames follow each other with a blank
+line between. The session on the bus is opened once, for every frame.
+"""
+
+N = TypeVar("N", int, float)
+
+
+def positive(kind: Callable[[str], N]) -> Callable[[str], N]:
+    """An argparse type: a number above 0 (an interval of 0 would spin)."""
+
+    def convert(text: str) -> N:
+        value = kind(text)
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"must be above 0, not {text}")
+        return value
+
+    convert.__name__ = kind.__name__  # argparse names it in "invalid float value: 'x'"
+    return convert
 
 
 def parser(settings: OperatorSettings) -> argparse.ArgumentParser:
@@ -504,8 +591,42 @@ def parser(settings: OperatorSettings) -> argparse.ArgumentParser:
         " LING_FLEET)",
     )
 
-    status = command("status", cmd_status, "which services and robots are up")
-    status.add_argument("--timeout", type=float, default=3.0, help="seconds to ask (default 3)")
+    status = command(
+        "status",
+        cmd_status,
+        "which services and robots are up, and each instance's version, uptime and figures",
+    )
+    status.epilog = LEGEND
+    status.formatter_class = argparse.RawDescriptionHelpFormatter
+    status.add_argument(
+        "--timeout",
+        type=positive(float),
+        default=3.0,
+        help="seconds to listen for the bus's tokens, then for each instance's metrics to "
+        "answer (default 3; with --watch the interval is that time)",
+    )
+    status.add_argument("--watch", action="store_true", help="the same as `ling top`")
+    live = command(
+        "top",
+        cmd_top,
+        "the fleet live: the table of `ling status` every few seconds, with rates per second "
+        "since the frame before; Ctrl-C stops (exit 0)",
+    )
+    live.epilog = LEGEND + TOP_LEGEND
+    live.formatter_class = argparse.RawDescriptionHelpFormatter
+    for p, only in ((status, "with --watch: "), (live, "")):
+        p.add_argument(
+            "--interval",
+            type=positive(float),
+            default=2.0,
+            help=f"{only}seconds between two frames, and the time each instance has to answer "
+            "(default 2)",
+        )
+        p.add_argument(
+            "--frames",
+            type=positive(int),
+            help=f"{only}stop after this many frames (scripts, tests); default: until Ctrl-C",
+        )
 
     demo = command("demo", cmd_demo, "the teaching demo across every service")
     demo.add_argument("--var", default="var", help="state and logs folder (default var)")
