@@ -60,7 +60,7 @@ def parent_of(span: ReadableSpan) -> int | None:
     return span.parent.span_id if span.parent is not None else None
 
 
-class Probe(grpc.GenericRpcHandler):  # type: ignore[misc]
+class Probe(grpc.GenericRpcHandler):  # type: ignore[type-arg]
     """``Echo`` answers its request, remembering the trace ids it ran under and what a log
     line said; ``Refuse`` raises InvalidArgument, as a servicer does on a bad request."""
 
@@ -114,7 +114,7 @@ def test_a_grpc_call_is_one_trace_from_the_client_to_the_handler_and_its_log_lin
     handler, channel = probe
     before = handled("Echo", "OK")
     with tracing.span("caller") as caller:
-        assert channel.unary_unary(f"/{SERVICE}/Echo")(b"hi", timeout=10) == b"hi"
+        assert channel.unary_unary(f"/{SERVICE}/Echo", None, None)(b"hi", timeout=10) == b"hi"
     spans = finished(exported)
     client = one(spans, SpanKind.CLIENT)
     server = one(spans, SpanKind.SERVER)
@@ -139,7 +139,7 @@ def test_a_refused_call_is_counted_by_its_code_and_its_span_failed_without_an_ex
     _, channel = probe
     before = handled("Refuse", "INVALID_ARGUMENT")
     with pytest.raises(grpc.RpcError) as refused:
-        channel.unary_unary(f"/{SERVICE}/Refuse")(b"", timeout=10)
+        channel.unary_unary(f"/{SERVICE}/Refuse", None, None)(b"", timeout=10)
     assert isinstance(refused.value, grpc.Call)
     assert refused.value.code() == grpc.StatusCode.INVALID_ARGUMENT
     spans = finished(exported)

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
 import threading
 import time
+import urllib.request
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import ClassVar
@@ -16,7 +18,7 @@ import pytest
 import zenoh
 from pydantic import Field
 
-from ling.bus import BusConfig, alive_key, open_session
+from ling.bus import BusConfig, alive_key, ask, metrics_key, open_session
 from ling.healthcheck import alive, grpc_problem
 from ling.security import pki
 from ling.security.principal import current
@@ -323,3 +325,55 @@ def test_a_full_server_refuses_at_once_and_hung_workers_take_the_token(
     assert said[1].endswith(
         "INFO echo ling.checks: health check grpc workers passes again; SERVING"
     )
+
+
+def test_a_bad_tracing_variable_or_a_metrics_port_in_use_stops_the_start(
+    ling_env: Env,
+    bus: zenoh.Session,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    def build(parts: Parts[QuietSettings]) -> None:
+        raise AssertionError("nothing may start")
+
+    monkeypatch.setenv("OTEL_TRACES_EXPORTER", "jaeger")
+    assert run(QuietSettings, build, "quiet", argv=[]) == 2
+    assert capsys.readouterr().err.endswith(
+        "quiet: bad configuration: OTEL_TRACES_EXPORTER: jaeger is not one of otlp, console, none\n"
+    )
+    monkeypatch.delenv("OTEL_TRACES_EXPORTER")
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        address = f"127.0.0.1:{taken.getsockname()[1]}"
+        ling_env(LING_METRICS_ADDRESS=address)
+        assert run(QuietSettings, build, "quiet", argv=[]) == 1
+    assert f"cannot start: cannot serve metrics on {address}" in capsys.readouterr().err
+
+
+def test_a_running_service_serves_its_metrics_over_http_and_on_the_bus(
+    ling_env: Env, bus: zenoh.Session, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ling_env(LING_METRICS_ADDRESS="127.0.0.1:0")
+    instance = f"{socket.gethostname()}-{os.getpid()}"
+    read: dict[str, str] = {}
+
+    def scraped() -> bool:
+        said = re.search(r"serving metrics on (\S+)", capsys.readouterr().err)
+        if said:
+            read["url"] = said[1]
+        if "url" not in read or not alive(bus, token_of("quiet"), timeout=0.5):
+            return False
+        with urllib.request.urlopen(read["url"], timeout=5) as answer:
+            read["http"] = answer.read().decode()
+        reply = ask(bus, metrics_key("quiet", instance), timeout=5)
+        read["bus"] = reply.ok.payload.to_bytes().decode() if reply and reply.ok else ""
+        return True
+
+    stopper = StopWhen(scraped)
+    assert run(QuietSettings, lambda parts: None, "quiet", argv=[]) == 0
+    stopper.join()
+    assert not stopper.late
+    info = f'ling_service_info{{instance="{instance}",service="quiet",version="unknown"}} 1.0'
+    assert info in read["http"] and info in read["bus"]
+    assert "process_start_time_seconds" in read["bus"]
