@@ -255,16 +255,17 @@ class _Presence:
 
 def _expose_metrics(
     service: str, settings: ServiceSettings, session: zenoh.Session, stack: ExitStack
-) -> None:
-    """The process's metrics over HTTP (unless off) and on the bus, its name and version among
-    them; both stop with the stack."""
+) -> str | None:
+    """The process's metrics over HTTP (unless off: None) and on the bus, its name and version
+    among them; both stop with the stack. The URL they are served at over HTTP."""
     metrics.SERVICE_INFO.labels(
         service, metrics.version_of(f"ling-{service}"), settings.instance
     ).set(1)
+    url = None
     if settings.metrics_address is not None:
         server = metrics.MetricsServer(settings.metrics_address)
         stack.callback(server.close)
-        log.info("serving metrics on %s", server.url)
+        url = server.url
     key = metrics_key(service, settings.instance)
     queryable = session.declare_queryable(key)
     stack.callback(queryable.undeclare)
@@ -274,6 +275,7 @@ def _expose_metrics(
             reply(query, metrics.exposition(), zenoh.Encoding.TEXT_PLAIN)
 
     serve_channel(queryable.handler, answer, key, log)
+    return url
 
 
 def run(
@@ -345,7 +347,7 @@ def _serve(
             credentials = settings.credentials
             secured = None if credentials is None else readable(credentials)
             session = stack.enter_context(open_session(settings.zenoh, secured))
-            _expose_metrics(model.SERVICE, settings, session, stack)
+            metrics_url = _expose_metrics(model.SERVICE, settings, session, stack)
             server = None
             if isinstance(settings, GrpcServiceSettings):
                 server = _GrpcServer(settings)
@@ -364,6 +366,8 @@ def _serve(
                     server.address,
                     "plaintext" if server.credentials is None else "mutual TLS",
                 )
+            if metrics_url is not None:
+                log.info("serving metrics on %s", metrics_url)
             presence = _Presence(session, alive_key(model.SERVICE, settings.instance), server)
             up.set()
             checks.start(presence.say)
