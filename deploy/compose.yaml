@@ -1,9 +1,13 @@
-# The LING fleet on one host: a zenohd router, Redis with AOF, the four services, two Kuris.
+# The LING fleet on one host: a zenohd router, Redis with AOF, the four services, two Kuris,
+# and Prometheus scraping them (http://127.0.0.1:9090; the dashboard: deploy/grafana/).
 #
 #   docker compose -f deploy/compose.yaml up --build      (or: podman compose ...)
 #
 # Every LING service joins the bus in client mode through zenohd; knowledge and learner keep
-# their state in Redis. gRPC ports are published on the host's loopback only. The images are
+# their state in Redis. gRPC ports are published on the host's loopback only. Each service
+# serves Prometheus's /metrics at LING_METRICS_ADDRESS, on a port of its own (translator 9451,
+# knowledge 9452, learner 9453, kuri-1 9461, kuri-2 9462: under ling_tools.pod they share one
+# loopback), unpublished: Prometheus scrapes them (prometheus/prometheus.yml). The images are
 # built from deploy/docker/Dockerfile (build context: the repository root); their health checks
 # (python -m ling.healthcheck) come with the images. See deploy/README.md.
 #
@@ -89,6 +93,7 @@ services:
     environment:
       <<: *grpc
       LING_KNOWLEDGE_ADDRESS: knowledge:50052
+      LING_METRICS_ADDRESS: 0.0.0.0:9451
     depends_on:
       <<: *on-router
       knowledge:  # it checks each shared pair with knowledge before it learns it
@@ -111,6 +116,7 @@ services:
     environment:
       <<: *grpc
       LING_REDIS_URL: redis://redis:6379/0
+      LING_METRICS_ADDRESS: 0.0.0.0:9452
     volumes:
       - ./var/pki/ca.crt:/etc/ling/tls/ca.crt:ro
       - ./var/pki/knowledge.crt:/etc/ling/tls/tls.crt:ro
@@ -136,6 +142,7 @@ services:
       LING_TRANSLATOR_ADDRESS: translator:50051
       LING_KNOWLEDGE_ADDRESS: knowledge:50052
       LING_FLEET: home
+      LING_METRICS_ADDRESS: 0.0.0.0:9453
     volumes:
       - ./var/pki/ca.crt:/etc/ling/tls/ca.crt:ro
       - ./var/pki/learner.crt:/etc/ling/tls/tls.crt:ro
@@ -157,6 +164,7 @@ services:
     environment:
       <<: *bus
       LING_ROBOT_ID: kuri-1
+      LING_METRICS_ADDRESS: 0.0.0.0:9461
       LING_FLEET: home
       LING_ENVIRONMENT: living_room
     volumes:
@@ -169,6 +177,7 @@ services:
     environment:
       <<: *bus
       LING_ROBOT_ID: kuri-2
+      LING_METRICS_ADDRESS: 0.0.0.0:9462
       LING_FLEET: home
       LING_ENVIRONMENT: living_room
     volumes:
@@ -176,5 +185,21 @@ services:
       - ./var/pki/robot-adapter/kuri-2.crt:/etc/ling/tls/tls.crt:ro
       - ./var/pki/robot-adapter/kuri-2.key:/etc/ling/tls/tls.key:ro
 
+  prometheus:
+    image: ling/prometheus:dev
+    build:
+      <<: *build
+      args:
+        SERVICE: prometheus
+    # No depends_on: Prometheus starts at once and shows a service that is not up as up == 0.
+    # Its health check (the image's) asks it a query, which it answers once it is ready.
+    restart: unless-stopped
+    volumes:
+      - ./prometheus/prometheus.yml:/etc/prometheus/prometheus.yml:ro
+      - prometheus-data:/var/lib/prometheus/metrics2
+    ports:
+      - "127.0.0.1:9090:9090"
+
 volumes:
   redis-data:
+  prometheus-data:

@@ -3,6 +3,7 @@
 #   translator, knowledge, learner, robot-adapter   the four LING services
 #   zenohd                                          the Zenoh router (python -m ling.router)
 #   redis                                           Debian's redis-server
+#   prometheus                                      Debian's Prometheus, scraping the fleet
 #
 #   docker build -f deploy/docker/Dockerfile --build-arg SERVICE=knowledge -t ling/knowledge:dev .
 #
@@ -16,7 +17,8 @@
 # Build arguments:
 #   PYTHON_IMAGE   a Debian-based Python 3.11 with pip first on PATH (python:3.11-slim; here the
 #                  local base made by deploy/podman/base-image)
-#   DEBIAN_IMAGE   the Debian of the Redis image (debian:bookworm-slim; here ling/debian)
+#   DEBIAN_IMAGE   the Debian of the Redis and Prometheus images (debian:bookworm-slim; here
+#                  ling/debian)
 #   TORCH_INDEX    the index of the CPU torch that the lock pins (2.13.0+cpu); empty where it
 #                  cannot be reached, then the wheel must lie in deploy/docker/wheels/
 #   TRANSLATOR_MODEL  the translator's checkpoint, baked into its image (make model writes it)
@@ -87,23 +89,29 @@ FROM grpc AS translator
 # the same version. What it learns from the fleet it keeps in memory.
 ARG TRANSLATOR_MODEL=var/translator/model.pt
 COPY ${TRANSLATOR_MODEL} /srv/ling/model/model.pt
-ENV LING_GRPC_ADDRESS=0.0.0.0:50051 LING_PROBE_IDENTITY=translator \
+ENV LING_GRPC_ADDRESS=0.0.0.0:50051 LING_METRICS_ADDRESS=0.0.0.0:9451 \
+    LING_PROBE_IDENTITY=translator \
     LING_TRANSLATOR_CHECKPOINT=/srv/ling/model/model.pt
-EXPOSE 50051
+EXPOSE 50051 9451
 ENTRYPOINT ["python", "-m", "translator"]
 
 FROM grpc AS knowledge
-ENV LING_GRPC_ADDRESS=0.0.0.0:50052 LING_PROBE_IDENTITY=knowledge
-EXPOSE 50052
+ENV LING_GRPC_ADDRESS=0.0.0.0:50052 LING_METRICS_ADDRESS=0.0.0.0:9452 \
+    LING_PROBE_IDENTITY=knowledge
+EXPOSE 50052 9452
 ENTRYPOINT ["python", "-m", "knowledge"]
 
 FROM grpc AS learner
-ENV LING_GRPC_ADDRESS=0.0.0.0:50053 LING_PROBE_IDENTITY=learner
-EXPOSE 50053
+ENV LING_GRPC_ADDRESS=0.0.0.0:50053 LING_METRICS_ADDRESS=0.0.0.0:9453 \
+    LING_PROBE_IDENTITY=learner
+EXPOSE 50053 9453
 ENTRYPOINT ["python", "-m", "learner"]
 
 # --- the robot: Zenoh only; healthy while its liveliness token is on the bus ------------------
 FROM runtime AS robot-adapter
+# Prometheus's endpoint: kuri-1's port; each further robot is given one of its own (Compose).
+ENV LING_METRICS_ADDRESS=0.0.0.0:9461
+EXPOSE 9461
 # The check joins the bus as the robot itself (the router lets an identity look for its own
 # token only), with the robot's certificate: LING_PROBE_IDENTITY is robot-adapter/<id>.
 HEALTHCHECK --interval=15s --timeout=15s --start-period=60s --retries=3 \
@@ -152,5 +160,29 @@ EXPOSE 6379
 HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD redis-cli ping
 ENTRYPOINT ["/usr/local/bin/redis-entrypoint"]
 CMD ["redis-server"]
+
+# --- Prometheus: Debian's server and promtool, scraping the fleet (deploy/prometheus/) -------
+FROM ${DEBIAN_IMAGE} AS prometheus
+# nobody (65534), as the official image (prom/prometheus) runs: the Kubernetes base runs it so.
+# No daemon started while the package installs (policy-rc.d): its postinst would start one.
+# Nor manuals, nor moment-timezone's data/ (212 MB of time zones for every year: the web UI
+# loads the file with the data built in). The package's own paths: the configuration
+# /etc/prometheus/prometheus.yml (Compose and Kubernetes mount the fleet's over it), the TSDB
+# in /var/lib/prometheus/metrics2/, listening on 0.0.0.0:9090.
+RUN printf '#!/bin/sh\nexit 101\n' > /usr/sbin/policy-rc.d && chmod 755 /usr/sbin/policy-rc.d \
+    && printf 'path-exclude=%s\n' '/usr/share/doc/*' '/usr/share/man/*' \
+        '/usr/share/javascript/moment-timezone/data/*' > /etc/dpkg/dpkg.cfg.d/ling-slim \
+    && apt-get update \
+    && apt-get install -y --no-install-recommends prometheus \
+    && apt-get clean && rm -rf /var/lib/apt/lists/* /usr/sbin/policy-rc.d \
+    && chown 65534:65534 /var/lib/prometheus/metrics2
+VOLUME /var/lib/prometheus/metrics2
+USER 65534:65534
+EXPOSE 9090
+# Bookworm's promtool (2.42) has no `check ready`; a query answers only once the server is
+# ready (it says 503 before), so one is the readiness check.
+HEALTHCHECK --interval=5s --timeout=3s --retries=12 \
+    CMD ["promtool", "query", "instant", "http://127.0.0.1:9090", "vector(1)"]
+ENTRYPOINT ["/usr/bin/prometheus"]
 
 FROM ${SERVICE}

@@ -81,7 +81,7 @@ class Pod:
 def _project(directory: Path, fleet_pki: Path) -> Path:
     """What Compose reads beside its file, made as deploy/README.md says: the fleet's PKI in
     var/pki with a router certificate that names zenohd, the keys readable by the images'
-    user, and the router's config."""
+    user, the router's config and Prometheus's."""
     shutil.copytree(fleet_pki, directory / "var" / "pki")
     pkidir = directory / "var" / "pki"
     pki.issue(pkidir, "router", hosts=("zenohd", *pki.LOOPBACK))
@@ -89,6 +89,7 @@ def _project(directory: Path, fleet_pki: Path) -> Path:
         os.chown(pkidir / f"{name}.key", 10001, 10001)
     (directory / "zenoh").mkdir()
     shutil.copy(ROOT / "deploy" / "zenoh" / "router.json5", directory / "zenoh")
+    shutil.copytree(ROOT / "deploy" / "prometheus", directory / "prometheus")
     return directory
 
 

@@ -12,8 +12,11 @@ with the images; file lists are complete. Security: the router's config is ling.
 output (``make docs``); every container joins the bus over TLS and serves and calls gRPC over
 mutual TLS with its own certificate, key and the fleet's CA (gRPC services: the token key too),
 mounted read-only and nothing else of the PKI; health checks show the container's own identity,
-and none is a plaintext native gRPC probe. The rendered base (``kubectl kustomize``): each object
-matches its kind's schema, and every name it refers to exists."""
+and none is a plaintext native gRPC probe. Metrics: every LING container serves /metrics at
+LING_METRICS_ADDRESS on the spec's port, distinct for each, unpublished; Kubernetes pods declare
+it and are annotated for Prometheus, which discovers them with a Role that only lists pods and
+runs on the paths of the ling/prometheus image. The rendered base (``kubectl kustomize``): each
+object matches its kind's schema, and every name it refers to exists."""
 
 from __future__ import annotations
 
@@ -63,8 +66,8 @@ SETTINGS: dict[str, type[Settings]] = {
     "robot-adapter": RobotAdapterSettings,
 }
 GRPC = ("translator", "knowledge", "learner")
-#: Every image the Dockerfile builds, a stage each: the services, the router and Redis.
-IMAGES = (*PACKAGES, "zenohd", "redis")
+#: Every image the Dockerfile builds, a stage each: the services, the router, Redis, Prometheus.
+IMAGES = (*PACKAGES, "zenohd", "redis", "prometheus")
 BUS_CONNECT = "tls/zenohd:7447"
 ROUTER_HOST = "zenohd"
 #: The settings that point a process at its own credentials.
@@ -72,6 +75,13 @@ TLS = ("LING_TLS_CA", "LING_TLS_CERT", "LING_TLS_KEY")
 TOKEN = "LING_TOKEN_PUBLIC_KEY"
 #: The health check's setting that an image sets besides the service's own.
 PROBE = "LING_PROBE_IDENTITY"
+#: Where each service serves Prometheus's /metrics in a container (the observability spec):
+#: distinct, since under ling_tools.pod they share one loopback; a robot by its id.
+METRICS_PORTS = {"translator": 9451, "knowledge": 9452, "learner": 9453}
+ROBOT_METRICS_PORTS = {"kuri-1": 9461, "kuri-2": 9462}
+METRICS = "LING_METRICS_ADDRESS"
+#: Settings that name where a process listens, not a service it calls.
+LISTENING = ("LING_GRPC_ADDRESS", METRICS)
 
 
 # --- what the services read -------------------------------------------------------------------
@@ -281,15 +291,25 @@ def test_image_runs_the_service_as_non_root_with_a_health_check(service: str) ->
         assert f'{PROBE}="robot-adapter/${{LING_ROBOT_ID' in built.healthcheck
 
 
+def metrics_port(service: str, env: Mapping[str, Any]) -> int:
+    """The spec's metrics port of a container of ``service``."""
+    if service == "robot-adapter":
+        return ROBOT_METRICS_PORTS[env["LING_ROBOT_ID"]]
+    return METRICS_PORTS[service]
+
+
 @pytest.mark.parametrize("service", PACKAGES)
 def test_image_listens_where_it_says(service: str) -> None:
     built = image(service)
+    metrics = built.env[METRICS]
+    assert metrics.startswith("0.0.0.0:"), "Prometheus scrapes from outside the container"
+    assert port_of(metrics) == metrics_port(service, {"LING_ROBOT_ID": "kuri-1"})
     if service not in GRPC:
-        assert built.expose == [] and "LING_GRPC_ADDRESS" not in built.env
+        assert built.expose == [port_of(metrics)] and "LING_GRPC_ADDRESS" not in built.env
         return
     address = built.env["LING_GRPC_ADDRESS"]
     assert address.startswith("0.0.0.0:"), "in a container gRPC must listen on every interface"
-    assert built.expose == [port_of(address)]
+    assert built.expose == [port_of(address), port_of(metrics)]
     default = service_settings(service)["LING_GRPC_ADDRESS"]
     assert port_of(default) == port_of(address), f"the image moved {service} off {default}"
 
@@ -444,11 +464,52 @@ def test_compose_addresses_name_services_and_their_ports() -> None:
     services = compose()["services"]
     for name, spec in services.items():
         for setting, value in compose_env(spec).items():
-            if setting.endswith("_ADDRESS") and setting != "LING_GRPC_ADDRESS":
+            if setting.endswith("_ADDRESS") and setting not in LISTENING:
                 host, port = value.rsplit(":", 1)
                 assert host in services, f"{name}: {setting}={value} names no service"
                 target = services[host]["build"]["args"]["SERVICE"]
                 assert int(port) == port_of(image(target).env["LING_GRPC_ADDRESS"]), setting
+
+
+def test_compose_metrics_ports_are_the_specs_and_unpublished() -> None:
+    seen = []
+    for service in PACKAGES:
+        for name, spec in compose_services_of(service).items():
+            env = compose_env(spec)
+            assert env[METRICS] == f"0.0.0.0:{metrics_port(service, env)}", name
+            published = [str(p) for p in spec.get("ports", [])]
+            assert not [p for p in published if port_of(p) == port_of(env[METRICS])], name
+            seen.append(port_of(env[METRICS]))
+    assert len(seen) == len(set(seen)) == 5, seen
+
+
+def test_prometheus_image_is_debians_run_as_compose_and_kubernetes_run_it() -> None:
+    built = image("prometheus")
+    assert_non_root(built.user)
+    check = health_check(built)
+    assert check.argv[:2] == ["promtool", "query"] and "http://127.0.0.1:9090" in check.argv
+    assert built.expose == [9090] and built.entrypoint == ["/usr/bin/prometheus"]
+    (storage,) = built.volumes
+    prometheus = compose()["services"]["prometheus"]
+    assert prometheus["build"]["args"]["SERVICE"] == "prometheus"
+    targets = compose_targets(prometheus)
+    assert "/etc/prometheus/prometheus.yml" in targets and storage in targets
+    # Kubernetes runs upstream's image (Debian's has no Kubernetes discovery) on this one's
+    # paths, port and user.
+    (doc,) = [
+        d
+        for d in manifests()
+        if d["kind"] == "StatefulSet" and d["metadata"]["name"] == "prometheus"
+    ]
+    (container,) = containers(doc)
+    assert container["image"].split(":")[0] == "prom/prometheus"
+    args = dict(a.removeprefix("--").split("=", 1) for a in container["args"])
+    assert args["storage.tsdb.path"] == storage
+    assert port_of(args["web.listen-address"]) == 9090 == container["ports"][0]["containerPort"]
+    mounts = {m["mountPath"]: m for m in container["volumeMounts"]}
+    assert str(Path(args["config.file"]).parent) in mounts and storage in mounts
+    pod = doc["spec"]["template"]["spec"]
+    assert str(pod["securityContext"]["runAsUser"]) == (built.user or "").split(":")[0]
 
 
 def test_compose_bus_and_robots() -> None:
@@ -661,7 +722,7 @@ def test_k8s_grpc_ports_probes_and_services_agree() -> None:
         env = container_env(container)
         port = port_of(grpc_address(service, env))
         named = {p["name"]: p["containerPort"] for p in container["ports"]}
-        assert list(named.values()) == [port], service
+        assert named == {"grpc": port, "metrics": METRICS_PORTS[service]}, service
         for probe in PROBES:
             if probe in container:
                 command = probe_command(container, probe, service)
@@ -674,9 +735,59 @@ def test_k8s_grpc_ports_probes_and_services_agree() -> None:
     assert set(ports) == set(GRPC)
     for service, _, container in workloads():
         for setting, value in container_env(container).items():
-            if setting.endswith("_ADDRESS") and setting != "LING_GRPC_ADDRESS":
+            if setting.endswith("_ADDRESS") and setting not in LISTENING:
                 host, port_text = value.rsplit(":", 1)
                 assert ports.get(host) == int(port_text), f"{service}: {setting}={value}"
+
+
+def test_k8s_ling_pods_are_scraped_where_they_serve_metrics() -> None:
+    seen = []
+    for service, doc, container in workloads():
+        env = container_env(container)
+        port = metrics_port(service, env)
+        name = doc["metadata"]["name"]
+        assert env[METRICS] == f"0.0.0.0:{port}", name
+        assert {"name": "metrics", "containerPort": port} in container["ports"], name
+        annotations = doc["spec"]["template"]["metadata"]["annotations"]
+        assert annotations == {
+            "prometheus.io/scrape": "true",
+            "prometheus.io/port": str(port),
+            "prometheus.io/path": "/metrics",
+        }, name
+        seen.append(service)
+    assert set(seen) == set(PACKAGES)
+
+
+def test_k8s_prometheus_discovers_the_annotated_pods_of_its_namespace() -> None:
+    config = yaml.safe_load((K8S / "prometheus.yml").read_text())
+    (discovering,) = [j for j in config["scrape_configs"] if "kubernetes_sd_configs" in j]
+    (sd,) = discovering["kubernetes_sd_configs"]
+    assert sd == {"role": "pod", "namespaces": {"own_namespace": True}}
+    sources = {s for r in discovering["relabel_configs"] for s in r["source_labels"]}
+    for annotation in ("scrape", "port", "path"):
+        assert f"__meta_kubernetes_pod_annotation_prometheus_io_{annotation}" in sources
+    (job,) = [r for r in discovering["relabel_configs"] if r.get("target_label") == "job"]
+    assert job["source_labels"] == ["__meta_kubernetes_pod_label_app_kubernetes_io_name"]
+    (address,) = [
+        r for r in discovering["relabel_configs"] if r.get("target_label") == "__address__"
+    ]
+    joined = ";".join(("10.1.2.3:50052", "9452"))
+    match = re.fullmatch(address["regex"], joined)
+    assert match and address["replacement"].replace("$1", match[1]).replace("$2", match[2]) == (
+        "10.1.2.3:9452"
+    )
+    # Listing the namespace's pods is all its ServiceAccount may do.
+    docs = {(d["kind"], d["metadata"]["name"]): d for d in manifests()}
+    pod = docs[("StatefulSet", "prometheus")]["spec"]["template"]["spec"]
+    account = pod["serviceAccountName"]
+    (binding,) = [
+        d
+        for d in docs.values()
+        if d["kind"] == "RoleBinding"
+        and {"kind": "ServiceAccount", "name": account} in d["subjects"]
+    ]
+    (rule,) = docs[("Role", binding["roleRef"]["name"])]["rules"]
+    assert rule == {"apiGroups": [""], "resources": ["pods"], "verbs": ["get", "list", "watch"]}
 
 
 def test_k8s_robots_are_the_rosters_one_pod_each_probed_on_the_bus() -> None:
@@ -952,6 +1063,20 @@ FAULTS: dict[str, tuple[str, str, object, str]] = {
     ),
     "unknown kind": ("Namespace ling", "kind", "Secret", "no schema for this kind"),
     "usage": ("Certificate router", "spec.usages.0", "server", "unknown usages {'server'}"),
+    "roleRef": ("RoleBinding prometheus", "roleRef.name", "prometheuz", "no Role prometheuz"),
+    "binding subject": (
+        "RoleBinding prometheus",
+        "subjects.0.name",
+        "prom",
+        "the ServiceAccount prom is not rendered",
+    ),
+    "serviceAccountName": (
+        "StatefulSet prometheus",
+        "pod.serviceAccountName",
+        "prom",
+        "the ServiceAccount prom is not rendered",
+    ),
+    "verb": ("Role prometheus", "rules.0.verbs.1", "lsit", "unknown verbs {'lsit'}"),
 }
 
 
@@ -968,6 +1093,23 @@ def put(doc: Doc, path: str, value: object) -> None:
         del target[last]
     else:
         target[last] = value
+
+
+@pytest.mark.parametrize(
+    ("value", "expected"),
+    [
+        ("9999", "prometheus.io/port='9999' is no containerPort of its pod"),
+        (9452, "annotation prometheus.io/port=9452 is not a str"),
+    ],
+)
+def test_validation_finds_a_scrape_port_the_pod_does_not_declare(
+    rendered: list[Doc], value: object, expected: str
+) -> None:
+    docs = copy.deepcopy(rendered)
+    (doc,) = [d for d in docs if d["kind"] == "Deployment" and d["metadata"]["name"] == "knowledge"]
+    doc["spec"]["template"]["metadata"]["annotations"]["prometheus.io/port"] = value
+    problems = schema_problems(docs) + reference_problems(docs)
+    assert any(expected in problem for problem in problems), problems
 
 
 @pytest.mark.parametrize("fault", FAULTS)

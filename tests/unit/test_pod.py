@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+import yaml  # type: ignore[import-untyped]
 
 from ling import router
 from ling_tools.pod import COMPOSE, LOCAL_IMAGES, PodFleet, interpolate
@@ -58,6 +59,13 @@ def test_a_replica_listens_on_a_port_of_its_own(tmp_path: Path) -> None:
     assert "--env=LING_GRPC_ADDRESS=0.0.0.0:50152" in options(pod, "knowledge-2")
     assert "--env=LING_GRPC_ADDRESS=0.0.0.0:50151" in options(pod, "translator-2")
     assert not any("LING_GRPC_ADDRESS" in o for o in options(pod, "knowledge"))
+    # Their metrics ports move alike, away from the first replica's and every other one's.
+    assert "--env=LING_METRICS_ADDRESS=0.0.0.0:9552" in options(pod, "knowledge-2")
+    assert "--env=LING_METRICS_ADDRESS=0.0.0.0:9551" in options(pod, "translator-2")
+    assert "--env=LING_METRICS_ADDRESS=0.0.0.0:9452" in options(pod, "knowledge")
+    metrics = [o for c in pod.containers for o in options(pod, c.host) if "METRICS" in o]
+    ports = [o.rsplit(":", 1)[1] for o in metrics]
+    assert len(ports) == len(set(ports)) == 7, metrics
     assert [c.host for c in pod.of("knowledge")] == ["knowledge", "knowledge-2"]
     with pytest.raises(ValueError, match="oracle"):
         fleet(tmp_path, oracle=2)
@@ -73,7 +81,8 @@ def test_dependencies_start_first(tmp_path: Path) -> None:
 def test_volumes_health_checks_and_restarts_are_composes(tmp_path: Path) -> None:
     pod = fleet(tmp_path)
     redis = options(pod, "redis")
-    assert "--volume=f_redis-data:/data" in redis and pod.volumes == ["f_redis-data"]
+    assert "--volume=f_redis-data:/data" in redis
+    assert pod.volumes == ["f_redis-data", "f_prometheus-data"]
     assert f"--health-cmd={json.dumps(['redis-cli', 'ping'])}" in redis
     assert "--health-interval=disable" in redis and "--health-retries=12" in redis
     assert "--health-cmd=nc -z 127.0.0.1 7447" in options(pod, "zenohd")
@@ -81,6 +90,26 @@ def test_volumes_health_checks_and_restarts_are_composes(tmp_path: Path) -> None
     assert ca in options(pod, "learner")
     assert "--init" in options(pod, "learner") and "--restart=unless-stopped" in redis
     assert pod.container("redis").command[:3] == ("redis-server", "--appendonly", "yes")
+
+
+def test_prometheus_scrapes_the_hosts_of_the_pod_and_waits_for_nobody(tmp_path: Path) -> None:
+    pod = fleet(tmp_path)
+    prometheus = pod.container("prometheus")
+    config = f"{tmp_path.resolve()}/prometheus/prometheus.yml"
+    assert f"--volume={config}:/etc/prometheus/prometheus.yml:ro" in options(pod, "prometheus")
+    assert "--volume=f_prometheus-data:/var/lib/prometheus/metrics2" in options(pod, "prometheus")
+    assert prometheus.image == "ling/prometheus:dev" and prometheus.depends == {}
+    # The image's own health check, run when asked.
+    assert not any(o.startswith("--health-cmd") for o in options(pod, "prometheus"))
+    # Its targets are host names the pod maps to its loopback.
+    hosts = {c.host for c in pod.containers}
+    targets = yaml.safe_load((COMPOSE.parent / "prometheus" / "prometheus.yml").read_text())[
+        "scrape_configs"
+    ]
+    named = {
+        t.split(":")[0] for job in targets for s in job["static_configs"] for t in s["targets"]
+    }
+    assert named - {"localhost"} <= hosts, named - hosts
 
 
 def test_the_router_takes_zenohds_arguments(tmp_path: Path) -> None:

@@ -12,6 +12,10 @@ spec:
       app.kubernetes.io/name: knowledge
   template:
     metadata:
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9452"
+        prometheus.io/path: /metrics
       labels:
         app.kubernetes.io/name: knowledge
     spec:
@@ -34,9 +38,13 @@ spec:
           env:
             - name: LING_REDIS_URL
               value: redis://redis:6379/0
+            - name: LING_METRICS_ADDRESS
+              value: "0.0.0.0:9452"
           ports:
             - name: grpc
               containerPort: 50052
+            - name: metrics
+              containerPort: 9452
           volumeMounts:
             - name: var
               mountPath: /srv/ling/var

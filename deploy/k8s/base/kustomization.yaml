@@ -15,6 +15,7 @@ resources:
   - knowledge.yaml
   - learner.yaml
   - robot-adapter.yaml
+  - prometheus.yaml
 configMapGenerator:
   # Every LING service joins the bus through the router, in client mode, over mutual TLS with
   # its own certificate: the Secret of its Certificate (certificates.yaml) at /etc/ling/tls.
@@ -40,6 +41,10 @@ configMapGenerator:
   - name: zenohd-config
     files:
       - router.json5
+  # Prometheus's scrape configuration: the pods annotated prometheus.io/scrape (prometheus.yml).
+  - name: prometheus-config
+    files:
+      - prometheus.yml
 images:
   - name: ling/translator
     newTag: dev

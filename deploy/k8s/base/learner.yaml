@@ -18,6 +18,10 @@ spec:
       app.kubernetes.io/name: learner
   template:
     metadata:
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9453"
+        prometheus.io/path: /metrics
       labels:
         app.kubernetes.io/name: learner
     spec:
@@ -50,9 +54,13 @@ spec:
               value: translator:50051
             - name: LING_KNOWLEDGE_ADDRESS
               value: knowledge:50052
+            - name: LING_METRICS_ADDRESS
+              value: "0.0.0.0:9453"
           ports:
             - name: grpc
               containerPort: 50053
+            - name: metrics
+              containerPort: 9453
           volumeMounts:
             - name: var
               mountPath: /srv/ling/var

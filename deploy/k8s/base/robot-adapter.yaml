@@ -20,6 +20,10 @@ spec:
       app.kubernetes.io/instance: kuri-1
   template:
     metadata:
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9461"
+        prometheus.io/path: /metrics
       labels:
         app.kubernetes.io/name: robot-adapter
         app.kubernetes.io/instance: kuri-1
@@ -45,6 +49,11 @@ spec:
               value: kuri-1
             - name: LING_ENVIRONMENT
               value: living_room
+            - name: LING_METRICS_ADDRESS
+              value: "0.0.0.0:9461"
+          ports:
+            - name: metrics
+              containerPort: 9461
           volumeMounts:
             - name: var
               mountPath: /srv/ling/var
@@ -100,6 +109,10 @@ spec:
       app.kubernetes.io/instance: kuri-2
   template:
     metadata:
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9462"
+        prometheus.io/path: /metrics
       labels:
         app.kubernetes.io/name: robot-adapter
         app.kubernetes.io/instance: kuri-2
@@ -125,6 +138,11 @@ spec:
               value: kuri-2
             - name: LING_ENVIRONMENT
               value: living_room
+            - name: LING_METRICS_ADDRESS
+              value: "0.0.0.0:9462"
+          ports:
+            - name: metrics
+              containerPort: 9462
           volumeMounts:
             - name: var
               mountPath: /srv/ling/var

@@ -16,6 +16,10 @@ spec:
       app.kubernetes.io/name: translator
   template:
     metadata:
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9451"
+        prometheus.io/path: /metrics
       labels:
         app.kubernetes.io/name: translator
     spec:
@@ -38,9 +42,13 @@ spec:
           env:
             - name: LING_KNOWLEDGE_ADDRESS
               value: knowledge:50052
+            - name: LING_METRICS_ADDRESS
+              value: "0.0.0.0:9451"
           ports:
             - name: grpc
               containerPort: 50051
+            - name: metrics
+              containerPort: 9451
           volumeMounts:
             - name: var
               mountPath: /srv/ling/var

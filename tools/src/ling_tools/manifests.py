@@ -5,7 +5,10 @@ No API server and no network (no schema download): a schema here is the fields a
 have, with their types and ranges, as the Kubernetes and cert-manager APIs define them; each
 kind rendered must have one. References: what a Service, a volume, an envFrom or a
 StatefulSet names must be rendered too, or be a Secret that a Certificate or deploy/README.md
-makes. For the base and for an overlay of one's own, before ``kubectl apply -k``:
+makes; a pod's ServiceAccount, and a RoleBinding's Role and ServiceAccounts, must be
+rendered; a pod annotated for Prometheus (``prometheus.io/scrape``) must declare the port its
+``prometheus.io/port`` names. For the base and for an overlay of one's own, before ``kubectl
+apply -k``:
 
   python -m ling_tools.manifests [DIR]     default deploy/k8s/base; exit 1 with the problems
 
@@ -67,6 +70,13 @@ KEY_SIZES: dict[str, tuple[int | None, ...]] = {
 }
 #: The keys of a Secret that a cert-manager Certificate makes.
 CERTIFICATE_KEYS = {"ca.crt", "tls.crt", "tls.key"}
+RBAC = "rbac.authorization.k8s.io"
+#: The verbs a Role's rule may grant (Kubernetes' API verbs, ``*`` for all).
+VERBS = {"get", "list", "watch", "create", "update", "patch", "delete", "deletecollection", "*"}
+#: Prometheus's pod annotations (its conventional Kubernetes scrape configuration).
+SCRAPE = "prometheus.io/scrape"
+SCRAPE_PORT = "prometheus.io/port"
+SCRAPE_PATH = "prometheus.io/path"
 
 
 @dataclass
@@ -183,10 +193,12 @@ def check_service(p: Problems, where: str, doc: Doc) -> None:
 
 
 def check_workload(p: Problems, where: str, doc: Doc) -> None:
-    """A Deployment or a StatefulSet: its selector, replicas and pod."""
+    """A Deployment or a StatefulSet: its selector, replicas, annotations and pod."""
     match = p.get(where, doc, "spec.selector.matchLabels", dict) or {}
     labels = p.get(where, doc, "spec.template.metadata.labels", dict) or {}
     check_labels(p, f"{where} template", labels)
+    annotations = doc.get("spec", {}).get("template", {}).get("metadata", {}).get("annotations")
+    check_scrape_annotations(p, f"{where} template", annotations or {})
     subset = match and match.items() <= labels.items()
     p.check(subset, where, f"spec.selector.matchLabels {match} are not the template's labels")
     if "replicas" in doc.get("spec", {}):
@@ -194,6 +206,20 @@ def check_workload(p: Problems, where: str, doc: Doc) -> None:
     pod = p.get(where, doc, "spec.template.spec", dict)
     if pod is not None:
         check_pod(p, where, pod)
+
+
+def check_scrape_annotations(p: Problems, where: str, annotations: Doc) -> None:
+    """Annotations are strings (the API takes no numbers or booleans); Prometheus's are a
+    true or false, a port number and an absolute path."""
+    for key, value in annotations.items():
+        p.check(isinstance(value, str), where, f"annotation {key}={value!r} is not a str")
+    scrape = annotations.get(SCRAPE, "false")
+    p.check(scrape in ("true", "false"), where, f"{SCRAPE}={scrape!r} is not true or false")
+    if SCRAPE_PORT in annotations:
+        port = str(annotations[SCRAPE_PORT])
+        p.number(f"{where} {SCRAPE_PORT}", int(port) if port.isdigit() else port, 1, 65535)
+    path = annotations.get(SCRAPE_PATH, "/metrics")
+    p.check(str(path).startswith("/"), where, f"{SCRAPE_PATH}={path!r} is not an absolute path")
 
 
 def check_stateful_set(p: Problems, where: str, doc: Doc) -> None:
@@ -330,6 +356,28 @@ def check_certificate(p: Problems, where: str, doc: Doc) -> None:
     p.check(policy in ("Never", "Always"), where, "privateKey.rotationPolicy")
 
 
+def check_role(p: Problems, where: str, doc: Doc) -> None:
+    rules = p.get(where, doc, "rules", list) or []
+    for n, rule in enumerate(rules):
+        at = f"{where} rule {n}"
+        for key in ("apiGroups", "resources", "verbs"):
+            words = p.get(at, rule, key, list) or []
+            p.check(all(isinstance(w, str) for w in words), at, f"{key} has a word not a string")
+        unknown = set(rule.get("verbs", [])) - VERBS
+        p.check(not unknown, at, f"unknown verbs {unknown}")
+
+
+def check_role_binding(p: Problems, where: str, doc: Doc) -> None:
+    p.check(p.get(where, doc, "roleRef.apiGroup", str) == RBAC, where, f"roleRef.apiGroup: {RBAC}")
+    kind = p.get(where, doc, "roleRef.kind", str)
+    p.check(kind in ("Role", "ClusterRole"), where, f"roleRef.kind {kind} is no role")
+    p.get(where, doc, "roleRef.name", str)
+    for subject in p.get(where, doc, "subjects", list) or []:
+        kind = subject.get("kind")
+        p.check(kind in ("ServiceAccount", "User", "Group"), where, f"subject kind {kind}")
+        p.get(where, subject, "name", str)
+
+
 def is_ip(text: object) -> bool:
     try:
         ipaddress.ip_address(str(text))
@@ -341,12 +389,15 @@ def is_ip(text: object) -> bool:
 #: Each kind the base may render: its apiVersion and its schema. A kind not here fails.
 SCHEMAS: dict[str, tuple[str, Callable[[Problems, str, Doc], None]]] = {
     "Namespace": ("v1", check_nothing),
+    "ServiceAccount": ("v1", check_nothing),
     "ConfigMap": ("v1", check_config_map),
     "Service": ("v1", check_service),
     "Deployment": ("apps/v1", check_workload),
     "StatefulSet": ("apps/v1", check_stateful_set),
     "Issuer": ("cert-manager.io/v1", check_issuer),
     "Certificate": ("cert-manager.io/v1", check_certificate),
+    "Role": (f"{RBAC}/v1", check_role),
+    "RoleBinding": (f"{RBAC}/v1", check_role_binding),
 }
 #: Names that are DNS-1123 labels, not subdomains (they become host names).
 LABEL_NAMED = ("Namespace", "Service", "StatefulSet")
@@ -510,9 +561,48 @@ def check_issuer_refs(p: Problems, docs: list[Doc]) -> None:
             )
 
 
+def check_account_refs(p: Problems, docs: list[Doc]) -> None:
+    """Each pod's ServiceAccount is rendered (or the namespace's default), and so are each
+    RoleBinding's Role and ServiceAccounts."""
+    accounts = named(docs, "ServiceAccount")
+    for name, workload in named(docs, "Deployment", "StatefulSet").items():
+        account = pod_of(workload).get("serviceAccountName", "default")
+        ok = account == "default" or account in accounts
+        p.check(ok, f"{workload['kind']} {name}", f"the ServiceAccount {account} is not rendered")
+    roles = named(docs, "Role")
+    for name, binding in named(docs, "RoleBinding").items():
+        where = f"RoleBinding {name}"
+        ref = binding["roleRef"]
+        if ref["kind"] == "Role":
+            p.check(ref["name"] in roles, where, f"no Role {ref['name']}")
+        for subject in binding.get("subjects", []):
+            if subject["kind"] == "ServiceAccount":
+                ok = subject["name"] in accounts and subject.get("namespace", "ling") == "ling"
+                p.check(ok, where, f"the ServiceAccount {subject['name']} is not rendered")
+
+
+def check_scrape_refs(p: Problems, docs: list[Doc]) -> None:
+    """A pod annotated for Prometheus declares the port its annotation names."""
+    for name, workload in named(docs, "Deployment", "StatefulSet").items():
+        annotations = workload["spec"]["template"]["metadata"].get("annotations", {})
+        if annotations.get(SCRAPE) != "true":
+            continue
+        where = f"{workload['kind']} {name}"
+        port = str(annotations.get(SCRAPE_PORT, ""))
+        ok = port.isdigit() and int(port) in container_ports(workload)
+        p.check(ok, where, f"{SCRAPE_PORT}={port!r} is no containerPort of its pod")
+
+
 def reference_problems(docs: list[Doc]) -> list[str]:
     p = Problems()
-    for check in (check_service_refs, check_stateful_set_refs, check_pod_refs, check_issuer_refs):
+    for check in (
+        check_service_refs,
+        check_stateful_set_refs,
+        check_pod_refs,
+        check_issuer_refs,
+        check_account_refs,
+        check_scrape_refs,
+    ):
         check(p, docs)
     return p.found
 

@@ -15,8 +15,10 @@ checks run when asked (``podman healthcheck run``; there is no systemd to time t
 ``depends_on: service_healthy`` is waited for here, and the timers are disabled.
 
 Replicas: ``scale={"knowledge": 2}`` adds ``knowledge-2``, a second container of the service
-with the host name ``knowledge-2`` and its gRPC port moved by ``REPLICA_PORT_STEP`` (they share
-one loopback), for tests and trials of more than one replica behind the same bus.
+with the host name ``knowledge-2`` and its gRPC and metrics ports moved by ``REPLICA_PORT_STEP``
+(they share one loopback), for tests and trials of more than one replica behind the same bus.
+Prometheus (Compose's ``prometheus``) scrapes the Compose host names, which are all 127.0.0.1
+here, so its targets hold as they are; it does not scrape replicas.
 
   python -m ling_tools.pod up [--name ling] [--project-dir DIR] [--scale knowledge=2]
   python -m ling_tools.pod ps|down [--name ling]
@@ -50,7 +52,8 @@ COMPOSE = ROOT / "deploy" / "compose.yaml"
 CONTAINERS_CONF = ROOT / "deploy" / "podman" / "containers.conf"
 #: The label that marks every container and volume of a fleet with the fleet's name.
 LABEL = "io.ling.fleet"
-#: How far a replica's gRPC port is from the first one's: knowledge 50052, knowledge-2 50152.
+#: How far a replica's gRPC and metrics ports are from the first one's: knowledge 50052 and
+#: 9452, knowledge-2 50152 and 9552.
 REPLICA_PORT_STEP = 100
 #: The images ``make images`` builds, for the services whose Compose image comes from a
 #: registry (``${LING_ZENOH_IMAGE:-eclipse/zenoh:...}``).
@@ -300,8 +303,13 @@ def _container(
     env = {k: str(v) for k, v in (spec.get("environment") or {}).items()}
     replica = int(host.rsplit("-", 1)[1]) if host != service else 1
     if replica > 1:  # the ports Compose publishes are the container's own ports
+        step = REPLICA_PORT_STEP * (replica - 1)
         (port,) = {int(str(p).rsplit(":", 1)[1]) for p in spec.get("ports", [])}
-        env["LING_GRPC_ADDRESS"] = f"0.0.0.0:{port + REPLICA_PORT_STEP * (replica - 1)}"
+        env["LING_GRPC_ADDRESS"] = f"0.0.0.0:{port + step}"
+        metrics = env.get("LING_METRICS_ADDRESS", "off")
+        if metrics != "off":
+            listen, _, metrics_port = metrics.rpartition(":")
+            env["LING_METRICS_ADDRESS"] = f"{listen}:{int(metrics_port) + step}"
     options = [
         f"--name={name}",
         f"--hostname={host}",
