@@ -95,7 +95,7 @@ def test_one_teaching_step_is_one_trace_from_the_decision_to_the_result(
     def step_traced() -> ReceivedSpan | None:
         spans = sink.spans
         for step in (s for s in spans if s.name == "learner step"):
-            if any(s.name == "result process" for s in spans if s.trace_id == step.trace_id):
+            if any(s.name == "process result" for s in spans if s.trace_id == step.trace_id):
                 return step
         return None
 
@@ -103,12 +103,12 @@ def test_one_teaching_step_is_one_trace_from_the_decision_to_the_result(
     step = step_traced()
     assert step is not None and step.parent_span_id is None and step.service == "learner"
     spans = [s for s in sink.spans if s.trace_id == step.trace_id]
-    command = child(spans, step, "action publish", "learner")
-    arrived = child(spans, command, "action process", "robot-adapter")
+    command = child(spans, step, "publish action", "learner")
+    arrived = child(spans, command, "process action", "robot-adapter")
     executed = child(spans, arrived, "robot execute", "robot-adapter")
-    result = child(spans, executed, "result publish", "robot-adapter")
-    assert child(spans, result, "result process", "learner").kind == "CONSUMER"
-    assert child(spans, executed, "state publish", "robot-adapter").kind == "PRODUCER"
+    result = child(spans, executed, "publish result", "robot-adapter")
+    assert child(spans, result, "process result", "learner").kind == "CONSUMER"
+    assert child(spans, executed, "publish state", "robot-adapter").kind == "PRODUCER"
 
 
 def test_a_json_log_line_leads_to_its_trace(

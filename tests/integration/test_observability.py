@@ -26,7 +26,7 @@ from ling.errors import InvalidArgument
 from ling.logs import JsonFormatter, _Fields
 from ling.metrics import MetricsServer
 from ling.status import ErrorInterceptor
-from ling.waiting import poll
+from ling.waiting import poll, wait_until
 from ling_client.channel import open_channel
 
 SERVICE = "ling.test.v1.Probe"
@@ -73,7 +73,21 @@ class Probe(grpc.GenericRpcHandler):  # type: ignore[type-arg]
             return grpc.unary_unary_rpc_method_handler(self._echo)
         if details.method == f"/{SERVICE}/Refuse":
             return grpc.unary_unary_rpc_method_handler(self._refuse)
+        if details.method == f"/{SERVICE}/Follow":
+            return grpc.unary_stream_rpc_method_handler(self._follow)
+        if details.method == f"/{SERVICE}/Dawdle":
+            return grpc.unary_unary_rpc_method_handler(self._dawdle)
         return None
+
+    def _follow(self, request: bytes, context: grpc.ServicerContext) -> Iterator[bytes]:
+        ended = threading.Event()
+        context.add_callback(ended.set)
+        yield b"first"
+        ended.wait(30)  # until the client cancels
+
+    def _dawdle(self, request: bytes, context: grpc.ServicerContext) -> bytes:
+        wait_until(lambda: not context.is_active(), 30)  # past the caller's deadline
+        return request
 
     def _echo(self, request: bytes, context: grpc.ServicerContext) -> bytes:
         self.ids = tracing.ids()
@@ -144,15 +158,31 @@ def test_a_refused_call_is_counted_by_its_code_and_its_span_failed_without_an_ex
     assert refused.value.code() == grpc.StatusCode.INVALID_ARGUMENT
     spans = finished(exported)
     server, client = one(spans, SpanKind.SERVER), one(spans, SpanKind.CLIENT)
-    assert server.status.status_code is StatusCode.ERROR
-    assert "text: must not be empty" in (server.status.description or "")
-    assert not server.events  # answered, not crashed: no exception recorded
+    # the caller's mistake: the server did its part (OpenTelemetry's gRPC conventions)
+    assert server.status.status_code is StatusCode.UNSET and not server.events
+    assert server.attributes is not None and server.attributes["rpc.grpc.status_code"] == 3
     assert client.status.status_code is StatusCode.ERROR
+    assert "text: must not be empty" in (client.status.description or "")
     assert handled("Refuse", "INVALID_ARGUMENT") == before + 1
     seconds = REGISTRY.get_sample_value(
         "grpc_server_handling_seconds_count", {"grpc_service": SERVICE, "grpc_method": "Refuse"}
     )
     assert seconds is not None and seconds >= 1
+
+
+def test_a_call_that_ends_unanswered_is_counted_cancelled_or_past_its_deadline(
+    probe: tuple[Probe, grpc.Channel],
+) -> None:
+    _, channel = probe
+    cancelled, late = handled("Follow", "CANCELLED"), handled("Dawdle", "DEADLINE_EXCEEDED")
+    stream: Any = channel.unary_stream(f"/{SERVICE}/Follow", None, None)(b"", timeout=30)
+    assert next(stream) == b"first"
+    stream.cancel()
+    with pytest.raises(grpc.RpcError):
+        channel.unary_unary(f"/{SERVICE}/Dawdle", None, None)(b"", timeout=0.3)
+    assert wait_until(lambda: handled("Follow", "CANCELLED") == cancelled + 1, 10)
+    assert wait_until(lambda: handled("Dawdle", "DEADLINE_EXCEEDED") == late + 1, 10)
+    assert handled("Follow", "OK") == handled("Dawdle", "OK") == 0
 
 
 def messages(direction: str, kind: str) -> float:
@@ -187,9 +217,9 @@ def test_a_zenoh_message_carries_its_trace_to_the_handler_on_the_other_side(
     finally:
         subscriber.undeclare()
     spans = finished(exported)
-    consumer = next(s for s in spans if s.name == "state process")
+    consumer = next(s for s in spans if s.name == "process state")
     producer = next(s for s in spans if s.context.span_id == parent_of(consumer))
-    assert producer.kind is SpanKind.PRODUCER and producer.name == "state publish"
+    assert producer.kind is SpanKind.PRODUCER and producer.name == "publish state"
     step = next(s for s in spans if s.context.span_id == parent_of(producer))
     assert step.name == "step" and consumer.kind is SpanKind.CONSUMER
     assert got[0] == (
@@ -200,10 +230,10 @@ def test_a_zenoh_message_carries_its_trace_to_the_handler_on_the_other_side(
     assert messages("in", "state") == before_in + 1
 
 
-def test_without_a_trace_a_message_goes_without_an_attachment() -> None:
+def test_without_a_trace_a_message_goes_without_an_attachment_and_junk_is_ignored() -> None:
     assert tracing.attachment() is None
-    assert tracing.from_attachment(b"not json") is None
-    assert tracing.from_attachment(b"[1]") is None
+    for junk in (b"not json", b"[1]", b"[" * 1000, b"[" * 200_000, b'{"traceparent": 7}'):
+        assert tracing.from_attachment(junk) is None
 
 
 def test_the_metrics_endpoint_serves_the_registry_in_prometheus_text_format() -> None:

@@ -374,6 +374,6 @@ def test_a_running_service_serves_its_metrics_over_http_and_on_the_bus(
     assert run(QuietSettings, lambda parts: None, "quiet", argv=[]) == 0
     stopper.join()
     assert not stopper.late
-    info = f'ling_service_info{{instance="{instance}",service="quiet",version="unknown"}} 1.0'
+    info = f'ling_service_info{{ling_instance="{instance}",service="quiet",version="unknown"}} 1.0'
     assert info in read["http"] and info in read["bus"]
     assert "process_start_time_seconds" in read["bus"]

@@ -29,13 +29,13 @@ UNBOUNDED = {"session_id", "robot_id", "trainer", "instance_id", "command", "ent
 
 
 def families() -> dict[str, Metric]:
-    """Every family the fleet's processes register, by name (the services' modules loaded)."""
+    """Every family the fleet's processes register, by name (the services' modules loaded),
+    but prometheus-client's own (``process_``, ``python_``)."""
     for module in SERVICES:
         importlib.import_module(module)
     importlib.import_module("ling.metrics")
-    return {
-        f.name: f for f in REGISTRY.collect() if f.name.startswith((*LIBRARY, *SERVICES.values()))
-    }
+    found = {f.name: f for f in REGISTRY.collect()}
+    return {n: f for n, f in found.items() if not n.startswith(("process_", "python_"))}
 
 
 def test_every_name_has_its_owners_prefix_a_unit_and_bounded_labels() -> None:
@@ -43,6 +43,7 @@ def test_every_name_has_its_owners_prefix_a_unit_and_bounded_labels() -> None:
     assert len(found) >= 25
     for name, family in found.items():
         assert re.fullmatch(r"[a-z][a-z0-9_]*", name), name
+        assert name.startswith((*LIBRARY, *SERVICES.values())), f"{name}: whose is it?"
         if family.type == "histogram":
             assert name.endswith("_seconds") or name in {
                 "learner_hypotheses",
@@ -64,6 +65,9 @@ def test_no_metric_is_labelled_by_an_unbounded_id() -> None:
     for wrapper in wrappers:
         labels = set(wrapper._labelnames)  # what a sample may be labelled by, used or not
         assert not labels & UNBOUNDED, f"{wrapper._name} is labelled by {labels & UNBOUNDED}"
+    for name, family in families().items():  # the collectors' (sessions, model) have samples
+        labels = {k for sample in family.samples for k in sample.labels}
+        assert not labels & UNBOUNDED, f"{name} is labelled by {labels & UNBOUNDED}"
 
 
 def test_every_metric_is_in_the_operators_docs() -> None:

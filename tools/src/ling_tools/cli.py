@@ -428,6 +428,10 @@ def top(
         shown += 1
 
 
+#: Instances asked for their metrics at once (a fleet of hundreds of robots: in waves).
+ASKED_AT_ONCE = 32
+
+
 def instance_metrics(
     session: zenoh.Session, tokens: Sequence[str], timeout: float
 ) -> dict[str, Reading | None]:
@@ -444,7 +448,7 @@ def instance_metrics(
         except ValueError:  # an instance no key can name, or no exposition in the answer
             return None
 
-    with ThreadPoolExecutor(max_workers=max(1, len(tokens))) as pool:
+    with ThreadPoolExecutor(max_workers=min(ASKED_AT_ONCE, max(1, len(tokens)))) as pool:
         return dict(zip(tokens, pool.map(read, tokens), strict=True))
 
 

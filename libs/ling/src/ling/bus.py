@@ -19,7 +19,8 @@ from __future__ import annotations
 import json
 import logging
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import TypeVar
 
 import zenoh
@@ -170,28 +171,45 @@ def check_session(session: zenoh.Session, bus: BusConfig) -> None:
         raise ConnectionError(f"connected to none of {', '.join(bus.connect) or 'the routers'}")
 
 
-def _sent(key: str) -> str:
-    kind = kind_of(key)
-    ZENOH_MESSAGES.labels("out", kind).inc()
-    return kind
+@contextmanager
+def _sending(operation: str, key: str, kind: SpanKind) -> Iterator[bytes | None]:
+    """Count one message out on ``key``; within a trace, its span (``publish state``,
+    ``query env``: OpenTelemetry's messaging names) and the attachment that carries it on.
+    Outside one, neither: a heartbeat or a scrape starts no trace of its own."""
+    sort = kind_of(key)
+    ZENOH_MESSAGES.labels("out", sort).inc()
+    if not tracing.in_trace():
+        yield None
+        return
+    attributes = {
+        "messaging.system": "zenoh",
+        "messaging.destination.name": key,
+        "messaging.operation.type": "send",
+    }
+    with tracing.span(f"{operation} {sort}", kind, attributes=attributes):
+        yield tracing.attachment()
 
 
 def put(session: zenoh.Session, key: str, payload: bytes) -> None:
     """Put protobuf ``payload`` on ``key``, counted, with the trace context attached."""
-    with tracing.span(f"{_sent(key)} publish", SpanKind.PRODUCER):
-        session.put(key, payload, encoding=PROTOBUF, attachment=tracing.attachment())
+    with _sending("publish", key, SpanKind.PRODUCER) as attached:
+        session.put(key, payload, encoding=PROTOBUF, attachment=attached)
 
 
 def publish(publisher: zenoh.Publisher, payload: bytes) -> None:
     """``put`` through a declared publisher (its key and encoding)."""
-    with tracing.span(f"{_sent(str(publisher.key_expr))} publish", SpanKind.PRODUCER):
-        publisher.put(payload, attachment=tracing.attachment())
+    with _sending("publish", str(publisher.key_expr), SpanKind.PRODUCER) as attached:
+        publisher.put(payload, attachment=attached)
 
 
-def reply(query: zenoh.Query, payload: bytes, encoding: zenoh.Encoding = PROTOBUF) -> None:
-    """Answer ``query`` on its own key, counted, with the trace context attached."""
-    _sent(str(query.key_expr))
-    query.reply(query.key_expr, payload, encoding=encoding, attachment=tracing.attachment())
+def reply(
+    query: zenoh.Query, key: str, payload: bytes, encoding: zenoh.Encoding = PROTOBUF
+) -> None:
+    """Answer ``query`` on ``key``, the queryable's own (never the query's, which the asker
+    chose), counted, with the trace context attached."""
+    sort = kind_of(key)
+    ZENOH_MESSAGES.labels("out", sort).inc()
+    query.reply(key, payload, encoding=encoding, attachment=tracing.attachment())
 
 
 def ask(
@@ -205,17 +223,16 @@ def ask(
 
     def attempt(left: float) -> zenoh.Reply | None:
         wait = min(1.0, max(left, 0.01))
-        _sent(key)
-        replies = session.get(key, payload=payload, timeout=wait, attachment=tracing.attachment())
-        for answer in replies:
-            if answer.err is not None and answer.err.payload.to_bytes() == b"Timeout":
-                continue  # Zenoh's own: a route that led to no answer in time
-            ZENOH_MESSAGES.labels("in", kind_of(key)).inc()
-            return answer
+        with _sending("query", key, SpanKind.CLIENT) as attached:
+            replies = session.get(key, payload=payload, timeout=wait, attachment=attached)
+            for answer in replies:
+                if answer.err is not None and answer.err.payload.to_bytes() == b"Timeout":
+                    continue  # Zenoh's own: a route that led to no answer in time
+                ZENOH_MESSAGES.labels("in", kind_of(key)).inc()
+                return answer
         return None
 
-    with tracing.span(f"{kind_of(key)} query", SpanKind.CLIENT):
-        return poll(attempt, timeout, interval=0.05)
+    return poll(attempt, timeout, interval=0.05)
 
 
 def serve_channel(
@@ -224,12 +241,17 @@ def serve_channel(
     """Handle every item of a Zenoh FIFO channel on a thread of its own, until undeclared.
 
     Zenoh callbacks must not block, so declarations use channels and this reads them; an item
-    that fails to handle is logged and the loop goes on. Each item is counted and handled in a
-    span continuing the trace its attachment carries (a sample's or a query's).
+    that fails to handle is logged and the loop goes on. Each item is counted, and one whose
+    attachment carries a trace context is handled in a span of that trace (``process
+    action``, ``answer env`` for a query); junk in an attachment is ignored.
     """
     kind = kind_of(where)
     received = ZENOH_MESSAGES.labels("in", kind)
-    name = f"{kind} process"
+    attributes = {
+        "messaging.system": "zenoh",
+        "messaging.destination.name": where,
+        "messaging.operation.type": "process",
+    }
 
     def loop() -> None:
         while True:
@@ -238,10 +260,16 @@ def serve_channel(
             except zenoh.ZError:
                 return  # undeclared, or the session closed
             received.inc()
-            attached = getattr(item, "attachment", None)
-            parent = tracing.from_attachment(None if attached is None else attached.to_bytes())
             try:
-                with tracing.span(name, SpanKind.CONSUMER, parent):
+                attached = getattr(item, "attachment", None)
+                parent = tracing.from_attachment(None if attached is None else attached.to_bytes())
+                if parent is None:
+                    handle(item)
+                    continue
+                asked = isinstance(item, zenoh.Query)
+                name = f"{'answer' if asked else 'process'} {kind}"
+                span_kind = SpanKind.SERVER if asked else SpanKind.CONSUMER
+                with tracing.span(name, span_kind, parent, attributes):
                     handle(item)
             except Exception:
                 log.exception("while handling a message on %s", where)

@@ -23,7 +23,9 @@ import zenoh
 
 try:  # the router's image runs Zenoh alone (ling.router): no traces there, and no ids
     from ling.tracing import ids as trace_ids
-except ImportError:  # pragma: no cover - only where OpenTelemetry is not installed
+except ModuleNotFoundError as missing:  # only OpenTelemetry's or grpc's absence, never a bug
+    if (missing.name or "").partition(".")[0] not in {"opentelemetry", "grpc"}:
+        raise
 
     def trace_ids() -> tuple[str, str] | None:
         return None

@@ -24,7 +24,7 @@ LATENCY_BUCKETS = (0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2
 SERVICE_INFO = Gauge(
     "ling_service_info",
     "The service this process runs, its version and its instance on the bus (always 1).",
-    ["service", "version", "instance"],
+    ["service", "version", "ling_instance"],  # not "instance": Prometheus's target label
 )
 GRPC_HANDLED = Counter(
     "grpc_server_handled_total",

@@ -57,7 +57,7 @@ from ling.settings import (
     zenoh_reason,
 )
 from ling.status import ErrorInterceptor
-from ling.tracing import TracingError, setup_tracing
+from ling.tracing import TracingError, setup_tracing, shut_down
 
 log = logging.getLogger(__name__)
 S = TypeVar("S", bound=ServiceSettings)
@@ -272,7 +272,7 @@ def _expose_metrics(
 
     def answer(query: zenoh.Query) -> None:
         with query:
-            reply(query, metrics.exposition(), zenoh.Encoding.TEXT_PLAIN)
+            reply(query, key, metrics.exposition(), zenoh.Encoding.TEXT_PLAIN)
 
     serve_channel(queryable.handler, answer, key, log)
     return url
@@ -331,7 +331,7 @@ def run(
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         if tracer is not None:
-            tracer.shutdown()  # exports the spans still waiting
+            shut_down(tracer)  # exports the spans still waiting
 
 
 def _serve(

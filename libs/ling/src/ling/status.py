@@ -27,6 +27,7 @@ from typing import Any
 import grpc
 from google.protobuf import any_pb2
 from google.rpc import error_details_pb2, status_pb2
+from grpc_health.v1 import health
 from grpc_status import rpc_status
 from opentelemetry.trace import Span, SpanKind
 
@@ -111,10 +112,11 @@ def field_violations(error: grpc.RpcError) -> dict[str, str]:
     return violations
 
 
-def _internal(method: str, current: Span, exc: Exception) -> grpc.Status:
+def _internal(method: str, current: Span | None, exc: Exception) -> grpc.Status:
     """A bug: the traceback in the log and the span, and a short INTERNAL for the client."""
     log.exception("%s failed", method)
-    current.record_exception(exc)
+    if current is not None:
+        current.record_exception(exc)
     message = f"internal error in {method}; see the server's log"
     return rpc_status.to_status(
         status_pb2.Status(code=grpc.StatusCode.INTERNAL.value[0], message=message)
@@ -141,7 +143,10 @@ def _answering(
     started = time.perf_counter()
     code, answer = grpc.StatusCode.OK, None
     attributes = {"rpc.system": "grpc", "rpc.service": service, "rpc.method": name}
-    with tracing.span(method.lstrip("/"), SpanKind.SERVER, parent, attributes) as current:
+    traced: AbstractContextManager[Span | None] = nullcontext()
+    if service != health.SERVICE_NAME:  # probes every few seconds: counted, never traced
+        traced = tracing.span(method.lstrip("/"), SpanKind.SERVER, parent, attributes)
+    with traced as current:
         try:
             caller = authenticate(method, context) if authenticate else None
             bind(caller)
@@ -156,19 +161,32 @@ def _answering(
             if context.is_active():  # a handler's own call failed: a bug of the handler
                 code, answer = grpc.StatusCode.INTERNAL, _internal(method, current, exc)
             else:  # the client's requests ended with the call: cancelled, nobody to answer
-                code = grpc.StatusCode.CANCELLED
                 log.debug("%s: the call ended while its requests were read", method)
         except Exception as exc:
             code, answer = grpc.StatusCode.INTERNAL, _internal(method, current, exc)
         finally:
             bind(None)
-            current.set_attribute("rpc.grpc.status_code", code.value[0])
-            if answer is not None:
-                tracing.failed(current, answer.details)
+            code = _outcome(code, context)
             GRPC_HANDLED.labels(service, name, code.name).inc()
             GRPC_SECONDS.labels(service, name).observe(time.perf_counter() - started)
+            if current is not None:
+                current.set_attribute("rpc.grpc.status_code", code.value[0])
+                if code in tracing.SERVER_ERRORS:
+                    tracing.failed(current, answer.details if answer else code.name)
     if answer is not None:  # outside the span: aborting raises, which is no failure of it
         context.abort_with_status(answer)
+
+
+def _outcome(code: grpc.StatusCode, context: grpc.ServicerContext) -> grpc.StatusCode:
+    """The code the caller got: ``code``, unless the call ended without an answer (the client
+    cancelled it, or its deadline passed) or a handler set one itself (grpc's health does)."""
+    if code != grpc.StatusCode.OK:
+        return code
+    if not context.is_active():
+        remaining = context.time_remaining()
+        late = remaining is not None and remaining <= 0
+        return grpc.StatusCode.DEADLINE_EXCEEDED if late else grpc.StatusCode.CANCELLED
+    return context.code() or code  # type: ignore[attr-defined]
 
 
 class _Undecodable:

@@ -23,21 +23,36 @@ import os
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import grpc
-from opentelemetry import context, propagate, trace
-from opentelemetry.sdk.resources import SERVICE_NAME, Resource
-from opentelemetry.sdk.trace import TracerProvider
-from opentelemetry.sdk.trace.export import (
-    BatchSpanProcessor,
-    ConsoleSpanExporter,
-    SpanExporter,
-)
+from opentelemetry import context, trace
 from opentelemetry.trace import SpanKind, Status, StatusCode
+from opentelemetry.trace.propagation.tracecontext import TraceContextTextMapPropagator
+
+if TYPE_CHECKING:  # the SDK is imported only where a process turns tracing on
+    from opentelemetry.sdk.trace import TracerProvider
+    from opentelemetry.sdk.trace.export import SpanExporter
 
 EXPORTERS = ("otlp", "console", "none")
 TRACER = trace.get_tracer("ling")
+#: W3C trace context only: no baggage, so that what a caller attaches does not travel on.
+PROPAGATOR = TraceContextTextMapPropagator()
+#: An attachment longer than this is not ours (a traceparent and a tracestate are far shorter).
+MAX_ATTACHMENT = 1024
+#: Server-side codes that mark a SERVER span failed (OpenTelemetry's gRPC conventions: the
+#: others are the caller's mistake, not the server's).
+SERVER_ERRORS = frozenset(
+    {
+        grpc.StatusCode.UNKNOWN,
+        grpc.StatusCode.DEADLINE_EXCEEDED,
+        grpc.StatusCode.UNIMPLEMENTED,
+        grpc.StatusCode.INTERNAL,
+        grpc.StatusCode.UNAVAILABLE,
+        grpc.StatusCode.DATA_LOSS,
+    }
+)
+_recording = False  # a tracer provider is installed (``setup_tracing``)
 
 
 class TracingError(ValueError):
@@ -45,6 +60,8 @@ class TracingError(ValueError):
 
 
 def _exporter(name: str) -> SpanExporter:
+    from opentelemetry.sdk.trace.export import ConsoleSpanExporter
+
     if name == "console":
         return ConsoleSpanExporter()
     protocol = (
@@ -79,15 +96,28 @@ def setup_tracing(
     """Install the process's tracer provider, exporting to ``exporters`` (by default those of
     ``OTEL_TRACES_EXPORTER``); None, and tracing stays off, when there are none. The caller
     shuts the provider down at the end, which exports what is left."""
+    global _recording
     chosen = exporters_from_env() if exporters is None else list(exporters)
     if not chosen:
         return None
+    from opentelemetry.sdk.resources import SERVICE_NAME, Resource
+    from opentelemetry.sdk.trace import TracerProvider
+    from opentelemetry.sdk.trace.export import BatchSpanProcessor
+
     named = {} if os.environ.get("OTEL_SERVICE_NAME") else {SERVICE_NAME: service}
     provider = TracerProvider(resource=Resource.create(named), shutdown_on_exit=False)
     for exporter in chosen:
         provider.add_span_processor(BatchSpanProcessor(exporter))
     trace.set_tracer_provider(provider)
+    _recording = True
     return provider
+
+
+def shut_down(provider: TracerProvider, flush_s: float = 2.0) -> None:
+    """Export what is left, giving an unreachable collector ``flush_s`` seconds, not the
+    exporter's own timeouts and retries (a stopping container has a few seconds in all)."""
+    provider.force_flush(int(flush_s * 1000))
+    provider.shutdown()
 
 
 # --- carrying the context ---------------------------------------------------------------------
@@ -96,8 +126,13 @@ def setup_tracing(
 def injected() -> dict[str, str]:
     """The current trace context as W3C headers; empty when there is none to carry."""
     carrier: dict[str, str] = {}
-    propagate.inject(carrier)
+    PROPAGATOR.inject(carrier)
     return carrier
+
+
+def in_trace() -> bool:
+    """Whether the current context belongs to a trace (recorded here, or carried through)."""
+    return trace.get_current_span().get_span_context().is_valid
 
 
 def attachment() -> bytes | None:
@@ -108,22 +143,34 @@ def attachment() -> bytes | None:
 
 def extracted(carrier: Mapping[str, str] | None) -> context.Context | None:
     """The context that ``carrier`` (headers) carries; None when it carries none."""
-    if not carrier:
+    if not carrier or "traceparent" not in carrier:
         return None
-    return propagate.extract(carrier)
+    return PROPAGATOR.extract(carrier)
 
 
 def from_attachment(raw: bytes | None) -> context.Context | None:
-    """The context a Zenoh attachment carries; None for none, or for one that is not ours."""
-    if not raw:
+    """The context a Zenoh attachment carries; None for none, or for one that is not ours
+    (too long, not JSON, not an object of strings): a peer's junk is ignored, never raised."""
+    if not raw or len(raw) > MAX_ATTACHMENT:
         return None
     try:
         carrier = json.loads(raw)
-    except ValueError:
+    except (ValueError, RecursionError):
         return None
     if not isinstance(carrier, dict):
         return None
-    return extracted({str(k): str(v) for k, v in carrier.items()})
+    return extracted({k: v for k, v in carrier.items() if isinstance(v, str)})
+
+
+@contextmanager
+def continued(parent: context.Context | None) -> Iterator[None]:
+    """Make ``parent`` (a context taken on another thread) the current one, without a span."""
+    token = None if parent is None else context.attach(parent)
+    try:
+        yield
+    finally:
+        if token is not None:
+            context.detach(token)
 
 
 @contextmanager
@@ -134,7 +181,13 @@ def span(
     attributes: Mapping[str, str | int] | None = None,
 ) -> Iterator[trace.Span]:
     """A current span ``name``, child of ``parent`` (default: the current span); an exception
-    out of it marks the span an error."""
+    out of it marks the span an error. Without a tracer provider no span is made (that costs a
+    few microseconds even as a no-op) and only ``parent`` becomes the current context, so that
+    a context received is passed on."""
+    if not _recording:
+        with continued(parent):
+            yield trace.get_current_span()
+        return
     with TRACER.start_as_current_span(
         name, context=parent, kind=kind, attributes=attributes, record_exception=True
     ) as current:
@@ -163,18 +216,29 @@ class ClientTracing(
     grpc.UnaryStreamClientInterceptor,  # type: ignore[type-arg]
 ):
     """A CLIENT span for every call, its context in the call's metadata (``traceparent``), so
-    that the server's span (``ling.status``) continues the caller's trace."""
+    that the server's span (``ling.status``) continues the caller's trace; without a tracer
+    provider no span, and only a context being carried goes on."""
 
-    def _start(self, details: grpc.ClientCallDetails) -> tuple[trace.Span, grpc.ClientCallDetails]:
-        method = details.method.decode() if isinstance(details.method, bytes) else details.method
-        service, _, name = method.lstrip("/").rpartition("/")
-        started = TRACER.start_span(
-            method.lstrip("/"),
-            kind=SpanKind.CLIENT,
-            attributes={"rpc.system": "grpc", "rpc.service": service, "rpc.method": name},
-        )
-        with trace.use_span(started, end_on_exit=False):
+    def _start(
+        self, details: grpc.ClientCallDetails
+    ) -> tuple[trace.Span | None, grpc.ClientCallDetails]:
+        started = None
+        if _recording:
+            method = (
+                details.method.decode() if isinstance(details.method, bytes) else details.method
+            )
+            service, _, name = method.lstrip("/").rpartition("/")
+            started = TRACER.start_span(
+                method.lstrip("/"),
+                kind=SpanKind.CLIENT,
+                attributes={"rpc.system": "grpc", "rpc.service": service, "rpc.method": name},
+            )
+            with trace.use_span(started, end_on_exit=False):
+                carrier = injected()
+        else:
             carrier = injected()
+        if not carrier:
+            return started, details
         metadata = (*(details.metadata or ()), *carrier.items())
         return started, _Details(
             details.method,
@@ -185,17 +249,18 @@ class ClientTracing(
             details.compression,
         )
 
-    def intercept_unary_unary(self, continuation: Any, details: Any, request: Any) -> Any:
+    def _call(self, continuation: Any, details: Any, request: Any) -> Any:
         started, details = self._start(details)
         call = continuation(details, request)
-        call.add_done_callback(lambda done: _end(started, done))
+        if started is not None:
+            call.add_done_callback(lambda done: _end(started, done))
         return call
 
+    def intercept_unary_unary(self, continuation: Any, details: Any, request: Any) -> Any:
+        return self._call(continuation, details, request)
+
     def intercept_unary_stream(self, continuation: Any, details: Any, request: Any) -> Any:
-        started, details = self._start(details)
-        call = continuation(details, request)
-        call.add_done_callback(lambda done: _end(started, done))
-        return call
+        return self._call(continuation, details, request)
 
 
 def _end(started: trace.Span, call: Any) -> None:

@@ -99,7 +99,7 @@ class _Work:
     action: Action | None = None
     camera: zenoh.Query | None = None
     place: tuple[zenoh.Query, Cell] | None = None
-    #: The trace the work belongs to (the command's), for the worker thread to continue.
+    #: The trace the work belongs to (its message's), for the worker thread to continue.
     trace: context.Context | None = None
 
 
@@ -218,14 +218,14 @@ class RobotBridge:
 
     def _on_env_query(self, query: zenoh.Query) -> None:
         with query:
-            reply(query, environment_to_proto(self.body.env).SerializeToString())
+            reply(query, self.key("env"), environment_to_proto(self.body.env).SerializeToString())
 
     def _on_camera_query(self, query: zenoh.Query) -> None:
-        self._work.put(_Work(camera=query))  # the worker owns the body
+        self._work.put(_Work(camera=query, trace=context.get_current()))  # the worker owns the body
 
     def _on_state_query(self, query: zenoh.Query) -> None:
         with query, self._lock:
-            reply(query, self._state.SerializeToString())
+            reply(query, self.key("state"), self._state.SerializeToString())
 
     def _on_place_query(self, query: zenoh.Query) -> None:
         try:
@@ -238,19 +238,20 @@ class RobotBridge:
             with query:
                 query.reply_err(f"cannot place the robot: {exc}")
             return
-        self._work.put(_Work(place=(query, cell)))
+        self._work.put(_Work(place=(query, cell), trace=context.get_current()))
 
     # --- the worker: the only thread that touches the body -------------------------------
 
     def _worker(self) -> None:
         while (work := self._work.get()) is not None:
-            if work.camera is not None:
-                self._answer_camera(work.camera)
-            elif work.place is not None:
-                self._place(*work.place)
-            elif work.command is not None and work.action is not None:
-                with tracing.span("robot execute", parent=work.trace):
-                    self._execute(work.command, work.action)
+            with tracing.continued(work.trace):
+                if work.camera is not None:
+                    self._answer_camera(work.camera)
+                elif work.place is not None:
+                    self._place(*work.place)
+                elif work.command is not None and work.action is not None:
+                    with tracing.span("robot execute"):
+                        self._execute(work.command, work.action)
 
     def _execute(self, command: robot_pb2.ActionCommand, action: Action) -> None:
         before = self.body.cell()
@@ -283,7 +284,7 @@ class RobotBridge:
             self.body.place(cell)
             state = self._refresh_state()
             log.info("robot %s placed at %s", self.robot_id, cell)
-            reply(query, state.SerializeToString())
+            reply(query, self.key("place"), state.SerializeToString())
         self._publish_state()
 
     def _answer_camera(self, query: zenoh.Query) -> None:
@@ -293,7 +294,7 @@ class RobotBridge:
             except NoCamera as exc:
                 query.reply_err(str(exc))
                 return
-            reply(query, png, zenoh.Encoding.IMAGE_PNG)
+            reply(query, self.key("camera"), png, zenoh.Encoding.IMAGE_PNG)
 
     # --- publishing -------------------------------------------------------------------
 

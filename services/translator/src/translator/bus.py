@@ -97,7 +97,7 @@ def attach(
             except InvalidArgument as exc:
                 query.reply_err(str(exc))
                 return
-            reply(query, response.SerializeToString())
+            reply(query, TRANSLATE_KEY, response.SerializeToString())
 
     def on_change(sample: zenoh.Sample) -> None:
         try:

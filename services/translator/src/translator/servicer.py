@@ -30,7 +30,6 @@ from ling.translator.v1 import translator_pb2, translator_pb2_grpc
 from translator import metrics
 from translator.engine import Candidate, beam_width
 from translator.feedback import Kind, classify
-from translator.lifting import lift
 from translator.served import ServedModel
 
 _KIND = {
@@ -61,23 +60,23 @@ def translate(
     served: ServedModel, request: translator_pb2.TranslateRequest, default_k: int
 ) -> translator_pb2.TranslateResponse:
     """Shared by gRPC and the Zenoh queryable; raises InvalidArgument on a bad request.
-    Timed and counted by result (``translator.metrics``)."""
+    Timed and counted by result (``translator.metrics``): an instruction none of whose
+    candidates names a place is one the translator could not place."""
     with metrics.TRANSLATE_SECONDS.time():
         try:
-            response = _translate(served, request, default_k)
-        except InvalidArgument:
+            response, candidates = _translate(served, request, default_k)
+        except Exception:
             metrics.TRANSLATIONS.labels("error").inc()
             raise
-    placed = response.kind != translator_pb2.UTTERANCE_KIND_INSTRUCTION or bool(
-        lift(request.text, request.propositions).placeholders
-    )
-    metrics.TRANSLATIONS.labels("ok" if placed else "unknown_place").inc()
+    instruction = response.kind == translator_pb2.UTTERANCE_KIND_INSTRUCTION
+    placed = any(propositions(c.formula) for c in candidates)
+    metrics.TRANSLATIONS.labels("unknown_place" if instruction and not placed else "ok").inc()
     return response
 
 
 def _translate(
     served: ServedModel, request: translator_pb2.TranslateRequest, default_k: int
-) -> translator_pb2.TranslateResponse:
+) -> tuple[translator_pb2.TranslateResponse, list[Candidate]]:
     check_propositions(list(request.propositions))
     check_name("environment", request.environment, required=False)
     check_texts("praise_examples", request.praise_examples, MAX_EXAMPLES)
@@ -86,7 +85,7 @@ def _translate(
     k = request.top_k or default_k
     candidates = model.translate(request.text, list(request.propositions), k)
     metrics.BEAM_SIZE.set(beam_width(k))
-    return translator_pb2.TranslateResponse(
+    response = translator_pb2.TranslateResponse(
         candidates=[candidate_to_proto(c) for c in candidates],
         kind=_KIND[
             classify(
@@ -98,6 +97,7 @@ def _translate(
         ],
         model_version=int(model.meta.get("version", 1)),
     )
+    return response, candidates
 
 
 class TranslatorServicer(translator_pb2_grpc.TranslatorServiceServicer):
