@@ -86,6 +86,8 @@ def test_a_start_task_shows_its_calls_to_the_translator_and_knowledge(
     lookup = calls["ling.knowledge.v1.KnowledgeService/Lookup"]
     assert child(spans, translate, translate.name, "translator").kind == "SERVER"
     assert child(spans, lookup, lookup.name, "knowledge").kind == "SERVER"
+    asked = calls["query env"]  # the learner asks the robot for its environment
+    assert child(spans, asked, "answer env", "robot-adapter").kind == "SERVER"
     assert {s.trace_id for s in (start, translate, lookup)} == {start.trace_id}
 
 
@@ -95,7 +97,7 @@ def test_one_teaching_step_is_one_trace_from_the_decision_to_the_result(
     def step_traced() -> ReceivedSpan | None:
         spans = sink.spans
         for step in (s for s in spans if s.name == "learner step"):
-            if any(s.name == "process result" for s in spans if s.trace_id == step.trace_id):
+            if any(s.name == "robot execute" for s in spans if s.trace_id == step.trace_id):
                 return step
         return None
 
@@ -103,12 +105,8 @@ def test_one_teaching_step_is_one_trace_from_the_decision_to_the_result(
     step = step_traced()
     assert step is not None and step.parent_span_id is None and step.service == "learner"
     spans = [s for s in sink.spans if s.trace_id == step.trace_id]
-    command = child(spans, step, "publish action", "learner")
-    arrived = child(spans, command, "process action", "robot-adapter")
-    executed = child(spans, arrived, "robot execute", "robot-adapter")
-    result = child(spans, executed, "publish result", "robot-adapter")
-    assert child(spans, result, "process result", "learner").kind == "CONSUMER"
-    assert child(spans, executed, "publish state", "robot-adapter").kind == "PRODUCER"
+    executed = child(spans, step, "robot execute", "robot-adapter")
+    assert executed.kind == "CONSUMER" and len(spans) == 2  # a step is two spans, no more
 
 
 def test_a_json_log_line_leads_to_its_trace(

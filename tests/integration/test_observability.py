@@ -195,6 +195,7 @@ def test_a_zenoh_message_carries_its_trace_to_the_handler_on_the_other_side(
     server_session: zenoh.Session,
     client_session: zenoh.Session,
 ) -> None:
+    finished(exported)  # what earlier tests left
     key = robot_key("kuri-9", "state")
     subscriber = server_session.declare_subscriber(key)
     got: list[tuple[str, str] | None] = []
@@ -217,15 +218,14 @@ def test_a_zenoh_message_carries_its_trace_to_the_handler_on_the_other_side(
     finally:
         subscriber.undeclare()
     spans = finished(exported)
-    consumer = next(s for s in spans if s.name == "process state")
-    producer = next(s for s in spans if s.context.span_id == parent_of(consumer))
-    assert producer.kind is SpanKind.PRODUCER and producer.name == "publish state"
-    step = next(s for s in spans if s.context.span_id == parent_of(producer))
-    assert step.name == "step" and consumer.kind is SpanKind.CONSUMER
-    assert got[0] == (
-        format(consumer.context.trace_id, "032x"),
-        format(consumer.context.span_id, "016x"),
+    steps = [s for s in spans if s.name == "step"]
+    assert [s.name for s in spans] == ["step"] * len(steps)  # the message is no span of its own
+    heard = next(
+        s
+        for s in steps
+        if got[0] == (format(s.context.trace_id, "032x"), format(s.context.span_id, "016x"))
     )
+    assert heard.kind is SpanKind.INTERNAL  # the handler ran in the sender's span
     assert messages("out", "state") >= before_out + 1
     assert messages("in", "state") == before_in + 1
 

@@ -19,8 +19,7 @@ from __future__ import annotations
 import json
 import logging
 import threading
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from typing import TypeVar
 
 import zenoh
@@ -171,35 +170,23 @@ def check_session(session: zenoh.Session, bus: BusConfig) -> None:
         raise ConnectionError(f"connected to none of {', '.join(bus.connect) or 'the routers'}")
 
 
-@contextmanager
-def _sending(operation: str, key: str, kind: SpanKind) -> Iterator[bytes | None]:
-    """Count one message out on ``key``; within a trace, its span (``publish state``,
-    ``query env``: OpenTelemetry's messaging names) and the attachment that carries it on.
-    Outside one, neither: a heartbeat or a scrape starts no trace of its own."""
-    sort = kind_of(key)
-    ZENOH_MESSAGES.labels("out", sort).inc()
-    if not tracing.in_trace():
-        yield None
-        return
-    attributes = {
-        "messaging.system": "zenoh",
-        "messaging.destination.name": key,
-        "messaging.operation.type": "send",
-    }
-    with tracing.span(f"{operation} {sort}", kind, attributes=attributes):
-        yield tracing.attachment()
+def _sending(key: str) -> bytes | None:
+    """Count one message out on ``key``; the attachment that carries the current trace on, or
+    None outside a trace (a heartbeat or a scrape starts none). A message is no span of its
+    own: the work it causes on the other side is (``robot execute``), a step of the same trace,
+    which keeps a traced step at two spans (docs/observability.md)."""
+    ZENOH_MESSAGES.labels("out", kind_of(key)).inc()
+    return tracing.attachment()
 
 
 def put(session: zenoh.Session, key: str, payload: bytes) -> None:
     """Put protobuf ``payload`` on ``key``, counted, with the trace context attached."""
-    with _sending("publish", key, SpanKind.PRODUCER) as attached:
-        session.put(key, payload, encoding=PROTOBUF, attachment=attached)
+    session.put(key, payload, encoding=PROTOBUF, attachment=_sending(key))
 
 
 def publish(publisher: zenoh.Publisher, payload: bytes) -> None:
     """``put`` through a declared publisher (its key and encoding)."""
-    with _sending("publish", str(publisher.key_expr), SpanKind.PRODUCER) as attached:
-        publisher.put(payload, attachment=attached)
+    publisher.put(payload, attachment=_sending(str(publisher.key_expr)))
 
 
 def reply(
@@ -207,9 +194,7 @@ def reply(
 ) -> None:
     """Answer ``query`` on ``key``, the queryable's own (never the query's, which the asker
     chose), counted, with the trace context attached."""
-    sort = kind_of(key)
-    ZENOH_MESSAGES.labels("out", sort).inc()
-    query.reply(key, payload, encoding=encoding, attachment=tracing.attachment())
+    query.reply(key, payload, encoding=encoding, attachment=_sending(key))
 
 
 def ask(
@@ -223,16 +208,19 @@ def ask(
 
     def attempt(left: float) -> zenoh.Reply | None:
         wait = min(1.0, max(left, 0.01))
-        with _sending("query", key, SpanKind.CLIENT) as attached:
-            replies = session.get(key, payload=payload, timeout=wait, attachment=attached)
-            for answer in replies:
-                if answer.err is not None and answer.err.payload.to_bytes() == b"Timeout":
-                    continue  # Zenoh's own: a route that led to no answer in time
-                ZENOH_MESSAGES.labels("in", kind_of(key)).inc()
-                return answer
+        replies = session.get(key, payload=payload, timeout=wait, attachment=_sending(key))
+        for answer in replies:
+            if answer.err is not None and answer.err.payload.to_bytes() == b"Timeout":
+                continue  # Zenoh's own: a route that led to no answer in time
+            ZENOH_MESSAGES.labels("in", kind_of(key)).inc()
+            return answer
         return None
 
-    return poll(attempt, timeout, interval=0.05)
+    if not tracing.in_trace():
+        return poll(attempt, timeout, interval=0.05)
+    attributes = {"messaging.system": "zenoh", "messaging.destination.name": key}
+    with tracing.span(f"query {kind_of(key)}", SpanKind.CLIENT, attributes=attributes):
+        return poll(attempt, timeout, interval=0.05)
 
 
 def serve_channel(
@@ -241,17 +229,14 @@ def serve_channel(
     """Handle every item of a Zenoh FIFO channel on a thread of its own, until undeclared.
 
     Zenoh callbacks must not block, so declarations use channels and this reads them; an item
-    that fails to handle is logged and the loop goes on. Each item is counted, and one whose
-    attachment carries a trace context is handled in a span of that trace (``process
-    action``, ``answer env`` for a query); junk in an attachment is ignored.
+    that fails to handle is logged and the loop goes on. Each item is counted and handled in
+    the trace its attachment carries, if any (junk there is ignored): a query's answer as a
+    SERVER span ``answer <kind>``, a published message in its sender's context, no span of its
+    own (the work it causes makes one where it is done).
     """
     kind = kind_of(where)
     received = ZENOH_MESSAGES.labels("in", kind)
-    attributes = {
-        "messaging.system": "zenoh",
-        "messaging.destination.name": where,
-        "messaging.operation.type": "process",
-    }
+    attributes = {"messaging.system": "zenoh", "messaging.destination.name": where}
 
     def loop() -> None:
         while True:
@@ -263,14 +248,12 @@ def serve_channel(
             try:
                 attached = getattr(item, "attachment", None)
                 parent = tracing.from_attachment(None if attached is None else attached.to_bytes())
-                if parent is None:
-                    handle(item)
-                    continue
-                asked = isinstance(item, zenoh.Query)
-                name = f"{'answer' if asked else 'process'} {kind}"
-                span_kind = SpanKind.SERVER if asked else SpanKind.CONSUMER
-                with tracing.span(name, span_kind, parent, attributes):
-                    handle(item)
+                if parent is not None and isinstance(item, zenoh.Query):
+                    with tracing.span(f"answer {kind}", SpanKind.SERVER, parent, attributes):
+                        handle(item)
+                else:
+                    with tracing.continued(parent):
+                        handle(item)
             except Exception:
                 log.exception("while handling a message on %s", where)
 

@@ -1,12 +1,12 @@
 """OpenTelemetry traces across both transports, so that one teaching step is one trace.
 
-The trace context travels in W3C ``traceparent``/``tracestate`` form: in gRPC metadata (the
-client interceptor of ``ling_client.channel`` injects it, ``ling.status``'s server interceptor
-continues it in a SERVER span) and in Zenoh attachments (``ling.bus``'s put, publish, ask and
-reply attach it; ``ling.bus.serve_channel`` handles each message in a CONSUMER span of that
-parent). A learner's step is a span, and inside it the action's publication; the robot
-executes the action in a span whose parent that is, and publishes its result from there; so
-state, decision, action and result share a trace.
+The trace context travels as W3C ``traceparent`` (no baggage): in gRPC metadata (the client
+interceptor of ``ling_client.channel`` injects it, ``ling.status``'s server interceptor
+continues it in a SERVER span) and as the attachment of a Zenoh message (``ling.bus``'s put,
+publish, ask and reply attach it; ``ling.bus.serve_channel`` handles the message in that
+context). A learner's step is a span; the robot executes its action in a span whose parent
+that is, and its result and state carry that span back; so decision, action and result share
+a trace, in two spans. No span is made where none would be recorded (``span``).
 
 Off by default: ``setup_tracing`` reads the standard ``OTEL_*`` variables and installs a tracer
 provider only when ``OTEL_TRACES_EXPORTER`` names an exporter (``otlp``: OTLP over gRPC to
@@ -18,7 +18,6 @@ context that came in still goes out, so a process that does not trace does not b
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -38,8 +37,8 @@ EXPORTERS = ("otlp", "console", "none")
 TRACER = trace.get_tracer("ling")
 #: W3C trace context only: no baggage, so that what a caller attaches does not travel on.
 PROPAGATOR = TraceContextTextMapPropagator()
-#: An attachment longer than this is not ours (a traceparent and a tracestate are far shorter).
-MAX_ATTACHMENT = 1024
+#: An attachment longer than this is not ours (a traceparent is 55 bytes).
+MAX_ATTACHMENT = 256
 #: Server-side codes that mark a SERVER span failed (OpenTelemetry's gRPC conventions: the
 #: others are the caller's mistake, not the server's).
 SERVER_ERRORS = frozenset(
@@ -53,6 +52,7 @@ SERVER_ERRORS = frozenset(
     }
 )
 _recording = False  # a tracer provider is installed (``setup_tracing``)
+_parent_decides = False  # its sampler follows the parent's decision (``parentbased_*``)
 
 
 class TracingError(ValueError):
@@ -96,13 +96,14 @@ def setup_tracing(
     """Install the process's tracer provider, exporting to ``exporters`` (by default those of
     ``OTEL_TRACES_EXPORTER``); None, and tracing stays off, when there are none. The caller
     shuts the provider down at the end, which exports what is left."""
-    global _recording
+    global _recording, _parent_decides
     chosen = exporters_from_env() if exporters is None else list(exporters)
     if not chosen:
         return None
     from opentelemetry.sdk.resources import SERVICE_NAME, Resource
     from opentelemetry.sdk.trace import TracerProvider
     from opentelemetry.sdk.trace.export import BatchSpanProcessor
+    from opentelemetry.sdk.trace.sampling import ParentBased
 
     named = {} if os.environ.get("OTEL_SERVICE_NAME") else {SERVICE_NAME: service}
     provider = TracerProvider(resource=Resource.create(named), shutdown_on_exit=False)
@@ -110,6 +111,7 @@ def setup_tracing(
         provider.add_span_processor(BatchSpanProcessor(exporter))
     trace.set_tracer_provider(provider)
     _recording = True
+    _parent_decides = isinstance(provider.sampler, ParentBased)
     return provider
 
 
@@ -136,9 +138,13 @@ def in_trace() -> bool:
 
 
 def attachment() -> bytes | None:
-    """The current trace context as a Zenoh attachment (JSON of the headers); None without one."""
-    carrier = injected()
-    return json.dumps(carrier, separators=(",", ":")).encode() if carrier else None
+    """The current trace context as a Zenoh attachment: the W3C ``traceparent`` value itself
+    (``00-<trace id>-<span id>-<flags>``, 55 bytes), written here rather than through the
+    propagator's carrier (a few microseconds on every message); None without one."""
+    found = trace.get_current_span().get_span_context()
+    if not found.is_valid:
+        return None
+    return b"00-%032x-%016x-%02x" % (found.trace_id, found.span_id, found.trace_flags)
 
 
 def extracted(carrier: Mapping[str, str] | None) -> context.Context | None:
@@ -149,17 +155,16 @@ def extracted(carrier: Mapping[str, str] | None) -> context.Context | None:
 
 
 def from_attachment(raw: bytes | None) -> context.Context | None:
-    """The context a Zenoh attachment carries; None for none, or for one that is not ours
-    (too long, not JSON, not an object of strings): a peer's junk is ignored, never raised."""
+    """The context a Zenoh attachment carries; None for none, or for one that is not a
+    ``traceparent`` (a peer's junk is ignored, never raised)."""
     if not raw or len(raw) > MAX_ATTACHMENT:
         return None
     try:
-        carrier = json.loads(raw)
-    except (ValueError, RecursionError):
+        parent = raw.decode("ascii")
+    except UnicodeDecodeError:
         return None
-    if not isinstance(carrier, dict):
-        return None
-    return extracted({k: v for k, v in carrier.items() if isinstance(v, str)})
+    found = PROPAGATOR.extract({"traceparent": parent})
+    return found if trace.get_current_span(found).get_span_context().is_valid else None
 
 
 @contextmanager
@@ -181,10 +186,11 @@ def span(
     attributes: Mapping[str, str | int] | None = None,
 ) -> Iterator[trace.Span]:
     """A current span ``name``, child of ``parent`` (default: the current span); an exception
-    out of it marks the span an error. Without a tracer provider no span is made (that costs a
-    few microseconds even as a no-op) and only ``parent`` becomes the current context, so that
-    a context received is passed on."""
-    if not _recording:
+    out of it marks the span an error. No span is made where none would be recorded: without a
+    tracer provider, or under a parent sampled out when the sampler follows the parent (the
+    SDK's span costs tens of microseconds even then, nine steps in ten at 10 %); only ``parent``
+    becomes the current context, so that a context received is passed on."""
+    if not _recording or (_parent_decides and _sampled_out(parent)):
         with continued(parent):
             yield trace.get_current_span()
         return
@@ -192,6 +198,12 @@ def span(
         name, context=parent, kind=kind, attributes=attributes, record_exception=True
     ) as current:
         yield current
+
+
+def _sampled_out(parent: context.Context | None) -> bool:
+    """Whether the span that would be the parent belongs to a trace that is not sampled."""
+    found = trace.get_current_span(parent).get_span_context()
+    return found.is_valid and not found.trace_flags.sampled
 
 
 def failed(current: trace.Span, description: str) -> None:
@@ -216,14 +228,14 @@ class ClientTracing(
     grpc.UnaryStreamClientInterceptor,  # type: ignore[type-arg]
 ):
     """A CLIENT span for every call, its context in the call's metadata (``traceparent``), so
-    that the server's span (``ling.status``) continues the caller's trace; without a tracer
-    provider no span, and only a context being carried goes on."""
+    that the server's span (``ling.status``) continues the caller's trace; where no span would
+    be recorded (as in ``span``) none is made, and only a context being carried goes on."""
 
     def _start(
         self, details: grpc.ClientCallDetails
     ) -> tuple[trace.Span | None, grpc.ClientCallDetails]:
         started = None
-        if _recording:
+        if _recording and not (_parent_decides and _sampled_out(None)):
             method = (
                 details.method.decode() if isinstance(details.method, bytes) else details.method
             )

@@ -35,6 +35,7 @@ import zenoh
 from google.protobuf.message import DecodeError
 from google.protobuf.timestamp_pb2 import Timestamp
 from opentelemetry import context
+from opentelemetry.trace import SpanKind
 
 from ling import tracing
 from ling.bus import (
@@ -250,7 +251,7 @@ class RobotBridge:
                 elif work.place is not None:
                     self._place(*work.place)
                 elif work.command is not None and work.action is not None:
-                    with tracing.span("robot execute"):
+                    with tracing.span("robot execute", SpanKind.CONSUMER):
                         self._execute(work.command, work.action)
 
     def _execute(self, command: robot_pb2.ActionCommand, action: Action) -> None:
