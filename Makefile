@@ -118,6 +118,7 @@ bench: setup var/translator/model.pt
 	$(BIN)/python bench/session_latency.py
 	$(BIN)/python bench/instructions.py
 	$(BIN)/python bench/translator_service.py
+	$(BIN)/python bench/observability.py
 	$(BIN)/python bench/soak.py --minutes 10  # the hour-long soak: bench/soak.py alone
 
 # The translator's bootstrap model (about 2 minutes on 2 cores), from the corpus in its package.

@@ -2,7 +2,9 @@
 
 bench/ch3_cliff.py and bench/translate_eval.py take minutes at any size worth running and are
 left to ``make bench`` and their own command lines. bench/soak.py runs its short mode (a
-minute of faults against a fleet with the tests' tiny model) and must meet its targets.
+minute of faults against a fleet with the tests' tiny model) and must meet its targets;
+bench/observability.py its quick mode, two fleets with the tiny model, every trace sampled, and
+must have received spans of every service.
 """
 
 from __future__ import annotations
@@ -63,3 +65,20 @@ def test_the_soak_loses_no_feedback_and_executes_no_action_twice(tiny_model: Pat
     assert measured("feedback acknowledged") > 0, table
     assert measured("feedback lost (acknowledged, not shown)") == 0, table
     assert measured("actions executed twice (one robot run, session, sequence)") == 0, table
+
+
+def test_the_observability_benchmark_runs_and_receives_traces(tiny_model: Path) -> None:
+    quick = ["--quick", "--sampled", "1", "--model", str(tiny_model)]
+    done = subprocess.run(
+        [sys.executable, str(BENCH / "observability.py"), *quick],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "ratio on/off" in done.stdout
+    assert "(0 failed)" in done.stdout, done.stdout
+    traced = re.search(r"in [\d,]+ traces, from (.*)$", done.stdout, re.MULTILINE)
+    assert traced, done.stdout
+    assert traced[1] == "knowledge, learner, robot-adapter, translator", done.stdout

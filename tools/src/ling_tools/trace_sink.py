@@ -80,7 +80,6 @@ class TraceSink(trace_service_pb2_grpc.TraceServiceServicer):
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._spans: list[ReceivedSpan] = []
-        self.exports = 0  # Export calls answered: how often the exporters sent a batch
         self._server = grpc.server(futures.ThreadPoolExecutor(4, thread_name_prefix="trace-sink"))
         add = trace_service_pb2_grpc.add_TraceServiceServicer_to_server
         add(self, self._server)  # type: ignore[no-untyped-call]  # generated without types
@@ -106,12 +105,11 @@ class TraceSink(trace_service_pb2_grpc.TraceServiceServicer):
     ) -> trace_service_pb2.ExportTraceServiceResponse:
         batch = []
         for resource in request.resource_spans:
-            service = attributes(resource.resource.attributes).get("service.name")
+            service = attributes(resource.resource.attributes).get("service.name", "")
             for scope in resource.scope_spans:
                 batch += [received(span, str(service)) for span in scope.spans]
         with self._lock:
             self._spans += batch
-            self.exports += 1
         return trace_service_pb2.ExportTraceServiceResponse()
 
     @property
