@@ -33,28 +33,25 @@ BENCH = Path(__file__).resolve().parents[2] / "bench"
     ],
 )
 def test_benchmark_runs(script: str, args: list[str], expect: str) -> None:
+    assert expect in bench(script, args, timeout=300)
+
+
+def bench(script: str, args: list[str], timeout: float) -> str:
+    """What ``bench/<script> args`` printed; it must exit 0 (else its standard error says)."""
     done = subprocess.run(
         [sys.executable, str(BENCH / script), *args],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=timeout,
         check=False,
     )
     assert done.returncode == 0, done.stderr
-    assert expect in done.stdout
+    return done.stdout
 
 
 def test_the_soak_loses_no_feedback_and_executes_no_action_twice(tiny_model: Path) -> None:
     short = ["--minutes", "1", "--fault-every", "6", "--model", str(tiny_model)]
-    done = subprocess.run(
-        [sys.executable, str(BENCH / "soak.py"), *short],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
-    assert done.returncode == 0, done.stderr
-    table = done.stdout
+    table = bench("soak.py", short, timeout=600)
 
     def measured(name: str) -> int:
         found = re.search(rf"^\| {re.escape(name)} \| (\d+) \|", table, re.MULTILINE)
@@ -69,16 +66,9 @@ def test_the_soak_loses_no_feedback_and_executes_no_action_twice(tiny_model: Pat
 
 def test_the_observability_benchmark_runs_and_receives_traces(tiny_model: Path) -> None:
     quick = ["--quick", "--sampled", "1", "--model", str(tiny_model)]
-    done = subprocess.run(
-        [sys.executable, str(BENCH / "observability.py"), *quick],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
-    assert done.returncode == 0, done.stderr
-    assert "ratio on/off" in done.stdout
-    assert "(0 failed)" in done.stdout, done.stdout
-    traced = re.search(r"in [\d,]+ traces, from (.*)$", done.stdout, re.MULTILINE)
-    assert traced, done.stdout
-    assert traced[1] == "knowledge, learner, robot-adapter, translator", done.stdout
+    table = bench("observability.py", quick, timeout=600)
+    assert "ratio on/off" in table
+    assert "(0 failed)" in table, table
+    traced = re.search(r"in [\d,]+ traces, from (.*)$", table, re.MULTILINE)
+    assert traced, table
+    assert traced[1] == "knowledge, learner, robot-adapter, translator", table
