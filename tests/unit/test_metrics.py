@@ -14,7 +14,7 @@ from prometheus_client.metrics_core import Metric
 
 from ling.bus import kind_of, metrics_key, robot_key
 from ling.errors import InvalidArgument
-from ling.metrics import split_method
+from ling.tracing import split_method
 
 DOCS = Path(__file__).parents[2] / "docs" / "observability.md"
 #: Each service's metrics module and the prefix its names carry (the service's own name).

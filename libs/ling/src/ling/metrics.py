@@ -44,12 +44,6 @@ ZENOH_MESSAGES = Counter(
 )
 
 
-def split_method(method: str) -> tuple[str, str]:
-    """``/ling.learner.v1.Learner/StartTask`` -> (``ling.learner.v1.Learner``, ``StartTask``)."""
-    service, _, name = method.lstrip("/").rpartition("/")
-    return service or "unknown", name
-
-
 def version_of(distribution: str) -> str:
     """The installed version of a service's distribution; ``unknown`` when not installed."""
     try:

@@ -46,8 +46,9 @@ from ling.errors import (
     Unauthenticated,
     Unavailable,
 )
-from ling.metrics import GRPC_HANDLED, GRPC_SECONDS, split_method
+from ling.metrics import GRPC_HANDLED, GRPC_SECONDS
 from ling.security.principal import Principal, bind
+from ling.tracing import rpc_attributes, split_method
 
 log = logging.getLogger(__name__)
 
@@ -142,7 +143,7 @@ def _answering(
     parent = tracing.extracted({k: v for k, v in metadata if isinstance(v, str)})
     started = time.perf_counter()
     code, answer = grpc.StatusCode.OK, None
-    attributes = {"rpc.system": "grpc", "rpc.service": service, "rpc.method": name}
+    attributes = rpc_attributes(service, name)
     traced: AbstractContextManager[Span | None] = nullcontext()
     if service != health.SERVICE_NAME:  # probes every few seconds: counted, never traced
         traced = tracing.span(method.lstrip("/"), SpanKind.SERVER, parent, attributes)

@@ -12,15 +12,15 @@ Off by default: ``setup_tracing`` reads the standard ``OTEL_*`` variables and in
 provider only when ``OTEL_TRACES_EXPORTER`` names an exporter (``otlp``: OTLP over gRPC to
 ``OTEL_EXPORTER_OTLP_ENDPOINT``; ``console``); the sampler is ``OTEL_TRACES_SAMPLER`` (for
 example ``parentbased_traceidratio`` with ``OTEL_TRACES_SAMPLER_ARG=0.1``), the service's name
-``OTEL_SERVICE_NAME`` or the service's own. Without a provider every span is a no-op, and a
-context that came in still goes out, so a process that does not trace does not break a trace.
+``OTEL_SERVICE_NAME`` or the service's own. Without a provider no span is made, and a context
+that came in still goes out, so a process that does not trace does not break a trace.
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -220,7 +220,18 @@ def ids() -> tuple[str, str] | None:
     return format(found.trace_id, "032x"), format(found.span_id, "016x")
 
 
-# --- gRPC clients -----------------------------------------------------------------------------
+# --- gRPC ------------------------------------------------------------------------------------
+
+
+def split_method(method: str) -> tuple[str, str]:
+    """``/ling.learner.v1.LearnerService/StartTask`` -> (its service, ``StartTask``)."""
+    service, _, name = method.lstrip("/").rpartition("/")
+    return service or "unknown", name
+
+
+def rpc_attributes(service: str, name: str) -> dict[str, str]:
+    """OpenTelemetry's attributes of a gRPC call's span, client or server."""
+    return {"rpc.system": "grpc", "rpc.service": service, "rpc.method": name}
 
 
 class ClientTracing(
@@ -239,15 +250,12 @@ class ClientTracing(
             method = (
                 details.method.decode() if isinstance(details.method, bytes) else details.method
             )
-            service, _, name = method.lstrip("/").rpartition("/")
             started = TRACER.start_span(
                 method.lstrip("/"),
                 kind=SpanKind.CLIENT,
-                attributes={"rpc.system": "grpc", "rpc.service": service, "rpc.method": name},
+                attributes=rpc_attributes(*split_method(method)),
             )
-            with trace.use_span(started, end_on_exit=False):
-                carrier = injected()
-        else:
+        with trace.use_span(started, end_on_exit=False) if started else nullcontext():
             carrier = injected()
         if not carrier:
             return started, details

@@ -29,7 +29,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import zenoh
 from google.protobuf.message import DecodeError
@@ -100,8 +100,9 @@ class _Work:
     action: Action | None = None
     camera: zenoh.Query | None = None
     place: tuple[zenoh.Query, Cell] | None = None
-    #: The trace the work belongs to (its message's), for the worker thread to continue.
-    trace: context.Context | None = None
+    #: The trace the work belongs to (its message's: it is made on the thread that handles the
+    #: message), for the worker thread to continue.
+    trace: context.Context = field(default_factory=context.get_current)
 
 
 class RobotBridge:
@@ -199,7 +200,7 @@ class RobotBridge:
         if reason is not None:
             self._refuse(command, reason)
             return
-        self._work.put(_Work(command=command, action=action, trace=context.get_current()))
+        self._work.put(_Work(command=command, action=action))
 
     def _check(self, command: robot_pb2.ActionCommand, action: Action | None) -> str | None:
         if command.robot_id != self.robot_id:
@@ -222,7 +223,7 @@ class RobotBridge:
             reply(query, self.key("env"), environment_to_proto(self.body.env).SerializeToString())
 
     def _on_camera_query(self, query: zenoh.Query) -> None:
-        self._work.put(_Work(camera=query, trace=context.get_current()))  # the worker owns the body
+        self._work.put(_Work(camera=query))  # the worker owns the body
 
     def _on_state_query(self, query: zenoh.Query) -> None:
         with query, self._lock:
@@ -239,7 +240,7 @@ class RobotBridge:
             with query:
                 query.reply_err(f"cannot place the robot: {exc}")
             return
-        self._work.put(_Work(place=(query, cell), trace=context.get_current()))
+        self._work.put(_Work(place=(query, cell)))
 
     # --- the worker: the only thread that touches the body -------------------------------
 
