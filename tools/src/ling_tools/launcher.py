@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import random
 import signal
 import socket
 import subprocess
@@ -368,9 +369,26 @@ def bindable(address: str) -> bool:
     return True
 
 
+EPHEMERAL_RANGE = Path("/proc/sys/net/ipv4/ip_local_port_range")
+LOWEST_PICKED = 10000  # free_port stays above the registered services' usual ports
+
+
 def free_port() -> int:
-    """A TCP port on loopback that nobody listens on now."""
-    with socket.socket() as s:
+    """A TCP port on loopback that nobody listens on now, picked below the kernel's ephemeral
+    range: a port the kernel hands out itself (to a connection's own end, or to a metrics
+    server bound to port 0) could be taken between picking it and a service listening on it,
+    and a fleet starts its services seconds after its ports are picked."""
+    try:
+        ephemeral_low = int(EPHEMERAL_RANGE.read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        ephemeral_low = 0
+    if ephemeral_low - LOWEST_PICKED >= 1000:
+        pick = random.SystemRandom()
+        for _ in range(100):
+            port = pick.randrange(LOWEST_PICKED, ephemeral_low)
+            if bindable(f"127.0.0.1:{port}"):
+                return port
+    with socket.socket() as s:  # no room below the range: let the kernel choose
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
 
