@@ -24,15 +24,17 @@ class Fleet:
     launcher: Launcher
     logs: Path
     _clients: ExitStack = field(default_factory=ExitStack)
-    _learners: dict[str, LearnerClient] = field(default_factory=dict)
+    _learners: dict[tuple[str, str], LearnerClient] = field(default_factory=dict)
     _knowledge: dict[str, KnowledgeClient] = field(default_factory=dict)
 
-    def learner(self, trainer: str) -> LearnerClient:
-        """The learner, called as ``trainer`` (with their own token)."""
-        if trainer not in self._learners:
-            client = LearnerClient(self.plan.address("learner"), self.plan.channel(trainer))
-            self._learners[trainer] = self._clients.enter_context(client)
-        return self._learners[trainer]
+    def learner(self, trainer: str, address: str | None = None) -> LearnerClient:
+        """The learner (or the one at ``address``), called as ``trainer`` (with their own
+        token)."""
+        address = address or self.plan.address("learner")
+        if (trainer, address) not in self._learners:
+            client = LearnerClient(address, self.plan.channel(trainer))
+            self._learners[trainer, address] = self._clients.enter_context(client)
+        return self._learners[trainer, address]
 
     def knowledge(self, trainer: str) -> KnowledgeClient:
         """Knowledge, called as ``trainer``."""

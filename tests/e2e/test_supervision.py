@@ -1,13 +1,11 @@
 """`ling up` supervises its fleet: a stop signal stops every child, a killed `ling up` takes its
-children with it, and a second fleet on the same var directory or ports, or a second learner
-on the same store, refuses to start naming what is in use."""
+children with it, and a second fleet on the same var directory or ports refuses to start
+naming what is in use. (A second learner on the same store is a replica: test_learner_failover.)"""
 
 from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -94,7 +92,7 @@ def test_a_stop_signal_stops_every_service_in_order(fleet: Up, signum: signal.Si
     assert not [pid for pid in pids if running(pid)], pids
 
 
-def test_a_second_fleet_or_learner_refuses_and_a_killed_fleet_takes_its_services(
+def test_a_second_fleet_refuses_and_a_killed_fleet_takes_its_services(
     fleet: Up, plan: Plan, tmp_path: Path
 ) -> None:
     pids = services(fleet)
@@ -111,26 +109,6 @@ def test_a_second_fleet_or_learner_refuses_and_a_killed_fleet_takes_its_services
     same_ports = refused(plan.args(var=tmp_path / "other"))
     assert f"127.0.0.1:{plan.ports[1]} (knowledge's gRPC) is in use" in same_ports
     assert not (tmp_path / "other" / "pki").exists()  # refused before anything was made
-
-    learner = next(pid for pid, line in pids.items() if line.endswith(" learner "))
-    second = subprocess.run(
-        [sys.executable, "-m", "learner"],
-        env={
-            **plan.environ,
-            "LING_PKI_DIR": str(plan.var / "pki"),
-            "LING_ZENOH_MODE": "client",
-            "LING_ZENOH_CONNECT": plan.zenoh,
-            "LING_GRPC_ADDRESS": f"127.0.0.1:{free_port()}",
-            "LING_LEARNER_DB": str(plan.var / "learner" / "sessions.db"),
-        },
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert second.returncode == 1, second.stdout + second.stderr
-    assert f"held by a learner (pid {learner})" in second.stderr, second.stderr
-    assert "Traceback" not in second.stderr
 
     fleet.process.kill()  # kill -9: nobody is left to stop the services in order
     fleet.process.wait()

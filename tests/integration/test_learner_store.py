@@ -13,9 +13,10 @@ from pathlib import Path
 import pytest
 import redis
 
-from learner.store import RedisStore, SqliteStore, Store
+from learner.store import LeaseLost, RedisStore, SqliteStore, Store
 from ling.errors import Unavailable
 from ling.settings import RedisTarget
+from ling.waiting import wait_until
 from ling_tools.launcher import free_port
 
 from .test_redis_auth import LEARNER_PASSWORD, redis_server
@@ -100,3 +101,55 @@ def test_ping_answers_while_the_store_can_be_reached(tmp_path: Path) -> None:
     with pytest.raises(Unavailable, match="session store's Redis cannot be reached"):
         store.ping()  # the learner's health check fails: NOT_SERVING
     store.close()
+
+
+def test_a_robot_has_one_lease_at_a_time_and_a_stale_one_cannot_checkpoint(store: Store) -> None:
+    first = store.acquire("kuri-1", "kuri-1-a", "learner-a", "127.0.0.1:1", seconds=0.3)
+    assert first is not None and store.holder("kuri-1") == first
+    assert store.acquire("kuri-1", "kuri-1-a", "learner-b", "127.0.0.1:2", 30) is None
+    store.put("session", "kuri-1-a", b"step 1", active=True, fence=first)
+    assert store.renew(first, 0.3)
+    assert wait_until(lambda: store.holder("kuri-1") is None, 5)  # not renewed: it ran out
+    second = store.acquire("kuri-1", "kuri-1-a", "learner-b", "127.0.0.1:2", 30)
+    assert second is not None and second.token == first.token + 1
+    with pytest.raises(LeaseLost, match="driven by another learner"):
+        store.put("session", "kuri-1-a", b"step 2 of a stalled learner", True, fence=first)
+    assert not store.renew(first, 30)  # it learns that it lost the robot
+    store.release(first)  # a stale release gives nothing up
+    assert store.holder("kuri-1") == second
+    store.put("session", "kuri-1-a", b"step 2", active=True, fence=second)
+    assert store.get("session", "kuri-1-a") == b"step 2"
+    assert store.active_keys("session") == ["kuri-1-a"]
+    store.put("session", "kuri-1-a", b"finished", active=False, fence=second)
+    store.release(second)
+    assert store.holder("kuri-1") is None and store.active_keys("session") == []
+    assert store.acquire("kuri-2", "kuri-2-b", "learner-a", "127.0.0.1:1", 30) is not None
+
+
+def test_a_lease_that_ran_out_untaken_is_held_again_by_renewing(store: Store) -> None:
+    lease = store.acquire("kuri-1", "kuri-1-a", "learner-a", "127.0.0.1:1", seconds=0.2)
+    assert lease is not None
+    assert wait_until(lambda: store.holder("kuri-1") is None, 5)
+    assert store.renew(lease, 30)  # a pause of its learner, and nobody took the robot
+    assert store.holder("kuri-1") == lease
+
+
+def test_two_learners_on_one_sqlite_file_never_both_take_a_robot(tmp_path: Path) -> None:
+    """Processes race for one robot's lease on one file: exactly one wins each round."""
+    script = (
+        "import sys; from pathlib import Path; from learner.store import SqliteStore\n"
+        "store = SqliteStore(Path(sys.argv[1]))\n"
+        "won = [r for r in range(40) if store.acquire(f'kuri-{r}', 's', sys.argv[2], 'a', 60)]\n"
+        "print(' '.join(map(str, won)))\n"
+    )
+    path = str(tmp_path / "sessions.db")
+    SqliteStore(Path(path)).close()  # the tables exist before the race
+    racers = [
+        subprocess.Popen(
+            [sys.executable, "-c", script, path, f"learner-{n}"], stdout=subprocess.PIPE, text=True
+        )
+        for n in range(3)
+    ]
+    won = [set(map(int, racer.communicate(timeout=60)[0].split())) for racer in racers]
+    assert all(racer.returncode == 0 for racer in racers)
+    assert sorted(r for w in won for r in w) == list(range(40))  # each robot exactly once

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 from concurrent import futures
+from typing import Any
 
 import grpc
 import pytest
@@ -185,6 +187,39 @@ def test_a_checkpoint_resumes_to_identical_next_actions() -> None:
         assert s.pending is not None
         s.arrived(LIVING_ROOM.move(s.cell, s.pending.action), episode_steps=40)
     assert walk(resumed, 8) == walk(session, 8)
+
+
+def test_a_command_in_flight_is_taken_up_from_its_pending_record() -> None:
+    """A step writes the whole session once: the command about to leave goes in a small record,
+    and a learner that takes the session up from the checkpoint before finds it pending."""
+    session = make()
+    walk(session, 3)
+    checkpoint = session.to_bytes()  # the last whole write, after step 3
+    sent = session.next_action()
+    record = session.pending_record()
+    assert len(record) < 100 < len(checkpoint)
+    taken = TeachingSession.from_bytes(checkpoint)
+    taken.take_pending(record)
+    assert taken.pending == sent and taken.sequence == sent.sequence
+    # as if the whole had been written, but for the random state of the choice made since
+    assert without_rng(taken.to_bytes()) == without_rng(session.to_bytes())
+    taken.take_pending(record)  # once pending, a record changes nothing
+    assert taken.pending == sent
+
+    stale = TeachingSession.from_bytes(checkpoint)
+    walk(stale, 1)  # the command arrived and its step was checkpointed after the record
+    after = stale.to_bytes()
+    stale.take_pending(record)
+    assert stale.pending is None and stale.to_bytes() == after
+    fresh = TeachingSession.from_bytes(checkpoint)
+    fresh.take_pending(None)  # nothing was in flight
+    assert fresh.pending is None
+
+
+def without_rng(raw: bytes) -> dict[str, Any]:
+    data: dict[str, Any] = json.loads(raw)
+    del data["learner"]["state"]["rng"]
+    return data
 
 
 def test_the_robots_count_is_taken_up_only_for_this_session() -> None:

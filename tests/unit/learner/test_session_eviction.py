@@ -1,5 +1,5 @@
 """The session manager frees what a session held once it is finished, and bounds what it admits:
-a finished session's runner and thread go, and its robot's client when no other session holds
+a finished session's runner and strand go, and its robot's client when no other session holds
 it, while its reads, its watchers and its end stay; a robot that is not on the bus and a
 trainer's session beyond their share are refused before anything is held."""
 
@@ -128,8 +128,9 @@ def running(manager: SessionManager) -> int:
         return len(manager._runners)
 
 
-def session_threads() -> int:
-    return sum(t.name.startswith("session-") for t in threading.enumerate())
+def strands(manager: SessionManager) -> int:
+    """Sessions whose turns have not ended (``learner.strands``)."""
+    return manager.pool.live()
 
 
 def test_a_finished_session_is_evicted_and_still_read(
@@ -140,7 +141,7 @@ def test_a_finished_session_is_evicted_and_still_read(
     assert running(manager) == 1 and robots.holders["kuri-1"] == 1
     finished = manager.finish(session_id)
     assert finished.status == Status.FINISHED
-    assert wait_until(lambda: running(manager) == 0 and session_threads() == 0, 10)
+    assert wait_until(lambda: running(manager) == 0 and strands(manager) == 0, 10)
     assert robots.holding() == 0
     assert manager.get(session_id).status == Status.FINISHED  # from the store
     assert manager.latest("kuri-1") == session_id
@@ -172,7 +173,7 @@ def test_many_short_sessions_leave_nothing_behind(managed: tuple[SessionManager,
     manager, robots = managed
     for _ in range(40):
         manager.finish(start(manager, "kuri-2"))
-    assert wait_until(lambda: running(manager) == 0 and session_threads() == 0, 10)
+    assert wait_until(lambda: running(manager) == 0 and strands(manager) == 0, 10)
     assert robots.holding() == 0 and not manager._by_robot and not manager._starting
 
 
@@ -207,11 +208,11 @@ def test_a_busy_robot_is_refused(managed: tuple[SessionManager, Robots]) -> None
     assert robots.holders["kuri-1"] == 1
 
 
-def test_a_failed_checkpoint_does_not_end_the_sessions_thread(
+def test_a_failed_checkpoint_does_not_end_the_session(
     managed: tuple[SessionManager, Robots], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """A store that refuses writes for a while (Redis restarting) costs the session a retry;
-    its thread lives on, and the session finishes once the store is back."""
+    its turns go on, and the session finishes once the store is back."""
     manager, _ = managed
     monkeypatch.setattr("learner.manager.RETRY_SECONDS", 0.05)
     session_id = start(manager, "kuri-1")
@@ -225,7 +226,7 @@ def test_a_failed_checkpoint_does_not_end_the_sessions_thread(
     monkeypatch.setattr(manager.store, "put", refusing)
     assert refused.wait(10)
     assert wait_until(lambda: "cannot go on" in manager.get(session_id).problem, 10)
-    assert session_threads() == 1
+    assert strands(manager) == 1
     monkeypatch.setattr(manager.store, "put", put)
     assert manager.finish(session_id).status == Status.FINISHED
 
@@ -249,7 +250,7 @@ def test_a_change_the_store_does_not_take_is_not_made(
         manager.feedback(session_id, 1.0, None, 0)
     with pytest.raises(Unavailable, match="cannot be reached"):  # the robot's curriculum
         manager.finish(session_id)
-    assert running(manager) == 1 and session_threads() == 1  # not evicted: not in the store
+    assert running(manager) == 1 and strands(manager) == 1  # not evicted: not in the store
     monkeypatch.setattr(manager.store, "put", put)
     assert wait_until(lambda: "cannot go on" not in manager.get(session_id).problem, 10)
     assert manager.feedback(session_id, 1.0, None, 0).feedback_count == 1
@@ -261,7 +262,7 @@ def test_a_change_the_store_does_not_take_is_not_made(
 def test_a_request_that_timed_out_is_not_applied(
     managed: tuple[SessionManager, Robots], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A Feedback the session's thread did not take in time is DEADLINE_EXCEEDED and never
+    """A Feedback the session did not take in time is DEADLINE_EXCEEDED and never
     applied later: the trainer who tries again is counted once."""
     manager, robots = managed
     session_id = start(manager, "kuri-1")

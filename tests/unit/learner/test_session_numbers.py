@@ -1,4 +1,4 @@
-"""A session's thread against a robot whose count forged commands moved, that restarted, or that
+"""A session against a robot whose count forged commands moved, that restarted, or that
 left the bus: it resynchronises and goes on from where the robot is, no number a robot gives ends
 it, and no command is sent twice (the robot's side: a grid body and the adapter's own
 ``Numbering``, in process; the bus's side: a ``Presence`` told what the tokens do)."""
@@ -158,7 +158,7 @@ def goes_on(manager: SessionManager, robot: Robot, steps: int) -> Snapshot:
     target = robot.ours() + steps
     assert wait_until(lambda: robot.ours() >= target, 20, interval=0.01), robot.executed[-5:]
     snapshot = manager.get(SESSION)
-    assert manager._runner(SESSION).thread.is_alive()
+    assert not manager._runner(SESSION).strand.ended.is_set()
     return snapshot
 
 

@@ -113,6 +113,19 @@ def field_violations(error: grpc.RpcError) -> dict[str, str]:
     return violations
 
 
+def passed_on(error: grpc.RpcError) -> DomainError:
+    """A peer's refusal as the domain error that gives our caller the same code, message and
+    field (a call passed on to another replica); a code no domain error has (a bug of the peer,
+    say) is Unavailable."""
+    code = error.code() if isinstance(error, grpc.Call) else grpc.StatusCode.UNKNOWN
+    message = (error.details() if isinstance(error, grpc.Call) else None) or str(error)
+    if code == grpc.StatusCode.INVALID_ARGUMENT:
+        field, description = next(iter(field_violations(error).items()), ("request", message))
+        return InvalidArgument(field, description)
+    cls = next((cls for cls, known in CODES.items() if known == code), None)
+    return cls(message) if cls is not None else Unavailable(f"{code.name}: {message}")
+
+
 def _internal(method: str, current: Span | None, exc: Exception) -> grpc.Status:
     """A bug: the traceback in the log and the span, and a short INTERNAL for the client."""
     log.exception("%s failed", method)

@@ -2,8 +2,10 @@
 
 Serves gRPC ``LearnerService`` with health and reflection: teaching sessions, one per robot, acting
 on the robots over Zenoh and asking the translator and the knowledge store over gRPC. Every
-session is checkpointed after every step and feedback signal; at start the service resumes the
-sessions its store marks active.
+session is checkpointed after every step and feedback signal; any number of learners may share
+one store, each driving the sessions whose robots it holds a lease on and taking up those of a
+learner that stops (``learner.manager``), and passing calls to the one that drives a session
+(``learner.forwarding``).
 """
 
 from __future__ import annotations
@@ -13,12 +15,14 @@ import sys
 
 from learner import metrics
 from learner.config import LearnerSettings
+from learner.forwarding import Forwarder
 from learner.manager import SessionManager
 from learner.peers import KnowledgeClient, TranslatorClient
 from learner.presence import Presence
 from learner.robots import Robots
 from learner.servicer import LearnerServicer
 from learner.store import open_store
+from learner.strands import Pool
 from ling.learner.v1 import learner_pb2, learner_pb2_grpc
 from ling.service import Parts, StartupError, run
 from ling.settings import redacted
@@ -47,14 +51,23 @@ def build(parts: Parts[LearnerSettings]) -> None:
     presence = Presence()
     presence.follow(parts.session)
     parts.on_close(presence.close)
-    manager = SessionManager(store, robots, translator, knowledge, settings.teaching, presence)
+    pool = Pool(settings.learner_workers)
+    manager = SessionManager(
+        store, robots, translator, knowledge, settings.teaching, presence, settings.leasing, pool
+    )
     parts.on_close(manager.stop)
+    forwarder = Forwarder(manager, channel)
+    parts.on_close(forwarder.close)
     metrics.SESSIONS.track(manager.statuses, presence.count)
     resumed = manager.resume()
-    log.info("teaching fleet %s, %d sessions resumed", settings.fleet, resumed)
-    parts.serve(
-        SERVICE, learner_pb2_grpc.add_LearnerServiceServicer_to_server, LearnerServicer(manager)
+    log.info(
+        "teaching fleet %s as %s, %d sessions taken up",
+        settings.fleet,
+        settings.leasing.address,
+        resumed,
     )
+    servicer = LearnerServicer(manager, forwarder)
+    parts.serve(SERVICE, learner_pb2_grpc.add_LearnerServiceServicer_to_server, servicer)
 
 
 def main() -> int:

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+import socket
+import uuid
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
 
@@ -26,6 +29,30 @@ class Teaching:
     top_q: int
     robot_timeout: float
     trainer_sessions: int = MAX_TRAINER_SESSIONS  # running at once, per trainer
+
+
+LEASE_SECONDS = 5.0
+
+
+def new_owner() -> str:
+    """A name for this learner process that no other process has had (a lease's holder)."""
+    return f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+
+
+@dataclass(frozen=True)
+class Leasing:
+    """How this learner holds the robots it drives (``learner.store.Lease``): as ``owner``,
+    for ``seconds`` at a time, renewed every third of them; other learners pass it a session's
+    calls at ``address`` (none: it drives alone, and nobody can)."""
+
+    owner: str = field(default_factory=new_owner)
+    address: str = ""
+    seconds: float = LEASE_SECONDS
+
+    @property
+    def tick(self) -> float:
+        """How often leases are renewed and sessions nobody drives are looked for."""
+        return self.seconds / 3
 
 
 class LearnerSettings(RedisSettings):
@@ -82,6 +109,33 @@ class LearnerSettings(RedisSettings):
         description="sessions one trainer may have running on this learner at once",
     )
     grpc_address: Address = Field(default=addresses.LEARNER, description="where gRPC listens")
+    learner_advertised_address: Address | None = Field(
+        default=None,
+        description="where other learners reach this one with the calls of the sessions it "
+        "drives (default: LING_GRPC_ADDRESS, with this host's name for a wildcard host)",
+    )
+    learner_workers: int = Field(
+        default=32,
+        ge=1,
+        le=1024,
+        description="threads that run sessions' turns: a session holds one only while it "
+        "applies a request or acts (waiting for its robot's result included)",
+    )
+    learner_lease_seconds: float = Field(
+        default=LEASE_SECONDS,
+        ge=1,
+        le=300,
+        description="how long a learner holds a robot without renewing it: after a learner "
+        "dies, another drives its sessions within this and a third of it",
+    )
+
+    @property
+    def leasing(self) -> Leasing:
+        address = self.learner_advertised_address or self.grpc_address
+        host, _, port = address.rpartition(":")
+        if host in ("0.0.0.0", "[::]", "::", ""):
+            address = f"{socket.gethostname()}:{port}"
+        return Leasing(address=address, seconds=self.learner_lease_seconds)
 
     @property
     def teaching(self) -> Teaching:

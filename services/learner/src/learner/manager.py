@@ -1,14 +1,15 @@
-"""Teaching sessions at work: one thread per running session drives its robot.
+"""Teaching sessions at work: each running session drives its robot in turns.
 
-The thread is the only one that touches its session. It acts (choose, send, wait for the
-result, observe), checkpoints, tells the watchers, then waits ``step_seconds`` for the
-trainer's requests, which reach it through an inbox and are answered once applied and
-checkpointed: an acknowledged feedback signal is never lost, and a learner killed at any point
-resumes every active session from the store (``resume``), observing the action that was in
-flight if the robot executed it. A robot that refuses a command (a forged one moved its count,
-it restarted, or it counts another session now) is asked for its state, and the session numbers
-its commands on from there (``TeachingSession.resync``): no number a robot gives or refuses ends
-a session's thread.
+A session's turns (``learner.strands``: one at a time, in order, on a bounded pool of threads)
+are the only code that touches it. A turn applies the trainer's requests that reached its inbox
+(each answered once applied and checkpointed: an acknowledged feedback signal is never lost),
+then, when the step is due, acts (choose, send, wait for the result, observe), checkpoints and
+tells the watchers; the next step is due ``step_seconds`` later, and no thread waits for it. A
+learner killed at any point leaves every active session in the store, to be taken up
+(``take_up``), observing the action that was in flight if the robot executed it. A robot that
+refuses a command (a forged one moved its count, it restarted, or it counts another session
+now) is asked for its state, and the session numbers its commands on from there
+(``TeachingSession.resync``): no number a robot gives or refuses ends a session.
 
 A robot whose liveliness token goes (``learner.presence``) pauses its session at once, a command
 waiting for its result included; the command stays pending and, once the robot is back, its
@@ -20,19 +21,26 @@ is sent twice: a pending one is resolved from the robot's state, never sent agai
 A session starts only for a robot that is on the bus (its liveliness token heard, else NOT_FOUND
 at once) and within its trainer's share of the learner (``Teaching.trainer_sessions`` running at
 once, else RESOURCE_EXHAUSTED). Its runner, and the robot's client with it, lives while the
-session runs: once finished and checkpointed its thread ends and the runner is evicted, and the
+session runs: once finished and checkpointed its strand ends and the runner is evicted, and the
 session is read from the store like any other finished one.
+
+A runner drives its session while this learner holds the robot's lease (``learner.store.Lease``:
+taken at start, renewed every tick by the manager's "leases" thread, given up when the session
+finishes or the learner stops), and every checkpoint is fenced by it: a runner whose lease
+another learner took stops at once, writing nothing more. The same thread takes up the active
+sessions whose robots nobody holds (their learner died or stopped), from their checkpoints.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import queue
 import threading
 import time
 import uuid
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
@@ -41,7 +49,7 @@ from dataclasses import dataclass, replace
 from typing import Any, TypeVar
 
 from learner import metrics
-from learner.config import Teaching
+from learner.config import Leasing, Teaching
 from learner.outbox import Outbox, Pair
 from learner.peers import (
     Kind,
@@ -62,7 +70,8 @@ from learner.session import (
     Task,
     TeachingSession,
 )
-from learner.store import Store
+from learner.store import Lease, LeaseLost, Store
+from learner.strands import Pool
 from ling import tracing
 from ling.bus import alive_keys
 from ling.env import Cell, Environment, EnvironmentSpecError
@@ -87,7 +96,9 @@ from ling_client import RobotRefused, RobotUnreachable
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
+Request = tuple[Callable[["TeachingSession"], Any], Future[Any]]  # a change, and its answer
 RETRY_SECONDS = 5.0  # after a robot failed to act
+DEFAULT_WORKERS = 4  # threads that run sessions' turns, unless given a pool (the service's)
 # Candidates larger than this are not hypotheses: the seed's tasks have 2-12 nodes, and a
 # model's long garbage would cost seconds of automaton building per formula.
 MAX_CANDIDATE_NODES = 20
@@ -136,33 +147,34 @@ Event = Snapshot | StepRecord | None  # None: the stream ends
 
 
 class _Runner:
-    def __init__(self, manager: SessionManager, session: TeachingSession) -> None:
+    def __init__(self, manager: SessionManager, session: TeachingSession, lease: Lease) -> None:
         self.manager = manager
         self.session = session
-        self.inbox: queue.Queue[tuple[Callable[[TeachingSession], Any], Future[Any]]] = (
-            queue.Queue()
-        )
+        self.lease = lease  # this learner's hold on the robot: fences every checkpoint
+        self.lost = False  # another learner took the robot: this one no longer drives it
+        self.inbox: deque[Request] = deque()  # under ``lock``
         self.watchers: list[queue.Queue[Event]] = []
-        self.lock = threading.Lock()  # guards snapshot and watchers
+        self.lock = threading.Lock()  # guards the inbox, snapshot and watchers
         self.snapshot = Snapshot.of(session)
         self.stopping = threading.Event()
-        self.failing = False  # since the last checkpoint, a part of its thread failed
-        self.closed = False  # the thread takes no more requests (under ``lock``)
-        self.thread = threading.Thread(
-            target=self._run, name=f"session-{session.task.session_id}", daemon=True
-        )
+        self.failing = False  # since the last checkpoint, a part of its turns failed
+        self.closed = False  # it takes no more requests (under ``lock``)
+        self.due: float | None = time.monotonic()  # when it steps next; None: on a request
+        self.retrying = False  # it waits out RETRY_SECONDS after a problem
+        self.looked = False  # whether its first turn has looked for the robot
+        self.strand = manager.pool.strand(self._turn)
+
+    def start(self) -> None:
+        self.strand.wake()
 
     def call(self, change: Callable[[TeachingSession], T], timeout: float) -> T:
-        """Apply ``change`` on the session's thread between two actions."""
+        """Apply ``change`` in the session's next turn, between two actions."""
         future: Future[T] = Future()
-        with self.lock:  # never queued after the thread's last look at its inbox
-            if self.closed or not self.thread.is_alive():
-                raise SessionError(f"session {self.session.task.session_id} is finished")
-            self.inbox.put((change, future))
+        self._ask(change, future)
         try:
             return future.result(timeout=timeout)
         except FutureTimeout:
-            if not future.cancel():  # the thread took it meanwhile: its answer comes
+            if not future.cancel():  # a turn took it meanwhile: its answer comes
                 return future.result()
             raise DeadlineExceeded(
                 f"session {self.session.task.session_id} took no request within {timeout:g} s;"
@@ -170,14 +182,24 @@ class _Runner:
             ) from None
 
     def presence_changed(self) -> None:
-        """The robot came or went: the session's thread looks between two actions."""
+        """The robot came or went: the session looks in its next turn."""
         looked: Future[None] = Future()
         looked.add_done_callback(_logged_failure)  # nobody waits for it
-        self.inbox.put((lambda _: self._look_for_robot(), looked))
+        with contextlib.suppress(SessionError):  # finished meanwhile: nothing to look for
+            self._ask(lambda _: self._look_for_robot(), looked)
+
+    def _ask(self, change: Callable[[TeachingSession], Any], future: Future[Any]) -> None:
+        with self.lock:  # never queued after the last turn's last look at its inbox
+            if self.closed:
+                raise SessionError(f"session {self.session.task.session_id} is finished")
+            self.inbox.append((change, future))
+        self.strand.wake()
 
     def publish(self, event: StepRecord | None = None) -> None:
         """Checkpoint, refresh the snapshot and tell the watchers."""
-        self.manager.checkpoint(self.session)
+        self.manager.checkpoint(self.session, self.lease)
+        if self.session.status == Status.FINISHED:
+            self.manager.give_up(self)  # its robot is free the moment its session ends
         self.failing = False
         self._tell(event)
 
@@ -193,24 +215,51 @@ class _Runner:
                 if self.session.status == Status.FINISHED:
                     watcher.put(None)
 
-    def _run(self) -> None:
+    def _turn(self) -> float | None:
+        """One turn (``learner.strands``): the requests that came, in order, then the step
+        when it is due; returns when the next step is due."""
         with logged(self.session.task):
-            self._guarded(self._look_for_robot)  # it may be away already
-            while not self.stopping.is_set() and self.session.status != Status.FINISHED:
+            if not self.looked:
+                self.looked = True
+                self._guarded(self._look_for_robot)  # it may be away already
+            while not self._over() and (request := self._next_request()) is not None:
+                self._guarded(lambda: self._apply(*request))
+                if self.due is None:  # the state may have changed: see what comes next
+                    self.due = time.monotonic()
+            if not self._over() and self.due is not None and time.monotonic() >= self.due:
                 self._guarded(self._step)
+            if not self._over():
+                return self.due
             self._close()
-            if self.session.status == Status.FINISHED:  # checkpointed, and the watchers told
-                self.manager.evict(self)
+            self.strand.end()
+            self.manager.evict(self)  # finished and checkpointed, stopped, or taken over
+            return None
+
+    def _over(self) -> bool:
+        return self.stopping.is_set() or self.session.status == Status.FINISHED
+
+    def _next_request(self) -> Request | None:
+        with self.lock:
+            return self.inbox.popleft() if self.inbox else None
+
+    def stop(self) -> None:
+        """Stop driving the session, at its next turn."""
+        self.stopping.set()
+        self.strand.wake()
+
+    def lose(self) -> None:
+        """Another learner holds the robot now: stop driving it, checkpointing nothing more."""
+        if not self.lost:
+            self.lost = True
+            log.warning("another learner drives robot %s now: this one stops", self.lease.robot_id)
+        self.stop()
 
     def _close(self) -> None:
         """Take no more requests; those queued are answered that the session is over."""
         with self.lock:
             self.closed = True
-        while True:
-            try:
-                _, future = self.inbox.get_nowait()
-            except queue.Empty:
-                return
+            waiting, self.inbox = list(self.inbox), deque()
+        for _, future in waiting:
             if future.set_running_or_notify_cancel():
                 future.set_exception(
                     SessionError(f"session {self.session.task.session_id} is finished")
@@ -218,10 +267,12 @@ class _Runner:
 
     def _guarded(self, part: Callable[[], None]) -> None:
         """``part``, and when it fails (a checkpoint the store refused, a bug) the session says
-        so and tries again ``RETRY_SECONDS`` later, as after a robot's failure: its thread, the
-        only one that drives it, never dies of it."""
+        so and tries again ``RETRY_SECONDS`` later, as after a robot's failure: the session is
+        never given up for it."""
         try:
             part()
+        except LeaseLost:
+            self.lose()
         except Exception as exc:
             if self.failing:  # the traceback once until a checkpoint succeeds again
                 log.warning("the session still cannot go on: %s: %s", type(exc).__name__, exc)
@@ -232,33 +283,24 @@ class _Runner:
             self._tell()  # not checkpointed: that may be what failed
 
     def _step(self) -> None:
-        """What the session does next: wait for the trainer, retry, recover, or act."""
+        """What the session does next: wait for the trainer, retry, recover, or act; sets
+        when it steps again (``due``)."""
         session = self.session
         if not session.acting:
-            self._serve_inbox(None)
-        elif session.problem:  # the robot failed: try again a little later
-            self._serve_inbox(RETRY_SECONDS)
-            self.session.problem = ""  # a request may have restored another (``_apply``)
-        elif session.pending is not None:  # sent before a restart
-            self._recover()
-        else:
-            self._act()
-            self._serve_inbox(session.task.step_seconds)
-
-    def _serve_inbox(self, wait: float | None) -> None:
-        """Take the trainer's requests for ``wait`` seconds, or until one arrives (None)."""
-        deadline = None if wait is None else time.monotonic() + wait
-        while not self.stopping.is_set():
-            left = 0.2 if deadline is None else min(0.2, deadline - time.monotonic())
-            if left <= 0:
+            self.due = None  # until the trainer's next request
+            return
+        if session.problem:  # the robot failed: try again a little later
+            if not self.retrying:
+                self.retrying, self.due = True, time.monotonic() + RETRY_SECONDS
                 return
-            try:
-                change, future = self.inbox.get(timeout=left)
-            except queue.Empty:
-                continue
-            self._apply(change, future)
-            if deadline is None:
-                return  # the state may have changed: the loop decides what comes next
+            session.problem = ""  # a request may have restored another (``_apply``)
+        self.retrying = False
+        if session.pending is not None:  # sent before a restart
+            self._recover()
+            self.due = time.monotonic()
+            return
+        self._act()
+        self.due = time.monotonic() + session.task.step_seconds
 
     def _apply(self, change: Callable[[TeachingSession], Any], future: Future[Any]) -> None:
         """One request, all or nothing: applied and checkpointed before it is answered (the
@@ -280,7 +322,7 @@ class _Runner:
             future.set_exception(
                 Unavailable(f"the session store did not take the change, so it was not made: {exc}")
             )
-            raise  # the thread says so, and tries again later (``_guarded``)
+            raise  # the turn says so, and tries again later (``_guarded``)
         future.set_result(result)
 
     def _restore(self, raw: bytes) -> None:
@@ -301,7 +343,7 @@ class _Runner:
         """Send the next action and take its result; False when none was executed."""
         session = self.session
         departure = self.manager.presence.departure(session.task.robot_id)
-        if departure.done():  # gone since the thread last looked
+        if departure.done():  # gone since the session last looked
             self._look_for_robot()
             return False
         try:
@@ -309,7 +351,7 @@ class _Runner:
         except OutOfNumbers as exc:
             self._failed(str(exc), resync=True)
             return False
-        self.manager.checkpoint(session)  # the command is about to leave: remember it
+        self.manager.note_pending(session, self.lease)  # the command is about to leave
         try:
             result = self.manager.robots.execute(
                 session.task.robot_id,
@@ -453,6 +495,8 @@ class SessionManager:
         knowledge: KnowledgeClient,
         teaching: Teaching,
         presence: Presence | None = None,
+        leasing: Leasing | None = None,
+        pool: Pool | None = None,
     ) -> None:
         self.store = store
         self.robots = robots
@@ -466,50 +510,119 @@ class SessionManager:
         self._lock = threading.Lock()
         self.presence = presence or Presence()  # none: every robot counts as present
         self.presence.listen(self._robot_changed)
+        self.leasing = leasing or Leasing()
+        self.pool = pool or Pool(DEFAULT_WORKERS)
+        self._stopping = threading.Event()
+        self._keeper = threading.Thread(target=self._keep, name="leases", daemon=True)
 
     # --- lifecycle -------------------------------------------------------------------------
 
     def resume(self) -> int:
-        """Resume every session the store marks active, and the outbox's retries; returns how
-        many sessions."""
+        """Drive every active session that no learner drives, and from now on renew this
+        learner's leases and take up the sessions of learners that stop renewing theirs; the
+        outbox's retries start too. Returns how many sessions were taken up now."""
         self.outbox.start()
-        sessions = [TeachingSession.from_bytes(raw) for raw in self.store.active("session")]
-        for session in sessions:
-            session.problem = ""
-            self._run(session)
-            with logged(session.task):
-                log.info("session resumed at step %d", session.step)
-        return len(sessions)
+        taken = self.take_up()
+        self._keeper.start()
+        return taken
 
     def stop(self) -> None:
+        """Stop driving: every session's lease is given up, for another learner to take."""
+        self._stopping.set()
+        if self._keeper.is_alive():
+            self._keeper.join(timeout=10)
         self.outbox.stop()
         with self._lock:
             runners = list(self._runners.values())
         for runner in runners:
-            runner.stopping.set()
+            runner.stop()
         for runner in runners:
-            runner.thread.join(timeout=10)
+            runner.strand.ended.wait(timeout=10)
+        self.pool.stop()
 
-    def _run(self, session: TeachingSession) -> _Runner:
-        runner = _Runner(self, session)
+    def take_up(self) -> int:
+        """Drive the active sessions whose robots nobody holds; how many."""
+        taken = 0
+        for session_id in self.store.active_keys("session"):
+            with self._lock:
+                if session_id in self._runners:
+                    continue
+            robot_id = robot_of(session_id)
+            if self.store.holder(robot_id) is not None:
+                continue  # driven by a learner (perhaps one that died: until its lease ends)
+            lease = self._lease(robot_id, session_id)
+            if lease is None:
+                continue  # another learner was quicker
+            raw = self.store.get("session", session_id)  # read under the lease: the latest
+            session = None if raw is None else TeachingSession.from_bytes(raw)
+            if session is None or session.status == Status.FINISHED:
+                self.store.release(lease)  # it finished meanwhile
+                continue
+            session.take_pending(self.store.get("pending", session_id))
+            session.problem = ""
+            self._run(session, lease)
+            taken += 1
+            with logged(session.task):
+                log.info("session taken up at step %d", session.step)
+        return taken
+
+    def _lease(self, robot_id: str, session_id: str) -> Lease | None:
+        leasing = self.leasing
+        return self.store.acquire(
+            robot_id, session_id, leasing.owner, leasing.address, leasing.seconds
+        )
+
+    def _keep(self) -> None:
+        """Renew this learner's leases and take up abandoned sessions, every tick."""
+        while not self._stopping.wait(self.leasing.tick):
+            try:
+                self._renew()
+                self.take_up()
+            except Exception as exc:  # the store out of reach, say: the next tick tries again
+                log.warning("leases not kept this time: %s: %s", type(exc).__name__, exc)
+
+    def _renew(self) -> None:
+        with self._lock:
+            runners = list(self._runners.values())
+        for runner in runners:
+            if not runner.lost and not self.store.renew(runner.lease, self.leasing.seconds):
+                runner.lose()
+
+    def owner(self, session_id: str) -> Lease | None:
+        """The lease of another learner that drives ``session_id``; None when this learner
+        answers for it (it drives it, or nobody does: finished, or unknown)."""
+        with self._lock:
+            if session_id in self._runners:
+                return None
+        raw = self.store.get("session", session_id)
+        if raw is None or TeachingSession.from_bytes(raw).status == Status.FINISHED:
+            return None
+        lease = self.store.holder(robot_of(session_id))
+        if lease is None or lease.session_id != session_id or lease.owner == self.leasing.owner:
+            return None
+        return lease
+
+    def _run(self, session: TeachingSession, lease: Lease) -> _Runner:
+        runner = _Runner(self, session, lease)
         task = session.task
         self.robots.hold(task.robot_id)  # released by ``evict``
         with self._lock:
             self._runners[task.session_id] = runner
             self._by_robot[task.robot_id] = task.session_id
             self._starting.pop(task.session_id, None)
-        runner.thread.start()
+        runner.start()
         return runner
 
     def _robot_changed(self, robot_id: str) -> None:
         """The robot came or went (on the presence's thread): its running session looks."""
         with self._lock:
             runner = self._runners.get(self._by_robot.get(robot_id, ""))
-        if runner is not None and runner.thread.is_alive():
+        if runner is not None:
             runner.presence_changed()
 
     def evict(self, runner: _Runner) -> None:
-        """Forget a finished session's runner (the store has its end) and release its robot."""
+        """Forget a runner that no longer drives its session (the store has its last state):
+        release its robot, and its lease unless another learner has taken it."""
         task = runner.session.task
         with self._lock:
             if self._runners.get(task.session_id) is not runner:
@@ -520,11 +633,28 @@ class SessionManager:
             if task.robot_id not in self._by_robot:  # under the lock: no new session's look
                 self.presence.forget(task.robot_id)
         self.robots.release(task.robot_id)
+        if not runner.lost:
+            self.give_up(runner)
 
-    def checkpoint(self, session: TeachingSession) -> None:
+    def give_up(self, runner: _Runner) -> None:
+        """Release the runner's lease (again: a no-op), for another learner to take."""
+        try:
+            self.store.release(runner.lease)
+        except Unavailable as exc:  # it runs out by itself
+            log.warning("the lease of robot %s was not given up: %s", runner.lease.robot_id, exc)
+
+    def note_pending(self, session: TeachingSession, lease: Lease) -> None:
+        """The command about to leave, in its small record (``TeachingSession.take_pending``),
+        fenced as a checkpoint is."""
+        self.store.put("pending", session.task.session_id, session.pending_record(), fence=lease)
+
+    def checkpoint(self, session: TeachingSession, lease: Lease) -> None:
+        """The session's state, written while ``lease`` is its robot's latest (LeaseLost)."""
         active = session.status != Status.FINISHED
         with metrics.CHECKPOINT_SECONDS.time():
-            self.store.put("session", session.task.session_id, session.to_bytes(), active=active)
+            self.store.put(
+                "session", session.task.session_id, session.to_bytes(), active=active, fence=lease
+            )
 
     def statuses(self) -> Counter[Status]:
         """How many sessions this learner drives, by the status a trainer sees."""
@@ -546,8 +676,15 @@ class SessionManager:
                     f"robot {quote(task.robot_id)} is not on the bus: no liveliness token of it "
                     f"({alive_keys(ROBOT)}) within {ROBOT_PRESENCE_SECONDS:g} s"
                 )
-            with self.robots.held(task.robot_id):
-                return self._begin(task)
+            lease = self._lease(task.robot_id, task.session_id)
+            if lease is None:
+                raise SessionError(self._busy_elsewhere(task.robot_id))
+            try:
+                with self.robots.held(task.robot_id):
+                    return self._begin(task, lease)
+            except BaseException:
+                self.store.release(lease)
+                raise
         finally:
             with self._lock:
                 self._starting.pop(task.session_id, None)
@@ -576,7 +713,18 @@ class SessionManager:
                 )
             self._starting[task.session_id] = task
 
-    def _begin(self, task: Task) -> Snapshot:
+    def _busy_elsewhere(self, robot_id: str) -> str:
+        holder = self.store.holder(robot_id)
+        which = "another session"
+        if holder is not None:
+            which = f"session {holder.session_id} on the learner at {holder.address or '(none)'}"
+        return (
+            f"robot {quote(robot_id)} is busy with {which}: "
+            f"finish it first (a learner that stopped frees its robots within "
+            f"{self.leasing.seconds:g} s)"
+        )
+
+    def _begin(self, task: Task, lease: Lease) -> Snapshot:
         """The session of ``task``, asked of the robot and the peers, checkpointed, running."""
         try:
             env = self.robots.environment(task.robot_id)
@@ -626,10 +774,10 @@ class SessionManager:
             len(matches),
             sum(not m.trusted for m in matches),
         )
-        self.checkpoint(session)
+        self.checkpoint(session, lease)
         self.store.put("latest", task.robot_id, task.session_id.encode())
         metrics.HYPOTHESES.observe(len(session.learner.formulas))
-        return self._run(session).snapshot
+        return self._run(session, lease).snapshot
 
     def curriculum(self, robot_id: str, propositions: Any) -> tuple[list[Formula], int]:
         """K_i of the robot's curriculum (the propositions, then what it learned, sec. 4.2),
@@ -843,3 +991,8 @@ def logged(task: Task) -> AbstractContextManager[None]:
 
 def new_session_id(robot_id: str) -> str:
     return f"{robot_id}-{uuid.uuid4().hex[:8]}"
+
+
+def robot_of(session_id: str) -> str:
+    """The robot of a session id that ``new_session_id`` made."""
+    return session_id.rpartition("-")[0]

@@ -10,6 +10,9 @@ field, an unknown session or robot (one not on the bus) NOT_FOUND, a request the
 take now (busy robot, finished session, late feedback) FAILED_PRECONDITION, a session beyond its
 trainer's share of the learner RESOURCE_EXHAUSTED, an unreachable robot or peer UNAVAILABLE, a
 session that takes no request in time DEADLINE_EXCEEDED.
+
+A call about a session that another learner drives is checked here and passed on to it
+(``learner.forwarding``); a session's state is read from the shared store by any learner.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from collections.abc import Iterator
 import grpc
 from google.protobuf.timestamp_pb2 import Timestamp
 
+from learner.forwarding import Forwarder
 from learner.manager import SessionManager, Snapshot, new_session_id
 from learner.session import Status, StepRecord, Task
 from ling.bus import action_to_proto, cell_to_proto
@@ -123,8 +127,9 @@ def step_to_proto(step: StepRecord) -> learner_pb2.Step:
 
 
 class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
-    def __init__(self, manager: SessionManager) -> None:
+    def __init__(self, manager: SessionManager, forwarder: Forwarder) -> None:
         self.manager = manager
+        self.forwarder = forwarder
 
     def _theirs(self, session_id: str, what: str) -> str:
         """``session_id`` if the caller may ``what`` in it: the session's trainer, an admin of
@@ -151,14 +156,23 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
         text = check_text("text", request.text) if which == "text" else None
         value = request.value if which == "value" else None
         session_id = self._theirs(request.session_id, "give feedback in")
-        snapshot = self.manager.feedback(session_id, value, text, request.step)
-        return learner_pb2.FeedbackResponse(session=session_to_proto(snapshot))
+        session = self.forwarder.call(
+            session_id,
+            lambda: session_to_proto(self.manager.feedback(session_id, value, text, request.step)),
+            lambda learner: learner.feedback(session_id, value, text, request.step),
+        )
+        return learner_pb2.FeedbackResponse(session=session)
 
     def Finish(
         self, request: learner_pb2.FinishRequest, context: grpc.ServicerContext
     ) -> learner_pb2.FinishResponse:
         session_id = self._theirs(request.session_id, "finish")
-        return learner_pb2.FinishResponse(session=session_to_proto(self.manager.finish(session_id)))
+        session = self.forwarder.call(
+            session_id,
+            lambda: session_to_proto(self.manager.finish(session_id)),
+            lambda learner: learner.finish(session_id),
+        )
+        return learner_pb2.FinishResponse(session=session)
 
     def Replace(
         self, request: learner_pb2.ReplaceRequest, context: grpc.ServicerContext
@@ -166,8 +180,13 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
         if not request.HasField("cell"):
             raise InvalidArgument("cell", "must be set: the cell to put the robot in")
         cell = (request.cell.x, request.cell.y)
-        snapshot = self.manager.replace(self._theirs(request.session_id, "move the robot of"), cell)
-        return learner_pb2.ReplaceResponse(session=session_to_proto(snapshot))
+        session_id = self._theirs(request.session_id, "move the robot of")
+        session = self.forwarder.call(
+            session_id,
+            lambda: session_to_proto(self.manager.replace(session_id, cell)),
+            lambda learner: learner.replace(session_id, cell),
+        )
+        return learner_pb2.ReplaceResponse(session=session)
 
     def GetSession(
         self, request: learner_pb2.GetSessionRequest, context: grpc.ServicerContext
@@ -186,8 +205,12 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
         cancelled = threading.Event()
         context.add_callback(cancelled.set)
         session_id = self._theirs(request.session_id, "watch")
-        for event in self.manager.watch(session_id, cancelled):
-            if isinstance(event, StepRecord):
-                yield learner_pb2.WatchSessionResponse(step=step_to_proto(event))
-            else:
-                yield learner_pb2.WatchSessionResponse(session=session_to_proto(event))
+
+        def here() -> Iterator[learner_pb2.WatchSessionResponse]:
+            for event in self.manager.watch(session_id, cancelled):
+                if isinstance(event, StepRecord):
+                    yield learner_pb2.WatchSessionResponse(step=step_to_proto(event))
+                else:
+                    yield learner_pb2.WatchSessionResponse(session=session_to_proto(event))
+
+        yield from self.forwarder.watch(session_id, here, context.add_callback)

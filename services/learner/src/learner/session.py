@@ -371,18 +371,29 @@ class TeachingSession:
             "feedback_count": self.feedback_count,
             "learned": self.learned,
             "sequence": self.sequence,
-            "pending": None
-            if self.pending is None
-            else [
-                self.pending.sequence,
-                self.pending.action.value,
-                list(self.pending.cell),
-                self.pending.vote_share,
-            ],
+            "pending": None if self.pending is None else _pending_to_json(self.pending),
             "problem": self.problem,
             "boot_id": self.boot_id,
         }
         return json.dumps(data, separators=(",", ":")).encode()
+
+    def pending_record(self) -> bytes:
+        """The command about to leave, alone: written before it leaves instead of the whole
+        session (the whole is written once it arrived), with the step it was chosen at."""
+        if self.pending is None:
+            raise SessionError("no action is pending")
+        return json.dumps([self.step, *_pending_to_json(self.pending)]).encode()
+
+    def take_pending(self, raw: bytes | None) -> None:
+        """Taken up from its last checkpoint: the command its pending record says left after
+        that checkpoint (chosen at its step, numbered next), pending again to be resolved from
+        the robot's state. A stale record that still matches costs only that resolution."""
+        if raw is None or self.pending is not None:
+            return
+        step, *rest = json.loads(raw)
+        pending = _pending_of(rest)
+        if step == self.step and pending.sequence == self.sequence + 1:
+            self.sequence, self.pending = pending.sequence, pending
 
     @classmethod
     def from_bytes(cls, raw: bytes) -> TeachingSession:
@@ -401,9 +412,15 @@ class TeachingSession:
             feedback_count=data["feedback_count"],
             learned=data["learned"],
             sequence=data["sequence"],
-            pending=None
-            if pending is None
-            else Pending(pending[0], Action(pending[1]), cell_of(pending[2]), pending[3]),
+            pending=None if pending is None else _pending_of(pending),
             problem=data["problem"],
             boot_id=data.get("boot_id", ""),  # checkpoints of before boot ids have none
         )
+
+
+def _pending_to_json(pending: Pending) -> list[Any]:
+    return [pending.sequence, pending.action.value, list(pending.cell), pending.vote_share]
+
+
+def _pending_of(data: list[Any]) -> Pending:
+    return Pending(data[0], Action(data[1]), cell_of(data[2]), data[3])

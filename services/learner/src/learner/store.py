@@ -5,30 +5,93 @@ the sessions that still run as active, so that a restarted learner (or another r
 them (docs/design.md, Services). A robot's curriculum, the formulas it knows (K_i), is kept
 here too.
 Records are opaque bytes under a kind ("session", "robot") and an id.
+
+Any learner on the store may drive any session; which one does is a lease on the session's
+robot (``Lease``), so that two learners never drive one robot. A lease lasts a number of
+seconds unless its holder renews it, and each one taken gets a fencing token one higher than
+the robot's last: a checkpoint written with a lease whose token is no longer the robot's latest
+(its learner stalled, and another took the robot) is refused with ``LeaseLost``. Redis keeps a
+lease's time itself (``PX``); SQLite, on one machine, by the wall clock its processes share.
 """
 
 from __future__ import annotations
 
+import contextlib
 import sqlite3
 import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Protocol
 
 import redis
 
-from ling.ownership import Ownership
+from ling.errors import Unavailable
 from ling.settings import RedisTarget
 from ling.storage import reachable
 
 
+@dataclass(frozen=True)
+class Lease:
+    """Learner ``owner``, reached at ``address``, drives ``session_id`` on ``robot_id``; the
+    ``token`` fences its checkpoints."""
+
+    robot_id: str
+    session_id: str
+    owner: str
+    address: str
+    token: int
+
+    def text(self) -> str:
+        """Everything but the robot and the token, as stored (none of them holds a space)."""
+        return f"{self.session_id} {self.owner} {self.address}"
+
+    @classmethod
+    def parse(cls, robot_id: str, token: int, text: str) -> Lease:
+        session_id, owner, address = text.split(" ", 2)
+        return cls(robot_id, session_id, owner, address, token)
+
+
+class LeaseLost(Unavailable):
+    """A checkpoint written under a lease that another learner has taken since."""
+
+    def __init__(self, lease: Lease) -> None:
+        super().__init__(
+            f"robot {lease.robot_id} is driven by another learner now: the checkpoint of "
+            f"session {lease.session_id} under lease {lease.token} was refused"
+        )
+
+
 class Store(Protocol):
-    def put(self, kind: str, key: str, data: bytes, active: bool = False) -> None:
-        """Write a record; ``active`` records are those ``active()`` lists."""
+    def put(
+        self, kind: str, key: str, data: bytes, active: bool = False, fence: Lease | None = None
+    ) -> None:
+        """Write a record; ``active`` records are those ``active()`` lists. With ``fence``,
+        only while it is its robot's latest lease, else LeaseLost."""
 
     def get(self, kind: str, key: str) -> bytes | None: ...
 
     def active(self, kind: str) -> list[bytes]:
         """Every active record of ``kind``."""
+
+    def active_keys(self, kind: str) -> list[str]:
+        """The ids of the active records of ``kind``, in order."""
+
+    def acquire(
+        self, robot_id: str, session_id: str, owner: str, address: str, seconds: float
+    ) -> Lease | None:
+        """The robot's lease for ``seconds``, with a new token, if nobody holds it now."""
+
+    def renew(self, lease: Lease, seconds: float) -> bool:
+        """Hold ``lease`` ``seconds`` more; False once another lease of the robot was taken
+        (one that ran out with nobody taking the robot since is held again)."""
+
+    def release(self, lease: Lease) -> None:
+        """Give the robot up at once, if ``lease`` is still its latest."""
+
+    def holder(self, robot_id: str) -> Lease | None:
+        """The robot's lease now; None when nobody holds it."""
 
     def ping(self) -> None:
         """Raise when the store cannot be reached (the service's health check)."""
@@ -36,29 +99,39 @@ class Store(Protocol):
     def close(self) -> None: ...
 
 
+BUSY_TIMEOUT_MS = 5_000  # how long a write waits for another learner's on the same file
 _sqlite_reachable = reachable("the session store (SQLite)")
 _redis_reachable = reachable("the session store's Redis")
 
 
 class SqliteStore:
-    """One file; safe for the threads of one process (a lock around one connection), and
-    owned by that process (``<file>.lock``): a second learner on the file would resume and
-    drive the same sessions, so it gets ``ling.ownership.InUse`` naming the first."""
+    """One file, shared by the learners of one machine (WAL; a lock around each process's one
+    connection for its threads). A write that checks a lease first is one IMMEDIATE
+    transaction, so that no other process takes the robot between the check and the write."""
 
     def __init__(self, path: Path) -> None:
-        self._owner = Ownership(path.with_name(path.name + ".lock"), "a learner")
+        path.parent.mkdir(parents=True, exist_ok=True)
         self._db = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
+        self._db.execute(f"PRAGMA busy_timeout={BUSY_TIMEOUT_MS}")  # other learners' writes
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=NORMAL")  # durable across process crashes
         self._db.execute(
             "CREATE TABLE IF NOT EXISTS records (kind TEXT NOT NULL, key TEXT NOT NULL,"
             " active INTEGER NOT NULL, data BLOB NOT NULL, PRIMARY KEY (kind, key))"
         )
+        self._db.execute(
+            "CREATE TABLE IF NOT EXISTS leases (robot_id TEXT PRIMARY KEY, token INTEGER NOT"
+            " NULL, holder TEXT NOT NULL, expires REAL NOT NULL)"
+        )
         self._lock = threading.Lock()
 
     @_sqlite_reachable
-    def put(self, kind: str, key: str, data: bytes, active: bool = False) -> None:
-        with self._lock:
+    def put(
+        self, kind: str, key: str, data: bytes, active: bool = False, fence: Lease | None = None
+    ) -> None:
+        with self._lock, self._transaction():
+            if fence is not None and self._token(fence.robot_id) != fence.token:
+                raise LeaseLost(fence)
             self._db.execute(
                 "INSERT INTO records VALUES (?, ?, ?, ?) ON CONFLICT (kind, key)"
                 " DO UPDATE SET active = excluded.active, data = excluded.data",
@@ -82,6 +155,75 @@ class SqliteStore:
         return [bytes(r[0]) for r in rows]
 
     @_sqlite_reachable
+    def active_keys(self, kind: str) -> list[str]:
+        with self._lock:
+            rows = self._db.execute(
+                "SELECT key FROM records WHERE kind = ? AND active = 1 ORDER BY key", (kind,)
+            ).fetchall()
+        return [str(r[0]) for r in rows]
+
+    @_sqlite_reachable
+    def acquire(
+        self, robot_id: str, session_id: str, owner: str, address: str, seconds: float
+    ) -> Lease | None:
+        with self._lock, self._transaction():
+            if self._held(robot_id) is not None:
+                return None
+            lease = Lease(robot_id, session_id, owner, address, self._token(robot_id) + 1)
+            self._db.execute(
+                "INSERT INTO leases VALUES (?, ?, ?, ?) ON CONFLICT (robot_id) DO UPDATE SET"
+                " token = excluded.token, holder = excluded.holder, expires = excluded.expires",
+                (robot_id, lease.token, lease.text(), time.time() + seconds),
+            )
+            return lease
+
+    @_sqlite_reachable
+    def renew(self, lease: Lease, seconds: float) -> bool:
+        with self._lock:
+            renewed = self._db.execute(
+                "UPDATE leases SET expires = ? WHERE robot_id = ? AND token = ?",
+                (time.time() + seconds, lease.robot_id, lease.token),
+            )
+        return renewed.rowcount == 1
+
+    @_sqlite_reachable
+    def release(self, lease: Lease) -> None:
+        with self._lock:
+            self._db.execute(
+                "UPDATE leases SET expires = 0 WHERE robot_id = ? AND token = ?",
+                (lease.robot_id, lease.token),
+            )
+
+    @_sqlite_reachable
+    def holder(self, robot_id: str) -> Lease | None:
+        with self._lock:
+            return self._held(robot_id)
+
+    def _held(self, robot_id: str) -> Lease | None:
+        row = self._db.execute(
+            "SELECT token, holder FROM leases WHERE robot_id = ? AND expires > ?",
+            (robot_id, time.time()),
+        ).fetchone()
+        return None if row is None else Lease.parse(robot_id, int(row[0]), row[1])
+
+    def _token(self, robot_id: str) -> int:
+        row = self._db.execute(
+            "SELECT token FROM leases WHERE robot_id = ?", (robot_id,)
+        ).fetchone()
+        return 0 if row is None else int(row[0])
+
+    @contextlib.contextmanager
+    def _transaction(self) -> Iterator[None]:
+        """One IMMEDIATE transaction: the write lock taken before anything is read."""
+        self._db.execute("BEGIN IMMEDIATE")
+        try:
+            yield
+        except BaseException:
+            self._db.execute("ROLLBACK")
+            raise
+        self._db.execute("COMMIT")
+
+    @_sqlite_reachable
     def ping(self) -> None:
         with self._lock:
             self._db.execute("SELECT 1 FROM records LIMIT 1").fetchall()
@@ -89,16 +231,48 @@ class SqliteStore:
     def close(self) -> None:
         with self._lock:
             self._db.close()
-        self._owner.release()
+
+
+# The lease scripts (KEYS: the robot's lease, its fence: the token of its latest lease).
+_ACQUIRE = """
+if redis.call('EXISTS', KEYS[1]) == 1 then return false end
+local token = redis.call('INCR', KEYS[2])
+redis.call('SET', KEYS[1], token .. ' ' .. ARGV[1], 'PX', ARGV[2])
+return token
+"""
+_RENEW = """
+if tonumber(redis.call('GET', KEYS[2]) or '0') ~= tonumber(ARGV[1]) then return 0 end
+redis.call('SET', KEYS[1], ARGV[1] .. ' ' .. ARGV[2], 'PX', ARGV[3])
+return 1
+"""
+_RELEASE = """
+if tonumber(redis.call('GET', KEYS[2]) or '0') == tonumber(ARGV[1]) then
+  redis.call('DEL', KEYS[1])
+end
+return 1
+"""
+# KEYS: the record, the active set, the robot's fence; ARGV: token, data, active, id.
+_FENCED_PUT = """
+if tonumber(redis.call('GET', KEYS[3]) or '0') ~= tonumber(ARGV[1]) then return 0 end
+redis.call('SET', KEYS[1], ARGV[2])
+if ARGV[3] == '1' then redis.call('SADD', KEYS[2], ARGV[4])
+else redis.call('SREM', KEYS[2], ARGV[4]) end
+return 1
+"""
 
 
 class RedisStore:
-    """A string per record and a set of the active ones per kind, written together (MULTI)."""
+    """A string per record and a set of the active ones per kind, written together (MULTI,
+    or one script when fenced); a robot's lease and fence share a hash slot."""
 
     def __init__(self, target: RedisTarget, prefix: str = "ling:learner") -> None:
         self._redis = redis.Redis.from_url(target.url, **target.options())
         self._prefix = prefix
         self._redis.ping()  # fail at start, not at the first checkpoint
+        self._acquire = self._redis.register_script(_ACQUIRE)
+        self._renew = self._redis.register_script(_RENEW)
+        self._release = self._redis.register_script(_RELEASE)
+        self._fenced_put = self._redis.register_script(_FENCED_PUT)
 
     def _key(self, kind: str, key: str) -> str:
         return f"{self._prefix}:{kind}:{key}"
@@ -106,8 +280,18 @@ class RedisStore:
     def _active(self, kind: str) -> str:
         return f"{self._prefix}:active:{kind}"
 
+    def _lease_keys(self, robot_id: str) -> list[str]:
+        return [f"{self._prefix}:lease:{{{robot_id}}}", f"{self._prefix}:fence:{{{robot_id}}}"]
+
     @_redis_reachable
-    def put(self, kind: str, key: str, data: bytes, active: bool = False) -> None:
+    def put(
+        self, kind: str, key: str, data: bytes, active: bool = False, fence: Lease | None = None
+    ) -> None:
+        if fence is not None:
+            keys = [self._key(kind, key), self._active(kind), self._lease_keys(fence.robot_id)[1]]
+            if not self._fenced_put(keys, [fence.token, data, int(active), key]):
+                raise LeaseLost(fence)
+            return
         with self._redis.pipeline(transaction=True) as pipe:
             pipe.set(self._key(kind, key), data)
             if active:
@@ -122,10 +306,39 @@ class RedisStore:
         return None if data is None else bytes(data)  # type: ignore[arg-type]
 
     @_redis_reachable
+    def active_keys(self, kind: str) -> list[str]:
+        return sorted(k.decode() for k in self._redis.smembers(self._active(kind)))  # type: ignore[union-attr]
+
+    @_redis_reachable
     def active(self, kind: str) -> list[bytes]:
-        keys = sorted(k.decode() for k in self._redis.smembers(self._active(kind)))  # type: ignore[union-attr]
+        keys = self.active_keys(kind)
         values = self._redis.mget([self._key(kind, k) for k in keys]) if keys else []
         return [bytes(v) for v in values if v is not None]  # type: ignore[union-attr]
+
+    @_redis_reachable
+    def acquire(
+        self, robot_id: str, session_id: str, owner: str, address: str, seconds: float
+    ) -> Lease | None:
+        lease = Lease(robot_id, session_id, owner, address, 0)
+        token = self._acquire(self._lease_keys(robot_id), [lease.text(), _ms(seconds)])
+        return None if token is None else replace(lease, token=int(token))
+
+    @_redis_reachable
+    def renew(self, lease: Lease, seconds: float) -> bool:
+        keys = self._lease_keys(lease.robot_id)
+        return bool(self._renew(keys, [lease.token, lease.text(), _ms(seconds)]))
+
+    @_redis_reachable
+    def release(self, lease: Lease) -> None:
+        self._release(self._lease_keys(lease.robot_id), [lease.token])
+
+    @_redis_reachable
+    def holder(self, robot_id: str) -> Lease | None:
+        raw = self._redis.get(self._lease_keys(robot_id)[0])
+        if raw is None:
+            return None
+        token, _, text = bytes(raw).decode().partition(" ")  # type: ignore[arg-type]
+        return Lease.parse(robot_id, int(token), text)
 
     @_redis_reachable
     def ping(self) -> None:
@@ -133,6 +346,10 @@ class RedisStore:
 
     def close(self) -> None:
         self._redis.close()
+
+
+def _ms(seconds: float) -> int:
+    return max(1, round(seconds * 1000))
 
 
 def open_store(target: RedisTarget | None, prefix: str, database: Path) -> Store:

@@ -1,0 +1,112 @@
+"""A session's calls reach the learner that drives it, wherever they land.
+
+Any learner takes any call: a learner drives the sessions whose robots it holds a lease on
+(``learner.store.Lease``), and a call about a session another learner drives is passed on to
+the address that learner advertises (LING_LEARNER_ADVERTISED_ADDRESS), made as this learner (a
+service: the caller was checked here, against the session's trainer in the shared store). Its
+answer, or its refusal with the same code, comes back to the caller, so a client needs no
+address but one. While nobody can be reached for the session (its learner died and its lease
+has not run out; the lease of a learner restarted at this address), the call waits for the
+learner that takes it up, at most a lease and two ticks, and then is UNAVAILABLE.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Iterator
+from typing import TypeVar
+
+import grpc
+
+from learner.manager import SessionManager
+from learner.store import Lease
+from ling.errors import Unavailable
+from ling.learner.v1 import learner_pb2
+from ling.status import passed_on
+from ling_client import ChannelSettings, LearnerClient
+
+R = TypeVar("R")
+Event = learner_pb2.WatchSessionResponse
+WAIT_SECONDS = 0.1  # between two looks for the learner that drives a session
+
+
+class Forwarder:
+    """Calls passed on to other learners, over one channel per learner (as this learner)."""
+
+    def __init__(self, manager: SessionManager, channel: ChannelSettings | None = None) -> None:
+        self.manager = manager
+        self._channel = channel
+        self._clients: dict[str, LearnerClient] = {}
+        self._lock = threading.Lock()
+
+    def close(self) -> None:
+        with self._lock:
+            clients, self._clients = list(self._clients.values()), {}
+        for client in clients:
+            client.close()
+
+    def call(
+        self, session_id: str, here: Callable[[], R], there: Callable[[LearnerClient], R]
+    ) -> R:
+        """``here()`` when this learner answers for the session, else ``there`` with a client
+        of the learner that drives it."""
+        leasing = self.manager.leasing
+        deadline = time.monotonic() + leasing.seconds + 2 * leasing.tick
+        while True:
+            lease = self.manager.owner(session_id)
+            if lease is None:
+                return here()
+            if self._reachable(lease):
+                try:
+                    return there(self._client(lease.address))
+                except grpc.RpcError as exc:
+                    if exc.code() != grpc.StatusCode.UNAVAILABLE:
+                        raise passed_on(exc) from None
+                    # its learner is gone: wait for the one that takes the session up
+            if time.monotonic() > deadline:
+                raise Unavailable(
+                    f"no learner drives session {session_id} now: the one at "
+                    f"{lease.address or '(none)'} does not answer and has not given it up"
+                )
+            time.sleep(WAIT_SECONDS)
+
+    def watch(
+        self,
+        session_id: str,
+        here: Callable[[], Iterator[Event]],
+        on_cancel: Callable[[Callable[[], None]], object],
+    ) -> Iterator[Event]:
+        """The session's events from this learner, or passed on from the one that drives it
+        (the passed-on stream cancelled through ``on_cancel`` when our caller goes); a learner
+        that stops on the way ends them UNAVAILABLE, and the watcher's retry finds the next."""
+
+        def there(client: LearnerClient) -> Iterator[Event]:
+            events = client.watch_session(session_id)
+            on_cancel(events.cancel)
+            stream = iter(events)
+            first = next(stream, None)  # an unreachable learner fails here, within ``call``
+            return iter(()) if first is None else _chained(first, stream)
+
+        try:
+            yield from self.call(session_id, here, there)
+        except grpc.RpcError as exc:
+            if exc.code() != grpc.StatusCode.CANCELLED:  # not our caller's going
+                raise passed_on(exc) from None
+
+    def _reachable(self, lease: Lease) -> bool:
+        """Whether calls may go to the lease's learner: one with an address other than ours
+        (a learner restarted here holds none of its predecessor's leases until they end)."""
+        return bool(lease.address) and lease.address != self.manager.leasing.address
+
+    def _client(self, address: str) -> LearnerClient:
+        with self._lock:
+            client = self._clients.get(address)
+            if client is None:
+                client = self._clients[address] = LearnerClient(address, self._channel)
+            return client
+
+
+def _chained(first: R, rest: Iterator[R]) -> Iterator[R]:
+    yield first
+    yield from rest
