@@ -116,6 +116,7 @@ bench: setup var/translator/model.pt
 	$(BIN)/python bench/robot_sim.py
 	$(BIN)/python bench/knowledge_lookup.py
 	$(BIN)/python bench/session_latency.py
+	$(BIN)/python bench/learner_scale.py
 	$(BIN)/python bench/instructions.py
 	$(BIN)/python bench/translator_service.py
 	$(BIN)/python bench/observability.py

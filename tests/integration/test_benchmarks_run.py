@@ -64,6 +64,23 @@ def test_the_soak_loses_no_feedback_and_executes_no_action_twice(tiny_model: Pat
     assert measured("actions executed twice (one robot run, session, sequence)") == 0, table
 
 
+def test_the_scale_benchmark_loses_nothing_when_a_learner_is_killed(tmp_path: Path) -> None:
+    tiny = ["--sessions", "3,6", "--learners", "1,2", "--seconds", "2", "--failover-sessions", "6"]
+    plot = tmp_path / "scale.svg"
+    table = bench("learner_scale.py", [*tiny, "--plot", str(plot), "--var", str(tmp_path)], 600)
+    assert plot.read_text().startswith("<svg"), table
+
+    def measured(name: str) -> str:
+        found = re.search(rf"^\| {re.escape(name)} \| ([\d.]+) \|", table, re.MULTILINE)
+        assert found, table
+        return found[1]
+
+    assert measured("driven again") == measured("on the killed learner") != "0", table
+    assert measured("commands sent twice") == "0", table
+    assert measured("sessions that lost acknowledged feedback") == "0", table
+    assert float(measured("seconds to the first command, max")) < 10, table
+
+
 def test_the_observability_benchmark_runs_and_receives_traces(tiny_model: Path) -> None:
     quick = ["--quick", "--sampled", "1", "--model", str(tiny_model)]
     table = bench("observability.py", quick, timeout=600)

@@ -195,3 +195,17 @@ def test_a_full_queue_refuses_with_a_reason(
     finally:
         adapter.stop()
         body.close()
+
+
+def test_results_wait_for_a_congested_link_while_states_may_be_dropped(
+    server_session: zenoh.Session,
+) -> None:
+    """A result the learner never gets costs a robot timeout and a resync; a state dropped
+    is followed by a newer one."""
+    adapter = RobotBridge(server_session, "kuri-1", GridBody(LIVING_ROOM, START))
+    adapter.start()
+    try:
+        assert adapter._result_pub.congestion_control == zenoh.CongestionControl.BLOCK
+        assert adapter._state_pub.congestion_control == zenoh.CongestionControl.DROP
+    finally:
+        adapter.stop()

@@ -35,7 +35,9 @@ import pytest
 import yaml  # type: ignore[import-untyped]
 
 from knowledge.config import KnowledgeSettings
+from learner import metrics as learner_metrics
 from learner.config import LearnerSettings
+from learner.session import Status
 from ling import router
 from ling.healthcheck import ProbeSettings
 from ling.security import acl, pki
@@ -81,7 +83,8 @@ METRICS_PORTS = {"translator": 9451, "knowledge": 9452, "learner": 9453}
 ROBOT_METRICS_PORTS = {"kuri-1": 9461, "kuri-2": 9462}
 METRICS = "LING_METRICS_ADDRESS"
 #: Settings that name where a process listens, not a service it calls.
-LISTENING = ("LING_GRPC_ADDRESS", METRICS)
+# Addresses of the process itself (where it listens, where others reach it), not of a peer.
+LISTENING = ("LING_GRPC_ADDRESS", METRICS, "LING_LEARNER_ADVERTISED_ADDRESS")
 
 
 # --- what the services read -------------------------------------------------------------------
@@ -94,6 +97,9 @@ def service_settings(service: str) -> dict[str, str]:
 
 def documented(service: str) -> set[str]:
     return set(service_settings(service))
+
+
+EXPANDED = re.compile(r"\$\(([A-Za-z_][A-Za-z0-9_]*)\)")
 
 
 def port_of(address: str) -> int:
@@ -707,9 +713,32 @@ def test_k8s_sets_documented_settings_only(service: str) -> None:
     found = [(doc, c) for s, doc, c in workloads() if s == service]
     assert found, f"no workload runs ling/{service}"
     for doc, container in found:
-        extra = set(container_env(container)) - documented(service)
+        env = container_env(container)
+        # a variable only there to be expanded in another's value, as $(POD_IP)
+        expanded = {m for v in env.values() if isinstance(v, str) for m in EXPANDED.findall(v)}
+        extra = set(env) - documented(service) - expanded
         name = doc["metadata"]["name"]
         assert not extra, f"{doc['kind']} {name} sets {extra}, which {service} does not read"
+
+
+def test_k8s_learners_scale_on_the_sessions_each_drives() -> None:
+    """The autoscaler reads a gauge the learner serves, with a status it has; the learners it
+    scales share one store (leases), unlike shards."""
+    docs = list(manifests())
+    (autoscaler,) = [d for d in docs if d["kind"] == "HorizontalPodAutoscaler"]
+    (metric,) = autoscaler["spec"]["metrics"]
+    served = {m.name for m in learner_metrics.SESSIONS.collect()}
+    assert metric["pods"]["metric"]["name"] in served
+    assert metric["pods"]["metric"]["selector"]["matchLabels"]["status"] in {
+        s.value for s in Status
+    }
+    (learner,) = [
+        d for d in docs if d["kind"] == "Deployment" and d["metadata"]["name"] == "learner"
+    ]
+    env = container_env(learner["spec"]["template"]["spec"]["containers"][0])
+    assert isinstance(env["LING_LEARNER_REDIS_PREFIX"], str)  # one for every pod
+    assert env["LING_LEARNER_ADVERTISED_ADDRESS"] == "$(POD_IP):50053"
+    assert env["POD_IP"] == {"fieldRef": {"fieldPath": "status.podIP"}}
 
 
 def test_k8s_grpc_ports_probes_and_services_agree() -> None:
@@ -998,15 +1027,15 @@ FAULTS: dict[str, tuple[str, str, object, str]] = {
         "the ConfigMap ling-bux is neither",
     ),
     "volumeMount": (
-        "StatefulSet learner",
+        "Deployment learner",
         "container.volumeMounts.0.name",
         "vars",
         "mounts vars, no volume of its pod",
     ),
     "serviceName": (
-        "StatefulSet learner",
+        "StatefulSet kuri-1",
         "spec.serviceName",
-        "learners",
+        "kuri-one",
         "serviceName names no headless Service",
     ),
     "Issuer": ("Certificate kuri-1", "spec.issuerRef.name", "ca", "no Issuer ca"),
@@ -1077,6 +1106,24 @@ FAULTS: dict[str, tuple[str, str, object, str]] = {
         "the ServiceAccount prom is not rendered",
     ),
     "verb": ("Role prometheus", "rules.0.verbs.1", "lsit", "unknown verbs {'lsit'}"),
+    "autoscaled": (
+        "HorizontalPodAutoscaler learner",
+        "spec.scaleTargetRef.name",
+        "learners",
+        "scaleTargetRef names no rendered Deployment",
+    ),
+    "autoscaler bounds": (
+        "HorizontalPodAutoscaler learner",
+        "spec.minReplicas",
+        20,
+        "minReplicas is more than maxReplicas",
+    ),
+    "autoscaler metric": (
+        "HorizontalPodAutoscaler learner",
+        "spec.metrics.0.pods.metric.name",
+        "learner sessions",
+        "pods.metric.name is not a Prometheus metric name",
+    ),
 }
 
 

@@ -1,5 +1,5 @@
-"""One owner of a file at a time (ling.ownership): the learner's store and `ling up`'s var
-directory rely on it."""
+"""One owner of a file at a time (ling.ownership): `ling up`'s var directory relies on it (the
+learner's store has many, by leases: tests/integration/test_learner_store.py)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pytest
 
-from learner.store import SqliteStore
 from ling.ownership import InUse, Ownership
 
 
@@ -21,11 +20,3 @@ def test_a_second_claimant_is_refused_naming_the_holder_until_released(tmp_path:
     first.release()
     first.release()  # twice is once
     Ownership(path, "another").release()  # a file left behind blocks nobody
-
-
-def test_a_learner_store_file_has_one_owner(tmp_path: Path) -> None:
-    store = SqliteStore(tmp_path / "sessions.db")
-    with pytest.raises(InUse, match=r"sessions\.db\.lock is held by a learner"):
-        SqliteStore(tmp_path / "sessions.db")
-    store.close()
-    SqliteStore(tmp_path / "sessions.db").close()

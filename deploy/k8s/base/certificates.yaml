@@ -54,7 +54,8 @@ spec:
     name: ling-ca
     kind: Issuer
 ---
-# learner-0.learner, learner-1.learner, ...: each shard is reached by its own name.
+# learner: the Service, and the name one learner pod checks in another's certificate when it
+# passes it a call at its pod IP (which no certificate holds).
 apiVersion: cert-manager.io/v1
 kind: Certificate
 metadata:

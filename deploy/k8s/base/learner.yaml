@@ -1,18 +1,15 @@
-# Teaching sessions, one per robot. A learner checkpoints every session to Redis after every
-# step and feedback, and at start resumes every session its store marks active. So learners
-# are shards: each pod has a store of its own, the key prefix LING_LEARNER_REDIS_PREFIX = its
-# pod name (learner-0, learner-1, ...), and a StatefulSet never runs two pods of one name at
-# once. A pod that goes is replaced under the same name and resumes its robots' sessions from
-# the checkpoints. Robots are sharded by id: an operator (or a gateway) sends a robot's calls
-# to learner-N.learner:50053, N fixed per robot; the Service `learner` alone is right for one
-# replica. See deploy/README.md.
+# Teaching sessions, one per robot. Every learner pod shares one Redis key prefix: a pod
+# drives the sessions whose robots it holds a lease on (renewed every few seconds), takes up
+# those of a pod that went (its leases run out), and passes a call about a session another pod
+# drives to that pod's IP (LING_LEARNER_ADVERTISED_ADDRESS), checking the pod's certificate for
+# the name "learner" (docs/learner-service.md, Many learners, one store). So the learners are a
+# Deployment behind one Service, scaled by the autoscaler below on the sessions each pod drives.
 apiVersion: apps/v1
-kind: StatefulSet
+kind: Deployment
 metadata:
   name: learner
 spec:
-  serviceName: learner
-  replicas: 1
+  replicas: 2
   selector:
     matchLabels:
       app.kubernetes.io/name: learner
@@ -47,9 +44,13 @@ spec:
             - name: LING_REDIS_URL
               value: redis://redis:6379/0
             - name: LING_LEARNER_REDIS_PREFIX
+              value: ling:learner
+            - name: POD_IP
               valueFrom:
                 fieldRef:
-                  fieldPath: metadata.name
+                  fieldPath: status.podIP
+            - name: LING_LEARNER_ADVERTISED_ADDRESS
+              value: $(POD_IP):50053
             - name: LING_TRANSLATOR_ADDRESS
               value: translator:50051
             - name: LING_KNOWLEDGE_ADDRESS
@@ -119,11 +120,39 @@ kind: Service
 metadata:
   name: learner
 spec:
-  # Headless: learner-0.learner, learner-1.learner, ... reach one shard each.
-  clusterIP: None
   selector:
     app.kubernetes.io/name: learner
   ports:
     - name: grpc
       port: 50053
       targetPort: grpc
+---
+# More pods while they drive more than 200 sessions each on average (the learner's gauge
+# learner_sessions{status="running"}, served to the metrics API by prometheus-adapter: its rule
+# is in deploy/README.md); fewer, slowly, when they drive fewer. A pod that goes gives its
+# leases up (or they run out), and the others take its sessions up.
+apiVersion: autoscaling/v2
+kind: HorizontalPodAutoscaler
+metadata:
+  name: learner
+spec:
+  scaleTargetRef:
+    apiVersion: apps/v1
+    kind: Deployment
+    name: learner
+  minReplicas: 2
+  maxReplicas: 10
+  metrics:
+    - type: Pods
+      pods:
+        metric:
+          name: learner_sessions
+          selector:
+            matchLabels:
+              status: running
+        target:
+          type: AverageValue
+          averageValue: "200"
+  behavior:
+    scaleDown:
+      stabilizationWindowSeconds: 300

@@ -41,6 +41,7 @@ DNS_LABEL = r"[a-z0-9]([-a-z0-9]*[a-z0-9])?"
 DNS_SUBDOMAIN = rf"{DNS_LABEL}(\.{DNS_LABEL})*"
 #: A container port's name (IANA_SVC_NAME): up to 15 characters, a letter among them.
 PORT_NAME = re.compile(r"(?=.*[a-z])[a-z0-9]([-a-z0-9]*[a-z0-9])?")
+METRIC_NAME = r"[a-zA-Z_:][a-zA-Z0-9_:]*"
 LABEL_VALUE = re.compile(r"(([A-Za-z0-9][-A-Za-z0-9_.]*)?[A-Za-z0-9])?")
 CONFIG_KEY = re.compile(r"[-._a-zA-Z0-9]+")
 QUANTITY = re.compile(r"([0-9]+(?:\.[0-9]*)?|\.[0-9]+)([eE][-+]?[0-9]+|[mkMGTPE]|[KMGTPE]i)?")
@@ -378,6 +379,28 @@ def check_role_binding(p: Problems, where: str, doc: Doc) -> None:
         p.get(where, subject, "name", str)
 
 
+def check_autoscaler(p: Problems, where: str, doc: Doc) -> None:
+    """A HorizontalPodAutoscaler (autoscaling/v2): its bounds, and each metric's name and
+    target; what it scales is a reference (``check_autoscaler_refs``)."""
+    low = p.get(where, doc, "spec.minReplicas", int)
+    high = p.get(where, doc, "spec.maxReplicas", int)
+    p.number(where, low, 1)
+    p.number(where, high, 1)
+    if isinstance(low, int) and isinstance(high, int):
+        p.check(low <= high, where, "minReplicas is more than maxReplicas")
+    for n, metric in enumerate(p.get(where, doc, "spec.metrics", list) or []):
+        at = f"{where} metric {n}"
+        kind = p.get(at, metric, "type", str)
+        if not p.check(kind == "Pods", at, f"type {kind!r}: only Pods metrics are checked"):
+            continue
+        p.check(re.fullmatch(METRIC_NAME, str(p.get(at, metric, "pods.metric.name", str))), at,
+                "pods.metric.name is not a Prometheus metric name")  # fmt: skip
+        target = p.get(at, metric, "pods.target.type", str)
+        p.check(target == "AverageValue", at, f"a Pods target is AverageValue, not {target!r}")
+        p.check(quantity(p.get(at, metric, "pods.target.averageValue", str)), at,
+                "pods.target.averageValue is not a quantity")  # fmt: skip
+
+
 def is_ip(text: object) -> bool:
     try:
         ipaddress.ip_address(str(text))
@@ -398,6 +421,7 @@ SCHEMAS: dict[str, tuple[str, Callable[[Problems, str, Doc], None]]] = {
     "Certificate": ("cert-manager.io/v1", check_certificate),
     "Role": (f"{RBAC}/v1", check_role),
     "RoleBinding": (f"{RBAC}/v1", check_role_binding),
+    "HorizontalPodAutoscaler": ("autoscaling/v2", check_autoscaler),
 }
 #: Names that are DNS-1123 labels, not subdomains (they become host names).
 LABEL_NAMED = ("Namespace", "Service", "StatefulSet")
@@ -593,6 +617,17 @@ def check_scrape_refs(p: Problems, docs: list[Doc]) -> None:
         p.check(ok, where, f"{SCRAPE_PORT}={port!r} is no containerPort of its pod")
 
 
+def check_autoscaler_refs(p: Problems, docs: list[Doc]) -> None:
+    """An autoscaler scales a rendered Deployment."""
+    deployments = named(docs, "Deployment")
+    for name, autoscaler in named(docs, "HorizontalPodAutoscaler").items():
+        target = autoscaler["spec"].get("scaleTargetRef", {})
+        ok = target.get("kind") == "Deployment" and target.get("name") in deployments
+        p.check(
+            ok, f"HorizontalPodAutoscaler {name}", "scaleTargetRef names no rendered Deployment"
+        )
+
+
 def reference_problems(docs: list[Doc]) -> list[str]:
     p = Problems()
     for check in (
@@ -602,6 +637,7 @@ def reference_problems(docs: list[Doc]) -> list[str]:
         check_issuer_refs,
         check_account_refs,
         check_scrape_refs,
+        check_autoscaler_refs,
     ):
         check(p, docs)
     return p.found

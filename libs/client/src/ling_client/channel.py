@@ -76,6 +76,9 @@ class ChannelSettings:
     retry: Retry | None = field(default_factory=Retry)  # None: no retries
     keepalive: Keepalive = field(default_factory=Keepalive)
     credentials: grpc.ChannelCredentials | None = None  # None: plaintext (insecure)
+    # The name the server's certificate must hold, when it is not the address's host: one
+    # replica calling another at its pod's IP, which no certificate names.
+    server_name: str | None = None
 
     @classmethod
     def secured(
@@ -131,6 +134,8 @@ def open_channel(
         options.append(("grpc.enable_retries", 0))
     else:
         options.append(("grpc.service_config", service_config(settings.retry, retryable)))
+    if settings.server_name is not None:
+        options.append(("grpc.ssl_target_name_override", settings.server_name))
     if settings.credentials is None:
         channel = grpc.insecure_channel(address, options=options)
     else:

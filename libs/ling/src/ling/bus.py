@@ -42,6 +42,7 @@ METRICS_KEY = f"{PREFIX}/metrics"  # <service>/<instance>: each process's metric
 TLS = "transport/link/tls"
 T = TypeVar("T")
 PROTOBUF = zenoh.Encoding.APPLICATION_PROTOBUF
+RELIABLE = zenoh.CongestionControl.BLOCK  # commands and their results: never dropped
 
 
 def robot_key(robot_id: str, topic: str) -> str:
@@ -180,8 +181,11 @@ def _sending(key: str) -> bytes | None:
 
 
 def put(session: zenoh.Session, key: str, payload: bytes) -> None:
-    """Put protobuf ``payload`` on ``key``, counted, with the trace context attached."""
-    session.put(key, payload, encoding=PROTOBUF, attachment=_sending(key))
+    """Put protobuf ``payload`` on ``key``, counted, with the trace context attached: a
+    command, which waits for room on a congested link rather than be dropped (BLOCK)."""
+    session.put(
+        key, payload, encoding=PROTOBUF, attachment=_sending(key), congestion_control=RELIABLE
+    )
 
 
 def publish(publisher: zenoh.Publisher, payload: bytes) -> None:

@@ -11,13 +11,13 @@ import zenoh
 
 from knowledge.entries import Change
 from knowledge.messages import change_to_proto
-from ling.bus import CHANGES_KEY, PROTOBUF, publish
+from ling.bus import CHANGES_KEY, PROTOBUF, RELIABLE, publish
 
 
 class ChangePublisher:
     def __init__(self, session: zenoh.Session) -> None:
         self._publisher = session.declare_publisher(
-            CHANGES_KEY, encoding=PROTOBUF, congestion_control=zenoh.CongestionControl.BLOCK
+            CHANGES_KEY, encoding=PROTOBUF, congestion_control=RELIABLE
         )
 
     def publish(self, change: Change) -> None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import sys
+from dataclasses import replace
 
 from learner import metrics
 from learner.config import LearnerSettings
@@ -56,7 +57,8 @@ def build(parts: Parts[LearnerSettings]) -> None:
         store, robots, translator, knowledge, settings.teaching, presence, settings.leasing, pool
     )
     parts.on_close(manager.stop)
-    forwarder = Forwarder(manager, channel)
+    # to another learner, wherever it runs: its certificate names the service, not its address
+    forwarder = Forwarder(manager, replace(channel, server_name=settings.identity))
     parts.on_close(forwarder.close)
     metrics.SESSIONS.track(manager.statuses, presence.count)
     resumed = manager.resume()

@@ -40,6 +40,7 @@ from opentelemetry.trace import SpanKind
 from ling import tracing
 from ling.bus import (
     PROTOBUF,
+    RELIABLE,
     action_from_proto,
     cell_to_proto,
     environment_to_proto,
@@ -139,7 +140,9 @@ class RobotBridge:
     def start(self) -> None:
         s = self.session
         self._state_pub = s.declare_publisher(self.key("state"), encoding=PROTOBUF)
-        self._result_pub = s.declare_publisher(self.key("result"), encoding=PROTOBUF)
+        self._result_pub = s.declare_publisher(
+            self.key("result"), encoding=PROTOBUF, congestion_control=RELIABLE
+        )  # a state may be dropped (a newer one comes), a result may not
         self._refresh_state()
         actions = s.declare_subscriber(self.key("action"))
         env_queries = s.declare_queryable(self.key("env"))

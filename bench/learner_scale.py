@@ -1,0 +1,518 @@
+"""Many sessions on one and two learners: steps per second, how late steps come, CPU, memory,
+and a learner killed under load (issue 19).
+
+The learners run as their own processes (``python -m learner``: real gRPC, real Redis store,
+one key prefix shared by both), insecure through this script's own Zenoh router on loopback.
+The robots are a crowd played by this script on the bus: one liveliness token per robot and one
+wildcard subscriber and queryable for all of them, answering every ActionCommand at once with an
+ActionResult (a grid robot that moves where it is told, walls included), so that the robots'
+own cost stays out of the learners' numbers. Each session is a template-only teaching session
+(p = k = 0: no translator or knowledge) whose robot steps once per ``--step`` seconds; simulated
+trainers give feedback to a tenth of the sessions each second and put a robot whose episode
+ended back where it began (Replace).
+
+How late a step is: the time between two commands to one robot, less the pause (the decision,
+the checkpoint to Redis, the scheduling on the learner's pool and the two bus hops); a step
+more than a whole pause late is a step missed. The learner's own ``learner_step_seconds``
+(decision, command, result, checkpoint) is read from its metrics. Failover: under
+``--failover-sessions`` sessions on two learners, one is killed with SIGKILL; reported are the
+seconds until each of its sessions is driven again, the commands sent twice (one session, one
+sequence number, counted on the bus) and acknowledged feedback signals the sessions lost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import logging
+import os
+import random
+import signal
+import statistics
+import sys
+import threading
+import time
+import urllib.request
+import uuid
+from collections import Counter, defaultdict
+from collections.abc import Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import redis
+import zenoh
+from prometheus_client.parser import text_string_to_metric_families
+
+from ling.bus import (
+    PREFIX,
+    PROTOBUF,
+    BusConfig,
+    action_from_proto,
+    alive_key,
+    cell_to_proto,
+    environment_to_proto,
+    open_session,
+    put,
+    robot_key,
+    serve_channel,
+)
+from ling.env import LIVING_ROOM, Cell
+from ling.learner.v1 import learner_pb2
+from ling.robot.v1 import robot_pb2
+from ling.waiting import wait_until
+from ling_client import LearnerClient
+from ling_tools.launcher import FleetPlan, Launcher, Service, free_port, router
+
+REDIS = "redis://127.0.0.1:6379/0"
+START = (3, 0)
+_quiet = logging.getLogger("bench.crowd")  # what the crowd's channels fail with, only
+
+
+class Crowd:
+    """Robots ``crowd-<n>`` on the bus, answered by one set of wildcard declarations; every
+    command is timed and counted by its robot, session and sequence number."""
+
+    def __init__(self, session: zenoh.Session, robots: int) -> None:
+        self.session = session
+        self.ids = [f"crowd-{n}" for n in range(robots)]
+        self.lock = threading.Lock()
+        self.cells: dict[str, Cell] = dict.fromkeys(self.ids, START)
+        self.last: dict[str, tuple[str, int]] = {r: ("", 0) for r in self.ids}
+        self.commands: dict[str, list[float]] = defaultdict(list)  # robot -> arrival times
+        self.seen: Counter[tuple[str, int]] = Counter()  # (session, sequence) -> times
+        self.declared = [
+            session.declare_queryable(f"{PREFIX}/robot/*/{topic}")
+            for topic in ("env", "state", "place")
+        ]
+        for queryable in self.declared:
+            serve_channel(queryable.handler, self._answer, "crowd-query", _quiet)
+        self.actions = session.declare_subscriber(f"{PREFIX}/robot/*/action")
+        serve_channel(self.actions.handler, self._on_command, "crowd-action", _quiet)
+        self.tokens = [
+            session.liveliness().declare_token(alive_key("robot-adapter", r)) for r in self.ids
+        ]
+
+    def state(self, robot: str) -> robot_pb2.RobotState:
+        session_id, sequence = self.last[robot]
+        cell = self.cells[robot]
+        return robot_pb2.RobotState(
+            robot_id=robot,
+            cell=cell_to_proto(cell),
+            propositions=sorted(LIVING_ROOM.label(cell)),
+            last_sequence=sequence,
+            last_session_id=session_id,
+            fleet="home",
+            boot_id="crowd",
+        )
+
+    def _answer(self, query: zenoh.Query) -> None:
+        with query:
+            robot, topic = str(query.key_expr).split("/")[-2:]
+            with self.lock:
+                if topic == "env":
+                    payload = environment_to_proto(LIVING_ROOM).SerializeToString()
+                else:
+                    if topic == "place" and query.payload is not None:
+                        cell = robot_pb2.Cell.FromString(query.payload.to_bytes())
+                        self.cells[robot] = (cell.x, cell.y)
+                    payload = self.state(robot).SerializeToString()
+            query.reply(query.key_expr, payload, encoding=PROTOBUF)
+
+    def _on_command(self, sample: zenoh.Sample) -> None:
+        arrived = time.monotonic()
+        command = robot_pb2.ActionCommand.FromString(sample.payload.to_bytes())
+        robot = command.robot_id
+        action = action_from_proto(command.action)
+        with self.lock:
+            self.commands[robot].append(arrived)
+            self.seen[command.session_id, command.sequence] += 1
+            if action is not None:
+                self.cells[robot] = LIVING_ROOM.move(self.cells[robot], action)
+            self.last[robot] = (command.session_id, command.sequence)
+            state = self.state(robot)
+        result = robot_pb2.ActionResult(
+            robot_id=robot,
+            sequence=command.sequence,
+            session_id=command.session_id,
+            status=robot_pb2.ACTION_STATUS_DONE,
+            state=state,
+        )
+        put(self.session, robot_key(robot, "result"), result.SerializeToString())
+
+    def since(self, began: float) -> dict[str, list[float]]:
+        with self.lock:
+            return {r: [t for t in times if t >= began] for r, times in self.commands.items()}
+
+    def twice(self) -> int:
+        with self.lock:
+            return sum(n - 1 for n in self.seen.values() if n > 1)
+
+    def close(self) -> None:
+        for token in self.tokens:
+            token.undeclare()
+        self.actions.undeclare()
+        for queryable in self.declared:
+            queryable.undeclare()
+
+
+@dataclass
+class Learner:
+    service: Service
+    process_id: int
+
+    @property
+    def name(self) -> str:
+        return self.service.name
+
+    @property
+    def metrics(self) -> str:
+        return self.service.environ["LING_METRICS_ADDRESS"]
+
+
+@dataclass
+class Trainers:
+    """Feedback to a tenth of the sessions each second, and Replace for a robot that waits;
+    what each session acknowledged is kept (its highest feedback count)."""
+
+    clients: dict[str, LearnerClient]
+    sessions: dict[str, str]  # session id -> learner name it was started on
+    acknowledged: dict[str, int] = field(default_factory=dict)
+    failed: int = 0
+    stopping: threading.Event = field(default_factory=threading.Event)
+
+    def run(self, avoid: set[str]) -> None:
+        rng = random.Random(7)
+        ids = sorted(self.sessions)
+        turn = 0
+        while not self.stopping.wait(1.0):
+            for sid in ids[turn % 10 :: 10]:
+                if self.stopping.is_set():
+                    return
+                self._feedback(sid, rng, avoid)
+            turn += 1
+
+    def _feedback(self, sid: str, rng: random.Random, avoid: set[str]) -> None:
+        name = next(n for n in self.clients if n not in avoid)
+        client = self.clients[name]
+        try:
+            session = client.feedback(sid, value=rng.choice((1.0, -1.0)))
+            self.acknowledged[sid] = max(self.acknowledged.get(sid, 0), session.feedback_count)
+            if session.status == learner_pb2.SESSION_STATUS_WAITING:
+                client.replace(sid, START)
+        except Exception:  # a late signal, a learner going: counted, not fatal
+            self.failed += 1
+
+
+def learner_service(plan: FleetPlan, name: str, prefix: str, step: float, workers: int) -> Service:
+    address = f"127.0.0.1:{free_port()}"
+    metrics = f"127.0.0.1:{free_port()}"
+    environ = {
+        "LING_ZENOH_MODE": "client",
+        "LING_ZENOH_CONNECT": plan.zenoh,
+        "LING_INSECURE": "true",
+        "LING_GRPC_ADDRESS": address,
+        "LING_METRICS_ADDRESS": metrics,
+        "LING_REDIS_URL": REDIS,
+        "LING_LEARNER_REDIS_PREFIX": prefix,
+        "LING_LEARNER_TOP_P": "0",
+        "LING_LEARNER_TOP_K": "0",
+        "LING_LEARNER_STEP_SECONDS": str(step),
+        "LING_LEARNER_EPISODE_STEPS": "10000",
+        "LING_LEARNER_WORKERS": str(workers),
+        "LING_LOG_LEVEL": "WARNING",
+    }
+    return Service(name, "learner", environ, grpc=address)
+
+
+@contextmanager
+def fleet(
+    var: Path, robots: int, learners: int, step: float, workers: int
+) -> Iterator[tuple[Crowd, Launcher, list[Learner], dict[str, LearnerClient]]]:
+    plan = FleetPlan(var=var, zenoh=f"tcp/127.0.0.1:{free_port()}", insecure=True)
+    prefix = f"bench:{uuid.uuid4().hex[:8]}"
+    with ExitStack() as stack:
+        bus = stack.enter_context(router(plan))
+        here = stack.enter_context(
+            open_session(BusConfig(mode="client", connect=(plan.zenoh,)), None)
+        )
+        crowd = Crowd(here, robots)
+        stack.callback(crowd.close)
+        launcher = Launcher(var / "logs", bus, None)
+        stack.callback(launcher.stop)
+        running, clients = [], {}
+        for n in range(learners):
+            service = learner_service(plan, f"learner-{n}", prefix, step, workers)
+            launcher.start(service, timeout=60)
+            learner = Learner(service, launcher.process(service.name).pid)
+            running.append(learner)
+            clients[learner.name] = stack.enter_context(LearnerClient(str(service.grpc)))
+        stack.callback(_forget, prefix)
+        yield crowd, launcher, running, clients
+
+
+def _forget(prefix: str) -> None:
+    client = redis.Redis.from_url(REDIS)
+    for key in client.scan_iter(f"{prefix}:*"):
+        client.delete(key)
+
+
+def start_sessions(
+    crowd: Crowd, clients: dict[str, LearnerClient], n: int
+) -> tuple[dict[str, str], float]:
+    """``n`` sessions, spread over the learners in turn; their ids -> the learner's name, and
+    the StartTask p50 in ms."""
+    names = sorted(clients)
+
+    def start(i: int) -> tuple[str, str, float]:
+        name = names[i % len(names)]
+        request = learner_pb2.StartTaskRequest(
+            robot_id=crowd.ids[i], command="go to the window", trainer=f"trainer-{i}"
+        )
+        began = time.perf_counter()
+        session = clients[name].start_task(request)
+        return session.session_id, name, time.perf_counter() - began
+
+    with ThreadPoolExecutor(4) as pool:
+        started = list(pool.map(start, range(n)))
+    return {sid: name for sid, name, _ in started}, statistics.median(
+        t for _, _, t in started
+    ) * 1e3
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def rss_mib(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return 0.0
+
+
+def step_quantiles(learners: Sequence[Learner]) -> tuple[float, float]:
+    """p50 and p99 of ``learner_step_seconds`` over the learners, from the histogram's
+    buckets (linear within a bucket), ms."""
+    buckets: dict[float, float] = defaultdict(float)
+    for learner in learners:
+        with urllib.request.urlopen(f"http://{learner.metrics}/metrics", timeout=10) as page:
+            text = page.read().decode()
+        for family in text_string_to_metric_families(text):
+            if family.name == "learner_step_seconds":
+                for sample in family.samples:
+                    if sample.name.endswith("_bucket"):
+                        buckets[float(sample.labels["le"])] += sample.value
+    bounds = sorted(buckets)
+    total = buckets[bounds[-1]] if bounds else 0.0
+
+    def quantile(q: float) -> float:
+        if not total:
+            return float("nan")
+        rank, below, lower = q * total, 0.0, 0.0
+        for bound in bounds:
+            if buckets[bound] >= rank:
+                upper = bound if bound != float("inf") else lower
+                share = (rank - below) / max(buckets[bound] - below, 1e-9)
+                return (lower + (upper - lower) * share) * 1e3
+            below, lower = buckets[bound], bound
+        return lower * 1e3
+
+    return quantile(0.5), quantile(0.99)
+
+
+def lateness(arrivals: dict[str, list[float]], step: float) -> list[float]:
+    """How much later than the pause each step came, s, over every robot's commands."""
+    late = []
+    for times in arrivals.values():
+        late += [b - a - step for a, b in itertools.pairwise(times)]
+    return late
+
+
+def percentile(values: Sequence[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(q * len(ordered)))] if ordered else float("nan")
+
+
+@dataclass
+class Row:
+    sessions: int
+    learners: int
+    steps_per_s: float
+    expected_per_s: float
+    late_p50_ms: float
+    late_p99_ms: float
+    missed: int
+    learner_step_p50_ms: float
+    learner_step_p99_ms: float
+    start_p50_ms: float
+    cpu: float  # of one core, summed over the learners
+    rss_mib: float  # summed over the learners
+    rss_per_session_kib: float
+
+
+def measure(
+    var: Path, sessions: int, learners: int, step: float, seconds: float, workers: int
+) -> Row:
+    with fleet(var, sessions, learners, step, workers) as (crowd, _, running, clients):
+        idle = sum(rss_mib(learner.process_id) for learner in running)
+        ids, start_ms = start_sessions(crowd, clients, sessions)
+        trainers = Trainers(clients, ids)
+        feeding = threading.Thread(target=trainers.run, args=(set(),), daemon=True)
+        feeding.start()
+        time.sleep(2 * step)  # every session past its first step before counting
+        began = time.monotonic()
+        cpu_before = sum(cpu_seconds(learner.process_id) for learner in running)
+        time.sleep(seconds)
+        cpu = (sum(cpu_seconds(learner.process_id) for learner in running) - cpu_before) / seconds
+        arrivals = crowd.since(began)
+        trainers.stopping.set()
+        feeding.join()
+        rss = sum(rss_mib(learner.process_id) for learner in running)
+        p50, p99 = step_quantiles(running)
+        late = lateness(arrivals, step)
+        return Row(
+            sessions,
+            learners,
+            sum(len(t) for t in arrivals.values()) / seconds,
+            sessions / step,
+            percentile(late, 0.5) * 1e3,
+            percentile(late, 0.99) * 1e3,
+            sum(x > step for x in late),
+            p50,
+            p99,
+            start_ms,
+            cpu,
+            rss,
+            (rss - idle) * 1024 / sessions,
+        )
+
+
+def failover(var: Path, sessions: int, step: float, workers: int) -> dict[str, float]:
+    with fleet(var, sessions, 2, step, workers) as (crowd, launcher, running, clients):
+        ids, _ = start_sessions(crowd, clients, sessions)
+        trainers = Trainers(clients, ids)
+        killed = {running[0].name}
+        feeding = threading.Thread(target=trainers.run, args=(set(),), daemon=True)
+        feeding.start()
+        time.sleep(5 * step)
+        trainers.stopping.set()
+        feeding.join()
+        acknowledged = dict(trainers.acknowledged)
+        victims = {sid for sid, name in ids.items() if name in killed}
+        robot_of = {sid: sid.rpartition("-")[0] for sid in ids}
+        launcher.process(running[0].name).send_signal(signal.SIGKILL)
+        at = time.monotonic()
+        launcher.process(running[0].name).wait()
+
+        def driven_again() -> bool:
+            arrivals = crowd.since(at)
+            return all(arrivals.get(robot_of[sid]) for sid in victims)
+
+        wait_until(driven_again, 60, interval=0.1)
+        arrivals = crowd.since(at)
+        delays = [arrivals[robot_of[sid]][0] - at for sid in victims if arrivals.get(robot_of[sid])]
+        survivor = clients[running[1].name]
+        lost = 0
+        for sid, count in acknowledged.items():
+            if survivor.get_session(session_id=sid).feedback_count < count:
+                lost += 1
+        launcher.start(running[0].service, timeout=60)  # so that the fleet stops as it should
+        return {
+            "sessions": sessions,
+            "on the killed learner": len(victims),
+            "driven again": len(delays),
+            "seconds to the first command, p50": percentile(delays, 0.5),
+            "seconds to the first command, max": max(delays, default=float("nan")),
+            "commands sent twice": crowd.twice(),
+            "feedback acknowledged": sum(acknowledged.values()),
+            "sessions that lost acknowledged feedback": lost,
+        }
+
+
+def plot(rows: Sequence[Row], path: Path) -> None:
+    """p99 lateness and CPU against sessions, one line per learner count, as an SVG."""
+    width, height, pad = 640, 360, 50
+    most = max(r.sessions for r in rows)
+    worst = max(max(r.late_p99_ms for r in rows), 1.0)
+
+    def point(sessions: int, late: float) -> str:
+        x = pad + (width - 2 * pad) * sessions / most
+        return f"{x:.1f},{height - pad - (height - 2 * pad) * late / worst:.1f}"
+
+    lines = []
+    for learners, colour in ((1, "#1f77b4"), (2, "#d62728")):
+        points = sorted((r.sessions, r.late_p99_ms) for r in rows if r.learners == learners)
+        xy = " ".join(point(s, v) for s, v in points)
+        lines.append(
+            f'<polyline fill="none" stroke="{colour}" stroke-width="2" points="{xy}"/>'
+            f'<text x="{width - pad}" y="{pad + 20 * learners}" fill="{colour}" '
+            f'text-anchor="end">{learners} learner{"s" if learners > 1 else ""}</text>'
+        )
+    path.write_text(
+        f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
+        f'font-family="sans-serif" font-size="12">'
+        f'<polyline fill="none" stroke="black" '
+        f'points="{pad},{pad} {pad},{height - pad} {width - pad},{height - pad}"/>'
+        f'<text x="{width / 2}" y="{height - 15}" '
+        f'text-anchor="middle">sessions (0 to {most})</text>'
+        f'<text x="15" y="{height / 2}" transform="rotate(-90 15 {height / 2})" '
+        f'text-anchor="middle">step lateness p99, ms (0 to {worst:.0f})</text>'
+        + "".join(lines)
+        + "</svg>\n"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sessions", default="10,100,1000", help="session counts, comma-separated")
+    parser.add_argument("--learners", default="1,2", help="learner counts, comma-separated")
+    parser.add_argument("--seconds", type=float, default=20.0, help="measured per row")
+    parser.add_argument("--step", type=float, default=1.0, help="each robot's pause, s")
+    parser.add_argument("--workers", type=int, default=32, help="LING_LEARNER_WORKERS")
+    parser.add_argument("--failover-sessions", type=int, default=200, help="0: no failover run")
+    parser.add_argument("--plot", type=Path, default=Path("bench/out/learner_scale.svg"))
+    parser.add_argument("--var", type=Path, default=Path("var/bench-learner-scale"))
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.WARNING)
+    counts = [int(n) for n in args.sessions.split(",")]
+    learner_counts = [int(n) for n in args.learners.split(",")]
+    rows = []
+    for learners in learner_counts:
+        for sessions in counts:
+            var = args.var / f"{sessions}x{learners}"
+            rows.append(measure(var, sessions, learners, args.step, args.seconds, args.workers))
+            print(f"measured {sessions} sessions on {learners} learners", file=sys.stderr)
+    print(
+        f"Each robot steps once per {args.step:g} s; {args.seconds:g} s measured per row, on "
+        f"{os.cpu_count()} cores; LING_LEARNER_WORKERS={args.workers}.\n"
+    )
+    print(
+        "| sessions | learners | steps/s (of) | late p50 ms | late p99 ms | missed | "
+        "learner step p50 / p99 ms | StartTask p50 ms | learner CPU | RSS MiB | KiB/session |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r.sessions} | {r.learners} | {r.steps_per_s:.0f} ({r.expected_per_s:.0f}) | "
+            f"{r.late_p50_ms:.1f} | {r.late_p99_ms:.1f} | {r.missed} | "
+            f"{r.learner_step_p50_ms:.1f} / {r.learner_step_p99_ms:.1f} | {r.start_p50_ms:.0f} | "
+            f"{r.cpu:.0%} | {r.rss_mib:.0f} | {r.rss_per_session_kib:.0f} |"
+        )
+    if len(learner_counts) > 1 and len(counts) > 1:
+        args.plot.parent.mkdir(parents=True, exist_ok=True)
+        plot(rows, args.plot)
+        print(f"\nplot: {args.plot}")
+    if args.failover_sessions:
+        found = failover(args.var / "failover", args.failover_sessions, args.step, args.workers)
+        print("\n| failover (SIGKILL of one of two learners) | |\n|---|---|")
+        for name, value in found.items():
+            print(
+                f"| {name} | {value:.2f} |" if isinstance(value, float) else f"| {name} | {value} |"
+            )
+
+
+if __name__ == "__main__":
+    main()
