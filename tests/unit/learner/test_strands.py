@@ -39,6 +39,7 @@ def test_a_strands_turns_never_overlap_and_a_wake_while_running_is_one_more_turn
         return None
 
     strand = pool.strand(turn)
+
     def waking() -> None:
         for _ in range(200):
             strand.wake()
