@@ -391,35 +391,40 @@ def measure(
 
 
 def failover(var: Path, sessions: int, step: float, workers: int) -> dict[str, float]:
+    """Kill one of two learners under load while the trainers go on (through the other from
+    then on, which passes their calls to the killed one's sessions once it takes them up)."""
     with fleet(var, sessions, 2, step, workers) as (crowd, launcher, running, clients):
         ids, _ = start_sessions(crowd, clients, sessions)
         trainers = Trainers(clients, ids)
-        killed = {running[0].name}
-        feeding = threading.Thread(target=trainers.run, args=(set(),), daemon=True)
+        victim = running[0]
+        avoid: set[str] = set()
+        feeding = threading.Thread(target=trainers.run, args=(avoid,), daemon=True)
         feeding.start()
         time.sleep(5 * step)
-        trainers.stopping.set()
-        feeding.join()
-        acknowledged = dict(trainers.acknowledged)
-        victims = {sid for sid, name in ids.items() if name in killed}
+        victims = {sid for sid, name in ids.items() if name == victim.name}
         robot_of = {sid: sid.rpartition("-")[0] for sid in ids}
-        launcher.process(running[0].name).send_signal(signal.SIGKILL)
+        avoid.add(victim.name)
+        failed_before = trainers.failed
+        launcher.process(victim.name).send_signal(signal.SIGKILL)
         at = time.monotonic()
-        launcher.process(running[0].name).wait()
+        launcher.process(victim.name).wait()
 
         def driven_again() -> bool:
             arrivals = crowd.since(at)
             return all(arrivals.get(robot_of[sid]) for sid in victims)
 
         wait_until(driven_again, 60, interval=0.1)
+        time.sleep(3 * step)  # the trainers' signals to the sessions taken up, answered
+        trainers.stopping.set()
+        feeding.join()
         arrivals = crowd.since(at)
         delays = [arrivals[robot_of[sid]][0] - at for sid in victims if arrivals.get(robot_of[sid])]
         survivor = clients[running[1].name]
-        lost = 0
-        for sid, count in acknowledged.items():
-            if survivor.get_session(session_id=sid).feedback_count < count:
-                lost += 1
-        launcher.start(running[0].service, timeout=60)  # so that the fleet stops as it should
+        lost = sum(
+            survivor.get_session(session_id=sid).feedback_count < count
+            for sid, count in trainers.acknowledged.items()
+        )
+        launcher.start(victim.service, timeout=60)  # so that the fleet stops as it should
         return {
             "sessions": sessions,
             "on the killed learner": len(victims),
@@ -427,7 +432,8 @@ def failover(var: Path, sessions: int, step: float, workers: int) -> dict[str, f
             "seconds to the first command, p50": percentile(delays, 0.5),
             "seconds to the first command, max": max(delays, default=float("nan")),
             "commands sent twice": crowd.twice(),
-            "feedback acknowledged": sum(acknowledged.values()),
+            "feedback acknowledged": sum(trainers.acknowledged.values()),
+            "feedback not taken during the take-over": trainers.failed - failed_before,
             "sessions that lost acknowledged feedback": lost,
         }
 

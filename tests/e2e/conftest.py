@@ -4,7 +4,7 @@ secure as ``ling up`` runs it, with Redis behind knowledge and learner."""
 from __future__ import annotations
 
 import uuid
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,7 +52,10 @@ MODULES = ("knowledge", "translator", "robot_adapter", "learner")
 
 @contextmanager
 def running_fleet(
-    tiny_model: Path, var: Path, environ: Mapping[str, str] | None = None
+    tiny_model: Path,
+    var: Path,
+    environ: Mapping[str, str] | None = None,
+    robots: Sequence[str] = ("kuri-1", "kuri-2"),
 ) -> Iterator[Fleet]:
     """The fleet, every service with ``environ`` besides its own settings; on leaving, every
     service must exit 0 and no log may hold a traceback."""
@@ -75,6 +78,7 @@ def running_fleet(
         zenoh=f"tls/127.0.0.1:{free_port()}",
         ports={name: free_port() for name in ("translator", "knowledge", "learner")},
         body="grid",
+        robots=tuple(robots),
         visitors=("kuri-3",),  # test_security's robot of another fleet
         extra={module: {**(environ or {}), **own.get(module, {})} for module in MODULES},
     )

@@ -5,6 +5,7 @@ signal, while a restarted learner does not take back what the other drives."""
 
 from __future__ import annotations
 
+import signal
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
@@ -48,8 +49,9 @@ class Pair:
 
 @pytest.fixture(scope="module")
 def pair(tiny_model: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Pair]:
-    with running_fleet(tiny_model, tmp_path_factory.mktemp("failover")) as fleet:
-        first = next(s for s in fleet.plan.services() if s.name == "learner")
+    robots = ("kuri-1", "kuri-2", "kuri-4")  # one robot per test
+    with running_fleet(tiny_model, tmp_path_factory.mktemp("failover"), robots=robots) as fleet:
+        first = first_learner(fleet)
         address = f"127.0.0.1:{free_port()}"
         environ = {**first.environ, "LING_GRPC_ADDRESS": address}
         second = replace(first, name="learner-2", environ=environ, grpc=address)
@@ -116,3 +118,32 @@ def test_a_killed_learners_sessions_are_taken_up_by_the_other(pair: Pair) -> Non
     assert second.feedback(sid, value=1.0).feedback_count == 5  # passed on to the first
     lease = pair.holder("kuri-2")
     assert lease is not None and lease.address == fleet.plan.address("learner"), lease
+
+
+def test_a_stopped_learners_sessions_go_on_at_the_first_call_to_another(pair: Pair) -> None:
+    """A learner stopped in order (a rollout, a scale-down) gives its robots up: a trainer's
+    next call, wherever it lands, finds the session driven again, nothing lost."""
+    fleet = pair.fleet
+    clients = dict(zip(("learner", "learner-2"), pair.clients("dan"), strict=True))
+    addresses = {"learner": fleet.plan.address("learner"), "learner-2": pair.second.grpc}
+    sid = start(clients["learner-2"], "kuri-4", "dan").session_id
+    count = clients["learner-2"].feedback(sid, value=1.0).feedback_count
+    lease = pair.holder("kuri-4")
+    assert lease is not None
+    driver = next(name for name, address in addresses.items() if address == lease.address)
+    other = next(name for name in addresses if name != driver)
+    process = fleet.launcher.process(driver)
+    process.send_signal(signal.SIGTERM)
+    assert process.wait(timeout=30) == 0
+    session = clients[other].feedback(sid, value=-1.0)  # taken up where it landed, or before
+    assert session.feedback_count == count + 1
+    assert session.status == learner_pb2.SESSION_STATUS_RUNNING
+    taken = pair.holder("kuri-4")
+    assert taken is not None and taken.address == addresses[other]
+    assert taken.token == lease.token + 2  # given up (its token spent), not left to run out
+    service = pair.second if driver == "learner-2" else first_learner(fleet)
+    fleet.launcher.start(service, timeout=60)
+
+
+def first_learner(fleet: Fleet) -> Service:
+    return next(s for s in fleet.plan.services() if s.name == "learner")

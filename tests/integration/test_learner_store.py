@@ -126,6 +126,21 @@ def test_a_robot_has_one_lease_at_a_time_and_a_stale_one_cannot_checkpoint(store
     assert store.acquire("kuri-2", "kuri-2-b", "learner-a", "127.0.0.1:1", 30) is not None
 
 
+def test_a_released_lease_is_spent(store: Store) -> None:
+    """A renewal that raced the release (the keeper's tick as the session finished) must not
+    hold the robot again, nor a late write land."""
+    lease = store.acquire("kuri-1", "kuri-1-a", "learner-a", "127.0.0.1:1", 30)
+    assert lease is not None
+    store.release(lease)
+    assert store.holder("kuri-1") is None
+    assert not store.renew(lease, 30) and store.holder("kuri-1") is None
+    with pytest.raises(LeaseLost):
+        store.put("session", "kuri-1-a", b"late", active=True, fence=lease)
+    store.release(lease)  # twice is once
+    again = store.acquire("kuri-1", "kuri-1-b", "learner-b", "127.0.0.1:2", 30)
+    assert again is not None and again.token > lease.token
+
+
 def test_a_lease_that_ran_out_untaken_is_held_again_by_renewing(store: Store) -> None:
     lease = store.acquire("kuri-1", "kuri-1-a", "learner-a", "127.0.0.1:1", seconds=0.2)
     assert lease is not None
@@ -137,19 +152,27 @@ def test_a_lease_that_ran_out_untaken_is_held_again_by_renewing(store: Store) ->
 def test_two_learners_on_one_sqlite_file_never_both_take_a_robot(tmp_path: Path) -> None:
     """Processes race for one robot's lease on one file: exactly one wins each round."""
     script = (
-        "import sys; from pathlib import Path; from learner.store import SqliteStore\n"
+        "import sys, time; from pathlib import Path; from learner.store import SqliteStore\n"
         "store = SqliteStore(Path(sys.argv[1]))\n"
+        "print('ready', flush=True)\n"
+        "while not Path(sys.argv[3]).exists(): time.sleep(0.001)\n"
         "won = [r for r in range(40) if store.acquire(f'kuri-{r}', 's', sys.argv[2], 'a', 60)]\n"
         "print(' '.join(map(str, won)))\n"
     )
+    go = tmp_path / "go"  # every racer waits for it, ready, so that they race
     path = str(tmp_path / "sessions.db")
     SqliteStore(Path(path)).close()  # the tables exist before the race
     racers = [
         subprocess.Popen(
-            [sys.executable, "-c", script, path, f"learner-{n}"], stdout=subprocess.PIPE, text=True
+            [sys.executable, "-c", script, path, f"learner-{n}", str(go)],
+            stdout=subprocess.PIPE,
+            text=True,
         )
         for n in range(3)
     ]
+    for racer in racers:
+        assert racer.stdout is not None and racer.stdout.readline() == "ready\n"
+    go.touch()
     won = [set(map(int, racer.communicate(timeout=60)[0].split())) for racer in racers]
     assert all(racer.returncode == 0 for racer in racers)
     assert sorted(r for w in won for r in w) == list(range(40))  # each robot exactly once

@@ -9,7 +9,7 @@ kind: Deployment
 metadata:
   name: learner
 spec:
-  replicas: 2
+  # no replicas: the autoscaler below owns them (an apply that set them would undo its work)
   selector:
     matchLabels:
       app.kubernetes.io/name: learner
@@ -22,6 +22,8 @@ spec:
       labels:
         app.kubernetes.io/name: learner
     spec:
+      # SIGTERM: its sessions' last turns and leases given up (10 s at most), then gRPC's grace
+      terminationGracePeriodSeconds: 30
       securityContext:
         runAsNonRoot: true
         runAsUser: 10001
@@ -49,6 +51,7 @@ spec:
               valueFrom:
                 fieldRef:
                   fieldPath: status.podIP
+            # an IPv4 pod IP; a cluster on IPv6 sets "[$(POD_IP)]:50053" in its overlay
             - name: LING_LEARNER_ADVERTISED_ADDRESS
               value: $(POD_IP):50053
             - name: LING_TRANSLATOR_ADDRESS

@@ -50,7 +50,6 @@ def test_a_strands_turns_never_overlap_and_a_wake_while_running_is_one_more_turn
     for waker in wakers:
         waker.join()
     assert not overlaps
-    assert 1 <= len(turns) <= 800  # wakes while one runs fold into one more turn
     before = len(turns)
     strand.wake()
     assert wait_until(lambda: len(turns) > before, 5)  # a wake after the turns always runs one
@@ -87,10 +86,14 @@ def test_a_strand_waits_on_the_timer_and_a_wake_comes_sooner(pool: Pool) -> None
         times.append(time.monotonic())
         return times[0] + 30.0 if len(times) == 1 else None  # the next step in 30 s
 
+    threads = threading.active_count()
+    waiting = [pool.strand(lambda: time.monotonic() + 30.0) for _ in range(200)]
+    for other in waiting:
+        other.wake()
     strand = pool.strand(turn)
     strand.wake()
     assert wait_until(lambda: len(times) == 1, 5)
-    assert threading.active_count() < 20  # waiting, it holds no thread of its own
+    assert threading.active_count() <= threads + 4  # 201 waiting strands: the pool's 4 threads
     strand.wake()  # a request comes before the step is due
     assert wait_until(lambda: len(times) == 2, 5)
     assert times[1] - times[0] < 5

@@ -53,8 +53,9 @@ def build(parts: Parts[LearnerSettings]) -> None:
     presence.follow(parts.session)
     parts.on_close(presence.close)
     pool = Pool(settings.learner_workers)
+    leasing = settings.leasing  # once: this process's name as a lease holder
     manager = SessionManager(
-        store, robots, translator, knowledge, settings.teaching, presence, settings.leasing, pool
+        store, robots, translator, knowledge, settings.teaching, presence, leasing, pool
     )
     parts.on_close(manager.stop)
     # to another learner, wherever it runs: its certificate names the service, not its address
@@ -65,7 +66,7 @@ def build(parts: Parts[LearnerSettings]) -> None:
     log.info(
         "teaching fleet %s as %s, %d sessions taken up",
         settings.fleet,
-        settings.leasing.address,
+        leasing.address,
         resumed,
     )
     servicer = LearnerServicer(manager, forwarder)

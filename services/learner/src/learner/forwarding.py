@@ -5,9 +5,12 @@ Any learner takes any call: a learner drives the sessions whose robots it holds 
 the address that learner advertises (LING_LEARNER_ADVERTISED_ADDRESS), made as this learner (a
 service: the caller was checked here, against the session's trainer in the shared store). Its
 answer, or its refusal with the same code, comes back to the caller, so a client needs no
-address but one. While nobody can be reached for the session (its learner died and its lease
-has not run out; the lease of a learner restarted at this address), the call waits for the
-learner that takes it up, at most a lease and two ticks, and then is UNAVAILABLE.
+address but one. A session that nobody drives (its learner stopped and gave it up, or its lease
+ran out) is taken up by the learner the call lands on (``SessionManager.owner``). While the
+learner that holds it cannot be reached (it died and its lease has not run out; the lease of a
+learner restarted at this address), the call waits for the learner that takes it up, at most a
+lease and two ticks, and then is UNAVAILABLE. A call is passed on again only when it never
+reached the other learner (no connection): one that may have been applied is not sent twice.
 """
 
 from __future__ import annotations
@@ -18,10 +21,11 @@ from collections.abc import Callable, Iterator
 from typing import TypeVar
 
 import grpc
+from grpc_status import rpc_status
 
 from learner.manager import SessionManager
 from learner.store import Lease
-from ling.errors import Unavailable
+from ling.errors import DomainError, Unavailable
 from ling.learner.v1 import learner_pb2
 from ling.status import passed_on
 from ling_client import ChannelSettings, LearnerClient
@@ -61,8 +65,8 @@ class Forwarder:
                 try:
                     return there(self._client(lease.address))
                 except grpc.RpcError as exc:
-                    if exc.code() != grpc.StatusCode.UNAVAILABLE:
-                        raise passed_on(exc) from None
+                    if not never_reached(exc):
+                        raise answered(exc, lease) from None
                     # its learner is gone: wait for the one that takes the session up
             if time.monotonic() > deadline:
                 raise Unavailable(
@@ -75,11 +79,13 @@ class Forwarder:
         self,
         session_id: str,
         here: Callable[[], Iterator[Event]],
+        cancelled: threading.Event,
         on_cancel: Callable[[Callable[[], None]], object],
     ) -> Iterator[Event]:
         """The session's events from this learner, or passed on from the one that drives it
-        (the passed-on stream cancelled through ``on_cancel`` when our caller goes); a learner
-        that stops on the way ends them UNAVAILABLE, and the watcher's retry finds the next."""
+        (the passed-on stream cancelled through ``on_cancel`` once ``cancelled``: our caller
+        went); a learner that stops on the way ends them UNAVAILABLE, and the watcher asks
+        again."""
 
         def there(client: LearnerClient) -> Iterator[Event]:
             events = client.watch_session(session_id)
@@ -91,8 +97,8 @@ class Forwarder:
         try:
             yield from self.call(session_id, here, there)
         except grpc.RpcError as exc:
-            if exc.code() != grpc.StatusCode.CANCELLED:  # not our caller's going
-                raise passed_on(exc) from None
+            if not cancelled.is_set():
+                raise answered(exc, None) from None
 
     def _reachable(self, lease: Lease) -> bool:
         """Whether calls may go to the lease's learner: one with an address other than ours
@@ -105,6 +111,32 @@ class Forwarder:
             if client is None:
                 client = self._clients[address] = LearnerClient(address, self._channel)
             return client
+
+
+def never_reached(error: grpc.RpcError) -> bool:
+    """Whether a call failed before it reached the other learner: UNAVAILABLE with no status
+    of the learner's own (its refusals carry one, ``ling.status``), connecting."""
+    if error.code() != grpc.StatusCode.UNAVAILABLE or not isinstance(error, grpc.Call):
+        return False
+    return rpc_status.from_call(error) is None and "connect" in (error.details() or "").lower()
+
+
+def answered(error: grpc.RpcError, lease: Lease | None) -> DomainError:
+    """What our caller is told of a passed-on call that failed: the driver's refusal as its
+    own; a refusal of this learner's identity, or a call lost on the way, as Unavailable."""
+    where = lease.address if lease is not None and lease.address else "another learner"
+    if not isinstance(error, grpc.Call):
+        return passed_on(error)
+    code = error.code()
+    if code in (grpc.StatusCode.UNAUTHENTICATED, grpc.StatusCode.PERMISSION_DENIED):
+        return Unavailable(f"the learner at {where} refused this one: {error.details()}")
+    lost = code == grpc.StatusCode.UNAVAILABLE and rpc_status.from_call(error) is None
+    if lost:  # the connection failed, not the learner: it did not say why
+        return Unavailable(
+            f"the learner at {where} went away during the call, which it may have "
+            "applied: read the session before trying again"
+        )
+    return passed_on(error)
 
 
 def _chained(first: R, rest: Iterator[R]) -> Iterator[R]:

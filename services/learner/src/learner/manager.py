@@ -27,8 +27,9 @@ session is read from the store like any other finished one.
 A runner drives its session while this learner holds the robot's lease (``learner.store.Lease``:
 taken at start, renewed every tick by the manager's "leases" thread, given up when the session
 finishes or the learner stops), and every checkpoint is fenced by it: a runner whose lease
-another learner took stops at once, writing nothing more. The same thread takes up the active
-sessions whose robots nobody holds (their learner died or stopped), from their checkpoints.
+another learner took stops at its next turn, writing nothing more. The same thread takes up
+the active sessions whose robots nobody holds (their learner died or stopped), from their
+checkpoints.
 """
 
 from __future__ import annotations
@@ -77,6 +78,7 @@ from ling.bus import alive_keys
 from ling.env import Cell, Environment, EnvironmentSpecError
 from ling.errors import (
     DeadlineExceeded,
+    DomainError,
     InvalidArgument,
     NotFound,
     PermissionDenied,
@@ -98,6 +100,7 @@ log = logging.getLogger(__name__)
 T = TypeVar("T")
 Request = tuple[Callable[["TeachingSession"], Any], Future[Any]]  # a change, and its answer
 RETRY_SECONDS = 5.0  # after a robot failed to act
+STOP_SECONDS = 10.0  # for the last turns of every session, together, when the learner stops
 DEFAULT_WORKERS = 4  # threads that run sessions' turns, unless given a pool (the service's)
 # Candidates larger than this are not hypotheses: the seed's tasks have 2-12 nodes, and a
 # model's long garbage would cost seconds of automaton building per formula.
@@ -143,7 +146,12 @@ class Snapshot:
         )
 
 
-Event = Snapshot | StepRecord | None  # None: the stream ends
+class _Moved:
+    """A watcher's event: the session is driven elsewhere from now on."""
+
+
+MOVED = _Moved()
+Event = Snapshot | StepRecord | _Moved | None  # None: the stream ends
 
 
 class _Runner:
@@ -191,9 +199,17 @@ class _Runner:
     def _ask(self, change: Callable[[TeachingSession], Any], future: Future[Any]) -> None:
         with self.lock:  # never queued after the last turn's last look at its inbox
             if self.closed:
-                raise SessionError(f"session {self.session.task.session_id} is finished")
+                raise self._gone()
             self.inbox.append((change, future))
         self.strand.wake()
+
+    def _gone(self) -> DomainError:
+        """What a request to a runner that stopped is told: the session finished, or it moves
+        to another learner (ask again: it reaches the one that drives it)."""
+        session_id = self.session.task.session_id
+        if self.session.status == Status.FINISHED:
+            return SessionError(f"session {session_id} is finished")
+        return Unavailable(f"session {session_id} is moving to another learner: try again")
 
     def publish(self, event: StepRecord | None = None) -> None:
         """Checkpoint, refresh the snapshot and tell the watchers."""
@@ -222,8 +238,13 @@ class _Runner:
             if not self.looked:
                 self.looked = True
                 self._guarded(self._look_for_robot)  # it may be away already
-            while not self._over() and (request := self._next_request()) is not None:
-                self._guarded(lambda: self._apply(*request))
+            with self.lock:  # those that came before this turn: a flood never starves a step
+                waiting = len(self.inbox)
+            for _ in range(waiting):
+                request = self._next_request()
+                if self._over() or request is None:
+                    break
+                self._guarded(lambda: self._apply(*request))  # noqa: B023 (called at once)
                 if self.due is None:  # the state may have changed: see what comes next
                     self.due = time.monotonic()
             if not self._over() and self.due is not None and time.monotonic() >= self.due:
@@ -255,15 +276,17 @@ class _Runner:
         self.stop()
 
     def _close(self) -> None:
-        """Take no more requests; those queued are answered that the session is over."""
+        """Take no more requests; those queued are answered that the session is over, or
+        moves; watchers of a session that moves are told so (``MOVED``)."""
         with self.lock:
             self.closed = True
             waiting, self.inbox = list(self.inbox), deque()
+            if self.session.status != Status.FINISHED:
+                for watcher in self.watchers:
+                    watcher.put(MOVED)
         for _, future in waiting:
             if future.set_running_or_notify_cancel():
-                future.set_exception(
-                    SessionError(f"session {self.session.task.session_id} is finished")
-                )
+                future.set_exception(self._gone())
 
     def _guarded(self, part: Callable[[], None]) -> None:
         """``part``, and when it fails (a checkpoint the store refused, a bug) the session says
@@ -287,7 +310,7 @@ class _Runner:
         when it steps again (``due``)."""
         session = self.session
         if not session.acting:
-            self.due = None  # until the trainer's next request
+            self.due, self.retrying = None, False  # until the trainer's next request
             return
         if session.problem:  # the robot failed: try again a little later
             if not self.retrying:
@@ -512,7 +535,9 @@ class SessionManager:
         self.presence.listen(self._robot_changed)
         self.leasing = leasing or Leasing()
         self.pool = pool or Pool(DEFAULT_WORKERS)
-        self._stopping = threading.Event()
+        self._stopping = threading.Event()  # no more sessions taken up
+        self._kept = threading.Event()  # no more leases renewed
+        self._starting_leases: dict[str, Lease] = {}  # by session id, while StartTask works
         self._keeper = threading.Thread(target=self._keep, name="leases", daemon=True)
 
     # --- lifecycle -------------------------------------------------------------------------
@@ -526,45 +551,50 @@ class SessionManager:
         self._keeper.start()
         return taken
 
-    def stop(self) -> None:
-        """Stop driving: every session's lease is given up, for another learner to take."""
+    def stop(self, timeout: float = STOP_SECONDS) -> None:
+        """Stop driving: no more sessions are taken up, and every session's lease is given up
+        (kept renewed until its last turn), for another learner to take."""
         self._stopping.set()
-        if self._keeper.is_alive():
-            self._keeper.join(timeout=10)
         self.outbox.stop()
         with self._lock:
             runners = list(self._runners.values())
         for runner in runners:
             runner.stop()
+        deadline = time.monotonic() + timeout
         for runner in runners:
-            runner.strand.ended.wait(timeout=10)
+            runner.strand.ended.wait(timeout=max(0.0, deadline - time.monotonic()))
+        self._kept.set()
+        if self._keeper.is_alive():
+            self._keeper.join(timeout=10)
         self.pool.stop()
 
     def take_up(self) -> int:
         """Drive the active sessions whose robots nobody holds; how many."""
-        taken = 0
-        for session_id in self.store.active_keys("session"):
-            with self._lock:
-                if session_id in self._runners:
-                    continue
-            robot_id = robot_of(session_id)
-            if self.store.holder(robot_id) is not None:
-                continue  # driven by a learner (perhaps one that died: until its lease ends)
-            lease = self._lease(robot_id, session_id)
-            if lease is None:
-                continue  # another learner was quicker
-            raw = self.store.get("session", session_id)  # read under the lease: the latest
-            session = None if raw is None else TeachingSession.from_bytes(raw)
-            if session is None or session.status == Status.FINISHED:
-                self.store.release(lease)  # it finished meanwhile
-                continue
-            session.take_pending(self.store.get("pending", session_id))
-            session.problem = ""
-            self._run(session, lease)
-            taken += 1
-            with logged(session.task):
-                log.info("session taken up at step %d", session.step)
-        return taken
+        return sum(self._take(session_id) for session_id in self.store.active_keys("session"))
+
+    def _take(self, session_id: str) -> bool:
+        """Drive ``session_id`` if it is active and nobody holds its robot: whether it is
+        driven here now (from its checkpoint, the command in flight pending)."""
+        with self._lock:
+            if self._stopping.is_set() or session_id in self._runners:
+                return False
+        robot_id = robot_of(session_id)
+        if self.store.holder(robot_id) is not None:
+            return False  # driven by a learner (perhaps one that died: until its lease ends)
+        lease = self._lease(robot_id, session_id)
+        if lease is None:
+            return False  # another learner was quicker
+        raw = self.store.get("session", session_id)  # read under the lease: the latest
+        session = None if raw is None else TeachingSession.from_bytes(raw)
+        if session is None or session.status == Status.FINISHED:
+            self.store.release(lease)  # it finished meanwhile
+            return False
+        session.take_pending(self.store.get("pending", session_id))
+        session.problem = ""
+        self._run(session, lease)
+        with logged(session.task):
+            log.info("session taken up at step %d", session.step)
+        return True
 
     def _lease(self, robot_id: str, session_id: str) -> Lease | None:
         leasing = self.leasing
@@ -573,8 +603,9 @@ class SessionManager:
         )
 
     def _keep(self) -> None:
-        """Renew this learner's leases and take up abandoned sessions, every tick."""
-        while not self._stopping.wait(self.leasing.tick):
+        """Renew this learner's leases and take up abandoned sessions, every tick (until
+        ``stop`` has seen its sessions' last turns)."""
+        while not self._kept.wait(self.leasing.tick):
             try:
                 self._renew()
                 self.take_up()
@@ -584,13 +615,19 @@ class SessionManager:
     def _renew(self) -> None:
         with self._lock:
             runners = list(self._runners.values())
+            starting = list(self._starting_leases.values())
         for runner in runners:
-            if not runner.lost and not self.store.renew(runner.lease, self.leasing.seconds):
+            if runner.lost or runner.closed:
+                continue
+            if not self.store.renew(runner.lease, self.leasing.seconds):
                 runner.lose()
+        for lease in starting:  # a StartTask that waits for its robot or the translator
+            self.store.renew(lease, self.leasing.seconds)
 
     def owner(self, session_id: str) -> Lease | None:
         """The lease of another learner that drives ``session_id``; None when this learner
-        answers for it (it drives it, or nobody does: finished, or unknown)."""
+        answers for it: it drives it (taking it up first if nobody did: its learner stopped),
+        or nobody does (finished, or unknown)."""
         with self._lock:
             if session_id in self._runners:
                 return None
@@ -598,6 +635,10 @@ class SessionManager:
         if raw is None or TeachingSession.from_bytes(raw).status == Status.FINISHED:
             return None
         lease = self.store.holder(robot_of(session_id))
+        if lease is None and self._take(session_id):
+            return None
+        if lease is None:  # another learner took it up just now, or this one is stopping
+            lease = self.store.holder(robot_of(session_id))
         if lease is None or lease.session_id != session_id or lease.owner == self.leasing.owner:
             return None
         return lease
@@ -676,18 +717,39 @@ class SessionManager:
                     f"robot {quote(task.robot_id)} is not on the bus: no liveliness token of it "
                     f"({alive_keys(ROBOT)}) within {ROBOT_PRESENCE_SECONDS:g} s"
                 )
+            self._no_session_left(task.robot_id)
             lease = self._lease(task.robot_id, task.session_id)
             if lease is None:
                 raise SessionError(self._busy_elsewhere(task.robot_id))
+            with self._lock:
+                self._starting_leases[task.session_id] = lease  # renewed while it starts
             try:
                 with self.robots.held(task.robot_id):
                     return self._begin(task, lease)
             except BaseException:
-                self.store.release(lease)
+                with contextlib.suppress(Exception):  # it runs out by itself
+                    self.store.release(lease)
                 raise
         finally:
             with self._lock:
                 self._starting.pop(task.session_id, None)
+                self._starting_leases.pop(task.session_id, None)
+
+    def _no_session_left(self, robot_id: str) -> None:
+        """SessionError when the robot's latest session is still active: its learner stopped
+        and nobody took it up yet, so this learner does (it goes on, and the robot is busy)."""
+        latest = self.store.get("latest", robot_id)
+        if latest is None:
+            return
+        session_id = latest.decode()
+        raw = self.store.get("session", session_id)
+        if raw is None or TeachingSession.from_bytes(raw).status == Status.FINISHED:
+            return
+        if self._take(session_id):
+            raise SessionError(
+                f"robot {quote(robot_id)} is busy with session {session_id}, taken up here now "
+                "that its learner stopped: finish it first"
+            )
 
     def _admit(self, task: Task) -> None:
         """Count ``task`` as one of its robot's and its trainer's while it starts: SessionError
@@ -774,8 +836,9 @@ class SessionManager:
             len(matches),
             sum(not m.trusted for m in matches),
         )
-        self.checkpoint(session, lease)
+        # the robot's latest first: a session active in the store is always a robot's latest
         self.store.put("latest", task.robot_id, task.session_id.encode())
+        self.checkpoint(session, lease)
         metrics.HYPOTHESES.observe(len(session.learner.formulas))
         return self._run(session, lease).snapshot
 
@@ -940,6 +1003,8 @@ class SessionManager:
                     continue
                 if event is None:
                     return
+                if isinstance(event, _Moved):
+                    raise Unavailable(f"session {session_id} moved to another learner: watch again")
                 yield event
         finally:
             with runner.lock:

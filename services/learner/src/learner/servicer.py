@@ -159,7 +159,9 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
         session = self.forwarder.call(
             session_id,
             lambda: session_to_proto(self.manager.feedback(session_id, value, text, request.step)),
-            lambda learner: learner.feedback(session_id, value, text, request.step),
+            lambda learner: learner.feedback(
+                session_id, value, text, request.step, timeout=context.time_remaining()
+            ),
         )
         return learner_pb2.FeedbackResponse(session=session)
 
@@ -170,7 +172,7 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
         session = self.forwarder.call(
             session_id,
             lambda: session_to_proto(self.manager.finish(session_id)),
-            lambda learner: learner.finish(session_id),
+            lambda learner: learner.finish(session_id, timeout=context.time_remaining()),
         )
         return learner_pb2.FinishResponse(session=session)
 
@@ -184,7 +186,7 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
         session = self.forwarder.call(
             session_id,
             lambda: session_to_proto(self.manager.replace(session_id, cell)),
-            lambda learner: learner.replace(session_id, cell),
+            lambda learner: learner.replace(session_id, cell, timeout=context.time_remaining()),
         )
         return learner_pb2.ReplaceResponse(session=session)
 
@@ -213,4 +215,4 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
                 else:
                     yield learner_pb2.WatchSessionResponse(session=session_to_proto(event))
 
-        yield from self.forwarder.watch(session_id, here, context.add_callback)
+        yield from self.forwarder.watch(session_id, here, cancelled, context.add_callback)

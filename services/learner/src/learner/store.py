@@ -88,7 +88,8 @@ class Store(Protocol):
         (one that ran out with nobody taking the robot since is held again)."""
 
     def release(self, lease: Lease) -> None:
-        """Give the robot up at once, if ``lease`` is still its latest."""
+        """Give the robot up at once, if ``lease`` is still its latest; its token is spent
+        then (no renewal or fenced write takes it up again)."""
 
     def holder(self, robot_id: str) -> Lease | None:
         """The robot's lease now; None when nobody holds it."""
@@ -190,7 +191,7 @@ class SqliteStore:
     def release(self, lease: Lease) -> None:
         with self._lock:
             self._db.execute(
-                "UPDATE leases SET expires = 0 WHERE robot_id = ? AND token = ?",
+                "UPDATE leases SET expires = 0, token = token + 1 WHERE robot_id = ? AND token = ?",
                 (lease.robot_id, lease.token),
             )
 
@@ -218,10 +219,11 @@ class SqliteStore:
         self._db.execute("BEGIN IMMEDIATE")
         try:
             yield
+            self._db.execute("COMMIT")
         except BaseException:
-            self._db.execute("ROLLBACK")
+            if self._db.in_transaction:  # a failed COMMIT too leaves it open
+                self._db.execute("ROLLBACK")
             raise
-        self._db.execute("COMMIT")
 
     @_sqlite_reachable
     def ping(self) -> None:
@@ -248,6 +250,7 @@ return 1
 _RELEASE = """
 if tonumber(redis.call('GET', KEYS[2]) or '0') == tonumber(ARGV[1]) then
   redis.call('DEL', KEYS[1])
+  redis.call('INCR', KEYS[2])
 end
 return 1
 """

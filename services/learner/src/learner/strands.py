@@ -55,7 +55,10 @@ class Pool:
         self._executor.shutdown(wait=False, cancel_futures=True)
 
     def _submit(self, strand: Strand) -> None:
-        self._executor.submit(strand.take_turn)
+        try:
+            self._executor.submit(strand.take_turn)
+        except RuntimeError:  # stopped: a late wake (the robot came back as the learner stops)
+            log.debug("a wake after the pool stopped is dropped")
 
     def _ended(self) -> None:
         with self._changed:
