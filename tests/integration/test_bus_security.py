@@ -282,3 +282,20 @@ def test_ling_up_runs_this_router_and_a_plain_one_only_when_insecure(tmp_path: P
     insecure = FleetPlan(var=tmp_path, zenoh=f"tcp/127.0.0.1:{free_port()}", insecure=True)
     with launcher_router(insecure):
         open_session(BusConfig(mode="client", connect=(insecure.zenoh,)), None).close()
+
+
+def test_a_robots_declared_publisher_reaches_a_subscriber_to_every_robot(join: Join) -> None:
+    """The learner hears every robot's results through one subscriber to all of them, declared
+    after the robots' publishers: the router tells each robot of it, or its declared publisher
+    (which sends only to subscriptions it heard of) would send nothing."""
+    robot = join("robot-adapter/kuri-1")
+    publisher = robot.declare_publisher(robot_key("kuri-1", "result"))
+    heard = Heard(join("learner"), "ling/v1/robot/*/result")
+    for attempt in range(100):
+        publisher.put(f"result {attempt}")
+        try:
+            assert heard.samples.get(timeout=0.1).startswith("result ")
+            return
+        except queue.Empty:
+            continue
+    pytest.fail("a subscriber to every robot's results never heard kuri-1's publisher")

@@ -45,7 +45,10 @@ def test_a_robot_is_granted_its_own_keys_only() -> None:
         ("egress", "put"): [f"{own}/action"],
         ("egress", "query"): [*asked, metrics],
         ("egress", "liveliness_token"): ["ling/v1/alive/robot-adapter/kuri-1"],
-        ("egress", "declare_subscriber"): [f"{own}/state", f"{own}/result", f"{own}/camera"],
+        ("egress", "declare_subscriber"): [  # to its topics; every robot's, for its publishers
+            *(f"ling/v1/robot/*/{topic}" for topic in ("state", "result", "camera")),
+            *(f"{own}/{topic}" for topic in ("state", "result", "camera")),
+        ],
     }
     subjects = {s["id"]: s["cert_common_names"] for s in config["subjects"]}
     assert subjects == {

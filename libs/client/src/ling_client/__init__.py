@@ -12,7 +12,7 @@ from ling.status import field_violations
 from ling_client.channel import ChannelSettings, Keepalive, Retry, open_channel, trainer_channel
 from ling_client.knowledge import KnowledgeClient
 from ling_client.learner import LearnerClient
-from ling_client.robot import RobotClient, RobotRefused, RobotUnreachable
+from ling_client.robot import ResultFeed, RobotClient, RobotRefused, RobotUnreachable
 from ling_client.translator import TranslatorClient
 
 __all__ = [
@@ -20,6 +20,7 @@ __all__ = [
     "Keepalive",
     "KnowledgeClient",
     "LearnerClient",
+    "ResultFeed",
     "Retry",
     "RobotClient",
     "RobotRefused",

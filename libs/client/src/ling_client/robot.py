@@ -5,8 +5,9 @@ ActionCommand and waits for the ActionResult of its session and sequence number 
 session's command of the same number, a forged one say, is not taken for it), or until an
 ``abort`` future completes (a learner's: the robot left the bus). A robot that does not answer
 within the timeout, or an abort, raises ``RobotUnreachable``; one that refuses raises
-``RobotRefused`` with its reason. Results are read on a thread of the client's own (never in a
-Zenoh callback) and handed to the waiting caller.
+``RobotRefused`` with its reason. Results are read by a ``ResultFeed`` (never in a Zenoh
+callback) and handed to the waiting caller: the client's own, or one feed that a caller driving
+many robots shares among their clients (one subscriber and one thread, not one per robot).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import zenoh
 from google.protobuf.message import DecodeError
 
 from ling.bus import (
+    PREFIX,
     action_to_proto,
     ask,
     cell_to_proto,
@@ -44,20 +46,66 @@ class RobotRefused(FailedPrecondition):
     """The robot answered with a refusal or an error."""
 
 
-class RobotClient(Closing):
-    """One robot, through a Zenoh session the caller owns; ``close()`` ends the result feed."""
+class ResultFeed(Closing):
+    """The ActionResults of one robot (``robot_id``) or of every robot (``"*"``), read on one
+    thread and handed to whoever expects them: by the robot its key names (a robot publishes
+    on its own key only, the router's access control sees to it), the session and the
+    sequence number. Subscribed when made, before any command it is to answer is sent."""
 
-    def __init__(self, session: zenoh.Session, robot_id: str, timeout: float = 10.0) -> None:
-        self.session, self.robot_id, self.timeout = session, robot_id, timeout
-        self._waiting: dict[tuple[str, int], Future[robot_pb2.ActionResult]] = {}
+    def __init__(self, session: zenoh.Session, robot_id: str = "*") -> None:
+        self._waiting: dict[tuple[str, str, int], Future[robot_pb2.ActionResult]] = {}
         self._lock = threading.Lock()
-        key = robot_key(robot_id, "result")
-        # Subscribed before the first command can be sent, so that no result is missed.
+        key = robot_key(robot_id, "result") if robot_id != "*" else f"{PREFIX}/robot/*/result"
         self._results = session.declare_subscriber(key)
         serve_channel(self._results.handler, self._on_result, key, log)
 
     def close(self) -> None:
         self._results.undeclare()
+
+    def expect(
+        self, robot_id: str, session_id: str, sequence: int
+    ) -> Future[robot_pb2.ActionResult]:
+        """The result to come of the robot's command ``sequence`` of ``session_id``."""
+        future: Future[robot_pb2.ActionResult] = Future()
+        with self._lock:
+            self._waiting[robot_id, session_id, sequence] = future
+        return future
+
+    def forget(self, robot_id: str, session_id: str, sequence: int) -> None:
+        with self._lock:
+            self._waiting.pop((robot_id, session_id, sequence), None)
+
+    def _on_result(self, sample: zenoh.Sample) -> None:
+        robot_id = str(sample.key_expr).split("/")[-2]
+        try:
+            result = robot_pb2.ActionResult.FromString(sample.payload.to_bytes())
+        except DecodeError:
+            log.warning("malformed ActionResult on %s", sample.key_expr)
+            return
+        with self._lock:
+            future = self._waiting.pop((robot_id, result.session_id, result.sequence), None)
+        if future is not None:
+            future.set_result(result)
+
+
+class RobotClient(Closing):
+    """One robot, through a Zenoh session the caller owns; its results come from ``feed``
+    (the caller's, shared) or from a feed of its own, which ``close()`` ends."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        robot_id: str,
+        timeout: float = 10.0,
+        feed: ResultFeed | None = None,
+    ) -> None:
+        self.session, self.robot_id, self.timeout = session, robot_id, timeout
+        self._own_feed = feed is None
+        self._feed = ResultFeed(session, robot_id) if feed is None else feed
+
+    def close(self) -> None:
+        if self._own_feed:
+            self._feed.close()
 
     def ask(self, topic: str, payload: bytes = b"") -> bytes:
         """The robot's answer on ``topic`` (env, state, place, camera); asks until answered, for
@@ -91,9 +139,7 @@ class RobotClient(Closing):
     ) -> robot_pb2.ActionResult:
         """Send one command and wait for its result; BLOCKED and TIMED_OUT are results too.
         ``abort`` completing, with a reason, ends the wait at once."""
-        future: Future[robot_pb2.ActionResult] = Future()
-        with self._lock:
-            self._waiting[session_id, sequence] = future
+        future = self._feed.expect(self.robot_id, session_id, sequence)
         command = robot_pb2.ActionCommand(
             robot_id=self.robot_id,
             action=action_to_proto(action),  # type: ignore[arg-type]
@@ -105,8 +151,7 @@ class RobotClient(Closing):
         ends: list[Future[Any]] = [future] if abort is None else [future, abort]
         wait(ends, self.timeout, FIRST_COMPLETED)
         if not future.done():
-            with self._lock:
-                self._waiting.pop((session_id, sequence), None)
+            self._feed.forget(self.robot_id, session_id, sequence)
             if abort is not None and abort.done():
                 raise RobotUnreachable(f"command {sequence} not answered: {abort.result()}")
             raise RobotUnreachable(
@@ -117,14 +162,3 @@ class RobotClient(Closing):
         if result.status == robot_pb2.ACTION_STATUS_REFUSED:
             raise RobotRefused(f"robot {self.robot_id} refused command {sequence}: {result.reason}")
         return result
-
-    def _on_result(self, sample: zenoh.Sample) -> None:
-        try:
-            result = robot_pb2.ActionResult.FromString(sample.payload.to_bytes())
-        except DecodeError:
-            log.warning("malformed ActionResult on %s", sample.key_expr)
-            return
-        with self._lock:
-            future = self._waiting.pop((result.session_id, result.sequence), None)
-        if future is not None:
-            future.set_result(result)

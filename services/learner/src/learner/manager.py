@@ -632,7 +632,7 @@ class SessionManager:
             if session_id in self._runners:
                 return None
         raw = self.store.get("session", session_id)
-        if raw is None or TeachingSession.from_bytes(raw).status == Status.FINISHED:
+        if raw is None or TeachingSession.status_of(raw) == Status.FINISHED:
             return None
         lease = self.store.holder(robot_of(session_id))
         if lease is None and self._take(session_id):
@@ -743,7 +743,7 @@ class SessionManager:
             return
         session_id = latest.decode()
         raw = self.store.get("session", session_id)
-        if raw is None or TeachingSession.from_bytes(raw).status == Status.FINISHED:
+        if raw is None or TeachingSession.status_of(raw) == Status.FINISHED:
             return
         if self._take(session_id):
             raise SessionError(

@@ -1,8 +1,10 @@
 """The robots as the learner sees them, over the learner's Zenoh session.
 
-A robot is asked through an SDK client (``ling_client.RobotClient``: a result subscriber and
-its thread) that exists only while something holds the robot (``hold``/``release``, ``held``):
-a starting or running session. Whether a robot is on the bus at all is ``learner.presence``'s.
+A robot is asked through an SDK client (``ling_client.RobotClient``) that exists only while
+something holds the robot (``hold``/``release``, ``held``): a starting or running session. Every
+client takes its results from one feed of all robots' results (one subscriber, one thread),
+however many robots the learner drives. Whether a robot is on the bus at all is
+``learner.presence``'s.
 """
 
 from __future__ import annotations
@@ -16,13 +18,14 @@ import zenoh
 
 from ling.env import Action, Cell, Environment
 from ling.robot.v1 import robot_pb2
-from ling_client import RobotClient
+from ling_client import ResultFeed, RobotClient
 
 
 class Robots:
     def __init__(self, session: zenoh.Session, timeout: float) -> None:
         self.session = session
         self.timeout = timeout
+        self._feed = ResultFeed(session)
         self._clients: dict[str, tuple[RobotClient, int]] = {}  # and how many hold it
         self._lock = threading.Lock()
 
@@ -31,6 +34,7 @@ class Robots:
             for client, _ in self._clients.values():
                 client.close()
             self._clients.clear()
+        self._feed.close()
 
     def hold(self, robot_id: str) -> None:
         """Keep a client of the robot until as many ``release``."""
@@ -38,7 +42,8 @@ class Robots:
             if robot_id in self._clients:
                 client, holders = self._clients[robot_id]
             else:
-                client, holders = RobotClient(self.session, robot_id, self.timeout), 0
+                client = RobotClient(self.session, robot_id, self.timeout, self._feed)
+                holders = 0
             self._clients[robot_id] = client, holders + 1
 
     def release(self, robot_id: str) -> None:

@@ -362,7 +362,7 @@ class TeachingSession:
     def to_bytes(self) -> bytes:
         data: dict[str, Any] = {
             "task": asdict(self.task),
-            "learner": json.loads(self.learner.to_bytes()),
+            "learner": self.learner.to_json(),
             "sources": self.sources,
             "status": self.status.value,
             "step": self.step,
@@ -395,6 +395,11 @@ class TeachingSession:
         if step == self.step and pending.sequence == self.sequence + 1:
             self.sequence, self.pending = pending.sequence, pending
 
+    @staticmethod
+    def status_of(raw: bytes) -> Status:
+        """The status a checkpoint holds, without rebuilding its learner (milliseconds)."""
+        return Status(json.loads(raw)["status"])
+
     @classmethod
     def from_bytes(cls, raw: bytes) -> TeachingSession:
         data = json.loads(raw)
@@ -403,7 +408,7 @@ class TeachingSession:
         pending = data["pending"]
         return cls(
             task=task,
-            learner=Language.from_bytes(json.dumps(data["learner"]).encode()),
+            learner=Language.from_json(data["learner"]),
             sources=data["sources"],
             status=Status(data["status"]),
             step=data["step"],

@@ -7,7 +7,8 @@ what that identity's part in the fleet needs; everything else is dropped (defaul
 session whose certificate the roster does not name may do nothing at all:
 
 - a robot ``robot-adapter/<id>`` publishes its own state, result and camera, answers on its own
-  queryables (env, state, camera, place), hears its own action key and nobody else's, and holds
+  queryables (env, state, camera, place), hears its own action key and nobody else's (and the
+  subscriptions to its topics, every robot's included, for its publishers to send), and holds
   the liveliness token ``ling/v1/alive/robot-adapter/<id>`` only;
 - ``learner`` alone puts actions, and asks the robots and hears their state and results and
   follows their liveliness tokens (it pauses a session whose robot left the bus);
@@ -152,7 +153,13 @@ def robot_grant(robot_id: str) -> Grant:
             "declare_queryable": own(QUERYABLES),
             "reply": own(QUERYABLES),
         },
-        hears={"put": own(["action"]), "query": own(QUERYABLES)},
+        # and the subscriptions to every robot's (the learner's, an operator's): its declared
+        # publishers send only to subscriptions they heard of (``_grant``)
+        hears={
+            "put": own(["action"]),
+            "query": own(QUERYABLES),
+            "declare_subscriber": _robots(PUBLISHED),
+        },
     )
 
 

@@ -13,11 +13,12 @@ from __future__ import annotations
 import json
 import random
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Self
 
 from ling.env import Action, Cell, Environment, from_dict, to_dict
-from ling.gltl.formula import Formula
+from ling.gltl.formula import Formula, to_infix
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,10 @@ class Learner(ABC):
     seed: int = 0
     rng: random.Random = field(init=False, repr=False)
     cell: Cell = field(init=False, default=(0, 0))
+    # id of a formula sequence -> it and its texts (``texts``)
+    _texts: dict[int, tuple[Sequence[Formula], list[str]]] = field(
+        init=False, default_factory=dict, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         self.rng = random.Random(self.seed)
@@ -85,19 +90,38 @@ class Learner(ABC):
     def from_config(cls, env: Environment, config: dict[str, Any]) -> Self:
         return cls(env=env, **config)
 
-    def to_bytes(self) -> bytes:
-        data = {
+    def texts(self, formulas: Sequence[Formula]) -> list[str]:
+        """The infix text of each formula of ``formulas``, remembered for that sequence (a
+        learner replaces its sequences, never changes one in place): every checkpoint writes
+        them, and printing a hundred formulas is a fifth of a checkpoint's time."""
+        remembered = self._texts.get(id(formulas))
+        if remembered is None or remembered[0] is not formulas:
+            if len(self._texts) > 8:  # sequences replaced since: forget them
+                self._texts.clear()
+            remembered = (formulas, [to_infix(f) for f in formulas])
+            self._texts[id(formulas)] = remembered
+        return remembered[1]
+
+    def to_json(self) -> dict[str, Any]:
+        """The whole learner, JSON-able (what ``to_bytes`` encodes)."""
+        return {
             "kind": type(self).__name__,
             "env": to_dict(self.env),
             "config": self.config(),
             "state": self.state(),
         }
-        return json.dumps(data, separators=(",", ":")).encode()
+
+    def to_bytes(self) -> bytes:
+        return json.dumps(self.to_json(), separators=(",", ":")).encode()
 
     @classmethod
     def from_bytes(cls, data: bytes) -> Self:
         """Rebuild a learner from ``to_bytes()``."""
-        decoded = json.loads(data)
+        return cls.from_json(json.loads(data))
+
+    @classmethod
+    def from_json(cls, decoded: dict[str, Any]) -> Self:
+        """Rebuild a learner from ``to_json()``."""
         if decoded.get("kind") != cls.__name__:
             raise ValueError(f"checkpoint of a {decoded.get('kind')!r}, not of a {cls.__name__}")
         learner = cls.from_config(from_dict(decoded["env"]), decoded["config"])

@@ -23,7 +23,7 @@ import numpy as np
 from learner.algorithms.base import Finish, Learner, cell_of
 from learner.algorithms.hypotheses import SPLIT_FLOOR, HypothesisSet
 from ling.env import ACTIONS, Action, Cell, Environment
-from ling.gltl.formula import Formula, size, to_infix
+from ling.gltl.formula import Formula, size
 from ling.gltl.parser import parse
 
 TIE = 1e-12
@@ -165,7 +165,7 @@ class HypothesisLearner(Learner):
     def config(self) -> dict[str, Any]:
         return {
             **super().config(),
-            "formulas": [to_infix(f) for f in self.formulas],
+            "formulas": self.texts(self.formulas),
             "training": self.training,
             "delay": self.delay,
             "finish_at": self.finish_at,

@@ -34,7 +34,7 @@ import numpy as np
 
 from learner.algorithms.hypotheses import HypothesisSet
 from learner.algorithms.votes import Votes
-from ling.gltl.formula import Formula, is_temporal, subformulas, to_infix
+from ling.gltl.formula import Formula, is_temporal, subformulas
 from ling.gltl.parser import parse
 
 
@@ -103,7 +103,7 @@ class Language(Votes):
     def config(self) -> dict[str, Any]:
         return {
             **super().config(),
-            "candidates": [to_infix(c) for c in self.candidates],
+            "candidates": self.texts(self.candidates),
             "discount": self.discount,
         }
 
