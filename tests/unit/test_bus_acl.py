@@ -60,6 +60,7 @@ def test_a_robot_is_granted_its_own_keys_only() -> None:
             "knowledge",
             "translator",
             "operator",
+            "router",
         )
     }
 
@@ -69,6 +70,7 @@ def test_only_the_learner_puts_actions_and_only_knowledge_the_change_feed() -> N
     puts = {
         policy["id"]: rules_of(config, policy["id"]).get(("ingress", "put"), [])
         for policy in config["policies"]
+        if policy["id"] != "router"  # a peer router's: what the others put, passed on
     }
     assert puts == {
         "robot-adapter/kuri-1": [
@@ -94,6 +96,20 @@ def test_the_learner_follows_the_robots_tokens_and_holds_only_its_own() -> None:
     assert rules[("ingress", "liveliness_query")] == [own, robots]  # history: those there now
 
 
+def test_routers_of_a_mesh_pass_each_other_everything() -> None:
+    rules = rules_of(acl.access_control(acl.Roster(["kuri-1"])), "router")
+    assert rules == {
+        (flow, message): ["**"] for flow in ("ingress", "egress") for message in acl.MESSAGES
+    }
+    lone = acl.router_config(acl.Roster(["kuri-1"]), ["tls/127.0.0.1:0"], CREDENTIALS)
+    assert "connect" not in lone
+    peers = ["tls/zenohd-1.zenohd-mesh:7447", "tls/zenohd-2.zenohd-mesh:7447"]
+    meshed = acl.router_config(acl.Roster(["kuri-1"]), ["tls/0.0.0.0:7447"], CREDENTIALS, peers)
+    assert meshed["connect"] == {"endpoints": peers}
+    with pytest.raises(SettingsError, match="tls/ endpoints only"):
+        acl.router_config(acl.Roster(["kuri-1"]), ["tls/0.0.0.0:7447"], CREDENTIALS, ["tcp/a:1"])
+
+
 def test_the_router_config_is_one_zenoh_takes() -> None:
     config = acl.router_config(acl.Roster(["kuri-1"]), ["tls/127.0.0.1:0"], CREDENTIALS)
     loaded = zenoh.Config.from_json5(json.dumps(config))
@@ -110,11 +126,14 @@ def test_the_command_writes_the_router_config(capsys: pytest.CaptureFixture[str]
     assert config == acl.router_config(
         acl.Roster(["kuri-1", "kuri-2"]), acl.DEFAULT_LISTEN, CREDENTIALS
     )
-    assert config["listen"] == {"endpoints": ["tls/[::]:7447"]}
+    assert config["listen"] == {"endpoints": ["tls/[::]:7447"]} and "connect" not in config
     assert config["transport"]["link"]["tls"]["listen_certificate"] == "/etc/ling/pki/router.crt"
     own = ["--robots", "kuri-1", "--cert", "/run/tls/tls.crt", "--key", "/run/tls/tls.key"]
     assert acl.main([*own, "--ca", "/run/tls/ca.crt", "--listen", "tls/0.0.0.0:7447"]) == 0
     tls = json.loads(capsys.readouterr().out)["transport"]["link"]["tls"]
+    assert acl.main([*own, "--mesh", "tls/zenohd-1.zenohd-mesh:7447, tls/other:7447"]) == 0
+    connect = json.loads(capsys.readouterr().out)["connect"]
+    assert connect == {"endpoints": ["tls/zenohd-1.zenohd-mesh:7447", "tls/other:7447"]}
     assert (tls["root_ca_certificate"], tls["connect_private_key"]) == (
         "/run/tls/ca.crt",
         "/run/tls/tls.key",
@@ -125,6 +144,7 @@ def test_the_command_writes_the_router_config(capsys: pytest.CaptureFixture[str]
     ("argv", "reason"),
     [
         (["--robots", "kuri-1", "--listen", "tcp/0.0.0.0:7447"], "tls/ endpoints only"),
+        (["--robots", "kuri-1", "--mesh", "tcp/zenohd-1:7447"], "tls/ endpoints only"),
         (["--robots", "kuri-1", "--operators", "mallory"], "operator/<name>, not 'mallory'"),
         (["--robots", "kuri/1"], "must not contain"),
     ],

@@ -20,7 +20,9 @@ session whose certificate the roster does not name may do nothing at all:
 - a service holds liveliness tokens under ``ling/v1/alive/<service>/`` only, and every identity
   may look for its own token (a container's health check runs as the container's identity);
 - every service answers queries for its metrics under ``ling/v1/metrics/<service>/`` (a robot
-  under its own id only), and an operator's machine may ask them all (``ling status``).
+  under its own id only), and an operator's machine may ask them all (``ling status``);
+- another router of the fleet's mesh (``router``) passes everything: each router checks the
+  sessions that joined it, so what reaches a router from its peer was let in at the edge.
 
 Rules name both directions: what the router takes from an identity (ingress) and what it hands
 to it (egress), so that a robot never even hears another robot's actions.
@@ -64,6 +66,19 @@ PUBLISHED = ("state", "result", "camera")  # camera: the issue's grant, for a ca
 WATCHED = ("state", "result")
 ASKED = ("env", "state", "camera")
 DEFAULT_LISTEN = ("tls/[::]:7447",)
+
+#: Every message type Zenoh's access control knows: what routers of one mesh pass each other.
+MESSAGES = (
+    "put",
+    "delete",
+    "declare_subscriber",
+    "query",
+    "declare_queryable",
+    "reply",
+    "liveliness_token",
+    "declare_liveliness_subscriber",
+    "liveliness_query",
+)
 
 #: A Zenoh ACL message type -> the key expressions it is allowed on.
 Allowed = Mapping[str, Sequence[str]]
@@ -217,11 +232,18 @@ def operator_grant() -> Grant:
     )
 
 
+def router_grant() -> Grant:
+    """A peer router's: everything, both ways (the module's docstring says why)."""
+    everything = {message: ["**"] for message in MESSAGES}
+    return Grant(everything, everything)
+
+
 def grants(roster: Roster) -> dict[str, Grant]:
     """Every identity of ``roster`` and what it may do."""
     found = {pki.robot_identity(robot): robot_grant(robot) for robot in roster.robots}
     found.update(service_grants())
     found.update({name: operator_grant() for name in roster.operators})
+    found[ROUTER] = router_grant()
     return found
 
 
@@ -269,14 +291,19 @@ def _nested(settings: Mapping[str, object]) -> dict[str, Any]:
 
 
 def router_config(
-    roster: Roster, listen: Sequence[str], credentials: pki.Credentials
+    roster: Roster,
+    listen: Sequence[str],
+    credentials: pki.Credentials,
+    mesh: Sequence[str] = (),
 ) -> dict[str, Any]:
-    """The fleet router's whole Zenoh config: router mode on ``listen`` (``tls/`` endpoints
-    only), mutual TLS with the router's ``credentials``, no multicast scouting, and the access
-    control of ``roster``."""
-    plain = [endpoint for endpoint in listen if not endpoint.startswith("tls/")]
-    if plain or not listen:
-        raise SettingsError(f"the router listens on tls/ endpoints only, not {plain or 'none'}")
+    """The fleet router's whole Zenoh config: router mode on ``listen``, connected to the other
+    routers of its ``mesh`` (``tls/`` endpoints only, both), mutual TLS with the router's
+    ``credentials``, no multicast scouting, and the access control of ``roster``."""
+    if not listen:
+        raise SettingsError("the router listens on tls/ endpoints, not none")
+    plain = [endpoint for endpoint in (*listen, *mesh) if not endpoint.startswith("tls/")]
+    if plain:
+        raise SettingsError(f"the router speaks on tls/ endpoints only, not {plain}")
     tree = _nested(tls_settings(credentials))
     tree.update(
         mode="router",
@@ -284,6 +311,8 @@ def router_config(
         scouting={"multicast": {"enabled": False}},
         access_control=access_control(roster),
     )
+    if mesh:
+        tree["connect"] = {"endpoints": list(mesh)}
     return tree
 
 
@@ -308,6 +337,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="tls/ endpoints, comma-separated (default %(default)s)",
     )
     parser.add_argument(
+        "--mesh",
+        default="",
+        help="the other routers' tls/ endpoints, comma-separated: a router of a mesh connects to "
+        "them (default: none, a lone router)",
+    )
+    parser.add_argument(
         "--pki-dir",
         type=Path,
         default=pki.DEFAULT_DIR,
@@ -323,7 +358,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         roster = Roster(_names(args.robots), _names(args.operators))
-        config = router_config(roster, _names(args.listen), credentials)
+        config = router_config(roster, _names(args.listen), credentials, _names(args.mesh))
     except ValueError as exc:  # SettingsError, or a bad id (InvalidArgument)
         print(f"{parser.prog}: {exc}", file=sys.stderr)
         return 2
