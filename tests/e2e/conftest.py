@@ -56,9 +56,10 @@ def running_fleet(
     var: Path,
     environ: Mapping[str, str] | None = None,
     robots: Sequence[str] = ("kuri-1", "kuri-2"),
+    routers: int = 1,
 ) -> Iterator[Fleet]:
-    """The fleet, every service with ``environ`` besides its own settings; on leaving, every
-    service must exit 0 and no log may hold a traceback."""
+    """The fleet, every service with ``environ`` besides its own settings, on a mesh of
+    ``routers``; on leaving, every service must exit 0 and no log may hold a traceback."""
     prefix = f"test:{uuid.uuid4().hex[:8]}"
     own: dict[str, dict[str, str]] = {
         "translator": {"LING_TRANSLATOR_CHECKPOINT": str(tiny_model)},
@@ -80,6 +81,7 @@ def running_fleet(
         body="grid",
         robots=tuple(robots),
         visitors=("kuri-3",),  # test_security's robot of another fleet
+        mesh=tuple(f"tls/127.0.0.1:{free_port()}" for _ in range(routers - 1)),
         extra={module: {**(environ or {}), **own.get(module, {})} for module in MODULES},
     )
     plan.prepare()

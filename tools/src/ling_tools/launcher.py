@@ -4,9 +4,12 @@ the end-to-end tests).
 The launcher holds the Zenoh router itself (a Python session in router mode: no zenohd needed,
 docs/design.md, Conventions); services join it as its clients, so that no service listens on
 the bus and everything passes the router: over mutual TLS with the access control of the
-plan's roster (``ling.security.acl``), or plain TCP open to all when insecure. The fleet runs
-secure unless the plan says insecure: ``prepare`` makes a development CA, a certificate per
-identity and the token key in ``<var>/pki`` on first run (docs/security.md). Each process gets
+plan's roster (``ling.security.acl``), or plain TCP open to all when insecure. A plan with a
+``mesh`` adds routers, each a process of its own (``python -m ling.router``, as zenohd would
+be) meshed with the others, and spreads the services over them: a service that loses its
+router moves to the next. The fleet runs secure unless the plan says insecure: ``prepare``
+makes a development CA, a certificate per identity and the token key in ``<var>/pki`` on first
+run (docs/security.md), and the mesh's routers' configs. Each process gets
 the same environment variables a container would (docs/deploy.md), its output in
 ``<logs>/<name>.log``. A service counts as up when its gRPC health says SERVING, or, for a
 robot, when the liveliness subscriber declared before it started hears its token (once the
@@ -39,12 +42,11 @@ from pathlib import Path
 
 import zenoh
 
-from ling.bus import alive_key, open_session
+from ling.bus import alive_key
 from ling.healthcheck import Alive, grpc_serving
 from ling.limits import check_id
 from ling.ownership import InUse, Ownership
 from ling.security import acl, pki, principal, tokens
-from ling.settings import BusConfig
 from ling.waiting import poll
 from ling_client import ChannelSettings, addresses
 
@@ -72,6 +74,8 @@ class Service:
     environ: Mapping[str, str]
     grpc: str | None = None  # address whose health says the service is up
     alive: str | None = None  # liveliness key that says the service is up
+    args: Sequence[str] = ()  # after the module's name: a router's ``-c FILE``
+    router: bool = False  # a router of the mesh: up once the launcher's router has met it
 
     @property
     def log_name(self) -> str:
@@ -93,6 +97,13 @@ class FleetPlan:
     fleet: str = "home"
     #: Robots the router and the PKI know that the plan does not start (one a test starts).
     visitors: Sequence[str] = ()
+    #: Endpoints of further routers, each a process meshed with the launcher's router.
+    mesh: Sequence[str] = ()
+
+    @property
+    def routers(self) -> list[str]:
+        """The bus's routers' endpoints: the launcher's own first, then the mesh's."""
+        return [self.zenoh, *self.mesh]
 
     def address(self, service: str) -> str:
         return f"127.0.0.1:{self.ports[service]}"
@@ -117,7 +128,7 @@ class FleetPlan:
                 f"{self.var} is in use by a running fleet: its launcher is {exc.holder}"
             ) from None
         listens = [(f"{name}'s gRPC", self.address(name)) for name in sorted(self.ports)]
-        listens.append(("the Zenoh router", self.zenoh.split("/", 1)[-1].split("#")[0]))
+        listens += [("a Zenoh router", address_of(router)) for router in self.routers]
         for what, address in listens:
             if not bindable(address):
                 held.release()
@@ -127,13 +138,40 @@ class FleetPlan:
         return held
 
     def prepare(self) -> list[str]:
-        """The development CA, certificates and token key, made where missing (first run);
-        the names issued now. Nothing when insecure."""
-        if self.insecure:
-            return []
-        issued = pki.ensure(self.pki_dir, self.identities())
-        tokens.ensure_signing_key(self.pki_dir)
+        """What the fleet needs on disk before it starts: the development CA, certificates and
+        token key, made where missing (first run), and the mesh's routers' config files; the
+        names issued now (none when insecure)."""
+        issued: list[str] = []
+        if not self.insecure:
+            issued = pki.ensure(self.pki_dir, self.identities())
+            tokens.ensure_signing_key(self.pki_dir)
+        for endpoint in self.mesh:
+            path = self.router_file(endpoint)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(self.router_config(endpoint), indent=2))
         return issued
+
+    def router_config(self, endpoint: str) -> dict[str, object]:
+        """The Zenoh config of the plan's router on ``endpoint``: meshed with the others, with
+        the router's certificate and the roster's access control (what ``python -m
+        ling.security.acl`` writes for zenohd), or plain TCP when the plan is insecure."""
+        others = [router for router in self.routers if router != endpoint]
+        if not self.insecure:
+            credentials = pki.credentials(self.pki_dir, ROUTER)
+            return acl.router_config(self.roster(), (endpoint,), credentials, others)
+        config: dict[str, object] = {
+            "mode": "router",
+            "listen": {"endpoints": [endpoint]},
+            "scouting": {"multicast": {"enabled": False}},
+        }
+        if others:
+            config["connect"] = {"endpoints": others}
+        return config
+
+    def router_file(self, endpoint: str) -> Path:
+        """Where ``prepare`` writes the config of the mesh's router on ``endpoint``."""
+        port = address_of(endpoint).rsplit(":", 1)[-1]
+        return (self.var / "routers" / f"router-{port}.json5").resolve()
 
     def token(self, trainer: str, admin: bool = False) -> str:
         """A token for ``trainer`` of the plan's fleet, signed with the development key."""
@@ -155,21 +193,45 @@ class FleetPlan:
         return ChannelSettings.secured(self.credentials(), token)
 
     def services(self) -> list[Service]:
-        """In start order: the stores and the translator, the robots, then the learner."""
+        """In start order: the mesh's routers, the stores and the translator, the robots, then
+        the learner."""
         for robot in self.robots:
             check_id(robot)
-        bus = {"LING_ZENOH_MODE": "client", "LING_ZENOH_CONNECT": self.zenoh}
+        bus = {"LING_ZENOH_MODE": "client"}
         if self.insecure:
             bus["LING_INSECURE"] = "true"
         else:
             bus["LING_PKI_DIR"] = str(self.pki_dir)
+        joined = 0
 
         def env(module: str, own: Mapping[str, str]) -> dict[str, str]:
+            """``module``'s environment; its bus the routers in turn from the next one (a
+            service joins the first that answers)."""
+            nonlocal joined
+            turn = joined % len(self.routers)
+            joined += 1
+            connect = ",".join(self.routers[turn:] + self.routers[:turn])
             given = {k: os.environ[k] for k in OVERRIDABLE if k in own and k in os.environ}
-            return {**bus, **own, **given, **self.extra.get(module, {})}
+            return {
+                **bus,
+                "LING_ZENOH_CONNECT": connect,
+                **own,
+                **given,
+                **self.extra.get(module, {}),
+            }
 
         var = self.var.resolve()
         services = [
+            Service(
+                f"router-{index}",
+                "ling.router",
+                {},
+                args=("-c", str(self.router_file(endpoint))),
+                router=True,
+            )
+            for index, endpoint in enumerate(self.mesh, start=2)
+        ]
+        services += [
             Service(
                 "knowledge",
                 "knowledge",
@@ -234,14 +296,9 @@ class FleetPlan:
 
 
 def router(plan: FleetPlan) -> zenoh.Session:
-    """The fleet's Zenoh router, listening on the plan's endpoint: with the router's
-    certificate and the roster's access control (what ``python -m ling.security.acl`` writes
-    for zenohd), or plain TCP when the plan is insecure."""
-    if plan.insecure:
-        return open_session(BusConfig(mode="router", listen=(plan.zenoh,)), None)
-    credentials = pki.credentials(plan.pki_dir, ROUTER)
-    config = acl.router_config(plan.roster(), (plan.zenoh,), credentials)
-    return zenoh.open(zenoh.Config.from_json5(json.dumps(config)))
+    """The fleet's Zenoh router, in this process, listening on the plan's endpoint
+    (``FleetPlan.router_config``)."""
+    return zenoh.open(zenoh.Config.from_json5(json.dumps(plan.router_config(plan.zenoh))))
 
 
 @dataclass
@@ -274,13 +331,21 @@ class Launcher:
         self.running = [r for r in self.running if r.service.name != service.name]
         log = self.logs / service.log_name
         heard = None
+        met = set(self._routers())
         if service.alive is not None:
             self._forgotten(service.name, service.alive)
             heard = Alive(self.session, service.alive)
         try:
             with log.open("ab") as out:  # a restarted service's log goes on
                 process = subprocess.Popen(
-                    [sys.executable, "-m", SUPERVISED, str(os.getpid()), service.module],
+                    [
+                        sys.executable,
+                        "-m",
+                        SUPERVISED,
+                        str(os.getpid()),
+                        service.module,
+                        *service.args,
+                    ],
                     env={**os.environ, **service.environ},
                     stdout=out,
                     stderr=subprocess.STDOUT,
@@ -303,6 +368,8 @@ class Launcher:
                         progress(f"{service.name}: {last}")
                 if heard is not None:
                     serving = heard.wait(0.1)
+                elif service.router:
+                    serving = bool(set(self._routers()) - met)
                 else:
                     serving = service.grpc is None or grpc_serving(
                         service.grpc, timeout=0.5, credentials=self.credentials
@@ -314,6 +381,10 @@ class Launcher:
         finally:
             if heard is not None:
                 heard.close()
+
+    def _routers(self) -> list[str]:
+        """The routers the launcher's router is linked to now."""
+        return [str(zid) for zid in self.session.info.routers_zid()]
 
     def _forgotten(self, name: str, key: str, timeout: float = FORGET_S) -> None:
         """Wait until the bus has no token of ``key``: a process killed a moment ago leaves
@@ -348,6 +419,11 @@ class Launcher:
             if running.service.name == name:
                 return running.process
         raise KeyError(name)
+
+
+def address_of(endpoint: str) -> str:
+    """``host:port`` of a Zenoh endpoint (``tls/host:port#options``)."""
+    return endpoint.split("/", 1)[-1].split("#")[0]
 
 
 def signal_group(process: subprocess.Popen[bytes], signum: int) -> None:
