@@ -12,6 +12,9 @@ API_DOC := docs/api.md
 # router's files where its container mounts them. tests/unit/test_deploy.py checks it is current.
 ROUTER_CONFIG := deploy/zenoh/router.json5
 ROUTER_ARGS := --robots kuri-1,kuri-2 --pki-dir /etc/zenoh/pki --listen tls/0.0.0.0:7447
+# Kubernetes' routers, a mesh (deploy/k8s/base/zenohd.yaml): the StatefulSet's pods, each with a
+# config zenohd-<n>.json5 that connects it to the others by name under the headless Service.
+ROUTER_MESH := zenohd-0 zenohd-1
 STAMP := $(VENV)/.installed
 LOCK := requirements.lock
 LOCKVENV := .venv-lock
@@ -89,12 +92,18 @@ type: setup
 	$(BIN)/mypy
 
 # The generated parts of docs/ and deploy/: the API reference (from the protos' comments; `make
-# lint` fails when it is stale), the settings tables (from the settings models) and the router's
-# config with its Kubernetes copy (from ling.security.acl; a test fails when one is stale).
+# lint` fails when it is stale), the settings tables (from the settings models) and the routers'
+# configs, Compose's and Kubernetes' mesh's (from ling.security.acl; a test fails when one is
+# stale).
 docs: proto
 	$(BIN)/python -m ling.settings.docs docs/*.md
 	$(BIN)/python -m ling.security.acl $(ROUTER_ARGS) > $(ROUTER_CONFIG)
-	cp $(ROUTER_CONFIG) deploy/k8s/base/router.json5
+	for router in $(ROUTER_MESH); do \
+		peers=$$(for peer in $(ROUTER_MESH); do \
+			[ $$peer = $$router ] || printf 'tls/%s.zenohd-mesh:7447,' $$peer; done); \
+		$(BIN)/python -m ling.security.acl $(ROUTER_ARGS) --mesh "$${peers%,}" \
+			> deploy/k8s/base/$$router.json5; \
+	done
 
 test: setup
 	$(BIN)/pytest

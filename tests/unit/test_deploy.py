@@ -72,6 +72,7 @@ GRPC = ("translator", "knowledge", "learner")
 IMAGES = (*PACKAGES, "zenohd", "redis", "prometheus")
 BUS_CONNECT = "tls/zenohd:7447"
 ROUTER_HOST = "zenohd"
+MESH_SERVICE = "zenohd-mesh"  # Kubernetes' routers by name: <pod>.zenohd-mesh
 #: The settings that point a process at its own credentials.
 TLS = ("LING_TLS_CA", "LING_TLS_CERT", "LING_TLS_KEY")
 TOKEN = "LING_TOKEN_PUBLIC_KEY"
@@ -561,21 +562,61 @@ def test_compose_pulls_the_router_and_redis_or_runs_the_ones_make_images_builds(
         assert release == version("eclipse-zenoh").split(".")[:2], default
 
 
-def router_args() -> list[str]:
-    """The arguments of ling.security.acl that `make docs` writes the router's config with."""
+def make_variable(variable: str) -> list[str]:
+    """The words the Makefile sets ``variable`` to."""
     for line in MAKEFILE.read_text().splitlines():
         name, _, value = line.partition(":=")
-        if name.strip() == "ROUTER_ARGS":
+        if name.strip() == variable:
             return shlex.split(value)
-    raise AssertionError("the Makefile sets no ROUTER_ARGS")
+    raise AssertionError(f"the Makefile sets no {variable}")
 
 
-def test_router_config_is_the_generators(capsys: pytest.CaptureFixture[str]) -> None:
+def router_args() -> list[str]:
+    """The arguments of ling.security.acl that `make docs` writes the router's config with."""
+    return make_variable("ROUTER_ARGS")
+
+
+def mesh_endpoint(router: str) -> str:
+    """Where a router of Kubernetes' mesh is dialled, by its pod's name."""
+    return f"tls/{router}.{MESH_SERVICE}:{port_of(BUS_CONNECT)}"
+
+
+def test_router_configs_are_the_generators(capsys: pytest.CaptureFixture[str]) -> None:
     assert acl.main(router_args()) == 0
     assert ROUTER.read_text() == capsys.readouterr().out, f"{ROUTER} is stale: make docs"
-    assert (K8S / "router.json5").read_bytes() == ROUTER.read_bytes(), (
-        "deploy/k8s/base/router.json5 must be a copy of deploy/zenoh/router.json5: make docs"
-    )
+    mesh = make_variable("ROUTER_MESH")
+    for pod in mesh:
+        peers = ",".join(mesh_endpoint(peer) for peer in mesh if peer != pod)
+        assert acl.main([*router_args(), "--mesh", peers]) == 0
+        path = K8S / f"{pod}.json5"
+        assert path.read_text() == capsys.readouterr().out, f"{path} is stale: make docs"
+
+
+def test_k8s_routers_are_a_mesh_that_every_service_knows() -> None:
+    mesh = make_variable("ROUTER_MESH")
+    (routers,) = [
+        d
+        for d in manifests()
+        if d["kind"] == "StatefulSet" and d["metadata"]["name"] == ROUTER_HOST
+    ]
+    assert [f"{ROUTER_HOST}-{n}" for n in range(routers["spec"]["replicas"])] == mesh
+    assert routers["spec"]["serviceName"] == MESH_SERVICE
+    (generator,) = [
+        g for g in kustomization()["configMapGenerator"] if g["name"] == "zenohd-config"
+    ]
+    assert generator["files"] == [f"{pod}.json5" for pod in mesh]
+    (container,) = containers(routers)
+    assert container["args"][-1].endswith("/$(POD_NAME).json5"), "each router its own config"
+    pod_name = {"name": "POD_NAME", "valueFrom": {"fieldRef": {"fieldPath": "metadata.name"}}}
+    assert pod_name in container["env"]
+    for pod in mesh:  # one has the others, never itself: Zenoh refuses a link to itself
+        config = json.loads((K8S / f"{pod}.json5").read_text())
+        others = [mesh_endpoint(peer) for peer in mesh if peer != pod]
+        assert config["connect"]["endpoints"] == others
+    names = certificates()[certificate_of(pki.ROUTER)]["dnsNames"]
+    assert {f"{pod}.{MESH_SERVICE}" for pod in mesh} <= set(names), "routers dial by name"
+    connect = config_maps()["ling-bus"]["LING_ZENOH_CONNECT"].split(",")
+    assert connect == [BUS_CONNECT, *(mesh_endpoint(pod) for pod in mesh)]
 
 
 def router_files() -> dict[str, str]:
@@ -896,7 +937,9 @@ def test_k8s_mounts_each_container_its_own_credentials_only() -> None:
 
 def test_k8s_router_mounts_its_certificate_where_its_config_says() -> None:
     (doc,) = [
-        d for d in manifests() if d["kind"] == "Deployment" and d["metadata"]["name"] == ROUTER_HOST
+        d
+        for d in manifests()
+        if d["kind"] == "StatefulSet" and d["metadata"]["name"] == ROUTER_HOST
     ]
     (container,) = doc["spec"]["template"]["spec"]["containers"]
     for name, path in router_files().items():
@@ -927,7 +970,8 @@ def test_k8s_has_no_native_grpc_probe() -> None:
 def test_k8s_bus_redis_and_pods_are_safe_and_bounded() -> None:
     for *_, container in workloads():
         env = container_env(container)
-        assert (env["LING_ZENOH_MODE"], env["LING_ZENOH_CONNECT"]) == ("client", BUS_CONNECT)
+        assert env["LING_ZENOH_MODE"] == "client"
+        assert env["LING_ZENOH_CONNECT"].split(",")[0] == BUS_CONNECT  # the nearest router
     for doc in manifests():
         if doc["kind"] not in ("Deployment", "StatefulSet"):
             continue
@@ -1003,7 +1047,7 @@ FAULTS: dict[str, tuple[str, str, object, str]] = {
         "targetPort grcp is no port of knowledge",
     ),
     "ConfigMap volume": (
-        "Deployment zenohd",
+        "StatefulSet zenohd",
         "pod.volumes.0.configMap.name",
         "zenohd-conf",
         "the ConfigMap zenohd-conf is neither",
@@ -1015,7 +1059,7 @@ FAULTS: dict[str, tuple[str, str, object, str]] = {
         "the Secret translator-cert is neither",
     ),
     "Secret key": (
-        "Deployment zenohd",
+        "StatefulSet zenohd",
         "pod.volumes.1.secret.items.0.key",
         "ca.pem",
         "has no key ca.pem",
@@ -1052,7 +1096,7 @@ FAULTS: dict[str, tuple[str, str, object, str]] = {
         "handlers: ['exec', 'tcpSocket'], exactly one wanted",
     ),
     "probe port": (
-        "Deployment zenohd",
+        "StatefulSet zenohd",
         "container.livenessProbe.tcpSocket.port",
         "zenohd",
         "port 'zenohd' is no port name here",
@@ -1085,7 +1129,7 @@ FAULTS: dict[str, tuple[str, str, object, str]] = {
     "image": ("StatefulSet redis", "container.image", DROP, "image is missing"),
     "name": ("Service redis", "metadata.name", "Redis", "'Redis' is not a DNS-1123 name"),
     "apiVersion": (
-        "Deployment zenohd",
+        "StatefulSet zenohd",
         "apiVersion",
         "extensions/v1beta1",
         "apiVersion is not apps/v1",

@@ -75,7 +75,8 @@ spec:
     name: ling-ca
     kind: Issuer
 ---
-# The router's name and the Service the fleet dials (tls/zenohd:7447).
+# The routers' name, the Service the fleet dials (tls/zenohd:7447) and each router's own name
+# under the headless Service (zenohd.yaml): every router of the mesh shows this certificate.
 apiVersion: cert-manager.io/v1
 kind: Certificate
 metadata:
@@ -83,7 +84,7 @@ metadata:
 spec:
   secretName: router-tls
   commonName: router
-  dnsNames: [router, zenohd]
+  dnsNames: [router, zenohd, zenohd-0.zenohd-mesh, zenohd-1.zenohd-mesh]
   usages: [digital signature, server auth, client auth]
   privateKey:
     algorithm: ECDSA

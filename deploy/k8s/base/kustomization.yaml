@@ -22,7 +22,8 @@ configMapGenerator:
   - name: ling-bus
     literals:
       - LING_ZENOH_MODE=client
-      - LING_ZENOH_CONNECT=tls/zenohd:7447
+      # the nearest router, then each by name: a service whose router dies joins another
+      - LING_ZENOH_CONNECT=tls/zenohd:7447,tls/zenohd-0.zenohd-mesh:7447,tls/zenohd-1.zenohd-mesh:7447
       - LING_TLS_CA=/etc/ling/tls/ca.crt
       - LING_TLS_CERT=/etc/ling/tls/tls.crt
       - LING_TLS_KEY=/etc/ling/tls/tls.key
@@ -35,12 +36,13 @@ configMapGenerator:
   - name: ling-fleet
     literals:
       - LING_FLEET=home
-  # The same router configuration as deploy/zenoh/router.json5, TLS and access control (`make
-  # docs` writes both; kustomize reads nothing outside this folder; tests/unit/test_deploy.py
-  # keeps them equal and current).
+  # Each router's configuration: deploy/zenoh/router.json5's TLS and access control, and the
+  # other routers of the mesh to connect to (`make docs` writes them all; kustomize reads nothing
+  # outside this folder; tests/unit/test_deploy.py keeps them current).
   - name: zenohd-config
     files:
-      - router.json5
+      - zenohd-0.json5
+      - zenohd-1.json5
   # Prometheus's scrape configuration: the pods annotated prometheus.io/scrape (prometheus.yml).
   - name: prometheus-config
     files:

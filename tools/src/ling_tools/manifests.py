@@ -179,8 +179,15 @@ def check_config_map(p: Problems, where: str, doc: Doc) -> None:
         p.check(isinstance(value, str), where, f"data {key} is not a string")
 
 
+#: A Service's ``trafficDistribution`` values (Kubernetes 1.31 on).
+TRAFFIC_DISTRIBUTIONS = ("PreferClose", "PreferSameZone", "PreferSameNode")
+
+
 def check_service(p: Problems, where: str, doc: Doc) -> None:
     spec = p.get(where, doc, "spec", dict) or {}
+    distribution = spec.get("trafficDistribution", TRAFFIC_DISTRIBUTIONS[0])
+    p.check(distribution in TRAFFIC_DISTRIBUTIONS, where,
+            f"trafficDistribution {distribution!r} is none of {TRAFFIC_DISTRIBUTIONS}")  # fmt: skip
     check_labels(p, f"{where} selector", p.get(where, doc, "spec.selector", dict) or {})
     ports = spec.get("ports", [])
     headless = spec.get("clusterIP") == "None"
@@ -401,6 +408,18 @@ def check_autoscaler(p: Problems, where: str, doc: Doc) -> None:
                 "pods.target.averageValue is not a quantity")  # fmt: skip
 
 
+def check_disruption_budget(p: Problems, where: str, doc: Doc) -> None:
+    """A PodDisruptionBudget (policy/v1): its selector, and one bound, a count or a percentage;
+    the pods it selects are a reference (``check_disruption_budget_refs``)."""
+    spec = p.get(where, doc, "spec", dict) or {}
+    check_labels(p, f"{where} selector", p.get(where, doc, "spec.selector.matchLabels", dict) or {})
+    bound = p.one_of(where, spec, ("minAvailable", "maxUnavailable"), "bounds")
+    if bound is not None:
+        value = spec[bound]
+        ok = (type(value) is int and value >= 0) or bool(re.fullmatch(r"[0-9]+%", str(value)))
+        p.check(ok, where, f"{bound}={value!r} is not a count or a percentage")
+
+
 def is_ip(text: object) -> bool:
     try:
         ipaddress.ip_address(str(text))
@@ -422,6 +441,7 @@ SCHEMAS: dict[str, tuple[str, Callable[[Problems, str, Doc], None]]] = {
     "Role": (f"{RBAC}/v1", check_role),
     "RoleBinding": (f"{RBAC}/v1", check_role_binding),
     "HorizontalPodAutoscaler": ("autoscaling/v2", check_autoscaler),
+    "PodDisruptionBudget": ("policy/v1", check_disruption_budget),
 }
 #: Names that are DNS-1123 labels, not subdomains (they become host names).
 LABEL_NAMED = ("Namespace", "Service", "StatefulSet")
@@ -617,6 +637,15 @@ def check_scrape_refs(p: Problems, docs: list[Doc]) -> None:
         p.check(ok, where, f"{SCRAPE_PORT}={port!r} is no containerPort of its pod")
 
 
+def check_disruption_budget_refs(p: Problems, docs: list[Doc]) -> None:
+    """A PodDisruptionBudget selects the pods of a rendered workload."""
+    workloads = named(docs, "Deployment", "StatefulSet").values()
+    for name, budget in named(docs, "PodDisruptionBudget").items():
+        selector = budget["spec"].get("selector", {}).get("matchLabels", {})
+        p.check(any(selects(selector, w) for w in workloads), f"PodDisruptionBudget {name}",
+                f"selector {selector} matches no workload's pods")  # fmt: skip
+
+
 def check_autoscaler_refs(p: Problems, docs: list[Doc]) -> None:
     """An autoscaler scales a rendered Deployment."""
     deployments = named(docs, "Deployment")
@@ -638,6 +667,7 @@ def reference_problems(docs: list[Doc]) -> list[str]:
         check_account_refs,
         check_scrape_refs,
         check_autoscaler_refs,
+        check_disruption_budget_refs,
     ):
         check(p, docs)
     return p.found
