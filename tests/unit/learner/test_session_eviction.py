@@ -1,11 +1,13 @@
 """The session manager frees what a session held once it is finished, and bounds what it admits:
 a finished session's runner and strand go, and its robot's client when no other session holds
 it, while its reads, its watchers and its end stay; a robot that is not on the bus and a
-trainer's session beyond their share are refused before anything is held."""
+trainer's session beyond their share are refused before anything is held; a robot that left the
+bus mid-command and is back is driven on at once."""
 
 from __future__ import annotations
 
 import threading
+import time
 from collections import Counter
 from collections.abc import Iterator
 from contextlib import AbstractContextManager, contextmanager
@@ -15,7 +17,13 @@ from typing import Any
 import pytest
 
 from learner.config import Teaching
-from learner.manager import SessionManager, Snapshot, UnknownRobot, new_session_id
+from learner.manager import (
+    RETRY_SECONDS,
+    SessionManager,
+    Snapshot,
+    UnknownRobot,
+    new_session_id,
+)
 from learner.presence import Presence
 from learner.session import SessionError, Status, StepRecord, Task
 from learner.store import SqliteStore
@@ -24,6 +32,7 @@ from ling.env import LIVING_ROOM, Action, Cell, Environment
 from ling.errors import DeadlineExceeded, ResourceExhausted, Unavailable
 from ling.robot.v1 import robot_pb2
 from ling.waiting import wait_until
+from ling_client import RobotUnreachable
 
 
 class Robots:
@@ -281,3 +290,34 @@ def test_a_request_that_timed_out_is_not_applied(
     monkeypatch.setattr(robots, "execute", execute)
     release.set()
     assert manager.feedback(session_id, 1.0, None, 0).feedback_count == 1
+
+
+@pytest.mark.parametrize("paused", [False, True], ids=["back at once", "back after a pause"])
+def test_a_robot_back_on_the_bus_is_driven_on_at_once(
+    managed: tuple[SessionManager, Robots], monkeypatch: pytest.MonkeyPatch, paused: bool
+) -> None:
+    """Its router died with a command in flight and its client joined another router (at once,
+    or after the session paused): the command failed for its absence, and the session steps on
+    once it is back, not RETRY_SECONDS later (a robot's own failure waits those out)."""
+    manager, robots = managed
+    session_id = start(manager, "kuri-1")
+    assert wait_until(lambda: manager.get(session_id).step >= 1, 10)
+    execute, failed = robots.execute, threading.Event()
+
+    def lost(*args: Any, **kwargs: Any) -> robot_pb2.ActionResult:
+        monkeypatch.setattr(robots, "execute", execute)  # this command only
+        manager.presence.heard("kuri-1", False)
+        if not paused:
+            manager.presence.heard("kuri-1", True)
+        failed.set()
+        raise RobotUnreachable("robot kuri-1 left the bus")
+
+    monkeypatch.setattr(robots, "execute", lost)
+    assert failed.wait(10)
+    if paused:
+        assert wait_until(lambda: "paused until" in manager.get(session_id).problem, 10)
+    before = manager.get(session_id).step
+    manager.presence.heard("kuri-1", True)
+    back = time.monotonic()
+    assert wait_until(lambda: manager.get(session_id).step > before + 1, 2 * RETRY_SECONDS)
+    assert time.monotonic() - back < RETRY_SECONDS / 2

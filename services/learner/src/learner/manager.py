@@ -384,6 +384,12 @@ class _Runner:
                 departure,
             )
         except RobotUnreachable as exc:  # it may yet have executed it: its state says (_recover)
+            if departure.done():  # it left the bus: paused until it is back, not retried
+                log.warning("%s", exc)
+                session.pause(departure.result())
+                self.publish()
+                self._look_for_robot()  # back already (its client joined another router)?
+                return False
             session.problem = str(exc)
             log.warning("%s", exc)
             self.publish()
@@ -440,6 +446,9 @@ class _Runner:
         elif not away and session.paused:
             session.resume()
             log.info("robot %s is back", session.task.robot_id)
+            # a command its absence failed waits no RETRY_SECONDS: a router's client moves to
+            # another in milliseconds (docs/deploy.md, Routers are a mesh)
+            self.retrying, self.due = False, time.monotonic()
             self._recover()
 
     def _recover(self) -> None:
