@@ -18,12 +18,19 @@ more than a whole pause late is a step missed. The learner's own ``learner_step_
 ``--failover-sessions`` sessions on two learners, one is killed with SIGKILL; reported are the
 seconds until each of its sessions is driven again, the commands sent twice (one session, one
 sequence number, counted on the bus) and acknowledged feedback signals the sessions lost.
+Router failover: the bus a mesh of two routers, the crowd joined to one and the learner to the
+other, under ``--router-sessions`` sessions the crowd's router is killed (SIGKILL: its links
+close at once) or frozen (SIGSTOP: nothing closes, Zenoh's link lease must run out); reported
+is how long each robot went without a command beyond its pause (a wait for its trainer's
+Replace left out), the unreachable time; frozen
+once more with every session and router on a shorter link lease and open timeout (``TUNED``).
 """
 
 from __future__ import annotations
 
 import argparse
 import itertools
+import json
 import logging
 import os
 import random
@@ -63,9 +70,13 @@ from ling.learner.v1 import learner_pb2
 from ling.robot.v1 import robot_pb2
 from ling.waiting import wait_until
 from ling_client import LearnerClient
-from ling_tools.launcher import FleetPlan, Launcher, Service, free_port, router
+from ling_tools.launcher import FleetPlan, Launcher, Service, free_port
 
 REDIS = "redis://127.0.0.1:6379/0"
+#: Zenoh's link lease (10 s) and open timeout (10 s) shortened: a frozen router is noticed after
+#: the lease, and a client's first try to reconnect is to it again, until the open timeout.
+TUNED = (("transport/link/tx/lease", "3000"), ("transport/unicast/open_timeout", "2000"))
+Override = tuple[tuple[str, str], ...]
 START = (3, 0)
 _quiet = logging.getLogger("bench.crowd")  # what the crowd's channels fail with, only
 
@@ -81,6 +92,7 @@ class Crowd:
         self.cells: dict[str, Cell] = dict.fromkeys(self.ids, START)
         self.last: dict[str, tuple[str, int]] = {r: ("", 0) for r in self.ids}
         self.commands: dict[str, list[float]] = defaultdict(list)  # robot -> arrival times
+        self.placed: dict[str, list[float]] = defaultdict(list)  # robot -> Replace times
         self.seen: Counter[tuple[str, int]] = Counter()  # (session, sequence) -> times
         self.declared = [
             session.declare_queryable(f"{PREFIX}/robot/*/{topic}")
@@ -117,6 +129,7 @@ class Crowd:
                     if topic == "place" and query.payload is not None:
                         cell = robot_pb2.Cell.FromString(query.payload.to_bytes())
                         self.cells[robot] = (cell.x, cell.y)
+                        self.placed[robot].append(time.monotonic())
                     payload = self.state(robot).SerializeToString()
             query.reply(query.key_expr, payload, encoding=PROTOBUF)
 
@@ -144,6 +157,21 @@ class Crowd:
     def since(self, began: float) -> dict[str, list[float]]:
         with self.lock:
             return {r: [t for t in times if t >= began] for r, times in self.commands.items()}
+
+    def silences(self, began: float) -> list[float]:
+        """Per robot commanded since ``began``, its longest time between two commands, s,
+        leaving out a wait for its trainer (an episode over until a Replace)."""
+        found = []
+        with self.lock:
+            for robot, times in self.commands.items():
+                placed = self.placed[robot]
+                spans = [
+                    b - a
+                    for a, b in itertools.pairwise(t for t in times if t >= began)
+                    if not any(a < p < b for p in placed)
+                ]
+                found += [max(spans)] if spans else []
+        return found
 
     def twice(self) -> int:
         with self.lock:
@@ -205,12 +233,14 @@ class Trainers:
             self.failed += 1
 
 
-def learner_service(plan: FleetPlan, name: str, prefix: str, step: float, workers: int) -> Service:
+def learner_service(
+    plan: FleetPlan, name: str, prefix: str, step: float, workers: int, tuning: Override = ()
+) -> Service:
     address = f"127.0.0.1:{free_port()}"
     metrics = f"127.0.0.1:{free_port()}"
     environ = {
         "LING_ZENOH_MODE": "client",
-        "LING_ZENOH_CONNECT": plan.zenoh,
+        "LING_ZENOH_CONNECT": ",".join(plan.routers),
         "LING_INSECURE": "true",
         "LING_GRPC_ADDRESS": address,
         "LING_METRICS_ADDRESS": metrics,
@@ -223,32 +253,64 @@ def learner_service(plan: FleetPlan, name: str, prefix: str, step: float, worker
         "LING_LEARNER_WORKERS": str(workers),
         "LING_LOG_LEVEL": "WARNING",
     }
+    if tuning:
+        environ["LING_ZENOH_CONFIG_OVERRIDE"] = ";".join(f"{k}={v}" for k, v in tuning)
     return Service(name, "learner", environ, grpc=address)
+
+
+def tuned(config: dict[str, object], tuning: Override) -> dict[str, object]:
+    """A router's config with the ``tuning`` (key paths) set in it."""
+    for path, value in tuning:
+        *parents, last = path.split("/")
+        node = config
+        for part in parents:
+            node = node.setdefault(part, {})  # type: ignore[assignment]
+        node[last] = json.loads(value)
+    return config
 
 
 @contextmanager
 def fleet(
-    var: Path, robots: int, learners: int, step: float, workers: int
+    var: Path,
+    robots: int,
+    learners: int,
+    step: float,
+    workers: int,
+    routers: int = 1,
+    tuning: Override = (),
 ) -> Iterator[tuple[Crowd, Launcher, list[Learner], dict[str, LearnerClient]]]:
-    plan = FleetPlan(var=var, zenoh=f"tcp/127.0.0.1:{free_port()}", insecure=True)
+    """The crowd and ``learners`` on a bus of ``routers``: this script's own, then the mesh's
+    (processes), the crowd joined to the last one and the learners to the first; every session
+    and router with the Zenoh settings ``tuning``."""
+    mesh = tuple(f"tcp/127.0.0.1:{free_port()}" for _ in range(routers - 1))
+    plan = FleetPlan(var=var, zenoh=f"tcp/127.0.0.1:{free_port()}", insecure=True, mesh=mesh)
+    plan.prepare()
+    for endpoint in mesh:
+        path = plan.router_file(endpoint)
+        path.write_text(json.dumps(tuned(json.loads(path.read_text()), tuning)))
     prefix = f"bench:{uuid.uuid4().hex[:8]}"
     with ExitStack() as stack:
-        bus = stack.enter_context(router(plan))
-        here = stack.enter_context(
-            open_session(BusConfig(mode="client", connect=(plan.zenoh,)), None)
-        )
-        crowd = Crowd(here, robots)
-        stack.callback(crowd.close)
+        own = tuned(plan.router_config(plan.zenoh), tuning)
+        bus = stack.enter_context(zenoh.open(zenoh.Config.from_json5(json.dumps(own))))
+        stack.callback(_forget, prefix)  # once the learners have stopped: they hold leases
         launcher = Launcher(var / "logs", bus, None)
         stack.callback(launcher.stop)
+        for service in plan.services():
+            if service.router:
+                launcher.start(service, timeout=60)
+        joins = BusConfig(
+            mode="client", connect=tuple(reversed(plan.routers)), config_override=tuning
+        )
+        here = stack.enter_context(open_session(joins, None))
+        crowd = Crowd(here, robots)
+        stack.callback(crowd.close)
         running, clients = [], {}
         for n in range(learners):
-            service = learner_service(plan, f"learner-{n}", prefix, step, workers)
+            service = learner_service(plan, f"learner-{n}", prefix, step, workers, tuning)
             launcher.start(service, timeout=60)
             learner = Learner(service, launcher.process(service.name).pid)
             running.append(learner)
             clients[learner.name] = stack.enter_context(LearnerClient(str(service.grpc)))
-        stack.callback(_forget, prefix)
         yield crowd, launcher, running, clients
 
 
@@ -438,6 +500,62 @@ def failover(var: Path, sessions: int, step: float, workers: int) -> dict[str, f
         }
 
 
+def router_failover(
+    var: Path,
+    sessions: int,
+    step: float,
+    workers: int,
+    signum: signal.Signals,
+    seconds: float,
+    tuning: Override = (),
+) -> dict[str, float]:
+    """``signum`` to the crowd's router under ``sessions`` on one learner, then ``seconds``
+    watched; the router is killed at the end either way."""
+    with fleet(var, sessions, 1, step, workers, 2, tuning) as (crowd, launcher, _, clients):
+        ids, _ = start_sessions(crowd, clients, sessions)
+        trainers = Trainers(clients, ids)
+        feeding = threading.Thread(target=trainers.run, args=(set(),), daemon=True)
+        feeding.start()
+        time.sleep(5 * step)
+        process = launcher.process("router-2")
+        failed_before, twice_before = trainers.failed, crowd.twice()
+        at = time.monotonic()
+        process.send_signal(signum)
+        time.sleep(seconds)
+        trainers.stopping.set()
+        feeding.join()
+        gaps = [silence - step for silence in crowd.silences(at - 2 * step)]
+        arrivals = crowd.since(at + seconds - 2 * step)
+        idle = [sid for sid in ids if not arrivals.get(sid.rpartition("-")[0])]
+        stuck = 0
+        for sid in idle:  # not driven lately: waiting for its trainer's Replace, or stuck
+            session = clients["learner-0"].get_session(session_id=sid)
+            if session.status != learner_pb2.SESSION_STATUS_WAITING:
+                stuck += 1
+                print(f"{sid} not driven: {session.status} {session.problem}", file=sys.stderr)
+        lost = sum(
+            clients["learner-0"].get_session(session_id=sid).feedback_count < count
+            for sid, count in trainers.acknowledged.items()
+        )
+        process.send_signal(signal.SIGKILL)
+        return {
+            "sessions": sessions,
+            "seconds a robot was unreachable, p50": max(0.0, percentile(gaps, 0.5)),
+            "seconds a robot was unreachable, max": max(0.0, max(gaps)),
+            "sessions driven at the end": sessions - len(idle),
+            "sessions neither driven nor waiting for their trainer": stuck,
+            "commands sent twice": crowd.twice() - twice_before,
+            "feedback not taken meanwhile": trainers.failed - failed_before,
+            "sessions that lost acknowledged feedback": lost,
+        }
+
+
+def table(title: str, found: dict[str, float]) -> None:
+    print(f"\n| {title} | |\n|---|---|")
+    for name, value in found.items():
+        print(f"| {name} | {value:.2f} |" if isinstance(value, float) else f"| {name} | {value} |")
+
+
 def plot(rows: Sequence[Row], path: Path) -> None:
     """p99 lateness and CPU against sessions, one line per learner count, as an SVG."""
     width, height, pad = 640, 360, 50
@@ -479,6 +597,9 @@ def main() -> None:
     parser.add_argument("--step", type=float, default=1.0, help="each robot's pause, s")
     parser.add_argument("--workers", type=int, default=32, help="LING_LEARNER_WORKERS")
     parser.add_argument("--failover-sessions", type=int, default=200, help="0: no failover run")
+    parser.add_argument(
+        "--router-sessions", type=int, default=200, help="0: no router failover runs"
+    )
     parser.add_argument("--plot", type=Path, default=Path("bench/out/learner_scale.svg"))
     parser.add_argument("--var", type=Path, default=Path("var/bench-learner-scale"))
     args = parser.parse_args()
@@ -513,11 +634,18 @@ def main() -> None:
         print(f"\nplot: {args.plot}")
     if args.failover_sessions:
         found = failover(args.var / "failover", args.failover_sessions, args.step, args.workers)
-        print("\n| failover (SIGKILL of one of two learners) | |\n|---|---|")
-        for name, value in found.items():
-            print(
-                f"| {name} | {value:.2f} |" if isinstance(value, float) else f"| {name} | {value} |"
-            )
+        table("failover (SIGKILL of one of two learners)", found)
+    runs = (
+        (signal.SIGKILL, 10.0, (), ""),
+        (signal.SIGSTOP, 40.0, (), ""),
+        (signal.SIGSTOP, 20.0, TUNED, ", lease 3 s, open timeout 2 s"),
+    )
+    for signum, seconds, tuning, how in runs if args.router_sessions else ():
+        var = args.var / f"router-{signum.name}{'-tuned' if tuning else ''}"
+        found = router_failover(
+            var, args.router_sessions, args.step, args.workers, signum, seconds, tuning
+        )
+        table(f"router failover ({signum.name} of one of two routers{how})", found)
 
 
 if __name__ == "__main__":

@@ -64,8 +64,9 @@ def test_the_soak_loses_no_feedback_and_executes_no_action_twice(tiny_model: Pat
     assert measured("actions executed twice (one robot run, session, sequence)") == 0, table
 
 
-def test_the_scale_benchmark_loses_nothing_when_a_learner_is_killed(tmp_path: Path) -> None:
+def test_the_scale_benchmark_loses_nothing_when_a_learner_or_a_router_dies(tmp_path: Path) -> None:
     tiny = ["--sessions", "3,6", "--learners", "1,2", "--seconds", "2", "--failover-sessions", "6"]
+    tiny += ["--router-sessions", "6"]
     plot = tmp_path / "scale.svg"
     table = bench("learner_scale.py", [*tiny, "--plot", str(plot), "--var", str(tmp_path)], 600)
     assert plot.read_text().startswith("<svg"), table
@@ -79,6 +80,18 @@ def test_the_scale_benchmark_loses_nothing_when_a_learner_is_killed(tmp_path: Pa
     assert measured("commands sent twice") == "0", table
     assert measured("sessions that lost acknowledged feedback") == "0", table
     assert float(measured("seconds to the first command, max")) < 10, table
+    routers = table.split("| router failover (")[1:]
+    assert [run.split(")")[0] for run in routers] == [
+        "SIGKILL of one of two routers",
+        "SIGSTOP of one of two routers",
+        "SIGSTOP of one of two routers, lease 3 s, open timeout 2 s",
+    ], table
+    for run in routers:
+        assert "| sessions neither driven nor waiting for their trainer | 0 |" in run, table
+        assert "| commands sent twice | 0 |" in run, table
+        assert "| sessions that lost acknowledged feedback | 0 |" in run, table
+    killed = re.search(r"unreachable, max \| ([\d.]+) \|", routers[0])
+    assert killed and float(killed[1]) < 2, table  # its clients rejoin the other at once
 
 
 def test_the_observability_benchmark_runs_and_receives_traces(tiny_model: Path) -> None:
