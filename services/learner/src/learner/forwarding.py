@@ -16,7 +16,6 @@ reached the other learner (no connection): one that may have been applied is not
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable, Iterator
 from typing import TypeVar
 
@@ -28,6 +27,7 @@ from learner.store import Lease
 from ling.errors import DomainError, Unavailable
 from ling.learner.v1 import learner_pb2
 from ling.status import passed_on
+from ling.waiting import poll
 from ling_client import ChannelSettings, LearnerClient
 
 R = TypeVar("R")
@@ -56,24 +56,29 @@ class Forwarder:
         """``here()`` when this learner answers for the session, else ``there`` with a client
         of the learner that drives it."""
         leasing = self.manager.leasing
-        deadline = time.monotonic() + leasing.seconds + 2 * leasing.tick
-        while True:
+        tried: list[Lease] = []  # the latest lease looked at
+
+        def attempt(_: float) -> tuple[R] | None:
             lease = self.manager.owner(session_id)
             if lease is None:
-                return here()
+                return (here(),)
+            tried[:] = [lease]
             if self._reachable(lease):
                 try:
-                    return there(self._client(lease.address))
+                    return (there(self._client(lease.address)),)
                 except grpc.RpcError as exc:
                     if not never_reached(exc):
                         raise answered(exc, lease) from None
-                    # its learner is gone: wait for the one that takes the session up
-            if time.monotonic() > deadline:
-                raise Unavailable(
-                    f"no learner drives session {session_id} now: the one at "
-                    f"{lease.address or '(none)'} does not answer and has not given it up"
-                )
-            time.sleep(WAIT_SECONDS)
+            return None  # its learner is gone: wait for the one that takes the session up
+
+        found = poll(attempt, leasing.seconds + 2 * leasing.tick, interval=WAIT_SECONDS)
+        if found is None:
+            address = tried[0].address if tried else ""
+            raise Unavailable(
+                f"no learner drives session {session_id} now: the one at "
+                f"{address or '(none)'} does not answer and has not given it up"
+            )
+        return found[0]
 
     def watch(
         self,
