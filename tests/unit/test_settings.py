@@ -126,6 +126,16 @@ def test_redis_tls_files_go_with_a_rediss_url(ling_env: Env, tmp_path: Path) -> 
             ling_env(**{name: ""})  # empty is unset
 
 
+def test_a_redis_cluster_is_said_by_its_own_variable(ling_env: Env) -> None:
+    ling_env(LING_REDIS_URL="redis://redis-0:6379/0")
+    assert load(KnowledgeSettings).redis == RedisTarget("redis://redis-0:6379/0", cluster=False)
+    ling_env(LING_REDIS_CLUSTER="true")
+    assert load(LearnerSettings).redis == RedisTarget("redis://redis-0:6379/0", cluster=True)
+    ling_env(LING_REDIS_CLUSTER="sometimes")
+    with pytest.raises(SettingsError, match="LING_REDIS_CLUSTER"):
+        load(LearnerSettings)
+
+
 @pytest.mark.parametrize(
     ("model", "variable", "value", "said"),
     [

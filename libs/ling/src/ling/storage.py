@@ -5,7 +5,10 @@ SQLite's operational errors of a file it cannot use now (locked, busy, unreadabl
 become ``ling.errors.Unavailable`` saying which store, so that a caller gets UNAVAILABLE (retry
 later) rather than an internal error with a traceback per call. Redis clients are made with
 ``RedisTarget.options``, whose timeouts (``ling.limits.REDIS_TIMEOUT_S``) make a Redis that
-vanished an error, not a hang.
+vanished an error, not a hang, by ``redis_client``: a cluster's client when the target is a
+node of a Redis Cluster, which routes each command to the master of its keys' slot (every
+store keeps its keys under one hash tag, so that its transactions and scripts stay in one
+slot).
 """
 
 from __future__ import annotations
@@ -13,11 +16,13 @@ from __future__ import annotations
 import functools
 import sqlite3
 from collections.abc import Callable
-from typing import ParamSpec, TypeVar
+from typing import ParamSpec, TypeVar, cast
 
 import redis
+from redis.cluster import RedisCluster
 
 from ling.errors import Unavailable
+from ling.settings import RedisTarget
 
 P = ParamSpec("P")
 R = TypeVar("R")
@@ -27,6 +32,34 @@ UNREACHABLE = (redis.ConnectionError, redis.TimeoutError)
 #: What SQLite's OperationalError says when the file cannot be used now (and not for a bug of
 #: ours, "no such table" say, which is OperationalError too).
 SQLITE_UNREACHABLE = ("locked", "busy", "disk i/o", "unable to open", "readonly", "full")
+
+
+def tagged(prefix: str, *parts: str) -> str:
+    """A store's key: its ``parts`` under the hash tag ``{prefix}``, so that every key of one
+    store lies in one cluster slot."""
+    return ":".join((f"{{{prefix}}}", *parts))
+
+
+def delete_tagged(target: RedisTarget, prefix: str) -> int:
+    """Delete every key under the hash tag ``{prefix}`` (on every master of a cluster): a
+    store's whole state, as tests and benchmarks leave a shared Redis; how many."""
+    client = redis_client(target)
+    try:
+        keys = list(client.scan_iter(match=tagged(prefix, "*"), count=1_000))
+        for key in keys:  # one by one: a cluster deletes many keys only within a slot
+            client.delete(key)
+        return len(keys)
+    finally:
+        client.close()
+
+
+def redis_client(target: RedisTarget, decode_responses: bool = False) -> redis.Redis:
+    """A client of ``target`` (``RedisTarget.options``): of the cluster it is a node of, when
+    it is one, typed as the commands the two clients share."""
+    options = {"decode_responses": decode_responses, **target.options()}
+    if target.cluster:
+        return cast(redis.Redis, RedisCluster.from_url(target.url, **options))  # type: ignore[no-untyped-call]
+    return redis.Redis.from_url(target.url, **options)
 
 
 def reachable(what: str) -> Callable[[Callable[P, R]], Callable[P, R]]:

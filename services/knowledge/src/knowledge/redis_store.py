@@ -38,7 +38,7 @@ from knowledge.store import FEED_LENGTH, Decision, Store, admitted
 from ling.errors import Aborted
 from ling.limits import MAX_TRAINER_ENTRIES
 from ling.settings import RedisTarget
-from ling.storage import reachable
+from ling.storage import reachable, redis_client, tagged
 
 _BATCH = 1_000
 _RETRIES = 30
@@ -87,14 +87,14 @@ _SCHEMA = "2"
 class RedisStore(Store):
     def __init__(self, target: RedisTarget, prefix: str, quota: int = MAX_TRAINER_ENTRIES) -> None:
         super().__init__(quota)
-        self._redis = redis.Redis.from_url(target.url, decode_responses=True, **target.options())
+        self._redis = redis_client(target, decode_responses=True)
         self._prefix = prefix
         self._stream = self._key("changes")
         self._mark_used = self._redis.register_script(_MARK_USED)
         self._migrate()
 
     def _key(self, *parts: str) -> str:
-        return ":".join((f"{{{self._prefix}}}", *parts))
+        return tagged(self._prefix, *parts)
 
     def _owner(self, trainer: str, fleet: str) -> str:
         return self._key("owner", json.dumps([fleet, trainer], separators=(",", ":")))
@@ -115,7 +115,7 @@ class RedisStore(Store):
         while ids := self._range(self._key("ids"), low, _BATCH):
             names.update(self._index_owners(ids))
             low = f"({ids[-1]}"
-        with self._redis.pipeline() as pipe:
+        with self._redis.pipeline(transaction=True) as pipe:
             for name in names:
                 pipe.delete(self._key("trainer", name))
             pipe.set(schema, _SCHEMA)
@@ -125,7 +125,7 @@ class RedisStore(Store):
         """Add each of ``ids`` still there to its owner's sorted set; the trainers' names."""
         keys = [self._key("entry", entry_id) for entry_id in ids]
         for attempt in range(_RETRIES):
-            with self._redis.pipeline() as pipe:
+            with self._redis.pipeline(transaction=True) as pipe:
                 try:
                     pipe.watch(*keys)  # type: ignore[no-untyped-call]  # untyped in redis-py
                     owners = cast(list[list[str | None]], pipe.eval(_OWNERS, len(keys), *keys))
@@ -145,7 +145,7 @@ class RedisStore(Store):
     def _write(self, entry_id: str, decide: Decision) -> tuple[Entry | None, Change | None]:
         key = self._key("entry", entry_id)
         for attempt in range(_RETRIES):
-            with self._redis.pipeline() as pipe:
+            with self._redis.pipeline(transaction=True) as pipe:
                 try:
                     pipe.watch(key)  # type: ignore[no-untyped-call]  # redis-py leaves it untyped
                     fields = cast(dict[str, str], pipe.hgetall(key))

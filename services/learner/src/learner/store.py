@@ -12,11 +12,26 @@ seconds unless its holder renews it, and each one taken gets a fencing token one
 the robot's last: a checkpoint written with a lease whose token is no longer the robot's latest
 (its learner stalled, and another took the robot) is refused with ``LeaseLost``. Redis keeps a
 lease's time itself (``PX``); SQLite, on one machine, by the wall clock its processes share.
+
+Redis keys, all under the hash tag ``{prefix}`` (``ling.storage.tagged``), so that a record,
+its kind's active set and its robot's fence are in one cluster slot for the transaction or the
+script that writes them together:
+
+| key | type | what |
+|---|---|---|
+| ``{prefix}:<kind>:<id>`` | string | a record |
+| ``{prefix}:active:<kind>`` | set | the ids of the kind's active records |
+| ``{prefix}:lease:<robot>`` | string, ``PX`` | ``<token> <session> <owner> <address>`` |
+| ``{prefix}:fence:<robot>`` | string | the robot's latest token |
+
+Before the hash tag the keys were ``<prefix>:...`` (a lease ``<prefix>:lease:{<robot>}``); the
+first learner of this release on a Redis moves them under it (``RedisStore._migrate``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import logging
 import sqlite3
 import threading
 import time
@@ -29,7 +44,9 @@ import redis
 
 from ling.errors import Unavailable
 from ling.settings import RedisTarget
-from ling.storage import reachable
+from ling.storage import reachable, redis_client, tagged
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -266,25 +283,41 @@ return 1
 
 class RedisStore:
     """A string per record and a set of the active ones per kind, written together (MULTI,
-    or one script when fenced); a robot's lease and fence share a hash slot."""
+    or one script when fenced), on one Redis or a cluster (the module's docstring)."""
 
     def __init__(self, target: RedisTarget, prefix: str = "ling:learner") -> None:
-        self._redis = redis.Redis.from_url(target.url, **target.options())
+        self._redis = redis_client(target)
         self._prefix = prefix
         self._redis.ping()  # fail at start, not at the first checkpoint
         self._acquire = self._redis.register_script(_ACQUIRE)
         self._renew = self._redis.register_script(_RENEW)
         self._release = self._redis.register_script(_RELEASE)
         self._fenced_put = self._redis.register_script(_FENCED_PUT)
+        if not target.cluster:  # a cluster never had the old keys: they span slots
+            self._migrate()
 
     def _key(self, kind: str, key: str) -> str:
-        return f"{self._prefix}:{kind}:{key}"
+        return tagged(self._prefix, kind, key)
 
     def _active(self, kind: str) -> str:
-        return f"{self._prefix}:active:{kind}"
+        return tagged(self._prefix, "active", kind)
 
     def _lease_keys(self, robot_id: str) -> list[str]:
-        return [f"{self._prefix}:lease:{{{robot_id}}}", f"{self._prefix}:fence:{{{robot_id}}}"]
+        return [tagged(self._prefix, "lease", robot_id), tagged(self._prefix, "fence", robot_id)]
+
+    def _migrate(self) -> None:
+        """The keys of the layout before the hash tag moved under it, each at most once
+        (RENAMENX: a key some learner wrote under the tag is never overwritten). Stop every
+        learner of the earlier release first: it would go on writing the old keys."""
+        old = f"{self._prefix}:"
+        pattern = "".join(f"\\{c}" if c in "*?[]\\" else c for c in old) + "*"
+        moved = 0
+        for name in self._redis.scan_iter(match=pattern, count=1_000):
+            rest = bytes(name).decode()[len(old) :].replace("{", "").replace("}", "")
+            with contextlib.suppress(redis.ResponseError):  # another learner moved it first
+                moved += bool(self._redis.renamenx(name, tagged(self._prefix, rest)))
+        if moved:
+            log.info("moved %d keys of %s under the hash tag {%s}", moved, old, self._prefix)
 
     @_redis_reachable
     def put(

@@ -338,14 +338,16 @@ def redacted(text: str) -> str:
 
 @dataclass(frozen=True)
 class RedisTarget:
-    """A Redis to connect to: its URL (user and password in it, ``rediss://`` for TLS) and the
+    """A Redis to connect to: its URL (user and password in it, ``rediss://`` for TLS), the
     TLS files: the CA that the server's certificate must be signed by (unset: the system's), and
-    the certificate and key this process presents (for a server that asks for one)."""
+    the certificate and key this process presents (for a server that asks for one), and whether
+    it is a node of a Redis Cluster (``ling.storage.redis_client``)."""
 
     url: str
     ca: Path | None = None
     cert: Path | None = None
     key: Path | None = None
+    cluster: bool = False
 
     @property
     def where(self) -> str:
@@ -390,6 +392,11 @@ class RedisSettings(GrpcServiceSettings):
     redis_key: Path | None = Field(
         default=None, description="its private key", json_schema_extra=_TLS_FILE
     )
+    redis_cluster: bool = Field(
+        default=False,
+        description="LING_REDIS_URL is a node of a Redis Cluster: the client finds the others "
+        "and follows the slots as they move",
+    )
 
     @field_validator("redis_ca", "redis_cert", "redis_key")
     @classmethod
@@ -409,7 +416,9 @@ class RedisSettings(GrpcServiceSettings):
         """Where the state is kept in Redis; None: in SQLite."""
         if self.redis_url is None:
             return None
-        return RedisTarget(self.redis_url, self.redis_ca, self.redis_cert, self.redis_key)
+        return RedisTarget(
+            self.redis_url, self.redis_ca, self.redis_cert, self.redis_key, self.redis_cluster
+        )
 
 
 def _identifier(value: str) -> str:
