@@ -48,7 +48,6 @@ from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import redis
 import zenoh
 from prometheus_client.parser import text_string_to_metric_families
 
@@ -68,6 +67,8 @@ from ling.bus import (
 from ling.env import LIVING_ROOM, Cell
 from ling.learner.v1 import learner_pb2
 from ling.robot.v1 import robot_pb2
+from ling.settings import RedisTarget
+from ling.storage import delete_tagged
 from ling.waiting import wait_until
 from ling_client import LearnerClient
 from ling_tools.launcher import FleetPlan, Launcher, Service, free_port
@@ -292,7 +293,9 @@ def fleet(
     with ExitStack() as stack:
         own = tuned(plan.router_config(plan.zenoh), tuning)
         bus = stack.enter_context(zenoh.open(zenoh.Config.from_json5(json.dumps(own))))
-        stack.callback(_forget, prefix)  # once the learners have stopped: they hold leases
+        stack.callback(
+            delete_tagged, RedisTarget(REDIS), prefix
+        )  # once the learners have stopped: they hold leases
         launcher = Launcher(var / "logs", bus, None)
         stack.callback(launcher.stop)
         for service in plan.services():
@@ -312,12 +315,6 @@ def fleet(
             running.append(learner)
             clients[learner.name] = stack.enter_context(LearnerClient(str(service.grpc)))
         yield crowd, launcher, running, clients
-
-
-def _forget(prefix: str) -> None:
-    client = redis.Redis.from_url(REDIS)
-    for key in client.scan_iter(f"{prefix}:*"):
-        client.delete(key)
 
 
 def start_sessions(

@@ -26,7 +26,6 @@ import time
 import uuid
 from pathlib import Path
 
-import redis
 import zenoh
 from latency import row
 
@@ -45,6 +44,8 @@ from ling.env import LIVING_ROOM, Cell
 from ling.learner.v1 import learner_pb2
 from ling.robot.v1 import robot_pb2
 from ling.security import pki
+from ling.settings import RedisTarget
+from ling.storage import delete_tagged
 from ling.waiting import wait_until
 from ling_client import LearnerClient
 from ling_tools.launcher import FleetPlan, Launcher, Service, free_port, router
@@ -260,9 +261,7 @@ def main() -> None:
                 {"LING_REDIS_URL": "redis://127.0.0.1:6379/0", "LING_LEARNER_REDIS_PREFIX": prefix},
                 args.steps,
             )
-        client = redis.Redis.from_url("redis://127.0.0.1:6379/0")
-        for key in client.scan_iter(f"{prefix}:*"):
-            client.delete(key)
+        delete_tagged(RedisTarget("redis://127.0.0.1:6379/0"), prefix)
     reference = statistics.median(bare) * 1e3
     print("| path | samples | p50 ms | p99 ms | p50 vs bare |")
     print("|---|---:|---:|---:|---:|")

@@ -10,7 +10,9 @@ from pathlib import Path
 import pytest
 
 from ling.security import pki, tokens
+from ling.settings import RedisTarget
 from ling_client import ChannelSettings
+from ling_tools.redis_cluster import cluster
 
 #: Every identity a test fleet may show: the services, a few robots, the router, the operator.
 IDENTITIES = (
@@ -103,3 +105,11 @@ def keep_root_logging() -> Iterator[None]:
     yield
     root.handlers[:] = handlers
     root.setLevel(level)
+
+
+@pytest.fixture(scope="session")
+def redis_cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RedisTarget]:
+    """A Redis Cluster of three masters on loopback (``ling_tools.redis_cluster``), for the
+    stores' suites and a fleet on a cluster."""
+    with cluster(tmp_path_factory.mktemp("redis-cluster")) as url:
+        yield RedisTarget(url, cluster=True)

@@ -10,12 +10,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-import redis
 
+from ling.settings import RedisTarget
+from ling.storage import delete_tagged
 from ling_client import KnowledgeClient, LearnerClient
 from ling_tools.launcher import FleetPlan, Launcher, free_port, router
 
-REDIS = "redis://127.0.0.1:6379/0"
+REDIS = RedisTarget("redis://127.0.0.1:6379/0")  # CI starts it
 
 
 @dataclass
@@ -57,19 +58,20 @@ def running_fleet(
     environ: Mapping[str, str] | None = None,
     robots: Sequence[str] = ("kuri-1", "kuri-2"),
     routers: int = 1,
+    store: RedisTarget = REDIS,
 ) -> Iterator[Fleet]:
     """The fleet, every service with ``environ`` besides its own settings, on a mesh of
-    ``routers``; on leaving, every service must exit 0 and no log may hold a traceback."""
+    ``routers``, knowledge and learner on the Redis (or cluster) ``store``; on leaving, every
+    service must exit 0 and no log may hold a traceback."""
     prefix = f"test:{uuid.uuid4().hex[:8]}"
+    prefixes = {"knowledge": f"{prefix}:knowledge", "learner": f"{prefix}:learner"}
+    stored = {"LING_REDIS_URL": store.url, "LING_REDIS_CLUSTER": str(store.cluster).lower()}
     own: dict[str, dict[str, str]] = {
         "translator": {"LING_TRANSLATOR_CHECKPOINT": str(tiny_model)},
-        "knowledge": {
-            "LING_REDIS_URL": REDIS,
-            "LING_KNOWLEDGE_REDIS_PREFIX": f"{prefix}:knowledge",
-        },
+        "knowledge": {**stored, "LING_KNOWLEDGE_REDIS_PREFIX": prefixes["knowledge"]},
         "learner": {
-            "LING_REDIS_URL": REDIS,
-            "LING_LEARNER_REDIS_PREFIX": f"{prefix}:learner",
+            **stored,
+            "LING_LEARNER_REDIS_PREFIX": prefixes["learner"],
             "LING_LEARNER_EPISODE_STEPS": "25",
             "LING_ROBOT_TIMEOUT": "10",
         },
@@ -95,9 +97,8 @@ def running_fleet(
         finally:
             fleet.close()
             codes = launcher.stop()
-            client = redis.Redis.from_url(REDIS)
-            for key in client.scan_iter(f"*{prefix}:*"):  # knowledge braces its prefix
-                client.delete(key)
+            for tag in prefixes.values():
+                delete_tagged(store, tag)
     assert all(code == 0 for code in codes.values()), codes
     for log in (var / "logs").glob("*.log"):
         assert "Traceback" not in log.read_text(), log.name

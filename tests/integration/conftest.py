@@ -14,8 +14,11 @@ import zenoh
 from ling.bus import BusConfig, open_session
 from ling.healthcheck import grpc_problem
 from ling.security import pki
+from ling.settings import RedisTarget
 from ling.waiting import poll
 from ling_tools.launcher import free_port
+
+REDIS_URL = "redis://127.0.0.1:6379/0"  # CI starts it; nothing is skipped when it is not
 
 
 @pytest.fixture
@@ -120,3 +123,12 @@ def stop_service(process: subprocess.Popen[bytes], timeout: float = 20.0) -> int
     except subprocess.TimeoutExpired:
         process.kill()
         raise
+
+
+@pytest.fixture(params=["redis", "cluster"])
+def redis_target(request: pytest.FixtureRequest) -> RedisTarget:
+    """The single Redis, then the cluster: a store's suite runs on both."""
+    if request.param == "redis":
+        return RedisTarget(REDIS_URL)
+    target: RedisTarget = request.getfixturevalue("redis_cluster")
+    return target

@@ -1,7 +1,9 @@
-"""The knowledge stores, one suite over both backends: SQLite in tmp_path and the real Redis.
+"""The knowledge stores, one suite over the backends: SQLite in tmp_path, the real Redis and a
+real Redis Cluster of three masters.
 
-Redis must be running on 127.0.0.1:6379 (CI starts it); nothing is skipped when it is not.
-Every test uses keys under a prefix of its own and deletes them afterwards.
+Redis must be running on 127.0.0.1:6379 (CI starts it); nothing is skipped when it is not; the
+cluster is started from redis-server (``ling_tools.redis_cluster``). Every test uses keys
+under a prefix of its own and deletes them afterwards.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from knowledge.store import QuotaExceeded, Store, taught
 from ling.errors import FailedPrecondition, NotFound, PermissionDenied
 from ling.limits import MAX_TRAINER_ENTRIES
 from ling.settings import RedisTarget
+from ling.storage import delete_tagged
 from ling.waiting import wait_until
 
 REDIS_URL = "redis://127.0.0.1:6379/0"
@@ -44,29 +47,30 @@ OpenStore = Callable[..., Store]  # quota=MAX_TRAINER_ENTRIES
 
 
 @contextmanager
-def redis_prefix() -> Iterator[str]:
-    """A fresh key prefix; its keys are deleted afterwards."""
+def redis_prefix(target: RedisTarget | None = None) -> Iterator[str]:
+    """A fresh key prefix; its keys (on ``target``, the single Redis by default) are deleted
+    afterwards."""
     prefix = f"test:knowledge:{uuid.uuid4().hex}"
     try:
         yield prefix
     finally:
-        with redis.Redis.from_url(REDIS_URL) as client:
-            keys = list(client.scan_iter(match=f"{{{prefix}}}:*", count=1_000))
-            if keys:
-                client.delete(*keys)
+        delete_tagged(target or RedisTarget(REDIS_URL), prefix)
 
 
-@pytest.fixture(params=["sqlite", "redis"])
+@pytest.fixture(params=["sqlite", "redis", "cluster"])
 def open_store(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[OpenStore]:
     """Opens stores on one fresh backend; two of them are two replicas' views of it."""
     opened: list[Store] = []
-    with redis_prefix() as prefix:
+    target = RedisTarget(REDIS_URL)
+    if request.param == "cluster":
+        target = request.getfixturevalue("redis_cluster")
+    with redis_prefix(target) as prefix:
 
         def open_one(quota: int = MAX_TRAINER_ENTRIES) -> Store:
             store: Store = (
                 SqliteStore(tmp_path / "knowledge.db", quota)
                 if request.param == "sqlite"
-                else RedisStore(RedisTarget(REDIS_URL), prefix, quota)
+                else RedisStore(target, prefix, quota)
             )
             opened.append(store)
             return store
@@ -323,8 +327,7 @@ def test_the_same_name_in_another_fleet_is_another_trainer(open_store: OpenStore
     assert not created and (again.entry.id, again.entry.taught_count) == (bare.entry.id, 2)
     assert [e.id for e in store.list_entries("alice", "", 0, "")[0]] == [bare.entry.id]
     if isinstance(store, RedisStore):  # by owner, not by name
-        with redis.Redis.from_url(REDIS_URL, decode_responses=True) as client:
-            keys = set(client.scan_iter(match=f"{{{store._prefix}}}:*"))
+        keys = set(store._redis.scan_iter(match=f"{{{store._prefix}}}:*"))
         owners = {k.split(":owner:", 1)[1] for k in keys if ":owner:" in k}
         assert owners == {'["home","alice"]', '["lab","alice"]', '["","alice"]'}
 

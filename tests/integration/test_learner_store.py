@@ -9,13 +9,15 @@ import sys
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
+from typing import cast
 
 import pytest
 import redis
 
-from learner.store import LeaseLost, RedisStore, SqliteStore, Store
+from learner.store import Lease, LeaseLost, RedisStore, SqliteStore, Store
 from ling.errors import Unavailable
 from ling.settings import RedisTarget
+from ling.storage import delete_tagged
 from ling.waiting import wait_until
 from ling_tools.launcher import free_port
 
@@ -24,20 +26,21 @@ from .test_redis_auth import LEARNER_PASSWORD, redis_server
 REDIS = "redis://127.0.0.1:6379/0"
 
 
-@pytest.fixture(params=["sqlite", "redis"])
+@pytest.fixture(params=["sqlite", "redis", "cluster"])
 def store(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Store]:
     if request.param == "sqlite":
         opened: Store = SqliteStore(tmp_path / "sessions.db")
         yield opened
         opened.close()
         return
+    target = (
+        RedisTarget(REDIS) if request.param == "redis" else request.getfixturevalue("redis_cluster")
+    )
     prefix = f"test:learner:{uuid.uuid4().hex[:8]}"
-    opened = RedisStore(RedisTarget(REDIS), prefix)
+    opened = RedisStore(target, prefix)
     yield opened
     opened.close()
-    client = redis.Redis.from_url(REDIS)
-    for key in client.scan_iter(f"{prefix}:*"):
-        client.delete(key)
+    delete_tagged(target, prefix)
 
 
 def test_records_round_trip_and_only_active_ones_are_listed(store: Store) -> None:
@@ -176,3 +179,27 @@ def test_two_learners_on_one_sqlite_file_never_both_take_a_robot(tmp_path: Path)
     won = [set(map(int, racer.communicate(timeout=60)[0].split())) for racer in racers]
     assert all(racer.returncode == 0 for racer in racers)
     assert sorted(r for w in won for r in w) == list(range(40))  # each robot exactly once
+
+
+def test_keys_of_the_layout_before_the_hash_tag_are_moved_under_it() -> None:
+    """A Redis a learner of the earlier release wrote: its session, active set and lease are
+    where the new learner reads them, and nothing is left in the old layout."""
+    prefix = f"test:learner:{uuid.uuid4().hex[:8]}"
+    client = redis.Redis.from_url(REDIS)
+    client.set(f"{prefix}:session:kuri-1-aa", b"state")
+    client.sadd(f"{prefix}:active:session", "kuri-1-aa")
+    client.set(f"{prefix}:fence:{{kuri-1}}", 3)
+    client.set(f"{prefix}:lease:{{kuri-1}}", "3 kuri-1-aa learner-a 127.0.0.1:1", px=60_000)
+    store = RedisStore(RedisTarget(REDIS), prefix)
+    try:
+        assert store.get("session", "kuri-1-aa") == b"state"
+        assert store.active("session") == [b"state"]
+        assert store.holder("kuri-1") == Lease("kuri-1", "kuri-1-aa", "learner-a", "127.0.0.1:1", 3)
+        assert cast(int, client.pttl(f"{{{prefix}}}:lease:kuri-1")) > 50_000  # its time kept
+        assert not list(client.scan_iter(f"{prefix}:*"))
+        RedisStore(RedisTarget(REDIS), prefix).close()  # opened again: nothing to move
+        assert store.get("session", "kuri-1-aa") == b"state"
+    finally:
+        store.close()
+        delete_tagged(RedisTarget(REDIS), prefix)
+        client.close()

@@ -40,7 +40,7 @@ COMMANDS = "resetchannels -@all +@read +@write +@transaction +@connection -@dang
 ACL = f"""\
 user default off
 user knowledge on >{PASSWORD} ~{{ling:knowledge}}:* {COMMANDS} +@stream +@scripting -@dangerous
-user learner on >{LEARNER_PASSWORD} ~ling:learner:* {COMMANDS}
+user learner on >{LEARNER_PASSWORD} ~{{ling:learner}}:* {COMMANDS} +@scripting -@dangerous
 """
 
 
@@ -111,6 +111,10 @@ def use_both(knowledge: RedisTarget, learner: RedisTarget) -> None:
     try:
         sessions.put("session", "s1", b"state", active=True)
         assert sessions.active("session") == [b"state"]
+        lease = sessions.acquire("kuri-1", "kuri-1-s2", "learner-a", "127.0.0.1:1", 5.0)
+        assert lease is not None  # the leases are scripts
+        sessions.put("session", "kuri-1-s2", b"fenced", active=True, fence=lease)
+        assert sessions.get("session", "kuri-1-s2") == b"fenced"
     finally:
         sessions.close()
 
