@@ -25,7 +25,6 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import grpc
-import redis
 
 from knowledge.entries import Draft, Query, Scope, draft, entry_id, query
 from knowledge.redis_store import RedisStore
@@ -37,6 +36,7 @@ from knowledge.store import Store
 from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
 from ling.settings import RedisTarget
 from ling.status import ErrorInterceptor
+from ling.storage import delete_tagged
 from ling_client import KnowledgeClient
 
 REDIS_URL = "redis://127.0.0.1:6379/0"
@@ -136,20 +136,7 @@ def backend(name: str) -> Iterator[Store]:
         yield store
     finally:
         store.close()
-        with redis.Redis.from_url(REDIS_URL) as client:
-            for batch in _batches(client.scan_iter(match=f"{{{prefix}}}:*", count=10_000)):
-                client.delete(*batch)
-
-
-def _batches(keys: Iterator[bytes], size: int = 10_000) -> Iterator[list[bytes]]:
-    batch: list[bytes] = []
-    for key in keys:
-        batch.append(key)
-        if len(batch) == size:
-            yield batch
-            batch = []
-    if batch:
-        yield batch
+        delete_tagged(RedisTarget(REDIS_URL), prefix)
 
 
 def grpc_lookup(replica: Replica) -> tuple[Callable[[Query], object], Callable[[], None]]:

@@ -538,7 +538,7 @@ def router_failover(
         return {
             "sessions": sessions,
             "seconds a robot was unreachable, p50": max(0.0, percentile(gaps, 0.5)),
-            "seconds a robot was unreachable, max": max(0.0, max(gaps)),
+            "seconds a robot was unreachable, max": max(0.0, max(gaps, default=float("nan"))),
             "sessions driven at the end": sessions - len(idle),
             "sessions neither driven nor waiting for their trainer": stuck,
             "commands sent twice": crowd.twice() - twice_before,

@@ -9,7 +9,6 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from redis.crc import key_slot
 
 from ling.knowledge.v1 import knowledge_pb2
 from ling.settings import RedisTarget
@@ -44,9 +43,8 @@ def test_a_task_is_taught_and_shared_on_a_cluster(
     knowledge = clustered.plan.extra["knowledge"]["LING_KNOWLEDGE_REDIS_PREFIX"]
     client = redis_client(redis_cluster)
     try:
-        for prefix in (learner, knowledge):  # each store's keys on the master of its one slot
-            keys = list(client.scan_iter(match=f"{{{prefix}}}:*"))
-            assert keys, prefix
-            assert len({key_slot(key) for key in keys}) == 1, prefix
+        for prefix in (learner, knowledge):  # every key of a store under its hash tag
+            keys = [bytes(key).decode() for key in client.scan_iter(match=f"*{prefix}*")]
+            assert keys and all(key.startswith(f"{{{prefix}}}:") for key in keys), keys
     finally:
         client.close()

@@ -190,16 +190,23 @@ def test_keys_of_the_layout_before_the_hash_tag_are_moved_under_it() -> None:
     client.sadd(f"{prefix}:active:session", "kuri-1-aa")
     client.set(f"{prefix}:fence:{{kuri-1}}", 3)
     client.set(f"{prefix}:lease:{{kuri-1}}", "3 kuri-1-aa learner-a 127.0.0.1:1", px=60_000)
+    client.set(f"{prefix}:lab:session:kuri-9-zz", b"another prefix's")  # ling:learner:lab
     store = RedisStore(RedisTarget(REDIS), prefix)
     try:
         assert store.get("session", "kuri-1-aa") == b"state"
         assert store.active("session") == [b"state"]
         assert store.holder("kuri-1") == Lease("kuri-1", "kuri-1-aa", "learner-a", "127.0.0.1:1", 3)
         assert cast(int, client.pttl(f"{{{prefix}}}:lease:kuri-1")) > 50_000  # its time kept
-        assert not list(client.scan_iter(f"{prefix}:*"))
-        RedisStore(RedisTarget(REDIS), prefix).close()  # opened again: nothing to move
-        assert store.get("session", "kuri-1-aa") == b"state"
+        assert [bytes(k) for k in client.scan_iter(f"{prefix}:*")] == [
+            f"{prefix}:lab:session:kuri-9-zz".encode()  # not one of the learner's kinds
+        ]
+        assert client.get(f"{{{prefix}}}:schema") == b"2"  # once: not looked for again
+        client.set(f"{prefix}:session:kuri-2-bb", b"written by an old learner since")
+        RedisStore(RedisTarget(REDIS), prefix).close()
+        assert store.get("session", "kuri-2-bb") is None
     finally:
         store.close()
         delete_tagged(RedisTarget(REDIS), prefix)
+        for key in client.scan_iter(f"{prefix}:*"):
+            client.delete(key)
         client.close()

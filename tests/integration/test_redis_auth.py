@@ -45,11 +45,12 @@ user learner on >{LEARNER_PASSWORD} ~{{ling:learner}}:* {COMMANDS} +@scripting -
 
 
 @contextmanager
-def redis_server(folder: Path, port_args: Sequence[str]) -> Iterator[None]:
-    """redis-server with the ACL above and no persistence, while the context lasts."""
+def redis_server(folder: Path, port_args: Sequence[str], users: str = ACL) -> Iterator[None]:
+    """redis-server with the ACL ``users`` (the one above) and no persistence, while the
+    context lasts."""
     folder.mkdir(parents=True, exist_ok=True)
     acl = folder / "users.acl"
-    acl.write_text(ACL)
+    acl.write_text(users)
     log = folder / "redis.log"
     command = ["redis-server", "--bind", "127.0.0.1", "--save", "", "--appendonly", "no"]
     command += ["--dir", str(folder), "--aclfile", str(acl), *port_args]
@@ -257,3 +258,30 @@ def test_redis_gone_is_unavailable_in_words(
     finally:
         assert stop_service(process) == 0, log.read_text()
     assert "Traceback" not in log.read_text(), log.read_text()
+
+
+def test_the_learner_moves_its_old_keys_with_both_patterns_and_says_when_it_cannot(
+    tmp_path: Path,
+) -> None:
+    """A Redis a learner of the earlier release wrote (``ling:learner:...``): with the new
+    pattern only, the learner stops at the start saying why; with the upgrade's two patterns
+    (docs/deploy.md, Upgrading) it moves the keys under the hash tag and goes on."""
+    port = free_port()
+    admin = "user admin on >4dmin-P ~* &* +@all\n"
+    with (
+        redis_server(tmp_path / "redis", ["--port", str(port)], ACL + admin),
+        redis.Redis(port=port, username="admin", password="4dmin-P") as client,
+    ):
+        client.set("ling:learner:session:kuri-1-a", b"state")
+        learner = f"redis://learner:{LEARNER_PASSWORD}@127.0.0.1:{port}/0"
+        done = run("learner", LING_REDIS_URL=learner)
+        failed = [line for line in done.stderr.splitlines() if "cannot start" in line]
+        assert done.returncode == 1 and len(failed) == 1, done.stderr
+        assert "no permissions" in failed[0] and "Traceback" not in done.stderr
+        client.acl_setuser("learner", enabled=True, keys=["ling:learner:*"])  # and the old one
+        store = LearnerStore(RedisTarget(learner))
+        try:
+            assert store.get("session", "kuri-1-a") == b"state"
+        finally:
+            store.close()
+        assert client.get("{ling:learner}:schema") == b"2"

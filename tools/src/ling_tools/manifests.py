@@ -641,7 +641,7 @@ def check_disruption_budget_refs(p: Problems, docs: list[Doc]) -> None:
     """A PodDisruptionBudget selects the pods of a rendered workload."""
     workloads = named(docs, "Deployment", "StatefulSet").values()
     for name, budget in named(docs, "PodDisruptionBudget").items():
-        selector = budget["spec"].get("selector", {}).get("matchLabels", {})
+        selector = budget.get("spec", {}).get("selector", {}).get("matchLabels", {})
         p.check(any(selects(selector, w) for w in workloads), f"PodDisruptionBudget {name}",
                 f"selector {selector} matches no workload's pods")  # fmt: skip
 

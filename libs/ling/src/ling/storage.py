@@ -27,8 +27,15 @@ from ling.settings import RedisTarget
 P = ParamSpec("P")
 R = TypeVar("R")
 
-#: What Redis raises when it cannot be reached, rather than for a bad command.
-UNREACHABLE = (redis.ConnectionError, redis.TimeoutError)
+#: What Redis raises when it cannot be reached, rather than for a bad command: a cluster's
+#: errors while a replica takes over from a master included.
+UNREACHABLE = (
+    redis.ConnectionError,
+    redis.TimeoutError,
+    redis.exceptions.ClusterDownError,
+    redis.exceptions.TryAgainError,
+    redis.exceptions.SlotNotCoveredError,
+)
 #: What SQLite's OperationalError says when the file cannot be used now (and not for a bug of
 #: ours, "no such table" say, which is OperationalError too).
 SQLITE_UNREACHABLE = ("locked", "busy", "disk i/o", "unable to open", "readonly", "full")
@@ -40,14 +47,19 @@ def tagged(prefix: str, *parts: str) -> str:
     return ":".join((f"{{{prefix}}}", *parts))
 
 
+def glob_escaped(text: str) -> str:
+    """``text`` matched literally in a SCAN pattern."""
+    return "".join(f"\\{c}" if c in "*?[]\\" else c for c in text)
+
+
 def delete_tagged(target: RedisTarget, prefix: str) -> int:
     """Delete every key under the hash tag ``{prefix}`` (on every master of a cluster): a
     store's whole state, as tests and benchmarks leave a shared Redis; how many."""
     client = redis_client(target)
     try:
-        keys = list(client.scan_iter(match=tagged(prefix, "*"), count=1_000))
-        for key in keys:  # one by one: a cluster deletes many keys only within a slot
-            client.delete(key)
+        keys = list(client.scan_iter(match=glob_escaped(tagged(prefix, "")) + "*", count=10_000))
+        for start in range(0, len(keys), 10_000):  # one slot: a cluster deletes them together
+            client.delete(*keys[start : start + 10_000])
         return len(keys)
     finally:
         client.close()

@@ -8,18 +8,14 @@ from typing import ClassVar
 from pydantic import Field
 
 from ling.limits import MAX_CONFIRMATIONS, MAX_TRAINER_ENTRIES
-from ling.settings import Address, RedisSettings, allowed
+from ling.settings import Address, RedisPrefix, RedisSettings
 from ling_client import addresses
 
 
 class KnowledgeSettings(RedisSettings):
     SERVICE: ClassVar[str] = "knowledge"
-    # Braces would break the hash tag that keeps all keys in one Cluster slot.
-    knowledge_redis_prefix: str = Field(
-        default="ling:knowledge",
-        pattern=r"^[A-Za-z0-9_.:-]+$",
-        description="Redis key prefix: keys are {prefix}:...",
-        json_schema_extra=allowed("letters, digits and _ . : -"),
+    knowledge_redis_prefix: RedisPrefix = Field(
+        default="ling:knowledge", description="Redis key prefix: keys are {prefix}:..."
     )
     knowledge_db: Path = Field(
         default=Path("var/knowledge/knowledge.db"),

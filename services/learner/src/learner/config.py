@@ -12,7 +12,7 @@ from typing import ClassVar
 from pydantic import Field
 
 from ling.limits import MAX_CANDIDATES, MAX_MATCHES, MAX_STEP_SECONDS, MAX_TRAINER_SESSIONS
-from ling.settings import Address, Identifier, RedisSettings
+from ling.settings import Address, Identifier, RedisPrefix, RedisSettings
 from ling_client import addresses
 
 
@@ -64,8 +64,8 @@ class LearnerSettings(RedisSettings):
     knowledge_address: Address = Field(
         default=addresses.KNOWLEDGE, description="gRPC address of the knowledge store"
     )
-    learner_redis_prefix: str = Field(
-        default="ling:learner", description="prefix of the learner's Redis keys"
+    learner_redis_prefix: RedisPrefix = Field(
+        default="ling:learner", description="Redis key prefix: keys are {prefix}:..."
     )
     learner_db: Path = Field(
         default=Path("var/learner/sessions.db"),

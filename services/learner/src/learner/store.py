@@ -23,6 +23,7 @@ script that writes them together:
 | ``{prefix}:active:<kind>`` | set | the ids of the kind's active records |
 | ``{prefix}:lease:<robot>`` | string, ``PX`` | ``<token> <session> <owner> <address>`` |
 | ``{prefix}:fence:<robot>`` | string | the robot's latest token |
+| ``{prefix}:schema`` | string | ``2``: the keys are under the hash tag |
 
 Before the hash tag the keys were ``<prefix>:...`` (a lease ``<prefix>:lease:{<robot>}``); the
 first learner of this release on a Redis moves them under it (``RedisStore._migrate``).
@@ -44,7 +45,7 @@ import redis
 
 from ling.errors import Unavailable
 from ling.settings import RedisTarget
-from ling.storage import reachable, redis_client, tagged
+from ling.storage import glob_escaped, reachable, redis_client, tagged
 
 log = logging.getLogger(__name__)
 
@@ -281,6 +282,12 @@ return 1
 """
 
 
+#: What the learner keeps in Redis: the kinds of records, and the sets and lease keys.
+_KINDS = ("session", "pending", "latest", "robot", "outbox", "active", "lease", "fence")
+#: ``{prefix}:schema`` once the keys are under the hash tag (``RedisStore._migrate``).
+_SCHEMA = b"2"
+
+
 class RedisStore:
     """A string per record and a set of the active ones per kind, written together (MULTI,
     or one script when fenced), on one Redis or a cluster (the module's docstring)."""
@@ -306,18 +313,33 @@ class RedisStore:
         return [tagged(self._prefix, "lease", robot_id), tagged(self._prefix, "fence", robot_id)]
 
     def _migrate(self) -> None:
-        """The keys of the layout before the hash tag moved under it, each at most once
-        (RENAMENX: a key some learner wrote under the tag is never overwritten). Stop every
-        learner of the earlier release first: it would go on writing the old keys."""
-        old = f"{self._prefix}:"
-        pattern = "".join(f"\\{c}" if c in "*?[]\\" else c for c in old) + "*"
+        """The keys of the layout before the hash tag moved under it, once (``{prefix}:schema``
+        says so afterwards), each at most once: RENAMENX never overwrites a key some learner
+        wrote under the tag. Only the learner's own kinds move, not another prefix's keys that
+        begin with this one. The learner's Redis user needs both patterns while it moves them
+        (docs/deploy.md, Upgrading); a refusal stops the start, saying so."""
+        schema = tagged(self._prefix, "schema")
+        if self._redis.get(schema) == _SCHEMA:
+            return
         moved = 0
-        for name in self._redis.scan_iter(match=pattern, count=1_000):
-            rest = bytes(name).decode()[len(old) :].replace("{", "").replace("}", "")
-            with contextlib.suppress(redis.ResponseError):  # another learner moved it first
-                moved += bool(self._redis.renamenx(name, tagged(self._prefix, rest)))
+        for kind in _KINDS:
+            old = f"{self._prefix}:{kind}:"
+            for name in self._redis.scan_iter(match=glob_escaped(old) + "*", count=1_000):
+                rest = bytes(name).decode()[len(old) :].replace("{", "").replace("}", "")
+                try:
+                    renamed = self._redis.renamenx(name, tagged(self._prefix, kind, rest))
+                except redis.ResponseError as exc:
+                    if "no such key" in str(exc).lower():
+                        continue  # another learner moved it first
+                    raise
+                moved += bool(renamed)
+                if not renamed:
+                    log.warning("%s was not moved: a key under the hash tag has its name", name)
+        self._redis.set(schema, _SCHEMA)
         if moved:
-            log.info("moved %d keys of %s under the hash tag {%s}", moved, old, self._prefix)
+            log.info(
+                "moved %d keys of %s: under the hash tag {%s}", moved, self._prefix, self._prefix
+            )
 
     @_redis_reachable
     def put(

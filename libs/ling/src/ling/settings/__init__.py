@@ -555,3 +555,11 @@ def load(model: type[S]) -> S:
         field = re.search(r'field "(\w+)"', str(exc))
         name = PREFIX + field.group(1).upper() if field else "a LING_ variable"
         raise SettingsError(redacted(f"{name}: {exc.__cause__ or exc}")) from None
+
+
+#: A store's Redis key prefix: its keys are ``{prefix}:...``, a Redis Cluster hash tag, which
+#: braces would break and an empty prefix would not be.
+RedisPrefix = Annotated[
+    str,
+    Field(pattern=r"^[A-Za-z0-9_.:-]+$", json_schema_extra=allowed("letters, digits and _ . : -")),
+]
