@@ -174,6 +174,12 @@ class Crowd:
                 found += [max(spans)] if spans else []
         return found
 
+    def first(self, robot: str) -> float | None:
+        """When ``robot``'s first command came."""
+        with self.lock:
+            times = self.commands.get(robot)
+            return times[0] if times else None
+
     def twice(self) -> int:
         with self.lock:
             return sum(n - 1 for n in self.seen.values() if n > 1)
@@ -235,8 +241,16 @@ class Trainers:
 
 
 def learner_service(
-    plan: FleetPlan, name: str, prefix: str, step: float, workers: int, tuning: Override = ()
+    plan: FleetPlan,
+    name: str,
+    prefix: str,
+    step: float,
+    workers: int,
+    tuning: Override = (),
+    translated: bool = False,
 ) -> Service:
+    """A learner on the plan's bus and the benchmark's Redis prefix: its sessions template-only,
+    or ``translated`` (the plan's translator and knowledge asked, as ``ling up`` runs it)."""
     address = f"127.0.0.1:{free_port()}"
     metrics = f"127.0.0.1:{free_port()}"
     environ = {
@@ -256,6 +270,10 @@ def learner_service(
     }
     if tuning:
         environ["LING_ZENOH_CONFIG_OVERRIDE"] = ";".join(f"{k}={v}" for k, v in tuning)
+    if translated:
+        del environ["LING_LEARNER_TOP_P"], environ["LING_LEARNER_TOP_K"]
+        environ["LING_TRANSLATOR_ADDRESS"] = plan.address("translator")
+        environ["LING_KNOWLEDGE_ADDRESS"] = plan.address("knowledge")
     return Service(name, "learner", environ, grpc=address)
 
 
@@ -279,12 +297,21 @@ def fleet(
     workers: int,
     routers: int = 1,
     tuning: Override = (),
+    model: Path | None = None,
 ) -> Iterator[tuple[Crowd, Launcher, list[Learner], dict[str, LearnerClient]]]:
     """The crowd and ``learners`` on a bus of ``routers``: this script's own, then the mesh's
     (processes), the crowd joined to the last one and the learners to the first; every session
-    and router with the Zenoh settings ``tuning``."""
+    and router with the Zenoh settings ``tuning``. With a translator ``model``, knowledge
+    (SQLite) and the translator run too and the learners' sessions are translated."""
     mesh = tuple(f"tcp/127.0.0.1:{free_port()}" for _ in range(routers - 1))
-    plan = FleetPlan(var=var, zenoh=f"tcp/127.0.0.1:{free_port()}", insecure=True, mesh=mesh)
+    plan = FleetPlan(
+        var=var,
+        zenoh=f"tcp/127.0.0.1:{free_port()}",
+        ports={name: free_port() for name in ("translator", "knowledge", "learner")},
+        insecure=True,
+        mesh=mesh,
+        extra={"translator": {"LING_TRANSLATOR_CHECKPOINT": str(model)}} if model else {},
+    )
     plan.prepare()
     for endpoint in mesh:
         path = plan.router_file(endpoint)
@@ -293,14 +320,13 @@ def fleet(
     with ExitStack() as stack:
         own = tuned(plan.router_config(plan.zenoh), tuning)
         bus = stack.enter_context(zenoh.open(zenoh.Config.from_json5(json.dumps(own))))
-        stack.callback(
-            delete_tagged, RedisTarget(REDIS), prefix
-        )  # once the learners have stopped: they hold leases
+        # the prefix's keys once the learners have stopped: they hold leases
+        stack.callback(delete_tagged, RedisTarget(REDIS), prefix)
         launcher = Launcher(var / "logs", bus, None)
         stack.callback(launcher.stop)
         for service in plan.services():
-            if service.router:
-                launcher.start(service, timeout=60)
+            if service.router or (model and service.name in ("knowledge", "translator")):
+                launcher.start(service, timeout=180)
         joins = BusConfig(
             mode="client", connect=tuple(reversed(plan.routers)), config_override=tuning
         )
@@ -309,7 +335,9 @@ def fleet(
         stack.callback(crowd.close)
         running, clients = [], {}
         for n in range(learners):
-            service = learner_service(plan, f"learner-{n}", prefix, step, workers, tuning)
+            service = learner_service(
+                plan, f"learner-{n}", prefix, step, workers, tuning, model is not None
+            )
             launcher.start(service, timeout=60)
             learner = Learner(service, launcher.process(service.name).pid)
             running.append(learner)
@@ -547,6 +575,59 @@ def router_failover(
         }
 
 
+#: Commands of the living room a trainer says (sec. 5.5 and the demo's).
+COMMANDS = (
+    "go to the window",
+    "go to the fridge",
+    "go to the window then go to the fridge",
+    "go to the window without touching the oven",
+    "go to the couch",
+    "stay away from the oven",
+)
+
+
+def start_latency(
+    var: Path, sessions: int, starts: int, step: float, workers: int, model: Path
+) -> dict[str, float]:
+    """``starts`` sessions started one after another while ``sessions`` run, translated (the
+    translator and knowledge asked, as ``ling up`` runs them): each timed from the StartTask
+    call to its answer and to its robot's first command."""
+    with fleet(var, sessions + starts, 1, step, workers, model=model) as fleet_parts:
+        crowd, launcher, _, clients = fleet_parts
+        ids, _ = start_sessions(crowd, clients, sessions)
+        trainers = Trainers(clients, ids)
+        feeding = threading.Thread(target=trainers.run, args=(set(),), daemon=True)
+        feeding.start()
+        time.sleep(3 * step)
+        client, rng = clients["learner-0"], random.Random(3)
+        translator = launcher.process("translator").pid
+        cpu_before, began_all = cpu_seconds(translator), time.monotonic()
+        answered, acted = [], []
+        for n in range(sessions, sessions + starts):
+            robot = crowd.ids[n]
+            request = learner_pb2.StartTaskRequest(
+                robot_id=robot, command=rng.choice(COMMANDS), trainer=f"trainer-{n}"
+            )
+            began = time.monotonic()
+            client.start_task(request)
+            answered.append(time.monotonic() - began)
+            wait_until(lambda: crowd.first(robot) is not None, 10, interval=0.002)  # noqa: B023
+            acted.append((crowd.first(robot) or float("nan")) - began)
+            time.sleep(rng.uniform(0, step))  # at any point of the others' pauses
+        cpu = (cpu_seconds(translator) - cpu_before) / (time.monotonic() - began_all)
+        trainers.stopping.set()
+        feeding.join()
+        return {
+            "sessions running": sessions,
+            "StartTask calls timed": starts,
+            "StartTask answered, p50 ms": percentile(answered, 0.5) * 1e3,
+            "StartTask answered, p99 ms": percentile(answered, 0.99) * 1e3,
+            "command to first action, p50 ms": percentile(acted, 0.5) * 1e3,
+            "command to first action, p99 ms": percentile(acted, 0.99) * 1e3,
+            "translator CPU meanwhile": cpu,
+        }
+
+
 def table(title: str, found: dict[str, float]) -> None:
     print(f"\n| {title} | |\n|---|---|")
     for name, value in found.items():
@@ -597,6 +678,16 @@ def main() -> None:
     parser.add_argument(
         "--router-sessions", type=int, default=200, help="0: no router failover runs"
     )
+    parser.add_argument(
+        "--start-sessions", type=int, default=100, help="running while StartTask is timed; 0: none"
+    )
+    parser.add_argument("--starts", type=int, default=50, help="StartTask calls timed")
+    parser.add_argument(
+        "--model",
+        type=Path,
+        default=Path("var/translator/model.pt"),
+        help="the translator's checkpoint for the StartTask run (make model)",
+    )
     parser.add_argument("--plot", type=Path, default=Path("bench/out/learner_scale.svg"))
     parser.add_argument("--var", type=Path, default=Path("var/bench-learner-scale"))
     args = parser.parse_args()
@@ -643,6 +734,16 @@ def main() -> None:
             var, args.router_sessions, args.step, args.workers, signum, seconds, tuning
         )
         table(f"router failover ({signum.name} of one of two routers{how})", found)
+    if args.start_sessions:
+        found = start_latency(
+            args.var / "start",
+            args.start_sessions,
+            args.starts,
+            args.step,
+            args.workers,
+            args.model.resolve(),
+        )
+        table("StartTask with the translator and knowledge", found)
 
 
 if __name__ == "__main__":

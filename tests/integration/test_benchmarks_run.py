@@ -64,9 +64,12 @@ def test_the_soak_loses_no_feedback_and_executes_no_action_twice(tiny_model: Pat
     assert measured("actions executed twice (one robot run, session, sequence)") == 0, table
 
 
-def test_the_scale_benchmark_loses_nothing_when_a_learner_or_a_router_dies(tmp_path: Path) -> None:
+def test_the_scale_benchmark_loses_nothing_when_a_learner_or_a_router_dies(
+    tmp_path: Path, tiny_model: Path
+) -> None:
     tiny = ["--sessions", "3,6", "--learners", "1,2", "--seconds", "2", "--failover-sessions", "6"]
-    tiny += ["--router-sessions", "6"]
+    tiny += ["--router-sessions", "6", "--start-sessions", "3", "--starts", "4"]
+    tiny += ["--model", str(tiny_model)]
     plot = tmp_path / "scale.svg"
     table = bench("learner_scale.py", [*tiny, "--plot", str(plot), "--var", str(tmp_path)], 600)
     assert plot.read_text().startswith("<svg"), table
@@ -92,6 +95,8 @@ def test_the_scale_benchmark_loses_nothing_when_a_learner_or_a_router_dies(tmp_p
         assert "| sessions that lost acknowledged feedback | 0 |" in run, table
     killed = re.search(r"unreachable, max \| ([\d.]+) \|", routers[0])
     assert killed and float(killed[1]) < 2, table  # its clients rejoin the other at once
+    assert measured("StartTask calls timed") == "4", table
+    assert float(measured("command to first action, p99 ms")) > 0, table  # each robot acted
 
 
 def test_the_observability_benchmark_runs_and_receives_traces(tiny_model: Path) -> None:
