@@ -47,6 +47,7 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import zenoh
 from prometheus_client.parser import text_string_to_metric_families
@@ -67,6 +68,7 @@ from ling.bus import (
 from ling.env import LIVING_ROOM, Cell
 from ling.learner.v1 import learner_pb2
 from ling.robot.v1 import robot_pb2
+from ling.security import acl
 from ling.settings import RedisTarget
 from ling.storage import delete_tagged
 from ling.waiting import wait_until
@@ -277,15 +279,9 @@ def learner_service(
     return Service(name, "learner", environ, grpc=address)
 
 
-def tuned(config: dict[str, object], tuning: Override) -> dict[str, object]:
+def tuned(config: dict[str, Any], tuning: Override) -> dict[str, Any]:
     """A router's config with the ``tuning`` (key paths) set in it."""
-    for path, value in tuning:
-        *parents, last = path.split("/")
-        node = config
-        for part in parents:
-            node = node.setdefault(part, {})  # type: ignore[assignment]
-        node[last] = json.loads(value)
-    return config
+    return acl.nested({path: json.loads(value) for path, value in tuning}, config)
 
 
 @contextmanager

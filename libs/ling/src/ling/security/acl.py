@@ -278,9 +278,10 @@ def access_control(roster: Roster) -> dict[str, Any]:
     }
 
 
-def _nested(settings: Mapping[str, object]) -> dict[str, Any]:
-    """``{"a/b": 1}`` as ``{"a": {"b": 1}}``, the shape of a config file."""
-    tree: dict[str, Any] = {}
+def nested(settings: Mapping[str, object], tree: dict[str, Any] | None = None) -> dict[str, Any]:
+    """``{"a/b": 1}`` as ``{"a": {"b": 1}}``, the shape of a config file; set in ``tree``
+    (a config of that shape) when given."""
+    tree = {} if tree is None else tree
     for path, value in settings.items():
         *parents, last = path.split("/")
         node = tree
@@ -304,7 +305,7 @@ def router_config(
     plain = [endpoint for endpoint in (*listen, *mesh) if not endpoint.startswith("tls/")]
     if plain:
         raise SettingsError(f"the router speaks on tls/ endpoints only, not {plain}")
-    tree = _nested(tls_settings(credentials))
+    tree = nested(tls_settings(credentials))
     tree.update(
         mode="router",
         listen={"endpoints": list(listen)},
