@@ -7,6 +7,7 @@ Every parser is iterative or depth-bounded and checks the limits of ``ling.limit
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -214,13 +215,26 @@ class _InfixParser:
             self.depth -= 1
 
 
+#: Distinct texts whose parses ``parse`` keeps. A learner holds a hundred-odd hypotheses per
+#: session, mostly the same templates in every session: one shared tree per text (formulas are
+#: immutable) instead of a copy each, which at a thousand sessions is 400,000 objects fewer for
+#: the memory and for every full pass of the garbage collector.
+SHARED_PARSES = 4096
+
+
 def parse(text: str, propositions: Iterable[str] | None = None) -> Formula:
     """Parse the infix form, e.g. ``F (window & F fridge)``.
 
     With ``propositions``, any other proposition name is refused.
     """
-    allowed = frozenset(propositions) if propositions is not None else None
-    return _InfixParser(text, allowed).parse()
+    if propositions is None:
+        return _shared_parse(text)
+    return _InfixParser(text, frozenset(propositions)).parse()
+
+
+@functools.lru_cache(maxsize=SHARED_PARSES)
+def _shared_parse(text: str) -> Formula:
+    return _InfixParser(text, None).parse()
 
 
 def parse_field(text: str, field: str = "formula") -> Formula:
