@@ -14,7 +14,7 @@ from pathlib import Path
 import grpc
 import pytest
 
-from learner.store import Lease, RedisStore
+from learner.store import Lease, RedisStore, holder
 from ling.learner.v1 import learner_pb2
 from ling.settings import RedisTarget
 from ling.status import field_violations
@@ -42,7 +42,7 @@ class Pair:
         target = RedisTarget(environ["LING_REDIS_URL"])
         store = RedisStore(target, environ["LING_LEARNER_REDIS_PREFIX"])
         try:
-            return store.holder(robot_id)
+            return holder(store, robot_id)
         finally:
             store.close()
 

@@ -14,7 +14,7 @@ from typing import cast
 import pytest
 import redis
 
-from learner.store import Lease, LeaseLost, RedisStore, SqliteStore, Store
+from learner.store import RENEW_BATCH, Lease, LeaseLost, RedisStore, SqliteStore, Store, holder
 from ling.errors import Unavailable
 from ling.settings import RedisTarget
 from ling.storage import delete_tagged
@@ -108,24 +108,24 @@ def test_ping_answers_while_the_store_can_be_reached(tmp_path: Path) -> None:
 
 def test_a_robot_has_one_lease_at_a_time_and_a_stale_one_cannot_checkpoint(store: Store) -> None:
     first = store.acquire("kuri-1", "kuri-1-a", "learner-a", "127.0.0.1:1", seconds=0.3)
-    assert first is not None and store.holder("kuri-1") == first
+    assert first is not None and holder(store, "kuri-1") == first
     assert store.acquire("kuri-1", "kuri-1-a", "learner-b", "127.0.0.1:2", 30) is None
     store.put("session", "kuri-1-a", b"step 1", active=True, fence=first)
-    assert store.renew(first, 0.3)
-    assert wait_until(lambda: store.holder("kuri-1") is None, 5)  # not renewed: it ran out
+    assert store.renew([first], 0.3) == [True]
+    assert wait_until(lambda: holder(store, "kuri-1") is None, 5)  # not renewed: it ran out
     second = store.acquire("kuri-1", "kuri-1-a", "learner-b", "127.0.0.1:2", 30)
     assert second is not None and second.token == first.token + 1
     with pytest.raises(LeaseLost, match="driven by another learner"):
         store.put("session", "kuri-1-a", b"step 2 of a stalled learner", True, fence=first)
-    assert not store.renew(first, 30)  # it learns that it lost the robot
+    assert store.renew([first], 30) == [False]  # it learns that it lost the robot
     store.release(first)  # a stale release gives nothing up
-    assert store.holder("kuri-1") == second
+    assert holder(store, "kuri-1") == second
     store.put("session", "kuri-1-a", b"step 2", active=True, fence=second)
     assert store.get("session", "kuri-1-a") == b"step 2"
     assert store.active_keys("session") == ["kuri-1-a"]
     store.put("session", "kuri-1-a", b"finished", active=False, fence=second)
     store.release(second)
-    assert store.holder("kuri-1") is None and store.active_keys("session") == []
+    assert holder(store, "kuri-1") is None and store.active_keys("session") == []
     assert store.acquire("kuri-2", "kuri-2-b", "learner-a", "127.0.0.1:1", 30) is not None
 
 
@@ -135,8 +135,8 @@ def test_a_released_lease_is_spent(store: Store) -> None:
     lease = store.acquire("kuri-1", "kuri-1-a", "learner-a", "127.0.0.1:1", 30)
     assert lease is not None
     store.release(lease)
-    assert store.holder("kuri-1") is None
-    assert not store.renew(lease, 30) and store.holder("kuri-1") is None
+    assert holder(store, "kuri-1") is None
+    assert store.renew([lease], 30) == [False] and holder(store, "kuri-1") is None
     with pytest.raises(LeaseLost):
         store.put("session", "kuri-1-a", b"late", active=True, fence=lease)
     store.release(lease)  # twice is once
@@ -147,9 +147,26 @@ def test_a_released_lease_is_spent(store: Store) -> None:
 def test_a_lease_that_ran_out_untaken_is_held_again_by_renewing(store: Store) -> None:
     lease = store.acquire("kuri-1", "kuri-1-a", "learner-a", "127.0.0.1:1", seconds=0.2)
     assert lease is not None
-    assert wait_until(lambda: store.holder("kuri-1") is None, 5)
-    assert store.renew(lease, 30)  # a pause of its learner, and nobody took the robot
-    assert store.holder("kuri-1") == lease
+    assert wait_until(lambda: holder(store, "kuri-1") is None, 5)
+    assert store.renew([lease], 30) == [True]  # a pause of its learner, and nobody took the robot
+    assert holder(store, "kuri-1") == lease
+
+
+def test_a_learners_leases_are_renewed_together_each_told_apart(store: Store) -> None:
+    """One tick's renewal of more leases than one round trip takes: each is held on, but the
+    one another learner took since is reported lost, in its place."""
+    robots = [f"kuri-{n}" for n in range(RENEW_BATCH + 3)]
+    leases = [store.acquire(r, f"{r}-a", "learner-a", "127.0.0.1:1", 30) for r in robots]
+    assert all(lease is not None for lease in leases)
+    store.release(cast(Lease, leases[RENEW_BATCH + 1]))  # given up: taken by learner-b
+    assert store.acquire(robots[RENEW_BATCH + 1], "s", "learner-b", "127.0.0.1:2", 30)
+    renewed = store.renew(cast(list[Lease], leases), 30)
+    assert renewed == [n != RENEW_BATCH + 1 for n in range(len(robots))]
+    assert store.renew([], 30) == []
+    held = store.holders(robots)
+    assert sorted(held) == sorted(robots) and held[robots[-1]] == leases[-1]
+    assert held[robots[RENEW_BATCH + 1]].owner == "learner-b"
+    assert store.holders(["kuri-nobody"]) == {}
 
 
 def test_two_learners_on_one_sqlite_file_never_both_take_a_robot(tmp_path: Path) -> None:
@@ -195,7 +212,9 @@ def test_keys_of_the_layout_before_the_hash_tag_are_moved_under_it() -> None:
     try:
         assert store.get("session", "kuri-1-aa") == b"state"
         assert store.active("session") == [b"state"]
-        assert store.holder("kuri-1") == Lease("kuri-1", "kuri-1-aa", "learner-a", "127.0.0.1:1", 3)
+        assert holder(store, "kuri-1") == Lease(
+            "kuri-1", "kuri-1-aa", "learner-a", "127.0.0.1:1", 3
+        )
         assert cast(int, client.pttl(f"{{{prefix}}}:lease:kuri-1")) > 50_000  # its time kept
         assert [bytes(k) for k in client.scan_iter(f"{prefix}:*")] == [
             f"{prefix}:lab:session:kuri-9-zz".encode()  # not one of the learner's kinds

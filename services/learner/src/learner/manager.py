@@ -71,7 +71,7 @@ from learner.session import (
     Task,
     TeachingSession,
 )
-from learner.store import Lease, LeaseLost, Store
+from learner.store import Lease, LeaseLost, Store, holder
 from learner.strands import Pool
 from ling import tracing
 from ling.bus import alive_keys
@@ -579,7 +579,11 @@ class SessionManager:
 
     def take_up(self) -> int:
         """Drive the active sessions whose robots nobody holds; how many."""
-        return sum(self._take(session_id) for session_id in self.store.active_keys("session"))
+        active = self.store.active_keys("session")
+        with self._lock:
+            others = [session_id for session_id in active if session_id not in self._runners]
+        held = self.store.holders([robot_of(session_id) for session_id in others])
+        return sum(self._take(s) for s in others if robot_of(s) not in held)
 
     def _take(self, session_id: str) -> bool:
         """Drive ``session_id`` if it is active and nobody holds its robot: whether it is
@@ -588,7 +592,7 @@ class SessionManager:
             if self._stopping.is_set() or session_id in self._runners:
                 return False
         robot_id = robot_of(session_id)
-        if self.store.holder(robot_id) is not None:
+        if holder(self.store, robot_id) is not None:
             return False  # driven by a learner (perhaps one that died: until its lease ends)
         lease = self._lease(robot_id, session_id)
         if lease is None:
@@ -625,13 +629,13 @@ class SessionManager:
         with self._lock:
             runners = list(self._runners.values())
             starting = list(self._starting_leases.values())
-        for runner in runners:
-            if runner.lost or runner.closed:
-                continue
-            if not self.store.renew(runner.lease, self.leasing.seconds):
+        runners = [runner for runner in runners if not (runner.lost or runner.closed)]
+        leases = [runner.lease for runner in runners]
+        # and the leases of StartTasks that wait for their robot or the translator
+        renewed = self.store.renew([*leases, *starting], self.leasing.seconds)
+        for runner, kept in zip(runners, renewed[: len(runners)], strict=True):
+            if not kept:
                 runner.lose()
-        for lease in starting:  # a StartTask that waits for its robot or the translator
-            self.store.renew(lease, self.leasing.seconds)
 
     def owner(self, session_id: str) -> Lease | None:
         """The lease of another learner that drives ``session_id``; None when this learner
@@ -643,11 +647,11 @@ class SessionManager:
         raw = self.store.get("session", session_id)
         if raw is None or TeachingSession.status_of(raw) == Status.FINISHED:
             return None
-        lease = self.store.holder(robot_of(session_id))
+        lease = holder(self.store, robot_of(session_id))
         if lease is None and self._take(session_id):
             return None
         if lease is None:  # another learner took it up just now, or this one is stopping
-            lease = self.store.holder(robot_of(session_id))
+            lease = holder(self.store, robot_of(session_id))
         if lease is None or lease.session_id != session_id or lease.owner == self.leasing.owner:
             return None
         return lease
@@ -785,10 +789,10 @@ class SessionManager:
             self._starting[task.session_id] = task
 
     def _busy_elsewhere(self, robot_id: str) -> str:
-        holder = self.store.holder(robot_id)
+        lease = holder(self.store, robot_id)
         which = "another session"
-        if holder is not None:
-            which = f"session {holder.session_id} on the learner at {holder.address or '(none)'}"
+        if lease is not None:
+            which = f"session {lease.session_id} on the learner at {lease.address or '(none)'}"
         return (
             f"robot {quote(robot_id)} is busy with {which}: "
             f"finish it first (a learner that stopped frees its robots within "

@@ -36,7 +36,7 @@ import logging
 import sqlite3
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Protocol
@@ -101,16 +101,17 @@ class Store(Protocol):
     ) -> Lease | None:
         """The robot's lease for ``seconds``, with a new token, if nobody holds it now."""
 
-    def renew(self, lease: Lease, seconds: float) -> bool:
-        """Hold ``lease`` ``seconds`` more; False once another lease of the robot was taken
-        (one that ran out with nobody taking the robot since is held again)."""
+    def renew(self, leases: Sequence[Lease], seconds: float) -> list[bool]:
+        """Hold each of ``leases`` ``seconds`` more (a learner's every tick, in one round trip
+        per ``RENEW_BATCH``); False for one once another lease of its robot was taken (one
+        that ran out with nobody taking the robot since is held again)."""
 
     def release(self, lease: Lease) -> None:
         """Give the robot up at once, if ``lease`` is still its latest; its token is spent
         then (no renewal or fenced write takes it up again)."""
 
-    def holder(self, robot_id: str) -> Lease | None:
-        """The robot's lease now; None when nobody holds it."""
+    def holders(self, robot_ids: Sequence[str]) -> dict[str, Lease]:
+        """The leases held now of those robots (a robot nobody holds is left out)."""
 
     def ping(self) -> None:
         """Raise when the store cannot be reached (the service's health check)."""
@@ -118,6 +119,13 @@ class Store(Protocol):
     def close(self) -> None: ...
 
 
+def holder(store: Store, robot_id: str) -> Lease | None:
+    """The robot's lease now; None when nobody holds it."""
+    return store.holders([robot_id]).get(robot_id)
+
+
+#: Leases renewed in one round trip (one script run: Redis serves nothing else meanwhile).
+RENEW_BATCH = 200
 BUSY_TIMEOUT_MS = 5_000  # how long a write waits for another learner's on the same file
 _sqlite_reachable = reachable("the session store (SQLite)")
 _redis_reachable = reachable("the session store's Redis")
@@ -197,13 +205,17 @@ class SqliteStore:
             return lease
 
     @_sqlite_reachable
-    def renew(self, lease: Lease, seconds: float) -> bool:
-        with self._lock:
-            renewed = self._db.execute(
-                "UPDATE leases SET expires = ? WHERE robot_id = ? AND token = ?",
-                (time.time() + seconds, lease.robot_id, lease.token),
-            )
-        return renewed.rowcount == 1
+    def renew(self, leases: Sequence[Lease], seconds: float) -> list[bool]:
+        with self._lock, self._transaction():
+            expires = time.time() + seconds
+            return [
+                self._db.execute(
+                    "UPDATE leases SET expires = ? WHERE robot_id = ? AND token = ?",
+                    (expires, lease.robot_id, lease.token),
+                ).rowcount
+                == 1
+                for lease in leases
+            ]
 
     @_sqlite_reachable
     def release(self, lease: Lease) -> None:
@@ -214,9 +226,10 @@ class SqliteStore:
             )
 
     @_sqlite_reachable
-    def holder(self, robot_id: str) -> Lease | None:
+    def holders(self, robot_ids: Sequence[str]) -> dict[str, Lease]:
         with self._lock:
-            return self._held(robot_id)
+            held = {robot_id: self._held(robot_id) for robot_id in robot_ids}
+        return {robot_id: lease for robot_id, lease in held.items() if lease is not None}
 
     def _held(self, robot_id: str) -> Lease | None:
         row = self._db.execute(
@@ -260,10 +273,20 @@ local token = redis.call('INCR', KEYS[2])
 redis.call('SET', KEYS[1], token .. ' ' .. ARGV[1], 'PX', ARGV[2])
 return token
 """
+# KEYS: each robot's lease and fence in turn; ARGV: the milliseconds, then each lease's token
+# and text in turn. Returns 1 or 0 per lease.
 _RENEW = """
-if tonumber(redis.call('GET', KEYS[2]) or '0') ~= tonumber(ARGV[1]) then return 0 end
-redis.call('SET', KEYS[1], ARGV[1] .. ' ' .. ARGV[2], 'PX', ARGV[3])
-return 1
+local renewed = {}
+for i = 1, #KEYS / 2 do
+  local token = ARGV[2 * i]
+  if tonumber(redis.call('GET', KEYS[2 * i]) or '0') == tonumber(token) then
+    redis.call('SET', KEYS[2 * i - 1], token .. ' ' .. ARGV[2 * i + 1], 'PX', ARGV[1])
+    renewed[i] = 1
+  else
+    renewed[i] = 0
+  end
+end
+return renewed
 """
 _RELEASE = """
 if tonumber(redis.call('GET', KEYS[2]) or '0') == tonumber(ARGV[1]) then
@@ -382,21 +405,33 @@ class RedisStore:
         return None if token is None else replace(lease, token=int(token))
 
     @_redis_reachable
-    def renew(self, lease: Lease, seconds: float) -> bool:
-        keys = self._lease_keys(lease.robot_id)
-        return bool(self._renew(keys, [lease.token, lease.text(), _ms(seconds)]))
+    def renew(self, leases: Sequence[Lease], seconds: float) -> list[bool]:
+        renewed: list[bool] = []
+        for start in range(0, len(leases), RENEW_BATCH):
+            batch = leases[start : start + RENEW_BATCH]
+            keys = [key for lease in batch for key in self._lease_keys(lease.robot_id)]
+            args = [
+                _ms(seconds),
+                *(part for lease in batch for part in (lease.token, lease.text())),
+            ]
+            renewed += [bool(flag) for flag in self._renew(keys, args)]
+        return renewed
 
     @_redis_reachable
     def release(self, lease: Lease) -> None:
         self._release(self._lease_keys(lease.robot_id), [lease.token])
 
     @_redis_reachable
-    def holder(self, robot_id: str) -> Lease | None:
-        raw = self._redis.get(self._lease_keys(robot_id)[0])
-        if raw is None:
-            return None
-        token, _, text = bytes(raw).decode().partition(" ")  # type: ignore[arg-type]
-        return Lease.parse(robot_id, int(token), text)
+    def holders(self, robot_ids: Sequence[str]) -> dict[str, Lease]:
+        if not robot_ids:
+            return {}
+        raws = self._redis.mget([self._lease_keys(robot_id)[0] for robot_id in robot_ids])
+        held = {}
+        for robot_id, raw in zip(robot_ids, raws, strict=True):  # type: ignore[arg-type]
+            if raw is not None:
+                token, _, text = bytes(raw).decode().partition(" ")
+                held[robot_id] = Lease.parse(robot_id, int(token), text)
+        return held
 
     @_redis_reachable
     def ping(self) -> None:
