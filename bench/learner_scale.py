@@ -12,8 +12,8 @@ trainers give feedback to a tenth of the sessions each second and put a robot wh
 ended back where it began (Replace).
 
 How late a step is: the time between two commands to one robot, less the pause (the decision,
-the checkpoint to Redis, the scheduling on the learner's pool and the two bus hops); a step
-more than a whole pause late is a step missed. The learner's own ``learner_step_seconds``
+the checkpoint to Redis, the scheduling on the learner's pool and the two bus hops), a wait for
+the trainer's Replace left out; a step more than a whole pause late is a step missed. The learner's own ``learner_step_seconds``
 (decision, command, result, checkpoint) is read from its metrics. Failover: under
 ``--failover-sessions`` sessions on two learners, one is killed with SIGKILL; reported are the
 seconds until each of its sessions is driven again, the commands sent twice (one session, one
@@ -101,10 +101,14 @@ class Crowd:
             session.declare_queryable(f"{PREFIX}/robot/*/{topic}")
             for topic in ("env", "state", "place")
         ]
-        for queryable in self.declared:
+        self.serving = [
             serve_channel(queryable.handler, self._answer, "crowd-query", _quiet)
+            for queryable in self.declared
+        ]
         self.actions = session.declare_subscriber(f"{PREFIX}/robot/*/action")
-        serve_channel(self.actions.handler, self._on_command, "crowd-action", _quiet)
+        self.serving.append(
+            serve_channel(self.actions.handler, self._on_command, "crowd-action", _quiet)
+        )
         self.tokens = [
             session.liveliness().declare_token(alive_key("robot-adapter", r)) for r in self.ids
         ]
@@ -161,20 +165,24 @@ class Crowd:
         with self.lock:
             return {r: [t for t in times if t >= began] for r, times in self.commands.items()}
 
-    def silences(self, began: float) -> list[float]:
-        """Per robot commanded since ``began``, its longest time between two commands, s,
-        leaving out a wait for its trainer (an episode over until a Replace)."""
-        found = []
+    def gaps(self, began: float) -> dict[str, list[float]]:
+        """Per robot commanded since ``began``, the times between two of its
+        commands, s, leaving out a wait for its trainer (an episode over until a Replace)."""
+        found = {}
         with self.lock:
             for robot, times in self.commands.items():
                 placed = self.placed[robot]
-                spans = [
+                found[robot] = [
                     b - a
                     for a, b in itertools.pairwise(t for t in times if t >= began)
                     if not any(a < p < b for p in placed)
                 ]
-                found += [max(spans)] if spans else []
         return found
+
+    def silences(self, began: float) -> list[float]:
+        """Per robot commanded since ``began``, its longest time between two commands, s
+        (``gaps``)."""
+        return [max(spans) for spans in self.gaps(began).values() if spans]
 
     def first(self, robot: str) -> float | None:
         """When ``robot``'s first command came."""
@@ -192,6 +200,8 @@ class Crowd:
         self.actions.undeclare()
         for queryable in self.declared:
             queryable.undeclare()
+        for thread in self.serving:  # what was queued is answered before the session closes
+            thread.join(timeout=10)
 
 
 @dataclass
@@ -406,12 +416,9 @@ def step_quantiles(learners: Sequence[Learner]) -> tuple[float, float]:
     return quantile(0.5), quantile(0.99)
 
 
-def lateness(arrivals: dict[str, list[float]], step: float) -> list[float]:
-    """How much later than the pause each step came, s, over every robot's commands."""
-    late = []
-    for times in arrivals.values():
-        late += [b - a - step for a, b in itertools.pairwise(times)]
-    return late
+def lateness(gaps: dict[str, list[float]], step: float) -> list[float]:
+    """How much later than the pause each step came, s, over every robot's ``Crowd.gaps``."""
+    return [gap - step for spans in gaps.values() for gap in spans]
 
 
 def percentile(values: Sequence[float], q: float) -> float:
@@ -450,12 +457,12 @@ def measure(
         cpu_before = sum(cpu_seconds(learner.process_id) for learner in running)
         time.sleep(seconds)
         cpu = (sum(cpu_seconds(learner.process_id) for learner in running) - cpu_before) / seconds
-        arrivals = crowd.since(began)
+        arrivals, gaps = crowd.since(began), crowd.gaps(began)
         trainers.stopping.set()
         feeding.join()
         rss = sum(rss_mib(learner.process_id) for learner in running)
         p50, p99 = step_quantiles(running)
-        late = lateness(arrivals, step)
+        late = lateness(gaps, step)
         return Row(
             sessions,
             learners,
