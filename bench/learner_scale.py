@@ -13,8 +13,9 @@ ended back where it began (Replace).
 
 How late a step is: the time between two commands to one robot, less the pause (the decision,
 the checkpoint to Redis, the scheduling on the learner's pool and the two bus hops), a wait for
-the trainer's Replace left out; a step more than a whole pause late is a step missed. The learner's own ``learner_step_seconds``
-(decision, command, result, checkpoint) is read from its metrics. Failover: under
+the trainer's Replace left out; a step more than a whole pause late is a step missed. The
+learner's own ``learner_step_seconds`` (decision, command, result, checkpoint) is read from its
+metrics. Failover: under
 ``--failover-sessions`` sessions on two learners, one is killed with SIGKILL; reported are the
 seconds until each of its sessions is driven again, the commands sent twice (one session, one
 sequence number, counted on the bus) and acknowledged feedback signals the sessions lost.
