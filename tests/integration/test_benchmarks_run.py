@@ -107,3 +107,10 @@ def test_the_observability_benchmark_runs_and_receives_traces(tiny_model: Path) 
     traced = re.search(r"in [\d,]+ traces, from (.*)$", table, re.MULTILINE)
     assert traced, table
     assert traced[1] == "knowledge, learner, robot-adapter, translator", table
+
+
+def test_the_natural_commands_are_scored_by_kind(tiny_model: Path) -> None:
+    table = bench("natural_commands.py", ["--checkpoint", str(tiny_model)], timeout=600)
+    for kind in ("visit", "avoid_two", "stay_end", "every kind"):
+        assert re.search(rf"^\| \**{kind}\** \| \d+ \| [\d.]+% ", table, re.MULTILINE), table
+    assert re.search(r"^\| unknown_place \| \d+ \| ", table, re.MULTILINE), table
