@@ -1,11 +1,12 @@
 """Translation as the service offers it: text and allowed propositions in, ranked formulas out.
 
-Lifts the text (``lifting.py``), decodes with the grammar-constrained beam of the ensemble
-(``decode.py``), puts the propositions back, and returns candidates unique after canonical
-printing of their normal form (``a & b`` and ``b & a`` are one candidate), best first, each
-with its score: its log-probability under the members' mixture. Text that names no allowed
-proposition still gets candidates, over ``true`` and ``false`` only, with low scores: never
-an error.
+Writes out the text's contractions and corrects its misspellings against the model's words and
+the environment's places (``spelling.py``), lifts it (``lifting.py``), decodes with the
+grammar-constrained beam of the ensemble (``decode.py``), puts the propositions back, and
+returns candidates unique after canonical printing of their normal form (``a & b`` and
+``b & a`` are one candidate), best first, each with its score: its log-probability under the
+members' mixture. Text that names no allowed proposition still gets candidates, over ``true``
+and ``false`` only, with low scores: never an error.
 """
 
 from __future__ import annotations
@@ -24,8 +25,9 @@ from ling.limits import MAX_CANDIDATES, check_range, check_text
 from translator.corpus import Pair, lifted_pair, rename
 from translator.decode import Grammar, beam_search
 from translator.ensemble import Ensemble
-from translator.lifting import SYNONYMS, lift
+from translator.lifting import SYNONYMS, lift, place_words, words
 from translator.model import UNK, Seq2Seq, Vocabulary, parameter_count
+from translator.spelling import Speller, expand_contractions
 from translator.training import fit, load, source_ids
 
 
@@ -63,6 +65,7 @@ class Translator:
     ) -> None:
         self.models, self.source, self.target, self.meta = models, source, target, meta
         self.grammar, self.ensemble = Grammar(target), Ensemble(models)
+        self.speller = Speller(source.tokens)
 
     @property
     def parameters(self) -> int:
@@ -72,12 +75,19 @@ class Translator:
     def load(cls, path: Path) -> Translator:
         return cls(*load(path))
 
+    def normalised(self, text: str, propositions: Iterable[str]) -> str:
+        """``text`` as the model reads it: contractions written out, misspelt words corrected
+        to the model's words and the places of ``propositions``."""
+        tokens = words(expand_contractions(text))
+        return " ".join(self.speller.correct(tokens, place_words(propositions)))
+
     def translate(self, text: str, propositions: Iterable[str], k: int = 5) -> list[Candidate]:
         """The k best candidates; InvalidArgument names the TranslateRequest field that is
         wrong (``text``, ``top_k``)."""
         check_text("text", text)
         check_range("top_k", k, 1, MAX_CANDIDATES)
-        lifted = lift(text, propositions)
+        propositions = list(propositions)
+        lifted = lift(self.normalised(text, propositions), propositions)
         ids = source_ids(self.source, lifted.tokens) or [self.source.id(UNK)]
         atoms = set(lifted.placeholders) | {"true", "false"}
         width = beam_width(k)
@@ -126,7 +136,10 @@ def learn(
     untouched: the caller swaps the copy in when it is ready.
     """
     models = [copy.deepcopy(model) for model in translator.models]
-    lifted_pairs = [lift_taught(text, formula, props) for text, formula, props in taught]
+    lifted_pairs = [
+        lift_taught(translator.normalised(text, props), formula, props)
+        for text, formula, props in taught
+    ]
     rng = random.Random(seed)
     meta = {**translator.meta, "version": int(translator.meta.get("version", 0)) + 1}
     candidate = Translator(models, translator.source, translator.target, meta)

@@ -53,6 +53,13 @@ def mentions(
     return sorted(forms, key=len, reverse=True)
 
 
+def place_words(
+    propositions: Iterable[str], synonyms: Mapping[str, Sequence[str]] = SYNONYMS
+) -> set[str]:
+    """Every word of every mention of the propositions (``mentions``)."""
+    return {word for p in propositions for phrase in mentions(p, synonyms) for word in phrase}
+
+
 @dataclass(frozen=True)
 class Lifted:
     tokens: tuple[str, ...]  # the utterance with placeholders
