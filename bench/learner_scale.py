@@ -585,7 +585,7 @@ COMMANDS = (
     "go to the fridge",
     "go to the window then go to the fridge",
     "go to the window without touching the oven",
-    "go to the couch",
+    "go between the window and the fridge",
     "stay away from the oven",
 )
 

@@ -4,15 +4,16 @@
 writer who saw only the environments' places and what each formula means
 (``bench/data/README.md``); nothing trains or tunes on it. Each model (``--seeds`` bootstrap
 models, trained on the whole corpus as ``make model`` trains one, a seed each; or the
-``--checkpoint`` files) translates every command as the service does (``Translator.translate``
-with the environment's propositions, the shipped synonyms, five candidates). A command is right
-at top-1 / top-5 when its formula's normal form is the first / among the first five.
+``--checkpoint`` files) answers every command as the service does (``servicer.translate``: a
+TranslateRequest with the environment's propositions, five candidates). A command is right at
+top-1 / top-5 when its formula's normal form is the first / among the first five; one the
+translator refused as naming an unknown place is wrong, and counted.
 
-A command that names a place its environment lacks (kind ``unknown_place``) is right only when
-the answer says so. Today's translator has no such answer, so what it says instead is counted:
-every candidate over true/false only (nothing placed), or a top-1 naming known places only (the
-unknown part silently dropped). Reported per kind: the mean over the models, and the lowest and
-highest of them.
+A command that names a place its environment lacks (kind ``unknown_place``) is right when the
+answer says so (TRANSLATION_STATUS_UNKNOWN_PLACE) with each of its unknown places; otherwise
+what it said instead is counted: every candidate over true/false only (nothing placed), or a
+top-1 naming known places only (the unknown part silently dropped). Reported per kind: the mean
+over the models, and the lowest and highest of them.
 """
 
 from __future__ import annotations
@@ -32,8 +33,11 @@ import torch
 from ling.env import environment
 from ling.gltl.formula import normal_form, propositions, to_infix
 from ling.gltl.parser import parse
+from ling.translator.v1 import translator_pb2
 from translator.bootstrap import bootstrap
 from translator.engine import Translator
+from translator.served import ServedModel
+from translator.servicer import translate
 
 DATA = Path(__file__).parent / "data" / "natural_commands.jsonl"
 UNKNOWN = "unknown_place"
@@ -45,12 +49,15 @@ class Item:
     command: str
     kind: str
     formula: str  # the expected formula's canonical printing; "" for an unknown place
+    unknown: tuple[str, ...]  # the places it names that the environment lacks
 
     @classmethod
     def of(cls, line: dict[str, Any]) -> Item:
         formula = line.get("formula", "")
         canonical = to_infix(normal_form(parse(formula))) if formula else ""
-        return cls(line["env"], line["command"], line["kind"], canonical)
+        return cls(
+            line["env"], line["command"], line["kind"], canonical, tuple(line.get("unknown", ()))
+        )
 
 
 def items(path: Path) -> list[Item]:
@@ -64,29 +71,38 @@ class Tally:
     n: int = 0
     top1: int = 0
     top5: int = 0
+    refused: int = 0  # known places only, answered as naming an unknown place
+    said: int = 0  # unknown place: answered so, with every unknown place
     unplaced: int = 0  # unknown place: every candidate over true/false only
     dropped: int = 0  # unknown place: a top-1 over known places only (a guess)
 
 
-def evaluate(translator: Translator, data: Sequence[Item]) -> dict[str, Tally]:
+def evaluate(served: ServedModel, data: Sequence[Item]) -> dict[str, Tally]:
     """Tallies by kind, and by environment as ``env:<name>`` (known places only)."""
     tallies: dict[str, Tally] = defaultdict(Tally)
     for item in data:
         places = sorted(environment(item.env).propositions)
-        got = [c.text for c in translator.translate(item.command, places, k=5)]
-        count(tallies[item.kind], item, got)
+        request = translator_pb2.TranslateRequest(text=item.command, propositions=places, top_k=5)
+        answer = translate(served, request, 5)
+        count(tallies[item.kind], item, answer)
         if item.kind != UNKNOWN:
-            count(tallies[f"env:{item.env}"], item, got)
+            count(tallies[f"env:{item.env}"], item, answer)
     return tallies
 
 
-def count(tally: Tally, item: Item, got: list[str]) -> None:
+def count(tally: Tally, item: Item, answer: translator_pb2.TranslateResponse) -> None:
     tally.n += 1
+    got = [c.formula for c in answer.candidates]
+    said = answer.status == translator_pb2.TRANSLATION_STATUS_UNKNOWN_PLACE
     if item.kind == UNKNOWN:
         named = [propositions(parse(text)) for text in got]
-        tally.unplaced += not any(named)
+        tally.said += said and all(
+            any(w in found for found in answer.unknown_places) for w in item.unknown
+        )
+        tally.unplaced += not said and not any(named)
         tally.dropped += bool(named and named[0])
     else:
+        tally.refused += said
         tally.top1 += got[:1] == [item.formula]
         tally.top5 += item.formula in got[:5]
 
@@ -98,25 +114,29 @@ def spread(values: Sequence[float]) -> str:
 def table(runs: Sequence[dict[str, Tally]], data: Sequence[Item]) -> None:
     kinds = sorted({item.kind for item in data} - {UNKNOWN})
     print(f"{len(data)} commands, {len(runs)} model(s); mean over the models (lowest-highest)\n")
-    print("| kind | commands | top-1 | top-5 |")
-    print("|---|---|---|---|")
+    print("| kind | commands | top-1 | top-5 | refused as an unknown place |")
+    print("|---|---|---|---|---|")
     envs = sorted({f"env:{item.env}" for item in data if item.kind != UNKNOWN})
     for kind in [*kinds, *envs]:
         n = runs[0][kind].n
         one = [run[kind].top1 / n for run in runs]
         five = [run[kind].top5 / n for run in runs]
-        print(f"| {kind} | {n} | {spread(one)} | {spread(five)} |")
+        refused = [run[kind].refused / n for run in runs]
+        print(f"| {kind} | {n} | {spread(one)} | {spread(five)} | {spread(refused)} |")
     total = sum(runs[0][kind].n for kind in kinds)
     one = [sum(run[k].top1 for k in kinds) / total for run in runs]
     five = [sum(run[k].top5 for k in kinds) / total for run in runs]
-    print(f"| **every kind** | {total} | {spread(one)} | {spread(five)} |")
+    refused = [sum(run[k].refused for k in kinds) / total for run in runs]
+    print(f"| **every kind** | {total} | {spread(one)} | {spread(five)} | {spread(refused)} |")
     if UNKNOWN in runs[0]:
         n = runs[0][UNKNOWN].n
         print("\n| unknown place | commands | said so | nothing placed | unknown part dropped |")
         print("|---|---|---|---|---|")
-        unplaced = [run[UNKNOWN].unplaced / n for run in runs]
-        dropped = [run[UNKNOWN].dropped / n for run in runs]
-        print(f"| {UNKNOWN} | {n} | 0% (no such answer) | {spread(unplaced)} | {spread(dropped)} |")
+        said, unplaced, dropped = (
+            [getattr(run[UNKNOWN], name) / n for run in runs]
+            for name in ("said", "unplaced", "dropped")
+        )
+        print(f"| {UNKNOWN} | {n} | {spread(said)} | {spread(unplaced)} | {spread(dropped)} |")
 
 
 def models(args: argparse.Namespace) -> list[Path]:
@@ -143,7 +163,11 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     data = items(args.data)
-    runs = [evaluate(Translator.load(path), data) for path in models(args)]
+    runs = []
+    for path in models(args):
+        served = ServedModel(Translator.load(path))
+        runs.append(evaluate(served, data))
+        served.stop()
     table(runs, data)
 
 

@@ -111,6 +111,8 @@ def test_every_command_against_a_running_fleet(up: dict[str, str]) -> None:
     assert "finished" in finished and "learned:" in finished
     assert "'go to the fridge' ->" in ling(up, "knowledge", "list")
     assert "NOT_FOUND" in ling(up, "teach", "kuri-9", "go to the oven", code=1)
+    unknown = ling(up, "teach", "kuri-5", "go to the bathroom", code=1)
+    assert "kuri-5 does not know 'bathroom' here" in unknown, unknown
     assert "usage" in ling(up, "replace", "kuri-5", code=2)
 
 

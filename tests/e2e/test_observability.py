@@ -49,7 +49,7 @@ def traced(
 def taught(traced: Fleet) -> learner_pb2.Session:
     """A session on kuri-1 that has taken a few steps."""
     request = learner_pb2.StartTaskRequest(
-        robot_id="kuri-1", command="go to the couch", trainer="a"
+        robot_id="kuri-1", command="go to the kitchen island", trainer="a"
     )
     session = traced.learner("a").start_task(request, timeout=60)
     assert wait_until(lambda: traced.learner("a").get_session(session.session_id).step >= 3, 60)

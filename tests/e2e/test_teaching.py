@@ -47,6 +47,9 @@ def test_bad_requests_get_the_right_codes(fleet: Fleet) -> None:
     assert code == grpc.StatusCode.NOT_FOUND and "nope" in why
     code, why, fields = fails(start("kuri-1", "go " * 400))
     assert code == grpc.StatusCode.INVALID_ARGUMENT and "1,000" in why and fields == ["command"]
+    code, why, fields = fails(start("kuri-1", "go to the bathroom, then the fridge"))
+    assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["command"], why
+    assert "kuri-1 does not know 'bathroom' here: the living_room has charger, fridge" in why
     code, why, fields = fails(start("kuri/1", "go"))
     assert code == grpc.StatusCode.INVALID_ARGUMENT and fields == ["robot_id"]
     code, why, fields = fails(start("kuri-1", "go", ["yes"] * 11))

@@ -815,11 +815,12 @@ class SessionManager:
         translated: list[Formula] = []
         if self.teaching.top_p:
             try:
-                translated = self.translator.translate(
-                    task.command, names, self.teaching.top_p
-                ).formulas
+                understood = self.translator.translate(task.command, names, self.teaching.top_p)
             except PeerUnavailable as exc:
                 log.warning("teaching without translations: %s", exc)
+            else:
+                understood.check_places("command", task.robot_id, env)
+                translated = understood.formulas
         matches: list[Match] = []
         if self.teaching.top_k:
             try:
@@ -910,6 +911,7 @@ class SessionManager:
             elif understood.kind == Kind.BLAME:
                 value = -1.0
             else:
+                understood.check_places("text", task.robot_id, runner.session.env)
                 _credited(
                     "instruction",
                     lambda: runner.call(

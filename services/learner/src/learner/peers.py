@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import grpc
 
-from ling.errors import Unavailable
+from ling.env import Environment
+from ling.errors import InvalidArgument, Unavailable, quote
 from ling.gltl.formula import Formula, FormulaError, check_limits, normal_form, to_infix
 from ling.gltl.parser import parse
 from ling.knowledge.v1 import knowledge_pb2
@@ -61,6 +62,18 @@ class Understood:
     kind: Kind
     formulas: list[Formula]  # best first
     log_probabilities: list[float]  # of the formulas, under the translator's model
+    unknown_places: tuple[str, ...] = ()  # places named that the environment lacks: no formulas
+
+    def check_places(self, field: str, robot_id: str, env: Environment) -> None:
+        """InvalidArgument naming ``field`` when the utterance names places ``env`` lacks: the
+        trainer is told so, instead of a session that learns something else."""
+        if self.unknown_places:
+            unknown = ", ".join(quote(place) for place in self.unknown_places)
+            raise InvalidArgument(
+                field,
+                f"{robot_id} does not know {unknown} here: the {env.name} has "
+                f"{', '.join(sorted(env.propositions))}",
+            )
 
 
 @dataclass(frozen=True)
@@ -138,7 +151,12 @@ class TranslatorClient:
             response = self.sdk.translate(request)
         kind = _KINDS.get(response.kind, Kind.INSTRUCTION)
         kept = readable_scored((c.formula, c.log_probability) for c in response.candidates)
-        return Understood(kind, [f for f, _ in kept], [score for _, score in kept])
+        return Understood(
+            kind,
+            [f for f, _ in kept],
+            [score for _, score in kept],
+            tuple(response.unknown_places),
+        )
 
 
 class KnowledgeClient:

@@ -26,9 +26,11 @@ from translator.corpus import Pair, lifted_pair, rename
 from translator.decode import Grammar, beam_search
 from translator.ensemble import Ensemble
 from translator.lifting import SYNONYMS, lift, place_words, words
+from translator.macros import NUMBER_WORDS, normalise_numbers
 from translator.model import UNK, Seq2Seq, Vocabulary, parameter_count
 from translator.spelling import Speller, expand_contractions
 from translator.training import fit, load, source_ids
+from translator.unknown import unknown_places
 
 
 @dataclass(frozen=True)
@@ -65,7 +67,7 @@ class Translator:
     ) -> None:
         self.models, self.source, self.target, self.meta = models, source, target, meta
         self.grammar, self.ensemble = Grammar(target), Ensemble(models)
-        self.speller = Speller(source.tokens)
+        self.speller = Speller([*source.tokens, *NUMBER_WORDS])
 
     @property
     def parameters(self) -> int:
@@ -80,6 +82,27 @@ class Translator:
         to the model's words and the places of ``propositions``."""
         tokens = words(expand_contractions(text))
         return " ".join(self.speller.correct(tokens, place_words(propositions)))
+
+    def taught_pair(self, text: str, formula: Formula, propositions: list[str]) -> Pair:
+        """The lifted training pair of a taught (text, formula), normalised as a request is;
+        InvalidArgument when the formula names a place the text never mentions, for there is
+        then nothing to learn from it."""
+        normalised = self.normalised(text, propositions)
+        pair = lifted_pair(
+            normalised, formula, propositions, "taught", synonyms=dict(SYNONYMS), plurals=True
+        )
+        if pair is None:
+            raise InvalidArgument(
+                "formula",
+                f"{to_infix(formula)!r} uses a proposition that {quote(text)} never mentions",
+            )
+        return pair
+
+    def unknown_places(self, text: str, propositions: Iterable[str]) -> list[str]:
+        """The places ``text`` names that ``propositions`` lack (``unknown.py``)."""
+        propositions = list(propositions)
+        lifted = lift(self.normalised(text, propositions), propositions)
+        return unknown_places(normalise_numbers(lifted.tokens), self.source.ids)
 
     def translate(self, text: str, propositions: Iterable[str], k: int = 5) -> list[Candidate]:
         """The k best candidates; InvalidArgument names the TranslateRequest field that is
@@ -109,18 +132,6 @@ class Translator:
 _COPIES, _REPLAYED = 4, 28
 
 
-def lift_taught(text: str, formula: Formula, propositions: list[str]) -> Pair:
-    """The lifted training pair of a taught (text, formula); InvalidArgument when the formula
-    names a place the text never mentions, for there is then nothing to learn from it."""
-    pair = lifted_pair(text, formula, propositions, "taught", synonyms=dict(SYNONYMS), plurals=True)
-    if pair is None:
-        raise InvalidArgument(
-            "formula",
-            f"{to_infix(formula)!r} uses a proposition that {quote(text)} never mentions",
-        )
-    return pair
-
-
 def learn(
     translator: Translator,
     taught: list[tuple[str, Formula, list[str]]],
@@ -136,10 +147,7 @@ def learn(
     untouched: the caller swaps the copy in when it is ready.
     """
     models = [copy.deepcopy(model) for model in translator.models]
-    lifted_pairs = [
-        lift_taught(translator.normalised(text, props), formula, props)
-        for text, formula, props in taught
-    ]
+    lifted_pairs = [translator.taught_pair(text, formula, props) for text, formula, props in taught]
     rng = random.Random(seed)
     meta = {**translator.meta, "version": int(translator.meta.get("version", 0)) + 1}
     candidate = Translator(models, translator.source, translator.target, meta)

@@ -201,6 +201,10 @@ _NUMBERS = {
 }
 
 
+#: The number words the encoder reads as digits: words of commands, though no vocabulary's.
+NUMBER_WORDS = frozenset(_NUMBERS)
+
+
 def normalise_numbers(tokens: Sequence[str]) -> tuple[str, ...]:
     """Number words as digits; "once", "twice", "thrice" as "1 times" and so on."""
     out: list[str] = []

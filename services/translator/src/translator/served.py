@@ -17,7 +17,7 @@ from ling.gltl.formula import Formula
 from ling.limits import MAX_LEARN_PENDING
 from translator import metrics
 from translator.corpus import Pair, corpus
-from translator.engine import Translator, learn, lift_taught
+from translator.engine import Translator, learn
 
 log = logging.getLogger(__name__)
 Taught = tuple[str, Formula, list[str]]
@@ -56,7 +56,7 @@ class ServedModel:
         make more than MAX_LEARN_PENDING wait."""
         for i, (text, formula, props) in enumerate(taught):
             with within(f"pairs[{i}]"):
-                lift_taught(text, formula, props)
+                self.current.taught_pair(text, formula, props)
         with self._lock:
             if self._pending + len(taught) > MAX_LEARN_PENDING:
                 raise ResourceExhausted(

@@ -60,44 +60,48 @@ def translate(
     served: ServedModel, request: translator_pb2.TranslateRequest, default_k: int
 ) -> translator_pb2.TranslateResponse:
     """Shared by gRPC and the Zenoh queryable; raises InvalidArgument on a bad request.
-    Timed and counted by result (``translator.metrics``): an instruction none of whose
-    candidates names a place is one the translator could not place."""
+    Timed and counted by result (``translator.metrics``)."""
     with metrics.TRANSLATE_SECONDS.time():
         try:
-            response, candidates = _translate(served, request, default_k)
+            response = _translate(served, request, default_k)
         except Exception:
             metrics.TRANSLATIONS.labels("error").inc()
             raise
-    instruction = response.kind == translator_pb2.UTTERANCE_KIND_INSTRUCTION
-    placed = any(propositions(c.formula) for c in candidates)
-    metrics.TRANSLATIONS.labels("unknown_place" if instruction and not placed else "ok").inc()
+    unknown = response.status == translator_pb2.TRANSLATION_STATUS_UNKNOWN_PLACE
+    metrics.TRANSLATIONS.labels("unknown_place" if unknown else "ok").inc()
     return response
 
 
 def _translate(
     served: ServedModel, request: translator_pb2.TranslateRequest, default_k: int
-) -> tuple[translator_pb2.TranslateResponse, list[Candidate]]:
+) -> translator_pb2.TranslateResponse:
+    """An instruction that names a place the propositions lack gets that answer instead of
+    candidates (``translator.unknown``); anything else its candidates."""
     check_propositions(list(request.propositions))
     check_name("environment", request.environment, required=False)
     check_texts("praise_examples", request.praise_examples, MAX_EXAMPLES)
     check_texts("blame_examples", request.blame_examples, MAX_EXAMPLES)
     model = served.current
     k = request.top_k or default_k
-    candidates = model.translate(request.text, list(request.propositions), k)
-    metrics.BEAM_SIZE.set(beam_width(k))
-    response = translator_pb2.TranslateResponse(
-        candidates=[candidate_to_proto(c) for c in candidates],
-        kind=_KIND[
-            classify(
-                request.text,
-                request.propositions,
-                list(request.praise_examples),
-                list(request.blame_examples),
-            )
-        ],
-        model_version=int(model.meta.get("version", 1)),
+    places = list(request.propositions)
+    check_text("text", request.text)
+    kind = classify(
+        request.text, places, list(request.praise_examples), list(request.blame_examples)
     )
-    return response, candidates
+    response = translator_pb2.TranslateResponse(
+        kind=_KIND[kind], model_version=int(model.meta.get("version", 1))
+    )
+    instruction = kind == Kind.INSTRUCTION
+    unknown = model.unknown_places(request.text, places) if instruction and places else []
+    if unknown:
+        response.status = translator_pb2.TRANSLATION_STATUS_UNKNOWN_PLACE
+        response.unknown_places.extend(unknown)
+        return response
+    candidates = model.translate(request.text, places, k)
+    metrics.BEAM_SIZE.set(beam_width(k))
+    response.status = translator_pb2.TRANSLATION_STATUS_OK
+    response.candidates.extend(candidate_to_proto(c) for c in candidates)
+    return response
 
 
 class TranslatorServicer(translator_pb2_grpc.TranslatorServiceServicer):

@@ -1,0 +1,69 @@
+"""Knowing what it does not know: the places a command names that its environment lacks.
+
+After spelling and lifting, a place the environment has is a placeholder, and the model knows
+the corpus's other words; a word it does not know that stands where a place is named, right
+after "the", "to", "by", "your" and the like (or one word later: "the front door"), is taken
+for a place it does not have ("go to the bathroom", "the sofa" in a room with no couch).
+Such a command gets that answer instead of formulas over the places it does know or over
+true/false: the part it cannot place would otherwise be silently dropped. Words it does not
+know elsewhere ("hey buddy, pop over to the fridge"), and words that follow "the" without
+naming a place ("the whole time", ``NOT_PLACES``), are left to the model.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Container, Sequence
+
+#: Words after which a noun names a thing or a place.
+INTRODUCERS = frozenset(
+    {
+        "the", "this", "that", "these", "those", "my", "your", "our", "his", "her", "their",
+        "to", "at", "by", "near", "from", "into", "onto", "toward", "towards", "past", "around",
+        "beside", "behind", "visit", "reach", "avoid", "touch", "of",
+    }
+)  # fmt: skip
+
+
+#: Words that follow "the" or "your" in commands without naming a place: time, manner, route,
+#: the robot and its home (written from how commands are phrased, not from any test set).
+NOT_PLACES = frozenset(
+    {
+        "time", "times", "moment", "while", "bit", "sec", "second", "seconds", "minute",
+        "minutes", "hour", "day", "meantime", "end", "rest", "start", "beginning", "way",
+        "route", "path", "trip", "journey", "order", "chance", "thing", "things", "one",
+        "ones", "place", "places", "spot", "side", "corner", "middle", "area", "room",
+        "house", "home", "floor", "whole", "entire", "same", "other", "next", "last", "first",
+        "robot", "buddy", "friend", "job", "task", "point", "stuff", "lot", "rule", "rules",
+    }
+)  # fmt: skip
+
+
+def unknown_places(tokens: Sequence[str], known: Container[str]) -> list[str]:
+    """The phrases of unknown words of the lifted ``tokens`` that stand where a place is
+    named, in order, each once (neighbouring unknown words are one phrase: "washing
+    machine")."""
+    flagged = [
+        not _known(token, known)
+        and (_introduced(tokens, i) or (i > 1 and _introduced(tokens, i - 1)))
+        for i, token in enumerate(tokens)
+    ]
+    phrases: list[str] = []
+    run: list[str] = []
+    for i, token in enumerate(tokens):
+        if flagged[i] or (run and not _known(token, known)):
+            run.append(token)
+            continue
+        if run:
+            phrases.append(" ".join(run))
+            run = []
+    if run:
+        phrases.append(" ".join(run))
+    return list(dict.fromkeys(phrases))
+
+
+def _known(token: str, known: Container[str]) -> bool:
+    return token in known or token in NOT_PLACES or not token.isalpha()
+
+
+def _introduced(tokens: Sequence[str], i: int) -> bool:
+    return i > 0 and tokens[i - 1] in INTRODUCERS
