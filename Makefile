@@ -131,7 +131,7 @@ bench: setup var/translator/model.pt
 	$(BIN)/python bench/observability.py
 	$(BIN)/python bench/soak.py --minutes 10  # the hour-long soak: bench/soak.py alone
 
-# The translator's bootstrap model (about 2 minutes on 2 cores), from the corpus in its package.
+# The translator's bootstrap model (about 4 minutes on 2 cores), from the corpus in its package.
 model: setup
 	$(BIN)/python -m translator.bootstrap --out var/translator/model.pt
 

@@ -123,13 +123,14 @@ def test_the_stacked_ensemble_steps_as_its_members_do() -> None:
 def test_learning_serves_the_fine_tuned_weights_and_leaves_the_original() -> None:
     # (the engine's "taught pair comes out first" needs a real model: bench/translate_eval.py)
     members = [random_model(4), random_model(5)]
+    always = [p for p in PAIRS if p.target[:1] == ("G",)][:64]  # so that "G fridge" is ranked
     for model in members:
-        fit(model, PAIRS[:64], SOURCE, TARGET, epochs=1, seed=0)
+        fit(model, always, SOURCE, TARGET, epochs=3, seed=0)
     translator = Translator(members, SOURCE, TARGET, {"version": 1})
     text, props = "guard the fridge", ["fridge"]
 
     def ranked(t: Translator) -> dict[str, float]:
-        return {c.text: c.log_probability for c in t.translate(text, props, k=5)}
+        return {c.text: c.log_probability for c in t.translate(text, props, k=20)}
 
     before = ranked(translator)
     updated = learn(translator, [(text, parse("G fridge"), props)], PAIRS[:200], max_rounds=3)

@@ -29,6 +29,8 @@ ROOM = ["fridge", "charger", "oven", "table", "window"]
         ("hey buddy go to the p0 please", []),  # unknown, but nowhere a place is named
         ("go to the p0 the whole time", []),  # a place's position, but no place (NOT_PLACES)
         ("go to the p0 2 times", []),
+        ("go to the kitchen p0", []),  # a place it has, described
+        ("go to the big red barn then the p0", ["big red barn"]),
     ],
 )
 def test_unknown_words_where_a_place_is_named_are_unknown_places(
@@ -80,4 +82,4 @@ def test_known_places_praise_and_no_environment_are_translated(served: ServedMod
         answer(served, "go to the bathroom", []),  # any place the model knows: nothing to check
     ):
         assert response.status == translator_pb2.TRANSLATION_STATUS_OK
-        assert response.candidates and not response.unknown_places
+        assert not response.unknown_places

@@ -3,7 +3,7 @@
     python -m translator.bootstrap [--out var/translator/model.pt] [--epochs 50] [--members 2]
 
 The members of the ensemble train in parallel processes, one per core; progress is printed
-per epoch and member. On 2 CPU cores it takes about two minutes. The checkpoint holds every
+per epoch and member. On 2 CPU cores it takes about four minutes. The checkpoint holds every
 member's weights, both vocabularies and the configuration; the service loads it at start.
 """
 

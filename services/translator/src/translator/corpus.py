@@ -19,6 +19,7 @@ from pathlib import Path
 from ling.gltl.formula import Formula, Prop, map_children, normal_form, prefix_tokens
 from ling.gltl.parser import from_lang2ltl, parse
 from translator.lifting import PLACEHOLDERS, lift
+from translator.phrasings import composed
 
 _SYMBOLS = ("a", "b", "c", "d", "h")
 _ROOMS = ("blue_room", "green_room", "red_room", "yellow_room")
@@ -163,11 +164,19 @@ def generated_pairs() -> Iterator[Pair]:
                     yield pair
 
 
+def composed_pairs() -> Iterator[Pair]:
+    """The commands ``phrasings.py`` composes, lifted."""
+    for text, formula, places, pattern in composed():
+        pair = lifted_pair(text, formula, places, pattern)
+        if pair is not None:
+            yield pair
+
+
 def corpus(folder: Path | None = None) -> list[Pair]:
     """Every pair once: the first of those with one source and target (Lang2LTL files name a
     few commands, "reach a" among them, under two pattern types; both copies could otherwise
     land on the two sides of a held-out split)."""
     unique: dict[tuple[tuple[str, ...], tuple[str, ...]], Pair] = {}
-    for pair in [*lang2ltl_pairs(folder), *generated_pairs()]:
+    for pair in [*lang2ltl_pairs(folder), *generated_pairs(), *composed_pairs()]:
         unique.setdefault((pair.source, pair.target), pair)
     return list(unique.values())

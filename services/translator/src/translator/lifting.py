@@ -19,11 +19,16 @@ PLACEHOLDERS = tuple(f"p{i}" for i in range(5))
 SYNONYMS: dict[str, tuple[str, ...]] = {
     "table": ("kitchen island", "island", "counter"),
     "fridge": ("refrigerator",),
-    "charger": ("charging station", "charging dock", "dock"),
+    "charger": (
+        "charging station", "charging dock", "dock", "charging base", "charging pad",
+        "base station",
+    ),
     "oven": ("stove", "cooker"),
-    "couch": ("sofa",),
+    "couch": ("sofa", "settee"),
     "tv": ("television",),
-}
+    "chair": ("seat", "stool", "armchair"),
+    "window": ("windowsill", "window sill"),
+}  # fmt: skip
 
 _WORD = re.compile(r"[a-z0-9]+")
 

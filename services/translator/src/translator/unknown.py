@@ -6,13 +6,16 @@ after "the", "to", "by", "your" and the like (or one word later: "the front door
 for a place it does not have ("go to the bathroom", "the sofa" in a room with no couch).
 Such a command gets that answer instead of formulas over the places it does know or over
 true/false: the part it cannot place would otherwise be silently dropped. Words it does not
-know elsewhere ("hey buddy, pop over to the fridge"), and words that follow "the" without
-naming a place ("the whole time", ``NOT_PLACES``), are left to the model.
+know elsewhere ("hey buddy, pop over to the fridge"), words that follow "the" without naming a
+place ("the whole time", ``NOT_PLACES``), and words before a place it has ("the kitchen
+table") are left to the model.
 """
 
 from __future__ import annotations
 
 from collections.abc import Container, Sequence
+
+from translator.lifting import PLACEHOLDERS
 
 #: Words after which a noun names a thing or a place.
 INTRODUCERS = frozenset(
@@ -53,9 +56,9 @@ def unknown_places(tokens: Sequence[str], known: Container[str]) -> list[str]:
         if flagged[i] or (run and not _known(token, known)):
             run.append(token)
             continue
-        if run:
+        if run and token not in PLACEHOLDERS:  # "the kitchen p0": a place it has, described
             phrases.append(" ".join(run))
-            run = []
+        run = []
     if run:
         phrases.append(" ".join(run))
     return list(dict.fromkeys(phrases))
