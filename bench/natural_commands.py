@@ -96,8 +96,9 @@ def count(tally: Tally, item: Item, answer: translator_pb2.TranslateResponse) ->
     said = answer.status == translator_pb2.TRANSLATION_STATUS_UNKNOWN_PLACE
     if item.kind == UNKNOWN:
         named = [propositions(parse(text)) for text in got]
+        named_unknown = {word for found in answer.unknown_places for word in found.split()}
         tally.said += said and all(
-            any(w in found for found in answer.unknown_places) for w in item.unknown
+            set(place.lower().split()) & named_unknown for place in item.unknown
         )
         tally.unplaced += not said and not any(named)
         tally.dropped += bool(named and named[0])

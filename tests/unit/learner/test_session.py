@@ -9,7 +9,7 @@ from typing import Any
 import grpc
 import pytest
 
-from learner.peers import Kind, Match, TranslatorClient, readable
+from learner.peers import Kind, Match, TranslatorClient, Understood, readable
 from learner.session import (
     KNOWLEDGE_PRIOR,
     OutOfNumbers,
@@ -19,6 +19,7 @@ from learner.session import (
     TeachingSession,
 )
 from ling.env import LIVING_ROOM, Action, Cell
+from ling.errors import InvalidArgument
 from ling.gltl.formula import normal_form, to_infix
 from ling.gltl.parser import parse
 from ling.gltl.solve import solve
@@ -350,3 +351,14 @@ def test_a_translation_keeps_its_log_probability_when_another_is_unreadable() ->
     assert understood.kind == Kind.INSTRUCTION
     assert understood.formulas == [parse("F window & G !oven"), parse("F fridge")]
     assert understood.log_probabilities == [-0.5, -3.0]
+
+
+def test_an_unknown_place_is_said_to_the_trainer_in_the_field_that_named_it() -> None:
+    unknown = Understood(Kind.INSTRUCTION, [], [], ("bathroom", "garage"))
+    with pytest.raises(InvalidArgument) as refused:
+        unknown.check_places("text", "kuri-1", LIVING_ROOM)
+    assert refused.value.field == "text"
+    assert "kuri-1 does not know 'bathroom', 'garage' here: the living_room has charger" in str(
+        refused.value
+    )
+    Understood(Kind.INSTRUCTION, [parse("F fridge")], [-0.1]).check_places("text", "k", LIVING_ROOM)

@@ -7,7 +7,9 @@ import pytest
 from translator.lifting import place_words, words
 from translator.spelling import Speller, expand_contractions
 
-VOCABULARY = ["never", "near", "go", "to", "the", "until", "without", "avoid", "touch", "p0"]
+VOCABULARY = [
+    "never", "near", "go", "to", "the", "until", "without", "avoid", "touch", "p0", "not",
+]  # fmt: skip
 ROOM = place_words(["fridge", "window", "oven", "table", "charger"])
 
 
@@ -36,6 +38,7 @@ def test_contractions_are_written_out(typed: str, written: str) -> None:
         ("go to the fridg untl", "go to the fridge until"),
         ("go to the frdige wihtout", "go to the fridge without"),
         ("avod the chrager", "avoid the charger"),
+        ("nevar go to the oven", "never go to the oven"),  # "near" is as near: a negation wins
     ],
 )
 def test_a_word_one_error_away_from_a_known_one_is_corrected(typed: str, meant: str) -> None:
@@ -49,6 +52,8 @@ def test_a_word_one_error_away_from_a_known_one_is_corrected(typed: str, meant: 
         "go to the bathroom",  # near no known word: an unknown place stays unknown
         "go to p0 twice",  # placeholders and numbers are no words to correct
         "go to the tub",  # three letters: only a swap is tried
+        "go to the oven",  # a place of some environment: stays, to be found unknown where absent
+        "write a note",  # a word of its own, not a misspelt "not"
     ],
 )
 def test_a_word_near_no_known_one_is_left_alone(typed: str) -> None:
@@ -59,3 +64,4 @@ def test_a_place_of_another_environment_is_not_a_known_word_here() -> None:
     grid = place_words(["table", "chair", "charger", "fridge"])
     assert Speller(VOCABULARY).correct(["windw"], grid) == ["windw"]
     assert Speller(VOCABULARY).correct(["windw"], ROOM) == ["window"]
+    assert Speller([*VOCABULARY, "over"]).correct(["oven"], grid) == ["oven"]

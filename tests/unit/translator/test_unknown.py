@@ -30,6 +30,9 @@ ROOM = ["fridge", "charger", "oven", "table", "window"]
         ("go to the p0 the whole time", []),  # a place's position, but no place (NOT_PLACES)
         ("go to the p0 2 times", []),
         ("go to the kitchen p0", []),  # a place it has, described
+        ("go to the p0 quickly", []),  # after a place, not where one is named
+        ("i need you to hit the p0", []),  # "to" before a verb and its place
+        ("go to bathroom then the p0", ["bathroom"]),
         ("go to the big red barn then the p0", ["big red barn"]),
     ],
 )
@@ -60,6 +63,7 @@ def answer(
     [
         ("go to the bathroom", ["bathroom"]),
         ("Go to the Garage, then the fridge", ["garage"]),
+        ("visit the garage, fridge and oven", ["garage"]),  # a list, not a fridge described
         ("go to the sofa", ["sofa"]),  # the living room has no couch
     ],
 )

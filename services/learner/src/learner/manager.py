@@ -59,10 +59,12 @@ from learner.peers import (
     PeerRejected,
     PeerUnavailable,
     TranslatorClient,
+    Understood,
 )
 from learner.presence import Presence
 from learner.robots import Robots
 from learner.session import (
+    RECALL,
     LateFeedback,
     OutOfNumbers,
     SessionError,
@@ -812,15 +814,12 @@ class SessionManager:
                 f"{task.fleet}: this learner does not teach it"
             )
         names = sorted(env.propositions)
-        translated: list[Formula] = []
+        understood: Understood | None = None
         if self.teaching.top_p:
             try:
                 understood = self.translator.translate(task.command, names, self.teaching.top_p)
             except PeerUnavailable as exc:
                 log.warning("teaching without translations: %s", exc)
-            else:
-                understood.check_places("command", task.robot_id, env)
-                translated = understood.formulas
         matches: list[Match] = []
         if self.teaching.top_k:
             try:
@@ -830,8 +829,10 @@ class SessionManager:
             except PeerUnavailable as exc:
                 log.warning("teaching without knowledge: %s", exc)
         known, rounds = self.curriculum(task.robot_id, env.propositions)
-        translated = usable(translated, env)
+        translated = usable(understood.formulas, env) if understood else []
         matches = [m for m in matches if usable([m.formula], env)]
+        if understood is not None and not any(m.score >= RECALL for m in matches):
+            understood.check_places("command", task.robot_id, env)  # unless taught it, nearly
         session = TeachingSession.create(
             replace(task, round=rounds),
             env,

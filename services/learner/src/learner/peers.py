@@ -151,11 +151,12 @@ class TranslatorClient:
             response = self.sdk.translate(request)
         kind = _KINDS.get(response.kind, Kind.INSTRUCTION)
         kept = readable_scored((c.formula, c.log_probability) for c in response.candidates)
+        unknown = response.status == translator_pb2.TRANSLATION_STATUS_UNKNOWN_PLACE
         return Understood(
             kind,
             [f for f, _ in kept],
             [score for _, score in kept],
-            tuple(response.unknown_places),
+            tuple(response.unknown_places) if unknown else (),
         )
 
 

@@ -54,7 +54,7 @@ from ling.gltl.templates import hypotheses
 from ling.limits import MAX_SEQUENCE
 
 KNOWLEDGE_PRIOR = 5.0  # one more than the leaders' margin: an exact match leads alone
-RECALL = 0.9
+RECALL = 0.9  # a match this similar is the command itself: a head start (and its places known)
 
 
 class Status(enum.Enum):

@@ -124,8 +124,9 @@ def holder(store: Store, robot_id: str) -> Lease | None:
     return store.holders([robot_id]).get(robot_id)
 
 
-#: Leases renewed in one round trip (one script run: Redis serves nothing else meanwhile).
-RENEW_BATCH = 200
+#: Leases renewed in one round trip (one script run: Redis serves nothing else meanwhile), and
+#: holders read in one MGET.
+RENEW_BATCH, HOLDERS_BATCH = 200, 1_000
 BUSY_TIMEOUT_MS = 5_000  # how long a write waits for another learner's on the same file
 _sqlite_reachable = reachable("the session store (SQLite)")
 _redis_reachable = reachable("the session store's Redis")
@@ -206,6 +207,8 @@ class SqliteStore:
 
     @_sqlite_reachable
     def renew(self, leases: Sequence[Lease], seconds: float) -> list[bool]:
+        if not leases:  # an idle learner takes no write lock of the shared file
+            return []
         with self._lock, self._transaction():
             expires = time.time() + seconds
             return [
@@ -423,14 +426,14 @@ class RedisStore:
 
     @_redis_reachable
     def holders(self, robot_ids: Sequence[str]) -> dict[str, Lease]:
-        if not robot_ids:
-            return {}
-        raws = self._redis.mget([self._lease_keys(robot_id)[0] for robot_id in robot_ids])
         held = {}
-        for robot_id, raw in zip(robot_ids, raws, strict=True):  # type: ignore[arg-type]
-            if raw is not None:
-                token, _, text = bytes(raw).decode().partition(" ")
-                held[robot_id] = Lease.parse(robot_id, int(token), text)
+        for start in range(0, len(robot_ids), HOLDERS_BATCH):
+            batch = robot_ids[start : start + HOLDERS_BATCH]
+            raws = self._redis.mget([self._lease_keys(robot_id)[0] for robot_id in batch])
+            for robot_id, raw in zip(batch, raws, strict=True):  # type: ignore[arg-type]
+                if raw is not None:
+                    token, _, text = bytes(raw).decode().partition(" ")
+                    held[robot_id] = Lease.parse(robot_id, int(token), text)
         return held
 
     @_redis_reachable

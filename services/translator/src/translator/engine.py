@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import random
+import re
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -99,10 +100,14 @@ class Translator:
         return pair
 
     def unknown_places(self, text: str, propositions: Iterable[str]) -> list[str]:
-        """The places ``text`` names that ``propositions`` lack (``unknown.py``)."""
+        """The places ``text`` names that ``propositions`` lack (``unknown.py``), clause by
+        clause: "the garage, the fridge" is two places, not a fridge described."""
         propositions = list(propositions)
-        lifted = lift(self.normalised(text, propositions), propositions)
-        return unknown_places(normalise_numbers(lifted.tokens), self.source.ids)
+        found: list[str] = []
+        for clause in _CLAUSES.split(text):
+            lifted = lift(self.normalised(clause, propositions), propositions)
+            found += unknown_places(normalise_numbers(lifted.tokens), self.source.ids)
+        return list(dict.fromkeys(found))
 
     def translate(self, text: str, propositions: Iterable[str], k: int = 5) -> list[Candidate]:
         """The k best candidates; InvalidArgument names the TranslateRequest field that is
@@ -125,6 +130,9 @@ class Translator:
             seen.setdefault(to_infix(formula), Candidate(formula, hyp.log_probability))
         return list(seen.values())[:k]
 
+
+#: What ends a clause: a describing word never reaches across it.
+_CLAUSES = re.compile(r"[,;:.!?]")
 
 #: Per taught pair and round of ``learn``: its copies, and the corpus pairs replayed with it.
 #: With 28 replayed rather than 4, the taught pair came out first in 4 rounds instead of 6, and

@@ -17,8 +17,8 @@ TRANSLATE_SECONDS = Histogram(
 )
 TRANSLATIONS = Counter(
     "translator_translations_total",
-    "Translations, by result: ok; unknown_place (an instruction that names no place of the "
-    "environment); error (a request refused).",
+    "Translations, by result: ok; unknown_place (an instruction naming a place the request's "
+    "propositions lack); error (a request refused).",
     ["result"],
 )
 BEAM_SIZE = Gauge("translator_beam_size", "The width of the last translation's beam.")

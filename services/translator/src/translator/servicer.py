@@ -16,12 +16,14 @@ from ling.errors import InvalidArgument, within
 from ling.gltl.formula import propositions
 from ling.gltl.parser import PROPOSITION, parse_field
 from ling.limits import (
+    MAX_CANDIDATES,
     MAX_EXAMPLES,
     MAX_NAME,
     MAX_PAIRS,
     MAX_PROPOSITIONS,
     check_count,
     check_name,
+    check_range,
     check_text,
     check_texts,
 )
@@ -85,6 +87,7 @@ def _translate(
     k = request.top_k or default_k
     places = list(request.propositions)
     check_text("text", request.text)
+    check_range("top_k", k, 1, MAX_CANDIDATES)
     kind = classify(
         request.text, places, list(request.praise_examples), list(request.blame_examples)
     )

@@ -7,16 +7,23 @@ Two steps over the lowercase words of a command (``lifting.words``):
 - **Spelling**: a word that neither the model's vocabulary nor the environment's place names
   (with synonyms and plurals) hold becomes the known word one edit away (two for words of eight
   letters or more): a letter left out, added, changed, or two swapped (Damerau's four kinds of
-  single error). Of equally near words a place name wins (a command is about places), then the
-  likelier error: two letters swapped, then a letter left out, added, changed. A change of the
-  first letter is not tried (people rarely get it wrong), so "couch" never becomes "touch". A
-  word with no known word near stays as it is: an unknown place, say.
+  single error). Of equally near words a negation wins (misread, "nevar" as "near" would send
+  the robot where it was told never to go), then a place name (a command is about places),
+  then the likelier error: two letters swapped, then a letter left out, added, changed. A
+  change of the first letter is not tried (people rarely get it wrong), so "couch" never
+  becomes "touch". Words of their own (``OWN_WORDS``: every place name and synonym of any
+  environment, household things and rooms, directions, numbers) are never changed, so that a
+  place the environment lacks stays unknown ("oven" in grid5 does not become "over"); nor is a
+  word with no known word near.
 """
 
 from __future__ import annotations
 
 import re
 from collections.abc import Iterable, Sequence
+
+from ling.env import BUILTIN
+from translator.lifting import SYNONYMS, words
 
 #: Contractions whose negation is not simply the stem and "not".
 _IRREGULAR = {"can": "can not", "won": "will not", "shan": "shall not", "ain": "is not"}
@@ -50,6 +57,7 @@ _BARE = {
     },
     "cant": "can not",
     "wont": "will not",
+    "goto": "go to",  # not a negation, but typed as one word the same way
 }
 _BARE_NEGATION = re.compile(r"\b(" + "|".join(_BARE) + r")\b")
 
@@ -72,6 +80,25 @@ def _expanded(match: re.Match[str]) -> str:
     return f"{word} {_SUFFIXES[suffix]}"
 
 
+#: Negations, which win a tie between equally near words.
+NEGATIONS = frozenset({"never", "not", "no", "none", "nowhere", "without", "neither", "nor"})
+#: Words that are words of their own, never corrected into a word the model knows.
+OWN_WORDS = frozenset(
+    {word for name in SYNONYMS for word in name.split("_")}
+    | {word for phrases in SYNONYMS.values() for phrase in phrases for word in words(phrase)}
+    | {word for env in BUILTIN.values() for name in env.propositions for word in name.split("_")}
+    | {
+        "bath", "bathroom", "bed", "bedroom", "kitchen", "garage", "garden", "yard", "porch",
+        "hall", "hallway", "stairs", "closet", "office", "attic", "basement", "balcony", "deck",
+        "desk", "shelf", "bookshelf", "sink", "tub", "shower", "toilet", "lamp", "rug", "mat",
+        "bin", "box", "bag", "toy", "toys", "plant", "plants", "cat", "dog", "crib", "wall",
+        "door", "dishwasher", "washer", "dryer", "microwave", "freezer", "cupboard", "pantry",
+        "left", "right", "last", "bring", "alone", "roam", "note", "newer", "nay", "seven",
+        "eight", "nine", "ten",
+    }
+)  # fmt: skip
+
+
 class Speller:
     """Corrects words against the known ones: the model's vocabulary and, per call, the
     environment's place words."""
@@ -79,27 +106,36 @@ class Speller:
     def __init__(self, vocabulary: Iterable[str]) -> None:
         self.vocabulary = frozenset(w for w in vocabulary if w.isalpha())
 
-    def correct(self, words: Sequence[str], places: Iterable[str] = ()) -> list[str]:
-        """``words`` with every unknown one that is near a known one replaced by it."""
+    def correct(self, tokens: Sequence[str], places: Iterable[str] = ()) -> list[str]:
+        """``tokens`` with every unknown word that is near a known one replaced by it."""
         place_words = frozenset(places)
         known = self.vocabulary | place_words
         return [
-            w if w in known or not w.isalpha() else _nearest(w, known, place_words) for w in words
+            w
+            if w in known or w in OWN_WORDS or not w.isalpha()
+            else _nearest(w, known, place_words)
+            for w in tokens
         ]
 
 
 def _nearest(word: str, known: frozenset[str], places: frozenset[str]) -> str:
     """The known word nearest ``word`` (the module's docstring), or ``word`` when none is."""
     limit = 2 if len(word) >= 8 else 1 if len(word) >= 4 else 0
-    best: tuple[int, bool, int, str] | None = None
+    best: tuple[int, bool, bool, int, str] | None = None
     for candidate in known:
         if abs(len(candidate) - len(word)) > limit or not _same_start(word, candidate):
             continue
         found = _edit(word, candidate, limit)
         if found is not None:
-            rank = (found[0], candidate not in places, found[1], candidate)
+            rank = (
+                found[0],
+                candidate not in NEGATIONS,
+                candidate not in places,
+                found[1],
+                candidate,
+            )
             best = rank if best is None else min(best, rank)
-    return word if best is None else best[3]
+    return word if best is None else best[-1]
 
 
 def _same_start(typed: str, known: str) -> bool:

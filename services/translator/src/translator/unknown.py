@@ -2,13 +2,13 @@
 
 After spelling and lifting, a place the environment has is a placeholder, and the model knows
 the corpus's other words; a word it does not know that stands where a place is named, right
-after "the", "to", "by", "your" and the like (or one word later: "the front door"), is taken
-for a place it does not have ("go to the bathroom", "the sofa" in a room with no couch).
-Such a command gets that answer instead of formulas over the places it does know or over
-true/false: the part it cannot place would otherwise be silently dropped. Words it does not
-know elsewhere ("hey buddy, pop over to the fridge"), words that follow "the" without naming a
-place ("the whole time", ``NOT_PLACES``), and words before a place it has ("the kitchen
-table") are left to the model.
+after "the", "to", "by", "your" and the like (or one word after a determiner: "the front
+door"), is taken for a place it does not have ("go to the bathroom", "the sofa" in a room with
+no couch). Such a command gets that answer instead of formulas over the places it does know or
+over true/false: the part it cannot place would otherwise be silently dropped. Words it does
+not know elsewhere ("hey buddy, pop over to the fridge", "go to the fridge quickly", "try to
+dodge the oven"), words that follow "the" without naming a place ("the whole time",
+``NOT_PLACES``), and words before a place it has ("the kitchen table") are left to the model.
 """
 
 from __future__ import annotations
@@ -17,14 +17,15 @@ from collections.abc import Container, Sequence
 
 from translator.lifting import PLACEHOLDERS
 
-#: Words after which a noun names a thing or a place.
-INTRODUCERS = frozenset(
-    {
-        "the", "this", "that", "these", "those", "my", "your", "our", "his", "her", "their",
-        "to", "at", "by", "near", "from", "into", "onto", "toward", "towards", "past", "around",
-        "beside", "behind", "visit", "reach", "avoid", "touch", "of",
-    }
-)  # fmt: skip
+#: Words after which a noun names a thing (articles and possessives), and words after which a
+#: place or a verb may come ("to the bathroom", "to hit the oven").
+DETERMINERS = frozenset(
+    {"the", "this", "that", "these", "those", "my", "your", "our", "his", "her", "their"}
+)
+INTRODUCERS = DETERMINERS | {
+    "to", "at", "by", "near", "from", "into", "onto", "toward", "towards", "past", "around",
+    "beside", "behind", "visit", "reach", "avoid", "touch", "of",
+}  # fmt: skip
 
 
 #: Words that follow "the" or "your" in commands without naming a place: time, manner, route,
@@ -45,11 +46,7 @@ def unknown_places(tokens: Sequence[str], known: Container[str]) -> list[str]:
     """The phrases of unknown words of the lifted ``tokens`` that stand where a place is
     named, in order, each once (neighbouring unknown words are one phrase: "washing
     machine")."""
-    flagged = [
-        not _known(token, known)
-        and (_introduced(tokens, i) or (i > 1 and _introduced(tokens, i - 1)))
-        for i, token in enumerate(tokens)
-    ]
+    flagged = [_naming(tokens, i, known) for i in range(len(tokens))]
     phrases: list[str] = []
     run: list[str] = []
     for i, token in enumerate(tokens):
@@ -68,5 +65,14 @@ def _known(token: str, known: Container[str]) -> bool:
     return token in known or token in NOT_PLACES or not token.isalpha()
 
 
-def _introduced(tokens: Sequence[str], i: int) -> bool:
-    return i > 0 and tokens[i - 1] in INTRODUCERS
+def _naming(tokens: Sequence[str], i: int, known: Container[str]) -> bool:
+    """Whether unknown ``tokens[i]`` stands where a place is named: right after an introducer
+    (not a verb's place: "to hit the p0"), or after one word that follows a determiner and is
+    no place it has ("the front door", not "the p0 quickly")."""
+    if _known(tokens[i], known):
+        return False
+    before = tokens[i - 1] if i > 0 else ""
+    after = tokens[i + 1] if i + 1 < len(tokens) else ""
+    if before in INTRODUCERS:
+        return before in DETERMINERS or not (after in DETERMINERS or after in PLACEHOLDERS)
+    return i > 1 and tokens[i - 2] in DETERMINERS and before not in PLACEHOLDERS

@@ -215,11 +215,12 @@ class _InfixParser:
             self.depth -= 1
 
 
-#: Distinct texts whose parses ``parse`` keeps. A learner holds a hundred-odd hypotheses per
-#: session, mostly the same templates in every session: one shared tree per text (formulas are
-#: immutable) instead of a copy each, which at a thousand sessions is 400,000 objects fewer for
-#: the memory and for every full pass of the garbage collector.
-SHARED_PARSES = 4096
+#: Distinct texts whose parses ``parse`` keeps, and the longest text kept. A learner holds a
+#: hundred-odd hypotheses per session, mostly the same templates in every session: one shared
+#: tree per text (formulas are immutable) instead of a copy each, which at a thousand sessions
+#: is 400,000 objects fewer for the memory and for every full pass of the garbage collector.
+#: Long texts (a caller's, not a template) are parsed afresh, so the cache stays a few MiB.
+SHARED_PARSES, SHARED_TEXT = 4096, 512
 
 
 def parse(text: str, propositions: Iterable[str] | None = None) -> Formula:
@@ -227,8 +228,10 @@ def parse(text: str, propositions: Iterable[str] | None = None) -> Formula:
 
     With ``propositions``, any other proposition name is refused.
     """
-    if propositions is None:
+    if propositions is None and len(text) <= SHARED_TEXT:
         return _shared_parse(text)
+    if propositions is None:
+        return _InfixParser(text, None).parse()
     return _InfixParser(text, frozenset(propositions)).parse()
 
 
