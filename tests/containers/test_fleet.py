@@ -40,8 +40,8 @@ def test_a_task_taught_on_kuri_1_is_carried_out_by_kuri_2_without_feedback(pod: 
 def test_replicas_answer_alike_and_learn_what_either_was_taught(pod: Pod) -> None:
     # Knowledge: an entry put through one replica is read through the other, from one Redis.
     entry = knowledge_pb2.KnowledgeEntry(
-        command="stay clear of the oven on the way to the couch",
-        formula="!oven U couch",  # the bootstrap model reads it "!couch U oven"
+        command="do the couch oven shuffle",
+        formula="G F (couch & F oven)",  # the bootstrap model reads it "F couch & F oven"
         trainer="cy",
         scope=knowledge_pb2.SCOPE_FLEET,
     )
