@@ -316,9 +316,24 @@ def test_a_shared_entry_is_trusted_once_another_trainer_confirmed_it(
         with pytest.raises(grpc.RpcError) as error:
             confirm(who, into)
         assert error.value.code() == code, error.value.details()
+
+    def vouched() -> list[str]:  # every fleet's, as the translator replays them at its start
+        with KnowledgeClient(service.address, channel(identity="translator")) as translator:
+            ids = [e.id for e in translator.trusted_entries(page_size=2)]
+        assert ids == sorted(ids)
+        return [i for i in ids if i == put.entry.id]
+
+    assert vouched() == []
+    with (  # it spans every fleet: services only
+        KnowledgeClient(service.address, channel(alice, fleet=fleet)) as hers,
+        pytest.raises(grpc.RpcError) as error,
+    ):
+        list(hers.trusted_entries())
+    assert error.value.code() == grpc.StatusCode.PERMISSION_DENIED
     watch = stub.Watch(knowledge_pb2.WatchRequest(fleet=fleet), timeout=20)
     watch.initial_metadata()
     first = confirm(bob)
+    assert vouched() == [put.entry.id]
     assert [c.trainer for c in first.confirmations] == [bob]
     assert first.confirmations[0].time.ToMicroseconds() >= put.entry.created.ToMicroseconds()
     assert confirm(bob) == first  # twice counts once

@@ -27,7 +27,18 @@ DECLARATION = re.compile(r"^\s*(?:(?:repeated|optional)\s+)?[\w.]+\s+\w+\s*=\s*\
         (
             knowledge_pb2,
             "KnowledgeService",
-            {"Put", "Get", "Lookup", "List", "Share", "Revoke", "Delete", "Confirm", "Watch"},
+            {
+                "Put",
+                "Get",
+                "Lookup",
+                "List",
+                "ListTrusted",
+                "Share",
+                "Revoke",
+                "Delete",
+                "Confirm",
+                "Watch",
+            },
         ),
         (
             learner_pb2,

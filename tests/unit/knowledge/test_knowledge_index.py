@@ -8,7 +8,7 @@ from dataclasses import replace
 import pytest
 
 from knowledge import index as index_module
-from knowledge.entries import Change, ChangeKind, Entry, Scope, draft, query
+from knowledge.entries import Change, ChangeKind, Confirmation, Entry, Scope, draft, query
 from knowledge.index import OWN_BONUS, KnowledgeIndex
 from knowledge.reference import LinearScan
 from knowledge.store import taught
@@ -132,6 +132,22 @@ def test_changes_share_revoke_delete_and_count() -> None:
     index.apply(Change(ChangeKind.DELETE, mine, "5"))
     assert formulas(index, "patrol the window", "alice") == [] and len(index) == 0
     index.apply(Change(ChangeKind.DELETE, mine, "6"))  # seen twice: still gone
+
+
+def test_trusted_lists_every_fleets_shared_confirmed_entries_by_id_a_page_at_a_time() -> None:
+    confirmed = (Confirmation("erin", 1),)
+    shared = [replace(e, confirmations=confirmed) for e in KITCHEN if e.scope is Scope.FLEET]
+    index = KnowledgeIndex(
+        [*KITCHEN, *shared[:1], entry("patrol", "G F window", "bob", Scope.FLEET)]
+    )
+    index.apply(Change(ChangeKind.PUT, shared[1], "1"))
+    ids = sorted(e.id for e in shared)
+    assert [e.id for e in index.trusted("", 10, 1)] == ids  # both fleets', none unconfirmed
+    assert [e.id for e in index.trusted("", 1, 1)] == ids[:1]
+    assert [e.id for e in index.trusted(ids[0], 10, 1)] == ids[1:]
+    assert len(index.trusted("", 10, 0)) == 3  # with no confirmation required, every shared one
+    index.apply(Change(ChangeKind.DELETE, shared[0], "2"))
+    assert [e.id for e in index.trusted("", 10, 1)] == [shared[1].id]
 
 
 WORDS = ["go", "to", "the", "visit", "kitchen", "fridge", "oven", "window", "table", "charger"]

@@ -6,7 +6,7 @@ empty. A service (or an admin) names the trainer it acts for.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import grpc
 
@@ -20,6 +20,7 @@ class KnowledgeClient(Client):
         "Get",
         "Lookup",
         "List",
+        "ListTrusted",
         "Share",
         "Revoke",
         "Confirm",
@@ -59,14 +60,23 @@ class KnowledgeClient(Client):
     ) -> Iterator[knowledge_pb2.KnowledgeEntry]:
         """Every entry ``trainer`` may see in ``fleet`` (empty: the caller's token's), page
         after page (each its own call)."""
-        token = ""
-        while True:
-            request = knowledge_pb2.ListRequest(trainer=trainer, fleet=fleet, page_token=token)
-            page = self.list(request, timeout)
-            yield from page.entries
-            token = page.next_page_token
-            if not token:
-                return
+        return _pages(
+            lambda token: self.list(
+                knowledge_pb2.ListRequest(trainer=trainer, fleet=fleet, page_token=token), timeout
+            )
+        )
+
+    def trusted_entries(
+        self, page_size: int = 0, timeout: float | None = None
+    ) -> Iterator[knowledge_pb2.KnowledgeEntry]:
+        """Every fleet's entries shared and vouched for (services only), by id, page after
+        page (each its own call)."""
+        return _pages(
+            lambda token: self.stub.ListTrusted(
+                knowledge_pb2.ListTrustedRequest(page_size=page_size, page_token=token),
+                timeout=self.deadline(timeout),
+            )
+        )
 
     def share(
         self, entry_id: str, trainer: str = "", timeout: float | None = None
@@ -101,3 +111,16 @@ class KnowledgeClient(Client):
         """The changes of ``fleet``'s entries ("" every fleet's) as they happen, without a
         deadline; ``cancel()`` ends the stream."""
         return self.stub.Watch(knowledge_pb2.WatchRequest(fleet=fleet))
+
+
+def _pages(
+    call: Callable[[str], knowledge_pb2.ListResponse | knowledge_pb2.ListTrustedResponse],
+) -> Iterator[knowledge_pb2.KnowledgeEntry]:
+    """The entries of ``call(page_token)``, page after page until the last."""
+    token = ""
+    while True:
+        page = call(token)
+        yield from page.entries
+        token = page.next_page_token
+        if not token:
+            return

@@ -124,6 +124,22 @@ class KnowledgeIndex:
             best = self._best(candidates, rank, query.k)
             return [Match(self._entries[candidates[i]], float(scores[i])) for i in best]
 
+    def trusted(self, after: str, limit: int, confirmations: int) -> list[Entry]:
+        """Up to ``limit`` entries with an id after ``after``, by id, of every fleet: those
+        shared with their fleet and confirmed by at least ``confirmations`` trainers
+        (``entries.trusted`` for someone who is not their trainer)."""
+        with self._lock:
+            ids = self._id.values
+            rows = np.flatnonzero(self._shared.values & self._alive.values & (ids > after))
+            found: list[Entry] = []
+            for row in rows[np.argsort(ids[rows], kind="stable")]:
+                entry = self._entries[row]
+                if len(entry.confirmations) >= confirmations:
+                    found.append(entry)
+                    if len(found) == limit:
+                        break
+            return found
+
     # --- ranking ------------------------------------------------------------------------------
 
     def _best(self, candidates: NDArray[np.intp], rank: NDArray[np.float64], k: int) -> list[int]:

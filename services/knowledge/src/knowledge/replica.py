@@ -122,6 +122,11 @@ class Replica:
             if m.entry.id in counts
         ]
 
+    def trusted(self, after: str, limit: int, confirmations: int) -> list[Entry]:
+        """Every fleet's shared entries confirmed ``confirmations`` times, a page by id from
+        the index (``KnowledgeIndex.trusted``)."""
+        return self.index.trusted(after, limit, confirmations)
+
     def subscribe(self, fleet: str) -> Subscription:
         subscription = Subscription(fleet)
         with self._progress:

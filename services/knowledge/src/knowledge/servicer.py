@@ -3,7 +3,8 @@
 Who calls is the verified principal (``ling.security.principal``): a trainer's calls act for
 them and their fleet whatever the request's trainer and fleet say, and they see their own
 entries and their fleet's shared ones, in List, Lookup and Watch alike; a service (the learner)
-acts for the trainer its request names. Requests are checked against ``ling.limits`` (here and
+acts for the trainer its request names, and services alone may list every fleet's trusted
+entries (ListTrusted). Requests are checked against ``ling.limits`` (here and
 in ``entries``); what is refused raises
 a ``ling.errors`` class and the server's interceptor gives its code: a bad request (empty or
 too long command, a formula that does not parse, k out of range, an empty trainer, an id with
@@ -34,10 +35,18 @@ from knowledge.messages import (
     page_token,
 )
 from knowledge.replica import Replica
+from knowledge.store import page
 from ling.errors import InvalidArgument, NotFound, quote, within
 from ling.knowledge.v1 import knowledge_pb2, knowledge_pb2_grpc
 from ling.limits import check_id, check_name
-from ling.security.principal import authorize, current, in_person, on_behalf, sees
+from ling.security.principal import (
+    authorize,
+    authorize_service,
+    current,
+    in_person,
+    on_behalf,
+    sees,
+)
 
 #: The requests that name one of the trainer's entries (id and trainer).
 EntryRequest = (
@@ -100,6 +109,21 @@ class KnowledgeServicer(knowledge_pb2_grpc.KnowledgeServiceServicer):
             trainer, fleet, request.page_size, page_cursor(request.page_token)
         )
         return knowledge_pb2.ListResponse(
+            entries=[entry_to_proto(e) for e in entries], next_page_token=page_token(last)
+        )
+
+    def ListTrusted(
+        self, request: knowledge_pb2.ListTrustedRequest, context: grpc.ServicerContext
+    ) -> knowledge_pb2.ListTrustedResponse:
+        authorize_service("list every fleet's trusted entries")
+        if request.page_size < 0:
+            raise InvalidArgument("page_size", f"must not be negative, not {request.page_size}")
+        after = page_cursor(request.page_token)
+        entries, last = page(
+            lambda limit: self.replica.trusted(after, limit, self.confirmations),
+            request.page_size,
+        )
+        return knowledge_pb2.ListTrustedResponse(
             entries=[entry_to_proto(e) for e in entries], next_page_token=page_token(last)
         )
 

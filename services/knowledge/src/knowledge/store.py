@@ -138,6 +138,16 @@ def _owns(existing: Entry | None, draft: Draft) -> bool:
     return existing is not None and owns(existing, draft.trainer, draft.fleet)
 
 
+def page(fetch: Callable[[int], list[Entry]], page_size: int) -> tuple[list[Entry], str]:
+    """A page of what ``fetch(limit)`` reads in id order, and the last id of the page ('' after
+    the last page); page_size 0 means DEFAULT_PAGE, at most MAX_PAGE."""
+    size = min(page_size or DEFAULT_PAGE, MAX_PAGE)
+    entries = fetch(size + 1)
+    if len(entries) > size:
+        return entries[:size], entries[size - 1].id
+    return entries, ""
+
+
 class Store(abc.ABC):
     """Entries and their change feed. Thread-safe; several processes may share one backend."""
 
@@ -196,11 +206,7 @@ class Store(abc.ABC):
         The token is the last id of the page, '' after the last page; page_size 0 means
         DEFAULT_PAGE, at most MAX_PAGE.
         """
-        size = min(page_size or DEFAULT_PAGE, MAX_PAGE)
-        entries = self._visible(trainer, fleet, page_token, size + 1)
-        if len(entries) > size:
-            return entries[:size], entries[size - 1].id
-        return entries, ""
+        return page(lambda limit: self._visible(trainer, fleet, page_token, limit), page_size)
 
     def _update(
         self, entry_id: str, kind: ChangeKind, change: Callable[[Entry | None], Entry | None]

@@ -135,3 +135,11 @@ def authorize_delegate(what: str) -> None:
     caller = current()
     if caller is not None and not (caller.is_service and caller.name in DELEGATES):
         raise PermissionDenied(f"{caller} may not {what}: only {', '.join(sorted(DELEGATES))} may")
+
+
+def authorize_service(what: str) -> None:
+    """PermissionDenied unless the caller is a fleet service, for what spans every fleet (the
+    translator reading what all fleets vouch for); anyone may on a fleet that runs insecure."""
+    caller = current()
+    if caller is not None and not caller.is_service:
+        raise PermissionDenied(f"{caller} may not {what}: only the fleet's services may")
