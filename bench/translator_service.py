@@ -145,6 +145,7 @@ def serve_and_time(
         "translator",
         {
             "LING_TRANSLATOR_CHECKPOINT": str(args.checkpoint.resolve()),
+            "LING_TRANSLATOR_MODELS": str(var / "learned"),  # none: the checkpoint's model
             "LING_GRPC_ADDRESS": address,
             "LING_LOG_LEVEL": "WARNING",
             **security,

@@ -99,6 +99,7 @@ services:
       knowledge:  # it checks each shared pair with knowledge before it learns it
         condition: service_healthy
     volumes:  # the model is in the image (make images bakes var/translator/model.pt)
+      - translator-var:/srv/ling/var  # each version it learns (LING_TRANSLATOR_MODELS)
       - ./var/pki/ca.crt:/etc/ling/tls/ca.crt:ro
       - ./var/pki/translator.crt:/etc/ling/tls/tls.crt:ro
       - ./var/pki/translator.key:/etc/ling/tls/tls.key:ro
@@ -201,5 +202,6 @@ services:
       - "127.0.0.1:9090:9090"
 
 volumes:
+  translator-var:
   redis-data:
   prometheus-data:

@@ -25,7 +25,10 @@ def main() -> None:
     # closes it. A failed call raises grpc.RpcError, as any gRPC call does.
     with TranslatorClient(args.translator, channel) as translator:
         info = translator.model_info()
-        print(f"model version {info.version}, {info.parameters:,} parameters")
+        print(
+            f"model version {info.version} of checkpoint {info.base}, {info.parameters:,} "
+            f"parameters, {info.learned_pairs} pairs learned since"
+        )
         reply = translator.translate(
             translator_pb2.TranslateRequest(
                 text=args.command, propositions=args.propositions.split(","), top_k=args.k

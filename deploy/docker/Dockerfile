@@ -85,8 +85,8 @@ HEALTHCHECK --interval=15s --timeout=10s --start-period=2m --retries=3 \
     CMD python -m ling.healthcheck grpc "127.0.0.1:${LING_GRPC_ADDRESS##*:}" --timeout 5
 
 FROM grpc AS translator
-# The model is baked in, read-only: a translator starts in seconds and every replica serves
-# the same version. What it learns from the fleet it keeps in memory.
+# The model is baked in, read-only: a translator starts in seconds and every replica starts
+# from the same version. Each version it learns it saves under var/translator/learned.
 ARG TRANSLATOR_MODEL=var/translator/model.pt
 COPY ${TRANSLATOR_MODEL} /srv/ling/model/model.pt
 ENV LING_GRPC_ADDRESS=0.0.0.0:50051 LING_METRICS_ADDRESS=0.0.0.0:9451 \

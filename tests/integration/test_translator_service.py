@@ -3,6 +3,7 @@ knowledge service process beside it, which the translator asks before it learns 
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -18,6 +19,7 @@ from ling.translator.v1 import translator_pb2
 from ling.waiting import poll, wait_until
 from ling_client import ChannelSettings, KnowledgeClient, TranslatorClient, field_violations
 from ling_tools.launcher import free_port
+from translator.shelf import digest
 
 from .conftest import start_service, stop_service, wait_serving
 
@@ -52,21 +54,22 @@ def knowledge(
         assert "Traceback" not in log.read_text()
 
 
-@pytest.fixture
-def service(
-    tiny_model: Path,
+@contextlib.contextmanager
+def translator(
+    model: Path,
     endpoint: str,
-    client_session: zenoh.Session,
     knowledge: KnowledgeClient,
-    tmp_path: Path,
+    folder: Path,
     channel: Callable[..., ChannelSettings],
 ) -> Iterator[tuple[TranslatorClient, Path]]:
+    """A translator process serving ``model``, saving what it learns in ``folder``/learned."""
     address = f"127.0.0.1:{free_port()}"
-    log = tmp_path / "translator.log"
+    log = folder / "translator.log"
     process = start_service(
         "translator",
         {
-            "LING_TRANSLATOR_CHECKPOINT": str(tiny_model),
+            "LING_TRANSLATOR_CHECKPOINT": str(model),
+            "LING_TRANSLATOR_MODELS": str(folder / "learned"),
             "LING_GRPC_ADDRESS": address,
             "LING_ZENOH_CONNECT": endpoint,
             "LING_KNOWLEDGE_ADDRESS": knowledge.address,
@@ -81,6 +84,19 @@ def service(
         client.close()
         assert stop_service(process) == 0, log.read_text()
         assert "Traceback" not in log.read_text()
+
+
+@pytest.fixture
+def service(
+    tiny_model: Path,
+    endpoint: str,
+    client_session: zenoh.Session,
+    knowledge: KnowledgeClient,
+    tmp_path: Path,
+    channel: Callable[..., ChannelSettings],
+) -> Iterator[tuple[TranslatorClient, Path]]:
+    with translator(tiny_model, endpoint, knowledge, tmp_path, channel) as served:
+        yield served
 
 
 def wait_for_version(client: TranslatorClient, version: int) -> None:
@@ -194,6 +210,43 @@ def test_learn_over_grpc_and_from_the_fleet_only_what_knowledge_confirms(
     with pytest.raises(grpc.RpcError) as missing:
         knowledge.get("made-up-1")
     assert missing.value.code() == grpc.StatusCode.NOT_FOUND
+
+
+def test_what_it_learned_outlives_a_restart_and_what_the_fleet_taught_reaches_a_new_replica(
+    tiny_model: Path,
+    endpoint: str,
+    client_session: zenoh.Session,
+    knowledge: KnowledgeClient,
+    tmp_path: Path,
+    channel: Callable[..., ChannelSettings],
+) -> None:
+    base = digest(tiny_model)
+    ask = translator_pb2.TranslateRequest(text="visit the charger", propositions=["charger"])
+    first, fresh = tmp_path / "first", tmp_path / "fresh"
+    for folder in (first, fresh):
+        folder.mkdir()
+    shared = knowledge.put(entry("go to the fridge", "F fridge", shared=True)).entry
+    with translator(tiny_model, endpoint, knowledge, first, channel) as (client, _):
+        client.learn([("visit the charger", "F charger")])
+        wait_for_version(client, 2)
+        with KnowledgeClient(knowledge.address, channel("bob")) as bob:
+            bob.confirm(shared.id)  # heard on the bus: learned as it runs
+        wait_for_version(client, 3)
+        learned = client.model_info()
+        assert (learned.base, learned.learned_pairs) == (base, 2)
+        answer = client.translate(ask)
+    with translator(tiny_model, endpoint, knowledge, first, channel) as (client, log):
+        again = client.model_info()
+        assert (again.version, again.base, again.learned_pairs) == (3, base, 2)
+        assert client.translate(ask) == answer  # the same weights
+        replayed = "knowledge vouches for 1 entries; learning the 0 this model lacks"
+        assert wait_until(lambda: replayed in log.read_text(), 30, interval=0.1)
+    with translator(tiny_model, endpoint, knowledge, fresh, channel) as (client, log):
+        wait_for_version(client, 2)  # the replay: only what knowledge holds
+        replica = client.model_info()
+        assert (replica.base, replica.learned_pairs) == (base, 1)
+        assert "learning the 1 this model lacks" in log.read_text()
+    assert [p.name for p in (fresh / "learned").iterdir()] == [f"{base}-v000002.pt"]
 
 
 def under(entry_id: str, forged: knowledge_pb2.KnowledgeEntry) -> knowledge_pb2.KnowledgeEntry:

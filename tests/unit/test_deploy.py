@@ -353,6 +353,24 @@ def test_translator_image_has_its_model_baked_in_outside_every_volume() -> None:
     assert seconds(health_check(built).options["start-period"]) <= 300
 
 
+def test_what_the_translator_learns_is_saved_in_a_volume_everywhere() -> None:
+    """Its versions (``LING_TRANSLATOR_MODELS``, relative to WORKDIR) outlive the container:
+    a volume in the image, a named volume in Compose, the emptyDir in Kubernetes."""
+    built = image("translator")
+    assert built.workdir is not None
+    learned = PurePosixPath(
+        built.env.get("LING_TRANSLATOR_MODELS")
+        or f"{built.workdir}/{service_settings('translator')['LING_TRANSLATOR_MODELS']}"
+    )
+    assert any(learned.is_relative_to(v) for v in built.volumes)
+    (translator,) = compose_services_of("translator").values()
+    assert any(learned.is_relative_to(t) for t in compose_targets(translator))
+    mounts = [
+        m["mountPath"] for s, _, c in workloads() if s == "translator" for m in c["volumeMounts"]
+    ]
+    assert any(learned.is_relative_to(m) for m in mounts)
+
+
 def test_router_image_starts_and_is_checked_as_eclipse_zenoh() -> None:
     built = image(ROUTER_HOST)
     assert built.entrypoint == ["python", "-m", "ling.router"]

@@ -82,7 +82,8 @@ def test_volumes_health_checks_and_restarts_are_composes(tmp_path: Path) -> None
     pod = fleet(tmp_path)
     redis = options(pod, "redis")
     assert "--volume=f_redis-data:/data" in redis
-    assert pod.volumes == ["f_redis-data", "f_prometheus-data"]
+    assert "--volume=f_translator-var:/srv/ling/var" in options(pod, "translator")
+    assert pod.volumes == ["f_translator-var", "f_redis-data", "f_prometheus-data"]
     assert f"--health-cmd={json.dumps(['redis-cli', 'ping'])}" in redis
     assert "--health-interval=disable" in redis and "--health-retries=12" in redis
     assert "--health-cmd=nc -z 127.0.0.1 7447" in options(pod, "zenohd")

@@ -3,7 +3,9 @@
 # emptyDir there does not hide it): a pod loads it in seconds and every replica starts from the
 # same version; the startup probe allows 2 minutes, the image's health-check start period.
 # Each replica follows the knowledge changes on the bus on its own, fetching each shared entry
-# from knowledge before it learns it, and keeps what it learns in memory. Another model: an
+# from knowledge before it learns it, and saves each version it learns in the emptyDir var/:
+# a restarted container serves it again; a new pod learns the fleets' entries again from
+# knowledge at its start (ListTrusted). Another model: an
 # image built with another TRANSLATOR_MODEL (deploy/docker/Dockerfile).
 apiVersion: apps/v1
 kind: Deployment

@@ -58,7 +58,12 @@ OPERATOR = pki.OPERATOR  # the identity of this machine's `ling`, the launcher a
 DEFAULT_PORTS = addresses.PORTS
 FLEET_LOCK = "fleet.lock"  # in the var directory, held by the fleet's launcher while it runs
 # Where the launcher puts state unless the environment says otherwise (as for a container).
-OVERRIDABLE = ("LING_TRANSLATOR_CHECKPOINT", "LING_KNOWLEDGE_DB", "LING_LEARNER_DB")
+OVERRIDABLE = (
+    "LING_TRANSLATOR_CHECKPOINT",
+    "LING_TRANSLATOR_MODELS",
+    "LING_KNOWLEDGE_DB",
+    "LING_LEARNER_DB",
+)
 SUPERVISED = "ling_tools.supervised"  # runs a service so that it dies with the launcher
 FORGET_S = 15.0  # how long a dead robot's token may stay on the bus (longer than a link's lease)
 
@@ -253,6 +258,7 @@ class FleetPlan:
                         "LING_GRPC_ADDRESS": self.address("translator"),
                         "LING_KNOWLEDGE_ADDRESS": self.address("knowledge"),
                         "LING_TRANSLATOR_CHECKPOINT": str(var / "translator" / "model.pt"),
+                        "LING_TRANSLATOR_MODELS": str(var / "translator" / "learned"),
                     },
                 ),
                 grpc=self.address("translator"),

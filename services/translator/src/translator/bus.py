@@ -21,11 +21,10 @@ from google.protobuf.message import DecodeError
 
 from ling.bus import CHANGES_KEY, TRANSLATE_KEY, reply, serve_channel
 from ling.errors import InvalidArgument, ResourceExhausted
-from ling.gltl.formula import FormulaError, propositions
-from ling.gltl.parser import parse
 from ling.knowledge.v1 import knowledge_pb2
 from ling.translator.v1 import translator_pb2
 from ling_client import KnowledgeClient
+from translator.replay import taught_by
 from translator.served import ServedModel
 from translator.servicer import translate
 
@@ -110,13 +109,11 @@ def attach(
         entry = backed(change, knowledge)
         if entry is None:
             return
-        try:
-            formula = parse(entry.formula)
-        except FormulaError as exc:
-            log.warning("knowledge entry %s has a bad formula, not learned: %s", entry.id, exc)
+        pair = taught_by(entry)
+        if pair is None:
             return
         try:
-            served.learn([(entry.command, formula, sorted(propositions(formula)))])
+            served.learn([pair])
         except InvalidArgument as exc:  # the store holds it, but it teaches nothing
             log.warning("knowledge entry %s not learned: %s", entry.id, exc.description)
             return

@@ -19,6 +19,11 @@ class TranslatorSettings(GrpcServiceSettings):
         default=Path("var/translator/model.pt"),
         description="model checkpoint, trained first if absent",
     )
+    translator_models: Path = Field(
+        default=Path("var/translator/learned"),
+        description="where each fine-tuned version is saved (the newest 3 of the checkpoint), "
+        "and the newest loaded from at start",
+    )
     translator_top_k: int = Field(
         default=5, ge=1, le=MAX_CANDIDATES, description="candidates when a request asks for 0"
     )

@@ -30,7 +30,7 @@ from translator.lifting import SYNONYMS, lift, place_words, words
 from translator.macros import NUMBER_WORDS, normalise_numbers
 from translator.model import UNK, Seq2Seq, Vocabulary, parameter_count
 from translator.spelling import Speller, expand_contractions
-from translator.training import fit, load, source_ids
+from translator.training import fit, load, save, source_ids
 from translator.unknown import unknown_places
 
 
@@ -77,6 +77,14 @@ class Translator:
     @classmethod
     def load(cls, path: Path) -> Translator:
         return cls(*load(path))
+
+    def save(self, path: Path) -> None:
+        save(path, self.models, self.source, self.target, self.meta)
+
+    @property
+    def learned(self) -> list[tuple[str, str]]:
+        """The (text, formula) pairs taught since the checkpoint it was fine-tuned from."""
+        return [(text, formula) for text, formula in self.meta.get("learned", [])]
 
     def normalised(self, text: str, propositions: Iterable[str]) -> str:
         """``text`` as the model reads it: contractions written out, misspelt words corrected
@@ -157,9 +165,13 @@ def learn(
     models = [copy.deepcopy(model) for model in translator.models]
     lifted_pairs = [translator.taught_pair(text, formula, props) for text, formula, props in taught]
     rng = random.Random(seed)
-    meta = {**translator.meta, "version": int(translator.meta.get("version", 0)) + 1}
-    candidate = Translator(models, translator.source, translator.target, meta)
     wanted = [(text, to_infix(normal_form(formula)), props) for text, formula, props in taught]
+    meta = {
+        **translator.meta,
+        "version": int(translator.meta.get("version", 0)) + 1,
+        "learned": [*map(list, translator.learned), *([text, want] for text, want, _ in wanted)],
+    }
+    candidate = Translator(models, translator.source, translator.target, meta)
     for round_ in range(max_rounds):
         if all(
             candidate.translate(text, props, k=1)[0].text == want for text, want, props in wanted

@@ -24,26 +24,31 @@ TRANSLATIONS = Counter(
 BEAM_SIZE = Gauge("translator_beam_size", "The width of the last translation's beam.")
 LEARNING_JOBS = Counter(
     "translator_learning_jobs_total",
-    "Rounds of learning taught pairs, by result: done (a new model serves), failed.",
+    "Rounds of learning taught pairs, by result: done (a new model serves), failed, unsaved "
+    "(served, but it could not be written to disk).",
     ["result"],
 )
 
 
 class ModelInfo(Collector):
-    """``translator_model_info{version}``: the version that serves now, read when scraped."""
+    """``translator_model_info{version,base}``: the model that serves now (its version, and the
+    checkpoint it was fine-tuned from), read when scraped."""
 
     def __init__(self) -> None:
-        self._version: Callable[[], int] | None = None
+        self._model: Callable[[], tuple[int, str]] | None = None
 
-    def track(self, version: Callable[[], int]) -> None:
-        self._version = version
+    def track(self, model: Callable[[], tuple[int, str]]) -> None:
+        self._model = model
 
     def collect(self) -> Iterator[Metric]:
         info = GaugeMetricFamily(
-            "translator_model_info", "The model version that serves (always 1).", labels=["version"]
+            "translator_model_info",
+            "The model that serves (always 1): its version and base checkpoint.",
+            labels=["version", "base"],
         )
-        if self._version is not None:
-            info.add_metric([str(self._version())], 1)
+        if self._model is not None:
+            version, base = self._model()
+            info.add_metric([str(version), base], 1)
         yield info
 
 

@@ -1,8 +1,9 @@
 """The served model: read by many requests at once, replaced atomically after learning.
 
 ``learn()`` queues taught pairs and returns at once; a background thread fine-tunes a copy
-(``engine.learn``, with replay of the corpus) and swaps it in, bumping the version. Requests
-always see one whole model: the swap is a single reference assignment under a lock.
+(``engine.learn``, with replay of the corpus), swaps it in, bumping the version, and hands it to
+``on_learned`` (``Shelf.save`` writes it to disk). Requests always see one whole model: the swap
+is a single reference assignment under a lock.
 """
 
 from __future__ import annotations
@@ -24,8 +25,14 @@ Taught = tuple[str, Formula, list[str]]
 
 
 class ServedModel:
-    def __init__(self, translator: Translator, replay: Callable[[], list[Pair]] = corpus) -> None:
+    def __init__(
+        self,
+        translator: Translator,
+        replay: Callable[[], list[Pair]] = corpus,
+        on_learned: Callable[[Translator], object] = lambda _: None,
+    ) -> None:
         self._translator = translator
+        self._on_learned = on_learned
         self._lock = threading.Lock()
         self._queue: queue.Queue[list[Taught] | None] = queue.Queue()
         self._replay = replay
@@ -95,5 +102,14 @@ class ServedModel:
                 )
                 with self._lock:
                     self._pending -= len(taught)
+            else:
+                self._keep(updated)
             finally:
                 self._busy.clear()
+
+    def _keep(self, updated: Translator) -> None:
+        try:
+            self._on_learned(updated)
+        except Exception:  # it serves all the same, and the next version may be kept
+            metrics.LEARNING_JOBS.labels("unsaved").inc()
+            log.exception("version %s is served but could not be saved", updated.meta["version"])

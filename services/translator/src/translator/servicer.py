@@ -143,4 +143,6 @@ class TranslatorServicer(translator_pb2_grpc.TranslatorServiceServicer):
             training_pairs=int(model.meta.get("pairs", 0)),
             vocabulary=len(model.source),
             learning=self.served.learning,
+            base=str(model.meta.get("base", "")),
+            learned_pairs=len(model.learned),
         )

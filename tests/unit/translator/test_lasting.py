@@ -1,0 +1,150 @@
+"""Learning that lasts: saved versions (``shelf``) and the knowledge replay (``replay``)."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+from typing import cast
+
+import grpc
+import pytest
+import torch
+
+from ling.errors import ResourceExhausted
+from ling.gltl.parser import parse
+from ling.knowledge.v1 import knowledge_pb2
+from ling_client import KnowledgeClient
+from translator.corpus import corpus
+from translator.engine import Translator, learn
+from translator.model import ModelConfig, Seq2Seq
+from translator.replay import replay, unlearned
+from translator.served import ServedModel, Taught
+from translator.shelf import KEEP, Shelf, digest, served_from
+from translator.training import vocabularies
+
+PAIRS = corpus()
+SOURCE, TARGET = vocabularies(PAIRS)
+
+
+def translator(version: int = 1, **meta: object) -> Translator:
+    torch.manual_seed(version)
+    model = Seq2Seq(ModelConfig(len(SOURCE), len(TARGET), embedding=8, hidden=16))
+    return Translator([model.eval()], SOURCE, TARGET, {"version": version, **meta})
+
+
+def test_a_learned_version_records_its_pairs_and_is_served_after_a_restart(
+    tmp_path: Path,
+) -> None:
+    checkpoint = tmp_path / "model.pt"
+    translator().save(checkpoint)
+    first, shelf = served_from(checkpoint, tmp_path / "learned")
+    assert first.meta == {"version": 1, "base": digest(checkpoint)} and first.learned == []
+    taught = [("guard the fridge", parse("G fridge"), ["fridge"])]
+    second = learn(first, taught, PAIRS[:50], max_rounds=1)
+    assert second.learned == [("guard the fridge", "G fridge")]
+    shelf.save(second)
+    again, _ = served_from(checkpoint, tmp_path / "learned")
+    assert again.meta == second.meta
+    text = "guard the fridge"
+    assert [c.text for c in again.translate(text, ["fridge"])] == [
+        c.text for c in second.translate(text, ["fridge"])
+    ]
+    third = learn(again, [("patrol the oven", parse("G F oven"), ["oven"])], PAIRS[:50], 1)
+    assert third.meta["version"] == 3 and len(third.learned) == 2
+
+
+def test_the_newest_readable_version_of_the_checkpoint_and_no_other(tmp_path: Path) -> None:
+    folder = tmp_path / "learned"
+    other = Shelf(folder, "0" * 16)
+    other.save(translator(9, base="0" * 16))  # fine-tuned from another checkpoint
+    shelf = Shelf(folder, "f" * 16)
+    assert shelf.newest() is None
+    for version in range(2, 3 + KEEP):
+        shelf.save(translator(version, base=shelf.base))
+    assert [p.name for p in shelf.versions()] == [f"{'f' * 16}-v{v:06d}.pt" for v in (5, 4, 3)]
+    assert sorted(p.name for p in folder.iterdir()) == sorted(p.name for p in shelf.versions())
+    shelf.versions()[0].write_bytes(
+        b"torn"
+    )  # a crash mid-write cannot do this (atomic), a disk can
+    newest = shelf.newest()
+    assert newest is not None and newest.meta["version"] == 4
+
+
+def entry(entry_id: str, command: str, formula: str) -> knowledge_pb2.KnowledgeEntry:
+    return knowledge_pb2.KnowledgeEntry(id=entry_id, command=command, formula=formula)
+
+
+ENTRIES = [
+    entry("a", "patrol the window", "G F window"),
+    entry("b", "go to the", "F ("),  # the store checks formulas: a bad one is passed over
+    entry("c", "guard the fridge", "G fridge"),  # learned already
+    entry("d", "go to the table", "F oven"),  # teaches nothing: the oven is never said
+    entry("e", "patrol the window", "G F window"),  # twice in the store, once learned
+]
+
+
+def test_replay_learns_only_what_the_model_lacks_and_can_learn(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    model = translator(learned=[["guard the fridge", "G fridge"]])
+    pairs = unlearned(ENTRIES, model)
+    assert [(text, str(formula)) for text, formula, _ in pairs] == [
+        ("patrol the window", str(parse("G F window")))
+    ]
+    assert "knowledge entry b has a bad formula" in caplog.text
+    assert "knowledge entry d not learned" in caplog.text
+
+
+class Knowledge:
+    """Unreachable ``down`` times, then the entries."""
+
+    def __init__(self, down: int, entries: list[knowledge_pb2.KnowledgeEntry]) -> None:
+        self.down, self.entries, self.calls = down, entries, 0
+
+    def trusted_entries(self) -> list[knowledge_pb2.KnowledgeEntry]:
+        self.calls += 1
+        if self.calls <= self.down:
+            raise Unreachable()
+        return self.entries
+
+
+class Unreachable(grpc.RpcError):
+    def code(self) -> grpc.StatusCode:
+        return grpc.StatusCode.UNAVAILABLE
+
+    def details(self) -> str:
+        return "connection refused"
+
+
+class Served:
+    """Full once, then takes what it is given."""
+
+    def __init__(self) -> None:
+        self.current, self.batches, self.full = translator(), list[list[Taught]](), True
+
+    def learn(self, taught: list[Taught]) -> tuple[int, int]:
+        if self.full:
+            self.full = False
+            raise ResourceExhausted("full")
+        self.batches.append(taught)
+        return 2, len(taught)
+
+
+def test_replay_asks_again_until_knowledge_answers_and_waits_for_room(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr("translator.replay.RETRY_S", 0.01)
+    monkeypatch.setattr("translator.replay.MAX_PAIRS", 2)
+    many = [entry(str(i), f"patrol the window {i} times", "G F window") for i in range(5)]
+    knowledge, served = Knowledge(2, many), Served()
+    replay(cast(KnowledgeClient, knowledge), cast(ServedModel, served), threading.Event())
+    assert knowledge.calls == 3
+    assert [len(batch) for batch in served.batches] == [2, 2, 1]
+
+
+def test_replay_stops_when_told_even_while_knowledge_is_down() -> None:
+    stopped = threading.Event()
+    stopped.set()
+    knowledge, served = Knowledge(10, ENTRIES), Served()
+    replay(cast(KnowledgeClient, knowledge), cast(ServedModel, served), stopped)
+    assert knowledge.calls == 1 and served.batches == []
