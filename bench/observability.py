@@ -232,7 +232,7 @@ class Fleet:
             request = translator_pb2.TranslateRequest(text=text, propositions=PROPOSITIONS, top_k=5)
             return self.translator.translate(request)
 
-        times = timed(call, passes)
+        times = timed(call, passes, COMMANDS)
         self.translations += len(times) + len(COMMANDS)  # with timed's warm-up pass
         if timed_round:
             self.record(TRANSLATE, times)

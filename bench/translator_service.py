@@ -5,7 +5,8 @@ Loads the bootstrap checkpoint (``make model``) and times ``Translator.translate
 ensemble (what the service runs: the members' weights stacked, ``translator.ensemble``), the
 same ensemble with its members stepped one after another (the reference the stacking
 replaced), and gRPC ``Translate`` to the service as its own process (``python -m
-translator``, over loopback, with its Zenoh session on a local router). The ratios are
+translator``, over loopback, with its Zenoh session on a local router); with mutual TLS also
+over the 348 commands of the natural set (bench/data), long ones among them. The ratios are
 against one member in process, so they say what the ensemble and the service add. Also the
 parameters and the service's resident memory after the run.
 """
@@ -17,13 +18,16 @@ import math
 import statistics
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TypeVar
 
 import torch
 import zenoh
 from latency import row
+from natural_commands import DATA, items
 
+from ling.env import environment
 from ling.translator.v1 import translator_pb2
 from ling_client import ChannelSettings, TranslatorClient
 from ling_tools.launcher import FleetPlan, Launcher, Service, free_port, router
@@ -31,7 +35,16 @@ from translator.bootstrap import DEFAULT_CHECKPOINT
 from translator.engine import Translator
 from translator.ensemble import Ensemble, Memory, State
 
+T = TypeVar("T")
+
 PROPOSITIONS = ["window", "fridge", "oven", "table", "charger"]
+#: Commands as people say them, long and short (bench/data/README.md), each with its places.
+NATURAL = [
+    translator_pb2.TranslateRequest(
+        text=item.command, propositions=sorted(environment(item.env).propositions), top_k=5
+    )
+    for item in items(DATA)
+]
 COMMANDS = [
     "go to the window then the fridge",
     "never touch the oven until you reach the window",
@@ -68,15 +81,15 @@ class SteppedInTurn(Ensemble):
         return mixture, (torch.stack(hs), torch.stack(cs))
 
 
-def timed(call: Callable[[str], object], rounds: int) -> list[float]:
-    """Seconds per call, over ``rounds`` passes of the commands, after one warm-up pass."""
-    for text in COMMANDS:
-        call(text)
+def timed(call: Callable[[T], object], rounds: int, inputs: Sequence[T]) -> list[float]:
+    """Seconds per call, over ``rounds`` passes of ``inputs``, after one warm-up pass."""
+    for given in inputs:
+        call(given)
     times = []
     for _ in range(rounds):
-        for text in COMMANDS:
+        for given in inputs:
             started = time.perf_counter()
-            call(text)
+            call(given)
             times.append(time.perf_counter() - started)
     return times
 
@@ -98,11 +111,11 @@ def main() -> None:
     torch.set_num_threads(1)  # as the service
     ensemble = Translator.load(args.checkpoint)
     single = Translator(ensemble.models[:1], ensemble.source, ensemble.target, ensemble.meta)
-    alone = timed(lambda text: single.translate(text, PROPOSITIONS, k=5), args.rounds)
-    both = timed(lambda text: ensemble.translate(text, PROPOSITIONS, k=5), args.rounds)
+    alone = timed(lambda text: single.translate(text, PROPOSITIONS, k=5), args.rounds, COMMANDS)
+    both = timed(lambda text: ensemble.translate(text, PROPOSITIONS, k=5), args.rounds, COMMANDS)
     in_turn = Translator(ensemble.models, ensemble.source, ensemble.target, ensemble.meta)
     in_turn.ensemble = SteppedInTurn(ensemble.models)
-    stepped = timed(lambda text: in_turn.translate(text, PROPOSITIONS, k=5), args.rounds)
+    stepped = timed(lambda text: in_turn.translate(text, PROPOSITIONS, k=5), args.rounds, COMMANDS)
 
     var = Path("bench/out/translator_service")
     # The plan gives the bus and a development PKI: the secure service's credentials.
@@ -111,7 +124,7 @@ def main() -> None:
     served: dict[bool, list[float]] = {}
     with router(plan) as bus:
         for secure in (False, True):
-            served[secure], rss = serve_and_time(args, bus, plan, secure, var)
+            served[secure], natural, rss = serve_and_time(args, bus, plan, secure, var)
     reference = statistics.median(alone) * 1e3
     reference = statistics.median(alone) * 1e3
     members = len(ensemble.models)
@@ -123,16 +136,20 @@ def main() -> None:
     print(row(f"in process, ensemble of {members}, members in turn", stepped, reference))
     print(row("gRPC Translate to the service, plaintext", served[False], reference))
     print(row("gRPC Translate, mutual TLS and a token", served[True], reference))
+    print(row(f"the same, the {len(NATURAL)} natural commands", natural, reference))
     tls = statistics.median(served[True]) / statistics.median(served[False])
     print(f"mutual TLS + token vs plaintext, p50: {tls:.3f}x")
-    print(f"service resident memory after {len(served[True])} requests: {rss:.0f} MiB")
+    print(
+        f"service resident memory after {len(served[True]) + len(natural)} requests: {rss:.0f} MiB"
+    )
 
 
 def serve_and_time(
     args: argparse.Namespace, bus: zenoh.Session, plan: FleetPlan, secure: bool, var: Path
-) -> tuple[list[float], float]:
+) -> tuple[list[float], list[float], float]:
     """Start the service (secure, or with LING_INSECURE), time Translate through it, stop it;
-    the times and its resident memory."""
+    the times on the short commands, on the natural set (secure only: two passes) and its
+    resident memory."""
     address = f"127.0.0.1:{free_port()}"
     # A plaintext service cannot join the router (mutual TLS): it keeps to a bus of its own.
     bus_env = {"LING_ZENOH_MODE": "client", "LING_ZENOH_CONNECT": plan.zenoh}
@@ -156,15 +173,13 @@ def serve_and_time(
     channel = plan.channel("bench") if secure else ChannelSettings()
     try:
         with TranslatorClient(address, channel) as client:
-
-            def translate(text: str) -> object:
-                request = translator_pb2.TranslateRequest(
-                    text=text, propositions=PROPOSITIONS, top_k=5
-                )
-                return client.translate(request)
-
-            times = timed(translate, args.rounds)
-        return times, resident_mib(launcher.process("translator").pid)
+            short = [
+                translator_pb2.TranslateRequest(text=text, propositions=PROPOSITIONS, top_k=5)
+                for text in COMMANDS
+            ]
+            times = timed(client.translate, args.rounds, short)
+            natural = timed(client.translate, 2, NATURAL) if secure else []
+        return times, natural, resident_mib(launcher.process("translator").pid)
     finally:
         launcher.stop()
 
