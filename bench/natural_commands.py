@@ -7,7 +7,9 @@ models, trained on the whole corpus as ``make model`` trains one, a seed each; o
 ``--checkpoint`` files) answers every command as the service does (``servicer.translate``: a
 TranslateRequest with the environment's propositions, five candidates). A command is right at
 top-1 / top-5 when its formula's normal form is the first / among the first five; one the
-translator refused as naming an unknown place is wrong, and counted.
+translator refused as naming an unknown place is wrong, and counted. The top-1's confidence
+(fitted on the development set, never this one) is compared with how often it is right: the
+expected calibration error of each model and the reliability table.
 
 A command that names a place its environment lacks (kind ``unknown_place``) is right when the
 answer says so (TRANSLATION_STATUS_UNKNOWN_PLACE) with each of its unknown places; otherwise
@@ -35,6 +37,7 @@ from ling.gltl.formula import normal_form, propositions, to_infix
 from ling.gltl.parser import parse
 from ling.translator.v1 import translator_pb2
 from translator.bootstrap import bootstrap
+from translator.calibration import BINS, expected_calibration_error, reliability
 from translator.engine import Translator
 from translator.served import ServedModel
 from translator.servicer import translate
@@ -77,17 +80,28 @@ class Tally:
     dropped: int = 0  # unknown place: a top-1 over known places only (a guess)
 
 
-def evaluate(served: ServedModel, data: Sequence[Item]) -> dict[str, Tally]:
-    """Tallies by kind, and by environment as ``env:<name>`` (known places only)."""
-    tallies: dict[str, Tally] = defaultdict(Tally)
+@dataclass
+class Run:
+    """One model's tallies by kind (and by environment as ``env:<name>``, known places only),
+    and its (confidence, right) of each top-1 over known places."""
+
+    tallies: dict[str, Tally]
+    answers: list[tuple[float, bool]]
+
+
+def evaluate(served: ServedModel, data: Sequence[Item]) -> Run:
+    run = Run(defaultdict(Tally), [])
     for item in data:
         places = sorted(environment(item.env).propositions)
         request = translator_pb2.TranslateRequest(text=item.command, propositions=places, top_k=5)
         answer = translate(served, request, 5)
-        count(tallies[item.kind], item, answer)
+        count(run.tallies[item.kind], item, answer)
         if item.kind != UNKNOWN:
-            count(tallies[f"env:{item.env}"], item, answer)
-    return tallies
+            count(run.tallies[f"env:{item.env}"], item, answer)
+            if answer.candidates:
+                top = answer.candidates[0]
+                run.answers.append((top.confidence, top.formula == item.formula))
+    return run
 
 
 def count(tally: Tally, item: Item, answer: translator_pb2.TranslateResponse) -> None:
@@ -112,7 +126,8 @@ def spread(values: Sequence[float]) -> str:
     return f"{statistics.mean(values):.1%} ({min(values):.0%}-{max(values):.0%})"
 
 
-def table(runs: Sequence[dict[str, Tally]], data: Sequence[Item]) -> None:
+def table(done: Sequence[Run], data: Sequence[Item]) -> None:
+    runs = [run.tallies for run in done]
     kinds = sorted({item.kind for item in data} - {UNKNOWN})
     print(f"{len(data)} commands, {len(runs)} model(s); mean over the models (lowest-highest)\n")
     print("| kind | commands | top-1 | top-5 | refused as an unknown place |")
@@ -138,6 +153,20 @@ def table(runs: Sequence[dict[str, Tally]], data: Sequence[Item]) -> None:
             for name in ("said", "unplaced", "dropped")
         )
         print(f"| {UNKNOWN} | {n} | {spread(said)} | {spread(unplaced)} | {spread(dropped)} |")
+
+
+def calibration(runs: Sequence[Run]) -> None:
+    """Expected calibration error per model, and the reliability table of them all."""
+    errors = [expected_calibration_error(run.answers) for run in runs]
+    print(
+        f"\nTop-1 confidence: expected calibration error {statistics.mean(errors):.3f} "
+        f"({min(errors):.3f}-{max(errors):.3f}) over {BINS} bins, mean over the models; "
+        "every model's answers:\n"
+    )
+    print("| confidence | answers | mean confidence | right |")
+    print("|---|---|---|---|")
+    for b in reliability([a for run in runs for a in run.answers]):
+        print(f"| {b.low:.1f}-{b.high:.1f} | {b.n} | {b.confidence:.1%} | {b.accuracy:.1%} |")
 
 
 def models(args: argparse.Namespace) -> list[Path]:
@@ -170,6 +199,7 @@ def main() -> None:
         runs.append(evaluate(served, data))
         served.stop()
     table(runs, data)
+    calibration(runs)
 
 
 if __name__ == "__main__":

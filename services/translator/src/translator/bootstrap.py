@@ -3,7 +3,8 @@
     python -m translator.bootstrap [--out var/translator/model.pt] [--epochs 50] [--members 2]
 
 The members of the ensemble train in parallel processes, one per core; progress is printed
-per epoch and member. On 2 CPU cores it takes about four minutes. The checkpoint holds every
+per epoch and member. Then the confidence's temperature is fitted on the development set
+(``calibration.py``). On 2 CPU cores it takes about four minutes. The checkpoint holds every
 member's weights, both vocabularies and the configuration; the service loads it at start.
 """
 
@@ -15,9 +16,10 @@ from pathlib import Path
 
 import torch
 
+from translator.calibration import calibrate
 from translator.corpus import corpus
-from translator.model import parameter_count
-from translator.training import MEMBERS, Progress, save, train_ensemble
+from translator.engine import Translator
+from translator.training import MEMBERS, Progress, train_ensemble
 
 DEFAULT_CHECKPOINT = Path("var/translator/model.pt")
 EPOCHS = 50
@@ -40,12 +42,15 @@ def bootstrap(
         pairs, members, epochs=epochs, seed=seed, progress=progress
     )
     meta = {"version": 1, "pairs": len(pairs), "epochs": epochs, "seed": seed, "members": members}
-    save(out, models, source, target, meta)
+    translator = Translator(models, source, target, meta)
+    temperature, before, after = calibrate(translator)
+    translator.save(out)
     if progress is not None:
         progress(
             f"trained {members} member(s) on {len(pairs)} pairs, "
-            f"{sum(parameter_count(m) for m in models):,} parameters, "
-            f"{time.perf_counter() - started:.0f} s; saved {out}"
+            f"{translator.parameters:,} parameters, {time.perf_counter() - started:.0f} s; "
+            f"temperature {temperature:.2f} (development set ECE {before:.3f} -> {after:.3f}); "
+            f"saved {out}"
         )
     return out
 

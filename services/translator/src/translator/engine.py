@@ -23,6 +23,7 @@ from ling.errors import InvalidArgument, quote
 from ling.gltl.formula import Formula, FormulaError, check_limits, normal_form, to_infix, to_prefix
 from ling.gltl.parser import parse_prefix
 from ling.limits import MAX_CANDIDATES, check_range, check_text
+from translator.calibration import confidences
 from translator.corpus import Pair, lifted_pair, rename
 from translator.decode import Grammar, beam_search
 from translator.ensemble import Ensemble
@@ -38,6 +39,7 @@ from translator.unknown import unknown_places
 class Candidate:
     formula: Formula
     log_probability: float
+    confidence: float  # calibrated: the chance that it is the formula meant (calibration.py)
 
     @property
     def text(self) -> str:
@@ -46,6 +48,11 @@ class Candidate:
     @property
     def prefix(self) -> str:
         return to_prefix(self.formula)
+
+
+#: The candidates a beam is decoded for at the least (and calibrated for): a request for fewer
+#: gets the first of the same beam, with the same confidences.
+CALIBRATED_K = 5
 
 
 def beam_width(k: int) -> int:
@@ -122,21 +129,30 @@ class Translator:
         wrong (``text``, ``top_k``)."""
         check_text("text", text)
         check_range("top_k", k, 1, MAX_CANDIDATES)
+        return self.readings(text, propositions, beam_width(max(k, CALIBRATED_K)))[:k]
+
+    def readings(self, text: str, propositions: Iterable[str], width: int) -> list[Candidate]:
+        """Every formula of a beam of ``width``, best first, each with its confidence: the
+        softmax of their scores at the model's temperature (``calibration.py``)."""
         propositions = list(propositions)
         lifted = lift(self.normalised(text, propositions), propositions)
         ids = source_ids(self.source, lifted.tokens) or [self.source.id(UNK)]
         atoms = set(lifted.placeholders) | {"true", "false"}
-        width = beam_width(k)
         hypotheses = beam_search(self.ensemble, ids, self.target, self.grammar, atoms, width=width)
-        seen: dict[str, Candidate] = {}
+        seen: dict[str, tuple[Formula, float]] = {}
         for hyp in hypotheses:
             formula = normal_form(rename(parse_prefix(" ".join(hyp.tokens)), lifted.placeholders))
             try:  # merging chains can nest a candidate one level deeper than it was decoded
                 check_limits(formula)
             except FormulaError:
                 continue
-            seen.setdefault(to_infix(formula), Candidate(formula, hyp.log_probability))
-        return list(seen.values())[:k]
+            seen.setdefault(to_infix(formula), (formula, hyp.log_probability))
+        scores = [score for _, score in seen.values()]
+        sure = confidences(scores, float(self.meta.get("temperature", 1.0)))
+        return [
+            Candidate(formula, score, confidence)
+            for (formula, score), confidence in zip(seen.values(), sure, strict=True)
+        ]
 
 
 #: What ends a clause: a describing word never reaches across it.

@@ -43,7 +43,10 @@ _KIND = {
 
 def candidate_to_proto(candidate: Candidate) -> translator_pb2.Candidate:
     return translator_pb2.Candidate(
-        formula=candidate.text, prefix=candidate.prefix, log_probability=candidate.log_probability
+        formula=candidate.text,
+        prefix=candidate.prefix,
+        log_probability=candidate.log_probability,
+        confidence=candidate.confidence,
     )
 
 
