@@ -14,7 +14,7 @@ from translator.servicer import translate
 from translator.training import vocabularies
 from translator.unknown import unknown_places
 
-KNOWN = {"go", "to", "the", "then", "never", "touch", "and", "please", "hey", "p0", "p1"}
+KNOWN = {"go", "to", "the", "then", "never", "touch", "and", "please", "hey", "p0", "p1", "door"}
 ROOM = ["fridge", "charger", "oven", "table", "window"]
 
 
@@ -34,6 +34,7 @@ ROOM = ["fridge", "charger", "oven", "table", "window"]
         ("i need you to hit the p0", []),  # "to" before a verb and its place
         ("go to bathroom then the p0", ["bathroom"]),
         ("go to the big red barn then the p0", ["big red barn"]),
+        ("go to the door then the p0", ["door"]),  # a word the model knows, a home's place
     ],
 )
 def test_unknown_words_where_a_place_is_named_are_unknown_places(

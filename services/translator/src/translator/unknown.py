@@ -42,6 +42,13 @@ NOT_PLACES = frozenset(
 )  # fmt: skip
 
 
+#: Places of a home that the corpus also words otherwise ("go through the door to p0", "move
+#: through the hallway"): where a place is named, they name one the environment may lack. The
+#: household places and things of the model's vocabulary (the corpus has no kitchen, sofa or
+#: bathroom, which are unknown words anyway).
+HOME_PLACES = frozenset({"hallway", "door", "exit", "box"})
+
+
 def unknown_places(tokens: Sequence[str], known: Container[str]) -> list[str]:
     """The phrases of unknown words of the lifted ``tokens`` that stand where a place is
     named, in order, each once (neighbouring unknown words are one phrase: "washing
@@ -62,7 +69,9 @@ def unknown_places(tokens: Sequence[str], known: Container[str]) -> list[str]:
 
 
 def _known(token: str, known: Container[str]) -> bool:
-    return token in known or token in NOT_PLACES or not token.isalpha()
+    return (
+        (token in known and token not in HOME_PLACES) or token in NOT_PLACES or not token.isalpha()
+    )
 
 
 def _naming(tokens: Sequence[str], i: int, known: Container[str]) -> bool:
