@@ -23,6 +23,8 @@ ROOM = place_words(["fridge", "window", "oven", "table", "charger"])
         ("I'd like you by the window", "i would like you by the window"),
         ("let's go, it's the fridge's door", "let us go, it is the fridge door"),
         ("doesnt matter", "does not matter"),
+        ("to the oven w/o the table, w/care", "to the oven without the table, with care"),
+        ("table -> fridge\u2192chair", "table then fridge then chair"),
     ],
 )
 def test_contractions_are_written_out(typed: str, written: str) -> None:

@@ -142,7 +142,7 @@ def test_learning_serves_the_fine_tuned_weights_and_leaves_the_original() -> Non
 
 def test_translate_puts_propositions_back_and_refuses_bad_requests(tmp_path: Path) -> None:
     model = random_model(2)
-    fit(model, [p for p in PAIRS if p.target == ("F", "p0")][:40], SOURCE, TARGET, epochs=3, seed=0)
+    fit(model, [p for p in PAIRS if p.target == ("F", "p0")][:80], SOURCE, TARGET, epochs=3, seed=0)
     translator = Translator([model], SOURCE, TARGET, {})
     candidates = translator.translate("go to the kitchen island", ["table", "fridge"], k=3)
     assert candidates and all(c.formula is not None for c in candidates)

@@ -64,7 +64,7 @@ _NEVER = (
     "under no circumstances go to {x}", "do not go to {x} at all", "avoid {x} at all times",
     "stay away from {x} at all times", "{x} is off limits", "do not go near {x} ever",
     "no going to {x}", "keep away from {x} for good", "never ever touch {x}",
-    "do not touch {x} at any time",
+    "do not touch {x} at any time", "{x} is forbidden", "{x} is not allowed, ever",
 )  # fmt: skip
 _ON_THE_WAY = (
     "{go} without touching {x}", "{go} without going near {x}", "{go} without passing {x}",
@@ -72,11 +72,16 @@ _ON_THE_WAY = (
     "{go} and do not touch {x} on the way", "{go} but stay away from {x} on your way",
     "{go}, keeping clear of {x} until you get there", "{go} without going through {x}",
     "{go} but do not go near {x} before you get there",
+    "{go}, do not pass {x}", "{go} but do not pass {x}", "{go}, not via {x}",
+    "{go} and do not go past {x}", "{go}, avoiding {x} as you go", "{go} without stopping at {x}",
+    "{go} but do not cross {x} on the way",
 )  # fmt: skip
 _ON_THE_WAY_FIRST = (
     "avoid {x} on your way to {a}", "on your way to {a}, stay away from {x}",
     "do not touch {x} until you reach {a}", "stay away from {x} until you get to {a}",
     "keep off {x} until you have reached {a}", "do not go near {x} before you reach {a}",
+    "avoid {x} till you get to {a}", "stay away from {x} till you have made it to {a}",
+    "without stopping at {x}, go to {a}", "without passing {x}, make your way to {a}",
 )  # fmt: skip
 _THEN = (
     "{A} then {B}", "{A} and then {B}", "{A}, then {B}", "{A}, after that {B}",
@@ -108,7 +113,8 @@ _STAY = (
     "stay at {x}", "remain at {x}", "stay put at {x}", "do not leave {x}", "never leave {x}",
     "keep staying at {x}", "stay at {x} the whole time", "stay at {x} all the time",
     "wait at {x} and do not move", "do not move away from {x}", "stay right there at {x}",
-    "do not go anywhere, stay at {x}",
+    "do not go anywhere, stay at {x}", "always be at {x}", "always stay by {x}",
+    "be at {x} at all times", "stay by {x} always",
 )  # fmt: skip
 _PATROL = (
     "keep visiting {x}", "patrol {x}", "keep going to {x}", "visit {x} again and again",
@@ -120,7 +126,9 @@ _BETWEEN = (
     "go back and forth between {a} and {b}", "patrol between {a} and {b}",
     "keep going between {a} and {b}", "alternate between {a} and {b}",
     "shuttle between {a} and {b}", "keep moving between {a} and {b}",
-    "go between {a} and {b} over and over",
+    "go between {a} and {b} over and over", "go from {a} to {b} and back, again and again",
+    "keep going from {a} to {b} and back", "go to {a} then {b}, repeat forever",
+    "{a}, {b}, {a}, {b}, and so on forever",
 )  # fmt: skip
 _WHENEVER = (
     "whenever you go to {a}, go to {b} afterwards", "every time you visit {a}, visit {b} after",
@@ -134,6 +142,7 @@ _NOT_UNTIL = (
     "stay away from {a} until you have visited {b}", "{a} is off limits until you have been to {b}",
     "wait until you have been to {b} before going to {a}", "do not touch {a} until you reach {b}",
     "keep off {a} until you have gone to {b}", "only go to {a} after {b}",
+    "you can only go to {a} once you have been to {b}", "go to {a} only once {b} is done",
 )  # fmt: skip
 
 
@@ -204,11 +213,14 @@ def _avoid_two(rng: random.Random, a: str, b: str, c: str) -> tuple[str, str]:
 
 
 def _avoid_sequence(rng: random.Random, a: str, b: str, c: str) -> tuple[str, str]:
-    first = rng.choice(_ON_THE_WAY).format(go=_go(rng, a), x=_place(rng, c))
-    then = rng.choice((_go(rng, b), _place(rng, b)))
-    core = rng.choice(("{A}, then {B}", "{A}, and then {B}", "{A}, after that {B}")).format(
-        A=first, B=then
-    )
+    if rng.random() < 0.7:
+        first = rng.choice(_ON_THE_WAY).format(go=_go(rng, a), x=_place(rng, c))
+    else:
+        first = rng.choice(_ON_THE_WAY_FIRST).format(x=_place(rng, c), a=_place(rng, a))
+    if rng.random() < 0.5:
+        core = rng.choice(_THEN).format(A=first, B=_go(rng, b))
+    else:
+        core = rng.choice(_THEN_PLACE).format(A=first, b=_place(rng, b))
     return core, f"!{c} U ({a} & F {b})"
 
 

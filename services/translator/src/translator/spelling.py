@@ -60,12 +60,19 @@ _BARE = {
     "goto": "go to",  # not a negation, but typed as one word the same way
 }
 _BARE_NEGATION = re.compile(r"\b(" + "|".join(_BARE) + r")\b")
+#: Shorthand typed with a slash: "w/o the oven", "w/ care".
+_SLASHED = {"w/o": "without", "w/": "with "}
+_SLASH = re.compile(r"\b(w/o|w/)")
+#: An arrow between two places: "table -> fridge -> chair".
+_ARROW = re.compile(r"\s*(?:->|=>|\u2192)\s*")
 
 
 def expand_contractions(text: str) -> str:
-    """Lowercase ``text`` with its contractions written out."""
+    """Lowercase ``text`` with its contractions and shorthand written out."""
     text = _APOSTROPHES.sub("'", text.lower())
     text = _BARE_NEGATION.sub(lambda match: _BARE[match[1]], text)
+    text = _SLASH.sub(lambda match: _SLASHED[match[1]], text)
+    text = _ARROW.sub(" then ", text)
     return _CONTRACTION.sub(_expanded, text)
 
 
