@@ -317,23 +317,9 @@ def test_a_shared_entry_is_trusted_once_another_trainer_confirmed_it(
             confirm(who, into)
         assert error.value.code() == code, error.value.details()
 
-    def vouched() -> list[str]:  # every fleet's, as the translator replays them at its start
-        with KnowledgeClient(service.address, channel(identity="translator")) as translator:
-            ids = [e.id for e in translator.trusted_entries(page_size=2)]
-        assert ids == sorted(ids)
-        return [i for i in ids if i == put.entry.id]
-
-    assert vouched() == []
-    with (  # it spans every fleet: services only
-        KnowledgeClient(service.address, channel(alice, fleet=fleet)) as hers,
-        pytest.raises(grpc.RpcError) as error,
-    ):
-        list(hers.trusted_entries())
-    assert error.value.code() == grpc.StatusCode.PERMISSION_DENIED
     watch = stub.Watch(knowledge_pb2.WatchRequest(fleet=fleet), timeout=20)
     watch.initial_metadata()
     first = confirm(bob)
-    assert vouched() == [put.entry.id]
     assert [c.trainer for c in first.confirmations] == [bob]
     assert first.confirmations[0].time.ToMicroseconds() >= put.entry.created.ToMicroseconds()
     assert confirm(bob) == first  # twice counts once
@@ -345,6 +331,48 @@ def test_a_shared_entry_is_trusted_once_another_trainer_confirmed_it(
     assert kinds == [knowledge_pb2.CHANGE_KIND_CONFIRM] * 2  # bob's second confirm: no change
     listed = stub.List(knowledge_pb2.ListRequest(trainer=alice, fleet=fleet)).entries
     assert [[c.trainer for c in e.confirmations] for e in listed] == [[bob, carol]]
+
+
+def test_list_trusted_pages_through_every_fleets_vouched_entries_for_services_only(
+    service: Service, channel: Callable[..., ChannelSettings]
+) -> None:
+    """What a translator replays at its start: shared and confirmed, of any fleet, by id."""
+    stub = service.stub
+    alice, bob, fleet = names()
+    _, _, other = names()
+
+    def put(command: str, into: str, shared: bool = True) -> knowledge_pb2.KnowledgeEntry:
+        return stub.Put(
+            knowledge_pb2.PutRequest(entry=entry(command, "G F window", alice, into, shared))
+        ).entry
+
+    vouched = [put(f"patrol the window {n}", into) for n, into in enumerate((fleet, fleet, other))]
+    revoked = put("patrol the window again", fleet)
+    unconfirmed = put("patrol the window once more", fleet)
+    private = put("patrol the window, privately", fleet, shared=False)
+    for confirmed in (*vouched, revoked):
+        with KnowledgeClient(service.address, channel(bob, fleet=confirmed.fleet)) as his:
+            his.confirm(confirmed.id)
+    stub.Revoke(knowledge_pb2.RevokeRequest(id=revoked.id, trainer=alice))
+    with KnowledgeClient(service.address, channel(identity="translator")) as translator:
+        pages = [translator.stub.ListTrusted(knowledge_pb2.ListTrustedRequest(page_size=2))]
+        while pages[-1].next_page_token:
+            request = knowledge_pb2.ListTrustedRequest(
+                page_size=2, page_token=pages[-1].next_page_token
+            )
+            pages.append(translator.stub.ListTrusted(request))
+        listed = [e.id for page in pages for e in page.entries]
+        assert listed == [e.id for e in translator.trusted_entries()]  # the SDK pages alike
+    assert len(pages) >= 2 and all(len(page.entries) <= 2 for page in pages)
+    assert listed == sorted(set(listed))
+    ours = {e.id for e in (*vouched, revoked, unconfirmed, private)}
+    assert [i for i in listed if i in ours] == sorted(e.id for e in vouched)
+    with (  # it spans every fleet: services only
+        KnowledgeClient(service.address, channel(alice, fleet=fleet)) as hers,
+        pytest.raises(grpc.RpcError) as error,
+    ):
+        list(hers.trusted_entries())
+    assert error.value.code() == grpc.StatusCode.PERMISSION_DENIED
 
 
 def test_ling_knowledge_shows_provenance_and_confirms(

@@ -1,4 +1,4 @@
-# Translators are stateless replicas. The model is baked into the image, read-only, at
+# Translators are replicas that each learn on their own. The model is baked into the image, read-only, at
 # /srv/ling/model/model.pt (the image's LING_TRANSLATOR_CHECKPOINT; outside var/, so the
 # emptyDir there does not hide it): a pod loads it in seconds and every replica starts from the
 # same version; the startup probe allows 2 minutes, the image's health-check start period.

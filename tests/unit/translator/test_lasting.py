@@ -39,18 +39,20 @@ def test_a_learned_version_records_its_pairs_and_is_served_after_a_restart(
     translator().save(checkpoint)
     first, shelf = served_from(checkpoint, tmp_path / "learned")
     assert first.meta == {"version": 1, "base": digest(checkpoint)} and first.learned == []
-    taught = [("guard the fridge", parse("G fridge"), ["fridge"])]
+    text, props = "guard the fridge", ["fridge"]
+    read, other = parse("G fridge"), parse("G F fridge")
+    taught = [(text, read, props), ("patrol the fridge", other, props), (text + "!", read, props)]
     second = learn(first, taught, PAIRS[:50], max_rounds=1)
-    assert second.learned == [("guard the fridge", "G fridge")]
+    assert second.learned == [(text, "G fridge"), ("patrol the fridge", "G F fridge")]
+    assert second.knows("Guard the fridge.", read) and not second.knows(text, other)
     shelf.save(second)
     again, _ = served_from(checkpoint, tmp_path / "learned")
     assert again.meta == second.meta
-    text = "guard the fridge"
-    assert [c.text for c in again.translate(text, ["fridge"])] == [
-        c.text for c in second.translate(text, ["fridge"])
+    assert [c.text for c in again.translate(text, props)] == [
+        c.text for c in second.translate(text, props)
     ]
-    third = learn(again, [("patrol the oven", parse("G F oven"), ["oven"])], PAIRS[:50], 1)
-    assert third.meta["version"] == 3 and len(third.learned) == 2
+    third = learn(again, [(text, read, props)], PAIRS[:50], max_rounds=1)
+    assert third.meta["version"] == 3 and third.learned == second.learned  # not twice
 
 
 def test_the_newest_readable_version_of_the_checkpoint_and_no_other(tmp_path: Path) -> None:
@@ -63,11 +65,14 @@ def test_the_newest_readable_version_of_the_checkpoint_and_no_other(tmp_path: Pa
         shelf.save(translator(version, base=shelf.base))
     assert [p.name for p in shelf.versions()] == [f"{'f' * 16}-v{v:06d}.pt" for v in (5, 4, 3)]
     assert sorted(p.name for p in folder.iterdir()) == sorted(p.name for p in shelf.versions())
-    shelf.versions()[0].write_bytes(
-        b"torn"
-    )  # a crash mid-write cannot do this (atomic), a disk can
+    shelf.versions()[0].write_bytes(b"torn")  # a disk can; a crash cannot (atomic writes)
     newest = shelf.newest()
     assert newest is not None and newest.meta["version"] == 4
+    assert [p.name for p in shelf.versions()] == [f"{'f' * 16}-v{v:06d}.pt" for v in (4, 3)]
+    (folder / f"{'f' * 16}-v000009.pt.partial").write_bytes(b"half")  # a crash mid-write
+    shelf.save(translator(2, base=shelf.base))  # served from an older version: kept all the same
+    assert [p.name for p in shelf.versions()] == [f"{'f' * 16}-v{v:06d}.pt" for v in (4, 3, 2)]
+    assert sorted(p.suffix for p in folder.iterdir()) == [".pt", ".pt", ".pt", ".unreadable"]
 
 
 def entry(entry_id: str, command: str, formula: str) -> knowledge_pb2.KnowledgeEntry:
@@ -101,7 +106,7 @@ class Knowledge:
     def __init__(self, down: int, entries: list[knowledge_pb2.KnowledgeEntry]) -> None:
         self.down, self.entries, self.calls = down, entries, 0
 
-    def trusted_entries(self) -> list[knowledge_pb2.KnowledgeEntry]:
+    def trusted_entries(self, page_size: int = 0) -> list[knowledge_pb2.KnowledgeEntry]:
         self.calls += 1
         if self.calls <= self.down:
             raise Unreachable()
@@ -117,10 +122,16 @@ class Unreachable(grpc.RpcError):
 
 
 class Served:
-    """Full once, then takes what it is given."""
+    """Busy with 600 pairs at first, then refuses once, then takes what it is given."""
 
     def __init__(self) -> None:
         self.current, self.batches, self.full = translator(), list[list[Taught]](), True
+        self.busy = 600
+
+    @property
+    def pending(self) -> int:
+        self.busy = max(0, self.busy - 300)  # learned meanwhile
+        return self.busy
 
     def learn(self, taught: list[Taught]) -> tuple[int, int]:
         if self.full:
@@ -148,3 +159,13 @@ def test_replay_stops_when_told_even_while_knowledge_is_down() -> None:
     knowledge, served = Knowledge(10, ENTRIES), Served()
     replay(cast(KnowledgeClient, knowledge), cast(ServedModel, served), stopped)
     assert knowledge.calls == 1 and served.batches == []
+
+
+def test_a_pair_learned_already_is_not_queued_again() -> None:
+    """The bus hears an entry again at each confirmation beyond the first: learned once."""
+    served = ServedModel(translator(4, learned=[["guard the fridge", "G fridge"]]), lambda: [])
+    try:
+        again = [("Guard the fridge!", parse("G fridge"), ["fridge"])]
+        assert served.learn(again) == (4, 0) and not served.learning
+    finally:
+        served.stop()

@@ -24,7 +24,8 @@ ROOM = place_words(["fridge", "window", "oven", "table", "charger"])
         ("let's go, it's the fridge's door", "let us go, it is the fridge door"),
         ("doesnt matter", "does not matter"),
         ("to the oven w/o the table, w/care", "to the oven without the table, with care"),
-        ("table -> fridge\u2192chair", "table then fridge then chair"),
+        ("table -> fridge\u2192chair --> oven", "table then fridge then chair then oven"),
+        ("w/out the oven, w/o it", "without the oven, without it"),
     ],
 )
 def test_contractions_are_written_out(typed: str, written: str) -> None:

@@ -130,15 +130,13 @@ class KnowledgeIndex:
         (``entries.trusted`` for someone who is not their trainer)."""
         with self._lock:
             ids = self._id.values
-            rows = np.flatnonzero(self._shared.values & self._alive.values & (ids > after))
-            found: list[Entry] = []
-            for row in rows[np.argsort(ids[rows], kind="stable")]:
-                entry = self._entries[row]
-                if len(entry.confirmations) >= confirmations:
-                    found.append(entry)
-                    if len(found) == limit:
-                        break
-            return found
+            vouched = self._confirmations.values >= confirmations
+            rows = np.flatnonzero(
+                self._shared.values & self._alive.values & vouched & (ids > after)
+            )
+            if len(rows) > limit:  # the first ``limit`` by id, without sorting them all
+                rows = rows[np.argpartition(ids[rows], limit - 1)[:limit]]
+            return [self._entries[row] for row in rows[np.argsort(ids[rows])]]
 
     # --- ranking ------------------------------------------------------------------------------
 
@@ -223,6 +221,7 @@ class KnowledgeIndex:
         self._environment, self._formula = _Column(np.int32), _Column(np.int32)
         self._shared, self._alive = _Column(np.bool_), _Column(np.bool_)
         self._taught = _Column(np.int64)
+        self._confirmations = _Column(np.int32)
         self._id = _Column(np.dtype(f"U{ID_LENGTH}"))  # ties are broken by id
         self._dead = 0
         self._bulk_rows = 0
@@ -241,6 +240,7 @@ class KnowledgeIndex:
         self._entries[row] = entry
         self._shared.values[row] = entry.scope is Scope.FLEET
         self._taught.values[row] = entry.taught_count
+        self._confirmations.values[row] = len(entry.confirmations)
 
     def _add(self, entry: Entry) -> None:
         counts: dict[int, int] = {}
@@ -262,6 +262,7 @@ class KnowledgeIndex:
         self._shared.append(entry.scope is Scope.FLEET)
         self._alive.append(True)
         self._taught.append(entry.taught_count)
+        self._confirmations.append(len(entry.confirmations))
         self._id.append(entry.id)
         self._stale = True
 

@@ -53,8 +53,8 @@ def build(parts: Parts[TranslatorSettings]) -> None:
         settings.knowledge_address, ChannelSettings.secured(settings.credentials)
     )
     parts.on_close(knowledge.close)
-    parts.on_close(replay.start(knowledge, served))
     parts.on_close(bus.attach(parts.session, served, settings.translator_top_k, knowledge))
+    parts.on_close(replay.start(knowledge, served))  # after the bus: no change falls between
     parts.serve(
         SERVICE,
         translator_pb2_grpc.add_TranslatorServiceServicer_to_server,

@@ -2,7 +2,8 @@
 
 A beam's scores are the log-probabilities of whole formulas; they rank well but say little of
 how likely the first is right. A candidate's confidence is the softmax of the beam's scores at
-a temperature T (hypotheses that are one formula in normal form add up), and T is the model's:
+a temperature T (of two hypotheses that are one formula in normal form, the likelier stands
+for it: rare, the targets are in normal form), and T is the model's:
 fitted after training on the development set (``data/dev_commands.jsonl``, commands written by
 hand apart from the generator and from the evaluation set of bench/data) as the T whose top-1
 confidences have the smallest Brier score, and kept in the checkpoint's meta data

@@ -21,7 +21,7 @@ from typing import Any
 
 from ling.errors import InvalidArgument, quote
 from ling.gltl.formula import Formula, FormulaError, check_limits, normal_form, to_infix, to_prefix
-from ling.gltl.parser import parse_prefix
+from ling.gltl.parser import parse, parse_prefix
 from ling.limits import MAX_CANDIDATES, check_range, check_text
 from translator.calibration import confidences
 from translator.corpus import Pair, lifted_pair, rename
@@ -76,6 +76,7 @@ class Translator:
         self.models, self.source, self.target, self.meta = models, source, target, meta
         self.grammar, self.ensemble = Grammar(target), Ensemble(models)
         self.speller = Speller([*source.tokens, *NUMBER_WORDS])
+        self._learned_keys: set[tuple[str, str]] | None = None
 
     @property
     def parameters(self) -> int:
@@ -90,8 +91,16 @@ class Translator:
 
     @property
     def learned(self) -> list[tuple[str, str]]:
-        """The (text, formula) pairs taught since the checkpoint it was fine-tuned from."""
+        """The (text, formula) pairs it was fine-tuned on since the checkpoint it started from,
+        each once (``learn``)."""
         return [(text, formula) for text, formula in self.meta.get("learned", [])]
+
+    def knows(self, text: str, formula: Formula) -> bool:
+        """Whether it learned (text, formula), the text as it reads it, the formula in normal
+        form: the same pair shared again, or confirmed once more, is not learned twice."""
+        if self._learned_keys is None:
+            self._learned_keys = {learned_key(t, parse(f)) for t, f in self.learned}
+        return learned_key(text, formula) in self._learned_keys
 
     def normalised(self, text: str, propositions: Iterable[str]) -> str:
         """``text`` as the model reads it: contractions written out, misspelt words corrected
@@ -155,6 +164,11 @@ class Translator:
         ]
 
 
+def learned_key(text: str, formula: Formula) -> tuple[str, str]:
+    """What tells two learned pairs apart: the words read, and the formula's normal form."""
+    return " ".join(words(expand_contractions(text))), to_infix(normal_form(formula))
+
+
 #: What ends a clause: a describing word never reaches across it.
 _CLAUSES = re.compile(r"[,;:.!?]")
 
@@ -175,23 +189,24 @@ def learn(
 
     Trains on copies of the taught pairs mixed with seven times as many replayed corpus pairs
     (so that what was known is not forgotten), one step per taught pair a round, until every
-    taught text translates top-1 to its formula or ``max_rounds`` pass. The original is
-    untouched: the caller swaps the copy in when it is ready.
+    taught text translates top-1 to its formula or ``max_rounds`` pass; each pair is recorded as
+    learned (``Translator.learned``) either way, once, for one the model cannot take in
+    ``max_rounds`` would cost as much again each time it came. The original is untouched: the
+    caller swaps the copy in when it is ready.
     """
     models = [copy.deepcopy(model) for model in translator.models]
     lifted_pairs = [translator.taught_pair(text, formula, props) for text, formula, props in taught]
     rng = random.Random(seed)
     wanted = [(text, to_infix(normal_form(formula)), props) for text, formula, props in taught]
-    meta = {
-        **translator.meta,
-        "version": int(translator.meta.get("version", 0)) + 1,
-        "learned": [*map(list, translator.learned), *([text, want] for text, want, _ in wanted)],
-    }
+    meta = {**translator.meta, "version": int(translator.meta.get("version", 0)) + 1}
     candidate = Translator(models, translator.source, translator.target, meta)
+
+    def first(text: str, want: str, props: list[str]) -> bool:
+        found = candidate.translate(text, props, k=1)
+        return bool(found) and found[0].text == want
+
     for round_ in range(max_rounds):
-        if all(
-            candidate.translate(text, props, k=1)[0].text == want for text, want, props in wanted
-        ):
+        if all(first(text, want, props) for text, want, props in wanted):
             break
         batch = lifted_pairs * _COPIES + rng.sample(
             replay, min(len(replay), _REPLAYED * len(lifted_pairs))
@@ -208,4 +223,11 @@ def learn(
                 batch_size=_COPIES + _REPLAYED,
             )
         candidate.ensemble = Ensemble(models)  # the stacked weights are copies: restack
+    learned, added = [list(pair) for pair in translator.learned], set()
+    for (text, want, _), (_, formula, _) in zip(wanted, taught, strict=True):
+        key = learned_key(text, formula)
+        if key not in added and not translator.knows(text, formula):
+            added.add(key)
+            learned.append([text, want])
+    meta["learned"] = learned
     return candidate

@@ -3,7 +3,8 @@
 A translator hears the knowledge changes on the bus only while it runs (``bus.py``). At start it
 therefore lists every fleet's trusted entries (``ListTrusted``: shared and vouched for, as
 ``bus.backed`` requires of a change) and learns those its model has not learned yet, MAX_PAIRS
-at a time, in the background: it serves all the while, and ModelInfo says ``learning``. A
+at a time and leaving half the learning queue to the bus, in the background: it serves all
+the while, and ModelInfo says ``learning``. A
 knowledge store that is not up yet is asked again until it answers; an entry that teaches
 nothing is passed over with a warning.
 """
@@ -17,12 +18,12 @@ from collections.abc import Callable, Iterable
 import grpc
 
 from ling.errors import InvalidArgument, ResourceExhausted
-from ling.gltl.formula import FormulaError, normal_form, propositions, to_infix
+from ling.gltl.formula import FormulaError, propositions
 from ling.gltl.parser import parse
 from ling.knowledge.v1 import knowledge_pb2
-from ling.limits import MAX_PAIRS
+from ling.limits import MAX_LEARN_PENDING, MAX_PAGE, MAX_PAIRS
 from ling_client import KnowledgeClient
-from translator.engine import Translator
+from translator.engine import Translator, learned_key
 from translator.served import ServedModel, Taught
 
 log = logging.getLogger(__name__)
@@ -43,19 +44,23 @@ def taught_by(entry: knowledge_pb2.KnowledgeEntry) -> Taught | None:
 
 
 def unlearned(entries: Iterable[knowledge_pb2.KnowledgeEntry], model: Translator) -> list[Taught]:
-    """The pairs of ``entries`` that ``model`` has not learned and can learn, in their order."""
-    learned = set(model.learned)
+    """The pairs of ``entries`` that ``model`` has not learned and can learn, each once, in
+    their order."""
+    seen: set[tuple[str, str]] = set()
     pairs: list[Taught] = []
     for entry in entries:
         pair = taught_by(entry)
-        if pair is None or (pair[0], to_infix(normal_form(pair[1]))) in learned:
+        if pair is None or model.knows(pair[0], pair[1]):
+            continue
+        key = learned_key(pair[0], pair[1])
+        if key in seen:
             continue
         try:
             model.taught_pair(*pair)
         except InvalidArgument as exc:  # the store holds it, but it teaches nothing
             log.warning("knowledge entry %s not learned: %s", entry.id, exc.description)
             continue
-        learned.add((pair[0], to_infix(normal_form(pair[1]))))
+        seen.add(key)
         pairs.append(pair)
     return pairs
 
@@ -74,12 +79,15 @@ def replay(knowledge: KnowledgeClient, served: ServedModel, stopped: threading.E
     for start in range(0, len(pairs), MAX_PAIRS):
         batch = pairs[start : start + MAX_PAIRS]
         while True:
-            try:
-                served.learn(batch)
-                break
-            except ResourceExhausted:  # the fleet teaches at the same time: wait for room
-                if stopped.wait(RETRY_S):
-                    return
+            # Half the queue stays free for what the fleet shares meanwhile (bus.py).
+            if served.pending + len(batch) <= MAX_LEARN_PENDING // 2:
+                try:
+                    served.learn(batch)
+                    break
+                except ResourceExhausted:  # the fleet taught much at the same time
+                    pass
+            if stopped.wait(RETRY_S):
+                return
         log.info("replay: %d of %d pairs queued", start + len(batch), len(pairs))
 
 
@@ -91,13 +99,18 @@ def _trusted(
     wait = RETRY_S
     while True:
         try:
-            return list(knowledge.trusted_entries())
+            return list(knowledge.trusted_entries(page_size=MAX_PAGE))
         except grpc.RpcError as exc:
             if exc.code() not in _TRANSIENT:
+                why = (
+                    "it is older than ListTrusted"
+                    if exc.code() == grpc.StatusCode.UNIMPLEMENTED
+                    else exc.details()
+                )
                 log.error(
-                    "the knowledge store refused to list its trusted entries, so what the "
-                    "fleets taught before this start is not learned: %s (%s)",
-                    exc.details(),
+                    "the knowledge store did not list its trusted entries, so what the fleets "
+                    "taught before this start is not learned until the next: %s (%s)",
+                    why,
                     exc.code().name,
                 )
                 return None
@@ -112,9 +125,14 @@ def _trusted(
 def start(knowledge: KnowledgeClient, served: ServedModel) -> Callable[[], None]:
     """Replay in a thread; returns the function that stops it."""
     stopped = threading.Event()
-    thread = threading.Thread(
-        target=replay, args=(knowledge, served, stopped), name="translator-replay", daemon=True
-    )
+
+    def run() -> None:
+        try:
+            replay(knowledge, served, stopped)
+        except Exception:  # a thread's death is logged, never silent
+            log.exception("the knowledge replay failed; the bus still teaches what it hears")
+
+    thread = threading.Thread(target=run, name="translator-replay", daemon=True)
     thread.start()
 
     def stop() -> None:

@@ -37,6 +37,7 @@ class ServedModel:
         self._queue: queue.Queue[list[Taught] | None] = queue.Queue()
         self._replay = replay
         self._busy = threading.Event()
+        self._stopping = threading.Event()
         self._pending = 0
         self._worker = threading.Thread(
             target=self._learn_forever, name="translator-learn", daemon=True
@@ -56,15 +57,26 @@ class ServedModel:
     def learning(self) -> bool:
         return self._busy.is_set() or not self._queue.empty()
 
+    @property
+    def pending(self) -> int:
+        """Pairs queued or being learned."""
+        with self._lock:
+            return self._pending
+
     def learn(self, taught: list[Taught]) -> tuple[int, int]:
-        """Queue pairs; (version that will hold them, pairs waiting). A pair that cannot be
+        """Queue the pairs the served model has not learned; (version that will hold them,
+        pairs waiting), the version serving now if it holds them all. A pair that cannot be
         learned is refused now (InvalidArgument naming ``pairs[i].formula``), not in the
         background after the caller was told it would be; ResourceExhausted when they would
         make more than MAX_LEARN_PENDING wait."""
+        model = self.current
         for i, (text, formula, props) in enumerate(taught):
             with within(f"pairs[{i}]"):
-                self.current.taught_pair(text, formula, props)
+                model.taught_pair(text, formula, props)
+        taught = [pair for pair in taught if not model.knows(pair[0], pair[1])]
         with self._lock:
+            if not taught:
+                return int(self._translator.meta.get("version", 1)), self._pending
             if self._pending + len(taught) > MAX_LEARN_PENDING:
                 raise ResourceExhausted(
                     f"{self._pending:,} pairs wait to be learned; {len(taught)} more would pass "
@@ -78,11 +90,14 @@ class ServedModel:
         return target, pending
 
     def stop(self) -> None:
+        """Finish the job under way, drop the rest (what knowledge holds is replayed at the
+        next start) and end the worker."""
+        self._stopping.set()
         self._queue.put(None)
         self._worker.join(timeout=30)
 
     def _learn_forever(self) -> None:
-        while (taught := self._queue.get()) is not None:
+        while (taught := self._queue.get()) is not None and not self._stopping.is_set():
             self._busy.set()
             try:
                 updated = learn(self.current, taught, self._replay())

@@ -30,7 +30,7 @@ from ling.limits import (
 from ling.security.principal import authorize_delegate
 from ling.translator.v1 import translator_pb2, translator_pb2_grpc
 from translator import metrics
-from translator.engine import Candidate, beam_width
+from translator.engine import CALIBRATED_K, Candidate, beam_width
 from translator.feedback import Kind, classify
 from translator.served import ServedModel
 
@@ -104,7 +104,7 @@ def _translate(
         response.unknown_places.extend(unknown)
         return response
     candidates = model.translate(request.text, places, k)
-    metrics.BEAM_SIZE.set(beam_width(k))
+    metrics.BEAM_SIZE.set(beam_width(max(k, CALIBRATED_K)))
     response.status = translator_pb2.TRANSLATION_STATUS_OK
     response.candidates.extend(candidate_to_proto(c) for c in candidates)
     return response

@@ -45,22 +45,28 @@ class Shelf:
         return [path for _, path in sorted(found, reverse=True)]
 
     def newest(self) -> Translator | None:
-        """The newest readable version of this base; None when there is none."""
+        """The newest readable version of this base; None when there is none. One that cannot
+        be read is renamed ``*.unreadable``, kept for a look but never loaded or counted."""
         for path in self.versions():
             try:
                 return Translator.load(path)
-            except Exception as exc:  # a torn or foreign file must not keep the service down
-                log.warning("passing over %s, which cannot be read: %s", path, exc)
+            except Exception as exc:  # a damaged file must not keep the service down
+                aside = path.with_name(path.name + ".unreadable")
+                log.warning("%s cannot be read (%s): moved to %s", path, exc, aside.name)
+                path.replace(aside)
         return None
 
     def save(self, translator: Translator) -> Path:
-        """Write ``translator`` as its version, then drop all but this base's newest KEEP."""
+        """Write ``translator`` as its version; then drop all but this base's newest KEEP (the
+        one written always stays), other bases' versions and writes a crash left half done."""
         path = self.folder / f"{self.base}-v{int(translator.meta['version']):06d}.pt"
         translator.save(path)
-        kept = set(self.versions()[:KEEP])
+        kept = {path, *[p for p in self.versions() if p != path][: KEEP - 1]}
         for _, old in self._files():
             if old not in kept:
                 old.unlink(missing_ok=True)
+        for torn in self.folder.glob("*.pt.partial"):
+            torn.unlink(missing_ok=True)
         return path
 
     def _files(self) -> list[tuple[re.Match[str], Path]]:

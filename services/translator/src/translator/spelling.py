@@ -61,10 +61,10 @@ _BARE = {
 }
 _BARE_NEGATION = re.compile(r"\b(" + "|".join(_BARE) + r")\b")
 #: Shorthand typed with a slash: "w/o the oven", "w/ care".
-_SLASHED = {"w/o": "without", "w/": "with "}
-_SLASH = re.compile(r"\b(w/o|w/)")
-#: An arrow between two places: "table -> fridge -> chair".
-_ARROW = re.compile(r"\s*(?:->|=>|\u2192)\s*")
+_SLASHED = {"w/o": "without", "w/out": "without", "w/": "with "}
+_SLASH = re.compile(r"\b(w/out\b|w/o\b|w/)")
+#: An arrow between two places: "table -> fridge -> chair", "a --> b", "a => b".
+_ARROW = re.compile(r"\s*(?:-+>|=+>|\u2192)\s*")
 
 
 def expand_contractions(text: str) -> str:

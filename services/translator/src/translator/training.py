@@ -296,17 +296,21 @@ def save(
     configuration and the vocabularies."""
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_suffix(path.suffix + ".partial")
-    torch.save(
-        {
-            "config": models[0].config.to_dict(),
-            "states": [model.state_dict() for model in models],
-            "source": source.tokens,
-            "target": target.tokens,
-            "meta": meta,
-        },
-        partial,
-    )
-    partial.replace(path)
+    try:
+        torch.save(
+            {
+                "config": models[0].config.to_dict(),
+                "states": [model.state_dict() for model in models],
+                "source": source.tokens,
+                "target": target.tokens,
+                "meta": meta,
+            },
+            partial,
+        )
+        partial.replace(path)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
 
 
 def load(path: Path) -> tuple[list[Seq2Seq], Vocabulary, Vocabulary, dict[str, Any]]:

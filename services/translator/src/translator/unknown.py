@@ -43,10 +43,11 @@ NOT_PLACES = frozenset(
 
 
 #: Places of a home that the corpus also words otherwise ("go through the door to p0", "move
-#: through the hallway"): where a place is named, they name one the environment may lack. The
-#: household places and things of the model's vocabulary (the corpus has no kitchen, sofa or
-#: bathroom, which are unknown words anyway).
-HOME_PLACES = frozenset({"hallway", "door", "exit", "box"})
+#: through the hallway"): where a place is named, they name one the environment may lack, so
+#: "go through the door to the fridge" is refused in a room without a door. The household
+#: places of the model's vocabulary (the corpus has no kitchen, sofa or bathroom, which are
+#: unknown words anyway; "exit" and "box" are as often things done or carried).
+HOME_PLACES = frozenset({"hallway", "door"})
 
 
 def unknown_places(tokens: Sequence[str], known: Container[str]) -> list[str]:
