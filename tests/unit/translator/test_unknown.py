@@ -66,6 +66,8 @@ def answer(
         ("Go to the Garage, then the fridge", ["garage"]),
         ("visit the garage, fridge and oven", ["garage"]),  # a list, not a fridge described
         ("go to the sofa", ["sofa"]),  # the living room has no couch
+        ("never touch the lamp", ["lamp"]),  # "never" is a cue of blame, but a lamp is acted on
+        ("ok, now go near the bathtub", ["bathtub"]),  # and "ok" one of praise
     ],
 )
 def test_an_instruction_naming_an_unknown_place_gets_that_answer_and_no_formula(
@@ -84,6 +86,7 @@ def test_known_places_praise_and_no_environment_are_translated(served: ServedMod
         answer(served, "go to the fridge then the kitchen island"),
         answer(served, "go to the windw"),  # a typo of a place it has
         answer(served, "no, not the bathroom"),  # blame: the place does not matter
+        answer(served, "good job with the dishes"),  # praise: nothing to go to
         answer(served, "go to the bathroom", []),  # any place the model knows: nothing to check
     ):
         assert response.status == translator_pb2.TRANSLATION_STATUS_OK

@@ -123,14 +123,18 @@ class Translator:
             )
         return pair
 
-    def unknown_places(self, text: str, propositions: Iterable[str]) -> list[str]:
-        """The places ``text`` names that ``propositions`` lack (``unknown.py``), clause by
-        clause: "the garage, the fridge" is two places, not a fridge described."""
+    def unknown_places(
+        self, text: str, propositions: Iterable[str], acted_on: bool = False
+    ) -> list[str]:
+        """The places ``text`` names that ``propositions`` lack (``unknown.py``; with
+        ``acted_on``, those it says to go to, touch or keep off), clause by clause: "the
+        garage, the fridge" is two places, not a fridge described."""
         propositions = list(propositions)
         found: list[str] = []
         for clause in _CLAUSES.split(text):
             lifted = lift(self.normalised(clause, propositions), propositions)
-            found += unknown_places(normalise_numbers(lifted.tokens), self.source.ids)
+            tokens = normalise_numbers(lifted.tokens)
+            found += unknown_places(tokens, self.source.ids, acted_on)
         return list(dict.fromkeys(found))
 
     def translate(self, text: str, propositions: Iterable[str], k: int = 5) -> list[Candidate]:

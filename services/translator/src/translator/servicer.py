@@ -80,8 +80,9 @@ def translate(
 def _translate(
     served: ServedModel, request: translator_pb2.TranslateRequest, default_k: int
 ) -> translator_pb2.TranslateResponse:
-    """An instruction that names a place the propositions lack gets that answer instead of
-    candidates (``translator.unknown``); anything else its candidates."""
+    """An instruction that names a place the propositions lack, or an utterance feedback's
+    cues call praise or blame that says to go to, touch or keep off one, gets that answer
+    instead of candidates (``translator.unknown``); anything else its candidates."""
     check_propositions(list(request.propositions))
     check_name("environment", request.environment, required=False)
     check_texts("praise_examples", request.praise_examples, MAX_EXAMPLES)
@@ -98,8 +99,10 @@ def _translate(
         kind=_KIND[kind], model_version=int(model.meta.get("version", 1))
     )
     instruction = kind == Kind.INSTRUCTION
-    unknown = model.unknown_places(request.text, places) if instruction and places else []
+    # Feedback's cue words do not hide a place to act on: "never touch the lamp" is no blame.
+    unknown = model.unknown_places(request.text, places, not instruction) if places else []
     if unknown:
+        response.kind = translator_pb2.UTTERANCE_KIND_INSTRUCTION
         response.status = translator_pb2.TRANSLATION_STATUS_UNKNOWN_PLACE
         response.unknown_places.extend(unknown)
         return response

@@ -50,11 +50,23 @@ NOT_PLACES = frozenset(
 HOME_PLACES = frozenset({"hallway", "door"})
 
 
-def unknown_places(tokens: Sequence[str], known: Container[str]) -> list[str]:
+#: Words after which a place is one to go to, touch or keep off ("touch the lamp", "go near
+#: the sink"): an unknown place after one (or after a determiner after one) makes an
+#: instruction of what feedback's cue words would take for praise or blame ("never touch the
+#: lamp" is no blame, but "no, not the bathroom" is).
+ACTING = INTRODUCERS - DETERMINERS - {"of", "from"}
+
+
+def unknown_places(
+    tokens: Sequence[str], known: Container[str], acted_on: bool = False
+) -> list[str]:
     """The phrases of unknown words of the lifted ``tokens`` that stand where a place is
     named, in order, each once (neighbouring unknown words are one phrase: "washing
-    machine")."""
-    flagged = [_naming(tokens, i, known) for i in range(len(tokens))]
+    machine"); with ``acted_on``, only those after an ACTING word."""
+    flagged = [
+        _naming(tokens, i, known) and (not acted_on or _acted_on(tokens, i))
+        for i in range(len(tokens))
+    ]
     phrases: list[str] = []
     run: list[str] = []
     for i, token in enumerate(tokens):
@@ -67,6 +79,12 @@ def unknown_places(tokens: Sequence[str], known: Container[str]) -> list[str]:
     if run:
         phrases.append(" ".join(run))
     return list(dict.fromkeys(phrases))
+
+
+def _acted_on(tokens: Sequence[str], i: int) -> bool:
+    before = tokens[i - 1] if i > 0 else ""
+    two = tokens[i - 2] if i > 1 else ""
+    return before in ACTING or (before in DETERMINERS and two in ACTING)
 
 
 def _known(token: str, known: Container[str]) -> bool:
