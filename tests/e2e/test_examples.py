@@ -63,7 +63,8 @@ def as_ann(plan: FleetPlan) -> dict[str, str]:
 def test_translate(plan: FleetPlan) -> None:
     where = ("--translator", plan.address("translator"))
     out = example("translate.py", *where, "go to the oven", environ=as_ann(plan))
-    assert out.startswith("model version 1, ") and "kind: UTTERANCE_KIND_INSTRUCTION" in out
+    assert out.startswith("model version 1 of checkpoint ") and "0 pairs learned since" in out
+    assert "kind: UTTERANCE_KIND_INSTRUCTION" in out
     assert len(out.splitlines()) == 5  # the model, the kind and three formulas
 
 

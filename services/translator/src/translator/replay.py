@@ -78,7 +78,7 @@ def replay(knowledge: KnowledgeClient, served: ServedModel, stopped: threading.E
     )
     for start in range(0, len(pairs), MAX_PAIRS):
         batch = pairs[start : start + MAX_PAIRS]
-        while True:
+        while not stopped.is_set():
             # Half the queue stays free for what the fleet shares meanwhile (bus.py).
             if served.pending + len(batch) <= MAX_LEARN_PENDING // 2:
                 try:
@@ -86,8 +86,9 @@ def replay(knowledge: KnowledgeClient, served: ServedModel, stopped: threading.E
                     break
                 except ResourceExhausted:  # the fleet taught much at the same time
                     pass
-            if stopped.wait(RETRY_S):
-                return
+            stopped.wait(RETRY_S)
+        if stopped.is_set():
+            return
         log.info("replay: %d of %d pairs queued", start + len(batch), len(pairs))
 
 
