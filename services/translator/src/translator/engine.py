@@ -96,8 +96,8 @@ class Translator:
         return [(text, formula) for text, formula in self.meta.get("learned", [])]
 
     def knows(self, text: str, formula: Formula) -> bool:
-        """Whether it learned (text, formula), the text as it reads it, the formula in normal
-        form: the same pair shared again, or confirmed once more, is not learned twice."""
+        """Whether it learned (text, formula), by ``learned_key``: the same pair shared again,
+        or confirmed once more, is not learned twice."""
         if self._learned_keys is None:
             self._learned_keys = {learned_key(t, parse(f)) for t, f in self.learned}
         return learned_key(text, formula) in self._learned_keys
@@ -169,7 +169,8 @@ class Translator:
 
 
 def learned_key(text: str, formula: Formula) -> tuple[str, str]:
-    """What tells two learned pairs apart: the words read, and the formula's normal form."""
+    """What tells two learned pairs apart: the text's words (lowercase, contractions written
+    out, punctuation dropped) and the formula's normal form."""
     return " ".join(words(expand_contractions(text))), to_infix(normal_form(formula))
 
 
