@@ -131,8 +131,11 @@ def pod(
         fleet.down()
     assert fleet.leftovers() == []
     assert machine_state() <= before, machine_state() - before
-    broken = [host for host, text in logs.items() if "Traceback" in text]
-    assert not broken, {host: logs[host][-3000:] for host in broken}
+    broken = {host: text for host, text in logs.items() if "Traceback" in text}
+    assert not broken, "\n".join(
+        f"--- {host}, from its first traceback:\n{text[text.index('Traceback') :][:6000]}"
+        for host, text in broken.items()
+    )
 
 
 @pytest.fixture(autouse=True)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import threading
+import time
 from pathlib import Path
 from typing import cast
 
@@ -19,7 +21,7 @@ from translator.engine import Translator, learn
 from translator.model import ModelConfig, Seq2Seq
 from translator.replay import replay, unlearned
 from translator.served import ServedModel, Taught
-from translator.shelf import KEEP, Shelf, digest, served_from
+from translator.shelf import KEEP, STALE_PARTIAL_S, Shelf, digest, served_from
 from translator.training import vocabularies
 
 PAIRS = corpus()
@@ -69,10 +71,39 @@ def test_the_newest_readable_version_of_the_checkpoint_and_no_other(tmp_path: Pa
     newest = shelf.newest()
     assert newest is not None and newest.meta["version"] == 4
     assert [p.name for p in shelf.versions()] == [f"{'f' * 16}-v{v:06d}.pt" for v in (4, 3)]
-    (folder / f"{'f' * 16}-v000009.pt.partial").write_bytes(b"half")  # a crash mid-write
+    torn, under_way = folder / "torn.pt.x1.partial", folder / "under-way.pt.x2.partial"
+    torn.write_bytes(b"half")  # a crash mid-write, long ago
+    os.utime(torn, (time.time() - STALE_PARTIAL_S - 1,) * 2)
+    under_way.write_bytes(b"half")  # another replica's write, under way
     shelf.save(translator(2, base=shelf.base))  # served from an older version: kept all the same
     assert [p.name for p in shelf.versions()] == [f"{'f' * 16}-v{v:06d}.pt" for v in (4, 3, 2)]
-    assert sorted(p.suffix for p in folder.iterdir()) == [".pt", ".pt", ".pt", ".unreadable"]
+    left = sorted(p.suffix for p in folder.iterdir())
+    assert left == [".partial", ".pt", ".pt", ".pt", ".unreadable"] and under_way.exists()
+
+
+def test_replicas_sharing_a_folder_save_the_same_version_at_once(tmp_path: Path) -> None:
+    """Compose's scaled translators share one volume, and learn a shared entry together."""
+    folder, failures = tmp_path / "learned", []
+    shelves = [Shelf(folder, "f" * 16) for _ in range(2)]
+    start = threading.Barrier(len(shelves))
+
+    def save(shelf: Shelf) -> None:
+        start.wait()
+        try:
+            for version in range(2, 62):
+                shelf.save(translator(version, base=shelf.base))
+        except Exception as exc:
+            failures.append(exc)
+
+    threads = [threading.Thread(target=save, args=(shelf,)) for shelf in shelves]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert failures == []
+    newest = shelves[0].newest()
+    assert newest is not None and newest.meta["version"] == 61
+    assert not list(folder.glob("*.partial")) and not list(folder.glob("*.unreadable"))
 
 
 def entry(entry_id: str, command: str, formula: str) -> knowledge_pb2.KnowledgeEntry:

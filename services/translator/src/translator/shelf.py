@@ -3,7 +3,9 @@
 Every model the translator swaps in after learning is written to
 ``<folder>/<base>-v<version>.pt``, ``base`` naming the checkpoint it was fine-tuned from
 (atomically; the newest ``KEEP`` stay). At start the newest readable one of the checkpoint being
-served is loaded instead of the checkpoint itself. Versions of another checkpoint (the bootstrap
+served is loaded instead of the checkpoint itself. Replicas may share the folder (Compose's scaled
+translators share one volume): each writes its own partial file, and a restarted replica serves
+the newest version any of them saved. Versions of another checkpoint (the bootstrap
 model was retrained, another image) are never served, and are removed at the first save: what
 the fleet taught comes back through the knowledge replay (``replay.py``), what an operator
 taught through Learn alone does not.
@@ -11,9 +13,11 @@ taught through Learn alone does not.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import logging
 import re
+import time
 from pathlib import Path
 
 from translator.engine import Translator
@@ -21,6 +25,9 @@ from translator.engine import Translator
 log = logging.getLogger(__name__)
 #: Versions kept on disk: the one served and two to fall back on should it be unreadable.
 KEEP = 3
+#: A partial file older than this was left by a crash; a younger one may be another replica's
+#: write under way (a save takes well under a second).
+STALE_PARTIAL_S = 600.0
 _NAME = re.compile(r"([0-9a-f]{16})-v(\d+)\.pt")
 
 
@@ -50,23 +57,31 @@ class Shelf:
         for path in self.versions():
             try:
                 return Translator.load(path)
+            except FileNotFoundError:  # another replica's save pruned it meanwhile
+                continue
             except Exception as exc:  # a damaged file must not keep the service down
                 aside = path.with_name(path.name + ".unreadable")
                 log.warning("%s cannot be read (%s): moved to %s", path, exc, aside.name)
-                path.replace(aside)
+                with contextlib.suppress(FileNotFoundError):  # another replica moved it first
+                    path.replace(aside)
         return None
 
     def save(self, translator: Translator) -> Path:
         """Write ``translator`` as its version; then drop all but this base's newest KEEP (the
-        one written always stays), other bases' versions and writes a crash left half done."""
+        one written always stays), other bases' versions and writes a crash left half done
+        (``STALE_PARTIAL_S``)."""
         path = self.folder / f"{self.base}-v{int(translator.meta['version']):06d}.pt"
         translator.save(path)
         kept = {path, *[p for p in self.versions() if p != path][: KEEP - 1]}
         for _, old in self._files():
             if old not in kept:
                 old.unlink(missing_ok=True)
-        for torn in self.folder.glob("*.pt.partial"):
-            torn.unlink(missing_ok=True)
+        for torn in self.folder.glob("*.partial"):
+            try:
+                if time.time() - torn.stat().st_mtime > STALE_PARTIAL_S:
+                    torn.unlink()
+            except FileNotFoundError:  # its writer finished, or another sweep took it
+                pass
         return path
 
     def _files(self) -> list[tuple[re.Match[str], Path]]:

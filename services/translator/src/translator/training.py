@@ -292,10 +292,13 @@ def save(
     target: Vocabulary,
     meta: dict[str, Any],
 ) -> None:
-    """Write atomically: a reader never sees half a checkpoint. All members share one
-    configuration and the vocabularies."""
+    """Write atomically: a reader never sees half a checkpoint. The half-written file is this
+    writer's own (``<name>.<random>.partial``), so writers sharing a folder never write into one
+    another's. All members share one configuration and the vocabularies."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_suffix(path.suffix + ".partial")
+    handle, name = tempfile.mkstemp(prefix=path.name + ".", suffix=".partial", dir=path.parent)
+    os.close(handle)
+    partial = Path(name)
     try:
         torch.save(
             {
