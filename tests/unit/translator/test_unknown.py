@@ -68,6 +68,7 @@ def answer(
         ("go to the sofa", ["sofa"]),  # the living room has no couch
         ("never touch the lamp", ["lamp"]),  # "never" is a cue of blame, but a lamp is acted on
         ("ok, now go near the bathtub", ["bathtub"]),  # and "ok" one of praise
+        ("keep avoiding the stairs", ["stairs"]),  # "keep" too, and a verb in any form
     ],
 )
 def test_an_instruction_naming_an_unknown_place_gets_that_answer_and_no_formula(

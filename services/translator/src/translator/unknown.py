@@ -22,9 +22,16 @@ from translator.lifting import PLACEHOLDERS
 DETERMINERS = frozenset(
     {"the", "this", "that", "these", "those", "my", "your", "our", "his", "her", "their"}
 )
-INTRODUCERS = DETERMINERS | {
+#: Verbs whose object is a place, in every form ("keep visiting the bathroom", "reached the
+#: lamp"): a verb's place is the same place whatever its tense.
+PLACE_VERBS = frozenset(
+    verb + ending
+    for verb in ("visit", "reach", "avoid", "touch")
+    for ending in ("", "s", "es", "ed", "ing")
+)
+INTRODUCERS = DETERMINERS | PLACE_VERBS | {
     "to", "at", "by", "near", "from", "into", "onto", "toward", "towards", "past", "around",
-    "beside", "behind", "visit", "reach", "avoid", "touch", "of",
+    "beside", "behind", "of",
 }  # fmt: skip
 
 
