@@ -26,6 +26,8 @@ ROOM = place_words(["fridge", "window", "oven", "table", "charger"])
         ("to the oven w/o the table, w/care", "to the oven without the table, with care"),
         ("table -> fridge\u2192chair --> oven", "table then fridge then chair then oven"),
         ("w/out the oven, w/o it", "without the oven, without it"),
+        ("pls go to ur dock n the oven, u know", "please go to your dock and the oven, you know"),
+        ("the n-th time, rock 'n roll", "the n-th time, rock 'n roll"),  # no word of its own
     ],
 )
 def test_contractions_are_written_out(typed: str, written: str) -> None:

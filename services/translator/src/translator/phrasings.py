@@ -35,7 +35,7 @@ _OPENINGS = (
 _WANT_A_VERB = ("to ", "you ", "and ", "kindly ")
 _NO_VERB = (
     "do not", "never", "whenever", "every", "each", "if ", "after", "once", "any ", "on your",
-    "first", "i ", "you ", "be ", "no ", "could", "p",
+    "first", "i ", "you ", "be ", "no ", "could", "p", "before", "at some", "when ",
 )  # fmt: skip
 _CLOSINGS = (
     "", "", "", "", " please", " now", " for me", " thanks", " right away", " thank you",
@@ -74,7 +74,8 @@ _ON_THE_WAY = (
     "{go} but do not go near {x} before you get there",
     "{go}, do not pass {x}", "{go} but do not pass {x}", "{go}, not via {x}",
     "{go} and do not go past {x}", "{go}, avoiding {x} as you go", "{go} without stopping at {x}",
-    "{go} but do not cross {x} on the way",
+    "{go} but do not cross {x} on the way", "{go}, avoiding {x} while going there",
+    "{go} and avoid {x} while you get there", "{go}, with no stop at {x} on the way",
 )  # fmt: skip
 _ON_THE_WAY_FIRST = (
     "avoid {x} on your way to {a}", "on your way to {a}, stay away from {x}",
@@ -93,21 +94,32 @@ _THEN_PLACE = (
     "first {A}, then {b}", "{A} followed by {b}",
 )  # fmt: skip
 _AFTER = ("{B} after {a}", "{B} once you have been to {a}", "{B}, but only after {a}")
+#: The second place said first: "before you go to the oven, go to the fridge".
+_BEFORE = (
+    "before you go to {b}, {A}", "before going to {b}, {A}", "{A} before you go to {b}",
+    "{A} before heading to {b}", "before you head over to {b}, {A} first",
+)  # fmt: skip
 _ANY_ORDER = (
     "{go_a} and {b} in any order", "{go_a} and {b}, in whatever order",
     "visit both {a} and {b}", "{go_a} and {b}, the order does not matter",
     "{go_a} and {b}, whichever first", "make sure you visit {a} and {b}",
     "{go_a} and {b}, any order is fine", "{go_a} and {b} in either order",
     "{go_a} and also {b}, no particular order", "{go_a} as well as {b}, in any order",
+    "at some point {go_a}, and at some point {go_b} too", "{go_a} and {b} at some point",
+    "{go_a} and {b}, the order is up to you", "{go_a} and {b}, you pick the order",
 )  # fmt: skip
 _STAY_THERE = (
     "{go} and stay there", "{go} and stay", "{go} and remain there", "{go} and wait there",
     "{go} and do not leave", "{go} and stay there forever", "{go} and do not move from there",
     "{go} and stop there", "{go} for good", "{go} and stay put",
+    "{go} and stay there from then on", "{go} and stay there permanently",
+    "{go} and never leave",
 )  # fmt: skip
 _END_AT = (
     "end at {x}", "finish at {x}", "end up at {x}", "park at {x}", "settle at {x}",
     "go and stay at {x}", "park yourself at {x}", "finish by staying at {x}",
+    "once you reach {x}, stay there", "once you get to {x}, do not leave",
+    "when you get to {x}, stay there from then on",
 )  # fmt: skip
 _STAY = (
     "stay at {x}", "remain at {x}", "stay put at {x}", "do not leave {x}", "never leave {x}",
@@ -174,8 +186,10 @@ def _sequence(rng: random.Random, a: str, b: str, c: str) -> tuple[str, str]:
         core = rng.choice(_THEN).format(A=_go(rng, a), B=_go(rng, b))
     elif form < 0.75:
         core = rng.choice(_THEN_PLACE).format(A=_go(rng, a), b=_place(rng, b))
-    elif form < 0.9:
+    elif form < 0.82:
         core = rng.choice(_AFTER).format(B=_go(rng, b), a=_place(rng, a))
+    elif form < 0.9:
+        core = rng.choice(_BEFORE).format(A=_go(rng, a), b=_place(rng, b))
     else:  # three places, the last perhaps a return to the first
         last = rng.choice((c, a))
         core = f"{_go(rng, a)}, then {_place(rng, b)}, then {_place(rng, last)}"
@@ -186,7 +200,9 @@ def _sequence(rng: random.Random, a: str, b: str, c: str) -> tuple[str, str]:
 
 
 def _unordered(rng: random.Random, a: str, b: str, c: str) -> tuple[str, str]:
-    core = rng.choice(_ANY_ORDER).format(go_a=_go(rng, a), a=_place(rng, a), b=_place(rng, b))
+    core = rng.choice(_ANY_ORDER).format(
+        go_a=_go(rng, a), go_b=_go(rng, b), a=_place(rng, a), b=_place(rng, b)
+    )
     return core, f"F {a} & F {b}"
 
 

@@ -63,6 +63,9 @@ _BARE_NEGATION = re.compile(r"\b(" + "|".join(_BARE) + r")\b")
 #: Shorthand typed with a slash: "w/o the oven", "w/ care".
 _SLASHED = {"w/o": "without", "w/out": "without", "w/": "with "}
 _SLASH = re.compile(r"\b(w/out\b|w/o\b|w/)")
+#: Shorthand of chat and texting: "pls", "u", "n" for "and" ("the fridge n the table").
+_CHAT = {"pls": "please", "plz": "please", "u": "you", "ur": "your", "n": "and", "b4": "before"}
+_CHAT_WORD = re.compile(r"(?<![\w'-])(" + "|".join(_CHAT) + r")(?![\w'-])")
 #: An arrow between two places: "table -> fridge -> chair", "a --> b", "a => b".
 _ARROW = re.compile(r"\s*(?:-+>|=+>|\u2192)\s*")
 
@@ -72,6 +75,7 @@ def expand_contractions(text: str) -> str:
     text = _APOSTROPHES.sub("'", text.lower())
     text = _BARE_NEGATION.sub(lambda match: _BARE[match[1]], text)
     text = _SLASH.sub(lambda match: _SLASHED[match[1]], text)
+    text = _CHAT_WORD.sub(lambda match: _CHAT[match[1]], text)
     text = _ARROW.sub(" then ", text)
     return _CONTRACTION.sub(_expanded, text)
 
