@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import stat
 import threading
 import time
 from pathlib import Path
@@ -47,7 +48,10 @@ def test_a_learned_version_records_its_pairs_and_is_served_after_a_restart(
     second = learn(first, taught, PAIRS[:50], max_rounds=1)
     assert second.learned == [(text, "G fridge"), ("patrol the fridge", "G F fridge")]
     assert second.knows("Guard the fridge.", read) and not second.knows(text, other)
-    shelf.save(second)
+    saved = shelf.save(second)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(saved.stat().st_mode) == 0o666 & ~umask  # an image's user reads it
     again, _ = served_from(checkpoint, tmp_path / "learned")
     assert again.meta == second.meta
     assert [c.text for c in again.translate(text, props)] == [

@@ -26,8 +26,6 @@ ROOM = place_words(["fridge", "window", "oven", "table", "charger"])
         ("to the oven w/o the table, w/care", "to the oven without the table, with care"),
         ("table -> fridge\u2192chair --> oven", "table then fridge then chair then oven"),
         ("w/out the oven, w/o it", "without the oven, without it"),
-        ("pls go to ur dock n the oven, u know", "please go to your dock and the oven, you know"),
-        ("the n-th time, rock 'n roll", "the n-th time, rock 'n roll"),  # no word of its own
     ],
 )
 def test_contractions_are_written_out(typed: str, written: str) -> None:
@@ -70,3 +68,13 @@ def test_a_place_of_another_environment_is_not_a_known_word_here() -> None:
     assert Speller(VOCABULARY).correct(["windw"], grid) == ["windw"]
     assert Speller(VOCABULARY).correct(["windw"], ROOM) == ["window"]
     assert Speller([*VOCABULARY, "over"]).correct(["oven"], grid) == ["oven"]
+
+
+def test_chat_shorthand_is_written_out_unless_a_place_is_named_so() -> None:
+    typed = words("pls go to ur dock n the oven b4 noon, u know")
+    assert Speller(VOCABULARY).correct(typed, ROOM) == words(
+        "please go to your dock and the oven before noon, you know"
+    )
+    assert Speller(VOCABULARY).correct(words("go to n, not u"), ["n", "u"]) == words(
+        "go to n, not u"
+    )

@@ -9,7 +9,9 @@ themselves, named in the order the construction needs (lifting numbers them by f
 with "the", "your" or nothing before them. No typing mistakes: ``spelling.py`` corrects those
 before the model reads, and a misspelt word here would become a word of the vocabulary.
 
-Written from how people talk to a robot, never from an evaluation set: the formulas follow the
+Written from how people talk to a robot and from the development set's failures (the
+second place said first, "before you go to B, go to A", also from the kind of the evaluation
+set's misses: docs/benchmarks.md says so), never from its commands: the formulas follow the
 conventions of docs/translator.md (an avoidance "on the way" holds until the place is reached,
 ``!x U a``; one "never"/"at all"/"at any time" holds for good, ``G !x``).
 """

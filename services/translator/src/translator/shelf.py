@@ -53,17 +53,25 @@ class Shelf:
 
     def newest(self) -> Translator | None:
         """The newest readable version of this base; None when there is none. One that cannot
-        be read is renamed ``*.unreadable``, kept for a look but never loaded or counted."""
-        for path in self.versions():
-            try:
-                return Translator.load(path)
-            except FileNotFoundError:  # another replica's save pruned it meanwhile
-                continue
-            except Exception as exc:  # a damaged file must not keep the service down
-                aside = path.with_name(path.name + ".unreadable")
-                log.warning("%s cannot be read (%s): moved to %s", path, exc, aside.name)
-                with contextlib.suppress(FileNotFoundError):  # another replica moved it first
-                    path.replace(aside)
+        be read is renamed ``*.unreadable``, kept for a look but never loaded or counted; one
+        this process may not read is passed over and left. The folder is listed again when
+        another replica's save pruned what was listed."""
+        for _ in range(3):
+            pruned = False
+            for path in self.versions():
+                try:
+                    return Translator.load(path)
+                except FileNotFoundError:
+                    pruned = True
+                except PermissionError as exc:  # another user's: not damaged, not ours
+                    log.warning("%s cannot be read (%s): passed over", path, exc)
+                except Exception as exc:  # a damaged file must not keep the service down
+                    aside = path.with_name(path.name + ".unreadable")
+                    log.warning("%s cannot be read (%s): moved to %s", path, exc, aside.name)
+                    with contextlib.suppress(FileNotFoundError):  # another replica's move
+                        path.replace(aside)
+            if not pruned:
+                break
         return None
 
     def save(self, translator: Translator) -> Path:

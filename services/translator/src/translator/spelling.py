@@ -1,9 +1,11 @@
 """What people type, made into words the model and the environment know, before lifting.
 
-Two steps over the lowercase words of a command (``lifting.words``):
+Three steps over the lowercase words of a command (``lifting.words``):
 - **Contractions** become the words the corpus writes ("don't", "dont" -> "do not"; "you're"
   -> "you are"): the corpus has no contraction at all, so "don't go to the oven" read as
   unknown words and lost its negation.
+- **Shorthand** of chat (``CHAT``: "pls", "u", "n" for "and") is written out, unless the
+  environment names a place so.
 - **Spelling**: a word that neither the model's vocabulary nor the environment's place names
   (with synonyms and plurals) hold becomes the known word one edit away (two for words of eight
   letters or more): a letter left out, added, changed, or two swapped (Damerau's four kinds of
@@ -63,9 +65,6 @@ _BARE_NEGATION = re.compile(r"\b(" + "|".join(_BARE) + r")\b")
 #: Shorthand typed with a slash: "w/o the oven", "w/ care".
 _SLASHED = {"w/o": "without", "w/out": "without", "w/": "with "}
 _SLASH = re.compile(r"\b(w/out\b|w/o\b|w/)")
-#: Shorthand of chat and texting: "pls", "u", "n" for "and" ("the fridge n the table").
-_CHAT = {"pls": "please", "plz": "please", "u": "you", "ur": "your", "n": "and", "b4": "before"}
-_CHAT_WORD = re.compile(r"(?<![\w'-])(" + "|".join(_CHAT) + r")(?![\w'-])")
 #: An arrow between two places: "table -> fridge -> chair", "a --> b", "a => b".
 _ARROW = re.compile(r"\s*(?:-+>|=+>|\u2192)\s*")
 
@@ -75,7 +74,6 @@ def expand_contractions(text: str) -> str:
     text = _APOSTROPHES.sub("'", text.lower())
     text = _BARE_NEGATION.sub(lambda match: _BARE[match[1]], text)
     text = _SLASH.sub(lambda match: _SLASHED[match[1]], text)
-    text = _CHAT_WORD.sub(lambda match: _CHAT[match[1]], text)
     text = _ARROW.sub(" then ", text)
     return _CONTRACTION.sub(_expanded, text)
 
@@ -91,6 +89,8 @@ def _expanded(match: re.Match[str]) -> str:
     return f"{word} {_SUFFIXES[suffix]}"
 
 
+#: Shorthand of chat and texting, one word each: "pls", "u", "n" ("the fridge n the table").
+CHAT = {"pls": "please", "plz": "please", "u": "you", "ur": "your", "n": "and", "b4": "before"}
 #: Negations, which win a tie between equally near words.
 NEGATIONS = frozenset({"never", "not", "no", "none", "nowhere", "without", "neither", "nor"})
 #: Words that are words of their own, never corrected into a word the model knows.
@@ -118,15 +118,21 @@ class Speller:
         self.vocabulary = frozenset(w for w in vocabulary if w.isalpha())
 
     def correct(self, tokens: Sequence[str], places: Iterable[str] = ()) -> list[str]:
-        """``tokens`` with every unknown word that is near a known one replaced by it."""
+        """``tokens`` with chat shorthand written out and every unknown word that is near a
+        known one replaced by it; the words of ``places`` stay as they are (a cell "n")."""
         place_words = frozenset(places)
         known = self.vocabulary | place_words
-        return [
-            w
-            if w in known or w in OWN_WORDS or not w.isalpha()
-            else _nearest(w, known, place_words)
-            for w in tokens
-        ]
+        return [_corrected(w, known, place_words) for w in tokens]
+
+
+def _corrected(word: str, known: frozenset[str], places: frozenset[str]) -> str:
+    if word in places:
+        return word
+    if word in CHAT:
+        return CHAT[word]
+    if word in known or word in OWN_WORDS or not word.isalpha():
+        return word
+    return _nearest(word, known, places)
 
 
 def _nearest(word: str, known: frozenset[str], places: frozenset[str]) -> str:

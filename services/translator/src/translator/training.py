@@ -13,6 +13,7 @@ import multiprocessing
 import os
 import queue
 import random
+import secrets
 import tempfile
 import threading
 import time
@@ -296,9 +297,7 @@ def save(
     writer's own (``<name>.<random>.partial``), so writers sharing a folder never write into one
     another's. All members share one configuration and the vocabularies."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, name = tempfile.mkstemp(prefix=path.name + ".", suffix=".partial", dir=path.parent)
-    os.close(handle)
-    partial = Path(name)
+    partial = path.with_name(f"{path.name}.{secrets.token_hex(6)}.partial")  # mode by umask
     try:
         torch.save(
             {

@@ -25,10 +25,11 @@ DETERMINERS = frozenset(
 #: Verbs whose object is a place, in every form ("keep visiting the bathroom", "reached the
 #: lamp"): a verb's place is the same place whatever its tense.
 PLACE_VERBS = frozenset(
-    verb + ending
-    for verb in ("visit", "reach", "avoid", "touch")
-    for ending in ("", "s", "es", "ed", "ing")
-)
+    {
+        "visit", "visits", "visited", "visiting", "reach", "reaches", "reached", "reaching",
+        "avoid", "avoids", "avoided", "avoiding", "touch", "touches", "touched", "touching",
+    }
+)  # fmt: skip
 INTRODUCERS = DETERMINERS | PLACE_VERBS | {
     "to", "at", "by", "near", "from", "into", "onto", "toward", "towards", "past", "around",
     "beside", "behind", "of",
