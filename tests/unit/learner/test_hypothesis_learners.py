@@ -80,6 +80,33 @@ def test_ties_are_broken_at_random_but_reproducibly() -> None:
     assert again[0].choose() == again[1].choose()
 
 
+ROOM_H0 = hypotheses(basic_knowledge(LIVING_ROOM.propositions))
+
+
+@pytest.mark.parametrize("training", [True, False])
+def test_a_move_the_grid_blocks_is_never_taken(training: bool) -> None:
+    for seed in range(20):  # from (0, 0), LEFT and DOWN only bump into the wall: a STAY
+        learner = Votes(env=LIVING_ROOM, formulas=ROOM_H0, training=training, seed=seed)
+        learner.begin_episode((0, 0))
+        action = learner.choose()
+        assert action is Action.STAY or LIVING_ROOM.move((0, 0), action) != (0, 0), seed
+
+
+def test_given_no_feedback_it_makes_progress_on_the_reading_proposed_first() -> None:
+    """Staying splits these readings best, and with no answer it would stay for good; after
+    each unanswered split it steps on for the first of the equally weighted readings."""
+    told = parse("F (window & F fridge)")
+    learner = Votes(env=LIVING_ROOM, formulas=[told, *ROOM_H0], seed=0)
+    learner.begin_episode((0, 0))
+    for _ in range(40):  # there and back is 10 steps at best; a split before each: about 20
+        action = learner.choose()
+        learner.observe(action, LIVING_ROOM.move(learner.cell, action))
+        if learner.hypotheses.achieved()[0]:
+            break
+    assert learner.hypotheses.achieved()[0], learner.trajectory
+    assert len(set(learner.trajectory)) >= 8
+
+
 def test_votes_traces_match_hand_computation() -> None:
     """lambda_T = 0.5, lambda_F = 0.8, three actions agreeing / disagreeing / agreeing."""
     learner = Votes(

@@ -3,8 +3,13 @@
 Training mode takes the action whose supporters hold closest to half the weight (Alg. 2 over
 counts, Alg. 3 over vote mass: the errata in docs/design.md), unless no action divides the
 vote (when all but a sliver agree, every action is as far from half); execution mode, and
-training mode where nothing divides, follows the best hypothesis. On the finish signal, if more than
-``finish_at`` leaders remain, the learner asks to restart where the best of them and its
+training mode where nothing divides, follows the best hypothesis. Beyond the seed (issue 22):
+a move the grid blocks is never taken (it is a STAY that looks broken), and after a split the
+trainer left unanswered the next step makes progress on the leading reading (of the best
+weighted, the one proposed first: knowledge's, then the translator's). Else a robot told "go
+to the window then go to the fridge" and given no feedback stays in its corner for good:
+staying splits its 115 readings best, and asks the same again. On the finish signal, if more
+than ``finish_at`` leaders remain, the learner asks to restart where the best of them and its
 strongest rival that a trajectory can tell apart disagree (sec. 4.3.7), splitting the vote
 between those two until the next finish signal, at most ``max_restarts`` times; then it returns
 at most two leaders (Alg. 2 draws them at random; we take the best-scored, then the simplest,
@@ -40,6 +45,8 @@ class HypothesisLearner(Learner):
     # After a restart, the vote is split among the leaders that asked for it only.
     focus: list[int] = field(init=False, default_factory=list)
     trajectory: list[Cell] = field(init=False, default_factory=list)
+    answered: bool = field(init=False, default=True)  # feedback since the last action
+    asked: bool = field(init=False, default=False)  # the last action was a split
     hypotheses: HypothesisSet = field(init=False, repr=False)
     _masks: deque[np.ndarray] = field(init=False, repr=False)
 
@@ -85,23 +92,52 @@ class HypothesisLearner(Learner):
 
     def choose(self) -> Action:
         optimal = self.hypotheses.optimal()  # (actions, hypotheses)
-        weights = self.weights()
-        if self.focus:  # plausible alike: an equal say each (as Alg. 2 counts over L)
-            weights = np.zeros_like(weights)
-            weights[self.focus] = 1.0
-        if self.training:
-            share = optimal @ weights / weights.sum()
-            distance = np.abs(share - 0.5)
-            if distance.min() < 0.5 - SPLIT_FLOOR:
-                return self._pick(np.flatnonzero(distance <= distance.min() + TIE))
+        weights = self._vote()
+        allowed = self._unblocked()
+        leading = np.flatnonzero(weights >= weights.max() - TIE)
+        if self.training and self.asked and not self.answered:
+            best = int(leading[0])  # something to judge: progress on the leading reading
+        else:
+            splitting = self._splitting(optimal, weights, allowed) if self.training else allowed[:0]
+            if len(splitting):
+                return self._pick(splitting)
             # No action divides the vote here: nothing to learn from a split, so act well.
-        best = self._pick_index(np.flatnonzero(weights >= weights.max() - TIE))
-        if optimal[:, best].any():
-            return self._pick(np.flatnonzero(optimal[:, best]))
-        return self._pick(np.arange(len(ACTIONS)))
+            best = self._pick_index(leading)
+        helping = allowed[optimal[allowed, best]]
+        return self._pick(helping if len(helping) else allowed)
+
+    def _vote(self) -> np.ndarray:
+        """Each hypothesis' say in the choice of an action."""
+        if self.focus:  # plausible alike: an equal say each (as Alg. 2 counts over L)
+            weights = np.zeros(len(self.formulas))
+            weights[self.focus] = 1.0
+            return weights
+        return self.weights()
+
+    def _unblocked(self) -> np.ndarray:
+        """The actions the grid lets the robot take here: STAY, and every move that moves."""
+        return np.array(
+            [a for a in ACTIONS if a is Action.STAY or self.env.move(self.cell, a) != self.cell]
+        )
+
+    @staticmethod
+    def _splitting(optimal: np.ndarray, weights: np.ndarray, allowed: np.ndarray) -> np.ndarray:
+        """The ``allowed`` actions whose supporters hold closest to half the vote; none when no
+        action leaves more than ``SPLIT_FLOOR`` on each side."""
+        share = optimal[allowed] @ weights / weights.sum()
+        distance = np.abs(share - 0.5)
+        best: np.ndarray = allowed[distance <= distance.min() + TIE]
+        return best if distance.min() < 0.5 - SPLIT_FLOOR else allowed[:0]
 
     def observe(self, action: Action, cell: Cell) -> None:
-        mask = self.hypotheses.optimal()[action].copy()
+        optimal = self.hypotheses.optimal()
+        mask = optimal[action].copy()
+        # Whether it asked (the action splits the vote best), known from the state alone: a
+        # session taken up from its checkpoint and the command in flight decides alike.
+        self.asked = self.training and action in self._splitting(
+            optimal, self._vote(), self._unblocked()
+        )
+        self.answered = False
         self.hypotheses.move(action)
         if self.hypotheses.cell == cell:
             self.trajectory.append(cell)
@@ -113,6 +149,7 @@ class HypothesisLearner(Learner):
         self.after_step(mask)
 
     def feedback(self, value: float) -> None:
+        self.answered = True
         if len(self._masks) <= self.delay:
             return  # about an action before this episode began: nothing to credit
         self.credit(value, self._masks[-1 - self.delay])
@@ -181,6 +218,8 @@ class HypothesisLearner(Learner):
         return {
             **super().state(),
             "restarts": self.restarts,
+            "answered": self.answered,
+            "asked": self.asked,
             "focus": self.focus,
             "trajectory": [list(c) for c in self.trajectory],
             "states": self.hypotheses.states.tolist(),
@@ -191,6 +230,8 @@ class HypothesisLearner(Learner):
     def load_state(self, state: dict[str, Any]) -> None:
         super().load_state(state)
         self.restarts = state["restarts"]
+        self.answered = state.get("answered", True)  # checkpoints written before them
+        self.asked = state.get("asked", False)
         self.focus = list(state["focus"])
         self.trajectory = [cell_of(c) for c in state["trajectory"]]
         self.hypotheses.set_states(cell_of(state["hypothesis_cell"]), state["states"])
