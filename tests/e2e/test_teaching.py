@@ -133,3 +133,30 @@ def test_a_learner_killed_mid_session_resumes_without_losing_feedback(fleet: Fle
     while finished.status == learner_pb2.SESSION_STATUS_RESTARTING:
         finished = client.finish(sid, timeout=60)
     assert finished.status == learner_pb2.SESSION_STATUS_FINISHED and finished.learned
+
+
+def test_an_untaught_robot_heads_somewhere(fleet: Fleet) -> None:
+    """Issue 22: given no feedback, kuri-2 stayed in its corner, STAY and moves into the wall;
+    now it never bumps into a wall and, after each split nobody judged, steps on for the
+    leading reading."""
+    client = fleet.learner("cy")
+    request = learner_pb2.StartTaskRequest(
+        robot_id="kuri-2",
+        command="go to the window then go to the fridge",
+        trainer="cy",
+        training_mode=True,
+    )
+    request.step_pause.FromMilliseconds(50)
+    session = client.start_task(request)
+    start, cells = (session.cell.x, session.cell.y), set()
+
+    def moved() -> bool:
+        now = client.get_session(session_id=session.session_id)
+        cells.add((now.cell.x, now.cell.y))
+        return len(cells - {start}) >= 2 and now.step >= 6
+
+    assert wait_until(moved, 30, interval=0.05), cells
+    finished = client.finish(session.session_id, timeout=60)
+    while finished.status == learner_pb2.SESSION_STATUS_RESTARTING:
+        finished = client.finish(session.session_id, timeout=60)
+    assert finished.status == learner_pb2.SESSION_STATUS_FINISHED
