@@ -107,6 +107,22 @@ def test_given_no_feedback_it_makes_progress_on_the_reading_proposed_first() -> 
     assert len(set(learner.trajectory)) >= 8
 
 
+def test_feedback_an_instruction_and_a_new_episode_each_answer_a_split() -> None:
+    told = parse("F (window & F fridge)")
+    learner = Language(env=LIVING_ROOM, formulas=[told, *ROOM_H0], candidates=[told], seed=0)
+    for answer in (
+        lambda: learner.feedback(1.0),
+        lambda: learner.instruct([told]),
+        lambda: learner.begin_episode((0, 0)),
+    ):
+        learner.begin_episode((0, 0))
+        action = learner.choose()  # staying splits these readings best
+        learner.observe(action, LIVING_ROOM.move(learner.cell, action))
+        assert learner.asked and not learner.answered
+        answer()
+        assert not (learner.asked and not learner.answered)
+
+
 def test_votes_traces_match_hand_computation() -> None:
     """lambda_T = 0.5, lambda_F = 0.8, three actions agreeing / disagreeing / agreeing."""
     learner = Votes(

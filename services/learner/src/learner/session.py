@@ -279,10 +279,7 @@ class TeachingSession:
         self.problem = ""
 
     def _vote_share(self, action: Action) -> float:
-        weights = self.learner.weights()
-        if self.learner.focus:
-            weights = np.zeros_like(weights)
-            weights[self.learner.focus] = 1.0
+        weights = self.learner.vote()
         optimal = self.learner.hypotheses.optimal()[action]
         return float(weights[optimal].sum() / weights.sum())
 

@@ -89,10 +89,11 @@ class HypothesisLearner(Learner):
         self.trajectory = [cell]
         self.hypotheses.begin(cell)
         self._masks.clear()
+        self.asked = False  # the restart or replacement is the trainer's answer
 
     def choose(self) -> Action:
         optimal = self.hypotheses.optimal()  # (actions, hypotheses)
-        weights = self._vote()
+        weights = self.vote()
         allowed = self._unblocked()
         leading = np.flatnonzero(weights >= weights.max() - TIE)
         if self.training and self.asked and not self.answered:
@@ -106,7 +107,7 @@ class HypothesisLearner(Learner):
         helping = allowed[optimal[allowed, best]]
         return self._pick(helping if len(helping) else allowed)
 
-    def _vote(self) -> np.ndarray:
+    def vote(self) -> np.ndarray:
         """Each hypothesis' say in the choice of an action."""
         if self.focus:  # plausible alike: an equal say each (as Alg. 2 counts over L)
             weights = np.zeros(len(self.formulas))
@@ -134,8 +135,9 @@ class HypothesisLearner(Learner):
         mask = optimal[action].copy()
         # Whether it asked (the action splits the vote best), known from the state alone: a
         # session taken up from its checkpoint and the command in flight decides alike.
-        self.asked = self.training and action in self._splitting(
-            optimal, self._vote(), self._unblocked()
+        taken = Action.STAY if self.env.move(self.cell, action) == self.cell else action
+        self.asked = self.training and taken in self._splitting(
+            optimal, self.vote(), self._unblocked()
         )
         self.answered = False
         self.hypotheses.move(action)

@@ -58,6 +58,7 @@ class Language(Votes):
     ) -> list[Formula]:
         """Take an instruction's top q translations, best first, and their log-probabilities
         if known (else all alike, as the seed); returns those that passed the filter."""
+        self.answered = True  # an instruction is the trainer's answer too
         scores = [0.0] * len(translations) if log_probabilities is None else log_probabilities
         likeliest: dict[Formula, float] = {}
         for formula, score in zip(translations, scores, strict=True):
