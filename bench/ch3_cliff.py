@@ -44,7 +44,7 @@ REWARD = np.array([CLIFF.rewards.get(c, 0.0) for c in CELLS])
 NEXT = np.array([[INDEX[CLIFF.move(c, a)] for c in CELLS] for a in ACTIONS])
 
 LEARNERS: dict[str, Callable[[int], TabularLearner]] = {
-    "Q-learning": lambda s: QLearning(env=CLIFF, alpha=0.2, gamma=GAMMA, seed=s),
+    "Q-learning": lambda s: QLearning(env=CLIFF, alpha=0.2, gamma=GAMMA, epsilon=0.1, seed=s),
     "TAMER": lambda s: Tamer(env=CLIFF, alpha=0.2, epsilon=0.2, seed=s),
     "COACH l=0": lambda s: Coach(env=CLIFF, alpha=0.05, beta=1.0, traces=(0.0,), seed=s),
     "COACH l=0.9": lambda s: Coach(env=CLIFF, alpha=0.05, beta=1.0, traces=(0.9,), seed=s),

@@ -62,6 +62,20 @@ def test_q_learning_does_not_bootstrap_past_a_terminal_cell() -> None:
     assert q.row("q", ((7, 1), ()))[Action.DOWN] == pytest.approx(1.0)
 
 
+def test_q_learning_keeps_trying_what_a_sliver_of_advantage_put_behind() -> None:
+    """Greedy from Q = 0, a first tiny reward for STAY would keep it there for good (ch. 3's
+    improvement feedback then says 0 to every step); epsilon-greedy still tries the rest."""
+    q = QLearning(env=CLIFF, epsilon=0.1, seed=0)
+    q.begin_episode((0, 0))
+    q.row("q", ((0, 0), ()))[Action.STAY] = 1e-4
+    (policy,) = q.policy_matrix([((0, 0), ())])
+    assert policy[Action.STAY] == pytest.approx(0.9 + 0.1 / 5)
+    assert policy[Action.UP] == pytest.approx(0.1 / 5)
+    greedy = QLearning(env=CLIFF, epsilon=0.0, seed=0)
+    greedy.row("q", ((0, 0), ()))[Action.STAY] = 1e-4
+    assert greedy.policy_matrix([((0, 0), ())])[0][Action.STAY] == 1.0
+
+
 def test_tamer_is_epsilon_greedy_on_its_reward_model() -> None:
     tamer = Tamer(env=GRID5, epsilon=0.2, seed=0)
     tamer.begin_episode((2, 2))

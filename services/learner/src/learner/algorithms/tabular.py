@@ -132,6 +132,12 @@ def key_in(value: list[Any]) -> State:
     return (cell_of(value[0]), tuple(value[1]))
 
 
+def epsilon_greedy(values: np.ndarray, epsilon: float) -> np.ndarray:
+    """Greedy with probability 1 - epsilon, else any action alike, as a distribution."""
+    result: np.ndarray = epsilon / values.shape[-1] + (1.0 - epsilon) * uniform_over_best(values)
+    return result
+
+
 def uniform_over_best(values: np.ndarray) -> np.ndarray:
     """Greedy with ties broken at random, as a distribution (over the last axis)."""
     best = values >= values.max(axis=-1, keepdims=True) - 1e-12

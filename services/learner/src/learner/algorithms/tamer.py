@@ -10,8 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from learner.algorithms.tabular import TabularLearner, uniform_over_best
-from ling.env import ACTIONS
+from learner.algorithms.tabular import TabularLearner, epsilon_greedy
 
 
 @dataclass
@@ -22,9 +21,7 @@ class Tamer(TabularLearner):
     TABLES = ("reward",)
 
     def policy_of(self, values: np.ndarray) -> np.ndarray:
-        greedy = uniform_over_best(values)
-        result: np.ndarray = self.epsilon / len(ACTIONS) + (1.0 - self.epsilon) * greedy
-        return result
+        return epsilon_greedy(values, self.epsilon)
 
     def feedback(self, value: float) -> None:
         transition = self.transition()
