@@ -155,6 +155,28 @@ def test_delay_credits_the_action_d_steps_back() -> None:
     assert learner.strikes.tolist() == [0, 1]
 
 
+def test_feedback_shared_out_over_steps_credits_each_by_its_share() -> None:
+    """A late trainer's signal split between the last two actions (``learner.reaction``)."""
+
+    def walked(kind: type[HypothesisLearner]) -> HypothesisLearner:
+        learner = kind(env=GRID5, formulas=formulas("F charger", "F fridge"), window=1, seed=0)
+        learner.begin_episode((0, 0))
+        learner.observe(Action.UP, (0, 1))  # only the fridge agrees
+        learner.observe(Action.RIGHT, (1, 1))  # both agree
+        return learner
+
+    votes = walked(Votes)
+    assert isinstance(votes, Votes)
+    votes.feedback(-1.0, {0: 0.25, 1: 0.75})
+    assert votes.reward.tolist() == [0.75 * 1 - 0.25 * 1, -1.0]
+    strikes = walked(Strikes)
+    assert isinstance(strikes, Strikes)
+    strikes.feedback(-1.0, {0: 0.25, 1: 0.75})  # a strike is whole: about UP, the likelier
+    assert strikes.strikes.tolist() == [0, 1]
+    with pytest.raises(ValueError, match="last 2 actions"):
+        strikes.feedback(-1.0, {2: 1.0})
+
+
 def test_zero_feedback_is_neutral_for_eliminating_learners() -> None:
     learner = Strikes(env=GRID5, formulas=formulas("F charger", "F fridge"), seed=0)
     learner.begin_episode((0, 0))

@@ -14,12 +14,17 @@ strongest rival that a trajectory can tell apart disagree (sec. 4.3.7), splittin
 between those two until the next finish signal, at most ``max_restarts`` times; then it returns
 at most two leaders (Alg. 2 draws them at random; we take the best-scored, then the simplest,
 see ``pick``).
+
+Feedback is about the action ``delay`` steps back (real-time COACH's d, sec. 3.3.1), or, when the
+caller knows better (``learner.reaction``: a person's late judgement), shared out over any of the
+last ``window`` + 1 actions.
 """
 
 from __future__ import annotations
 
 from abc import abstractmethod
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Self
 
@@ -39,6 +44,7 @@ class HypothesisLearner(Learner):
     formulas: list[Formula] = field(default_factory=list)
     training: bool = True
     delay: int = 0
+    window: int = 0  # feedback may also be about any of the last window + 1 actions
     finish_at: int = 2
     max_restarts: int = 10
     restarts: int = field(init=False, default=0)
@@ -52,10 +58,10 @@ class HypothesisLearner(Learner):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.delay < 0:
-            raise ValueError(f"delay must be >= 0, not {self.delay}")
+        if self.delay < 0 or self.window < 0:
+            raise ValueError(f"delay ({self.delay}) and window ({self.window}) must be >= 0")
         self.hypotheses = HypothesisSet(self.formulas, self.env)
-        self._masks = deque(maxlen=self.delay + 1)
+        self._masks = deque(maxlen=self.memory)
 
     # --- subclass hooks ---------------------------------------------------------------------
 
@@ -72,8 +78,9 @@ class HypothesisLearner(Learner):
         """How well each hypothesis explains the feedback so far (higher is better)."""
 
     @abstractmethod
-    def credit(self, value: float, mask: np.ndarray) -> None:
-        """Feedback ``value`` about an action that the hypotheses in ``mask`` found optimal."""
+    def credit(self, value: float, credits: Mapping[int, float]) -> None:
+        """Feedback ``value`` shared out over past actions: steps ago (0: the latest, each
+        remembered) -> share."""
 
     def after_step(self, mask: np.ndarray) -> None:
         """Called after every executed action with its agreement mask."""
@@ -106,6 +113,15 @@ class HypothesisLearner(Learner):
             best = self._pick_index(leading)
         helping = allowed[optimal[allowed, best]]
         return self._pick(helping if len(helping) else allowed)
+
+    @property
+    def memory(self) -> int:
+        """How many of the latest actions feedback may be about."""
+        return max(self.delay, self.window) + 1
+
+    def mask(self, ago: int) -> np.ndarray:
+        """Which hypotheses found optimal the action ``ago`` steps back."""
+        return self._masks[-1 - ago]
 
     def vote(self) -> np.ndarray:
         """Each hypothesis' say in the choice of an action."""
@@ -150,11 +166,17 @@ class HypothesisLearner(Learner):
         self._masks.append(mask)
         self.after_step(mask)
 
-    def feedback(self, value: float) -> None:
+    def feedback(self, value: float, credits: Mapping[int, float] | None = None) -> None:
+        """Feedback about the action ``delay`` steps back, or shared out by ``credits``
+        (steps ago -> share, within ``memory``)."""
         self.answered = True
-        if len(self._masks) <= self.delay:
-            return  # about an action before this episode began: nothing to credit
-        self.credit(value, self._masks[-1 - self.delay])
+        credits = {self.delay: 1.0} if credits is None else credits
+        if any(not 0 <= ago < self.memory for ago in credits):
+            raise ValueError(f"feedback can be about the last {self.memory} actions: {credits}")
+        # about an action before this episode began: nothing to credit
+        kept = {ago: share for ago, share in credits.items() if ago < len(self._masks)}
+        if kept:
+            self.credit(value, kept)
 
     def finish(self) -> Finish:
         self.before_finish()
@@ -207,6 +229,7 @@ class HypothesisLearner(Learner):
             "formulas": self.texts(self.formulas),
             "training": self.training,
             "delay": self.delay,
+            "window": self.window,
             "finish_at": self.finish_at,
             "max_restarts": self.max_restarts,
         }

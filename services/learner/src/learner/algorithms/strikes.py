@@ -8,6 +8,7 @@ to split L in half by count.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,7 +35,9 @@ class Strikes(HypothesisLearner):
     def leaders(self) -> np.ndarray:
         return np.flatnonzero(self.strikes == self.strikes.min())
 
-    def credit(self, value: float, mask: np.ndarray) -> None:
+    def credit(self, value: float, credits: Mapping[int, float]) -> None:
+        # a strike is whole: it goes to the likeliest action judged (of equals, the latest)
+        mask = self.mask(min(credits, key=lambda ago: (-credits[ago], ago)))
         if value > 0:
             self.strikes += ~mask
         elif value < 0:

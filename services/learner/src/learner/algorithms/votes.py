@@ -2,8 +2,9 @@
 
 Every executed action moves two traces per hypothesis: +1 if the hypothesis found the action
 optimal, -1 otherwise, decayed by lambda_T (the trace used for approval) and lambda_F (for
-disapproval). Feedback f adds f times the trace of ``delay`` steps ago to each hypothesis'
-cumulative reward r (lambda_T for f > 0, lambda_F for f < 0); votes are softmax(alpha r) and the
+disapproval). Feedback f adds f times the trace of ``delay`` steps ago (or of the steps a late
+trainer's feedback is shared out over, each times its share) to each hypothesis' cumulative
+reward r (lambda_T for f > 0, lambda_F for f < 0); votes are softmax(alpha r) and the
 believed set is the hypotheses of *maximum* r (errata). Hypotheses within ``margin`` of it stay
 plausible: with an erring trainer a few signals' worth is noise, and the finish signal restarts
 the robot where plausible hypotheses differ before the best is taken.
@@ -14,6 +15,7 @@ achieved that recently when the trainer gives feedback instead loses 1."""
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -46,7 +48,7 @@ class Votes(HypothesisLearner):
                 raise ValueError(f"{name} must lie in [0, 1]")
         self.reward = np.zeros(len(self.formulas))
         self.finished_for = np.full(len(self.formulas), -1, dtype=np.int64)
-        self._traces = deque(maxlen=self.delay + 1)
+        self._traces = deque(maxlen=self.memory)
 
     def weights(self) -> np.ndarray:
         return softmax(self.alpha * self.reward)
@@ -71,25 +73,32 @@ class Votes(HypothesisLearner):
         self.finished_for[running] += 1
         self.finished_for[~running & self.hypotheses.achieved()] = 0
 
-    def _recently_finished(self, after: int) -> np.ndarray:
+    def _recently_finished(self, ago: int, after: int) -> np.ndarray:
+        """The hypotheses whose goal was achieved ``after`` to ``finish_delay`` steps before
+        the action ``ago`` steps back."""
         since = self.finished_for
-        return (after <= since) & (since <= self.delay + self.finish_delay)
+        return (ago + after <= since) & (since <= ago + self.finish_delay)
 
-    def credit(self, value: float, mask: np.ndarray) -> None:
+    def credit(self, value: float, credits: Mapping[int, float]) -> None:
         # Alg. 6: feedback instead of finish. Only feedback about an action taken after the goal
         # was achieved counts (the seed's window would also punish the feedback about the very
         # action that achieved it, which every successful episode ends with).
-        recent = self._recently_finished(after=self.delay + 1)
-        self.reward[recent] -= 1.0
-        self.finished_for[recent] = 1
-        right, wrong = self._traces[-1 - self.delay]
-        if value > 0:
-            self.reward += value * right
-        elif value < 0:
-            self.reward += value * wrong
+        penalty = np.zeros(len(self.formulas))
+        finished = np.zeros(len(self.formulas), dtype=bool)
+        for ago, share in credits.items():
+            recent = self._recently_finished(ago, after=1)
+            penalty[recent] += share
+            finished |= recent
+            right, wrong = self._traces[-1 - ago]
+            if value > 0:
+                self.reward += share * value * right
+            elif value < 0:
+                self.reward += share * value * wrong
+        self.reward -= penalty
+        self.finished_for[finished] = 1
 
     def before_finish(self) -> None:
-        recent = self._recently_finished(after=self.delay)  # Alg. 5
+        recent = self._recently_finished(self.delay, after=0)  # Alg. 5
         self.reward[recent] += 1.0
         self.finished_for[recent] = -1
 
