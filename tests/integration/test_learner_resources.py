@@ -141,6 +141,28 @@ def test_many_short_sessions_leave_threads_and_memory_bounded(learner: Learner) 
     assert caught.value.code() == grpc.StatusCode.FAILED_PRECONDITION
 
 
+def test_feedback_counts_for_the_step_it_names_dated_by_its_age(learner: Learner) -> None:
+    """A trainer's judgement of a step the robot has since left (a console sends the step it
+    showed) is credited to that step, not refused; one dated before the step is refused."""
+    request = learner_pb2.StartTaskRequest(
+        robot_id=ROBOT, command="go to the window", trainer="ann", training_mode=True
+    )
+    request.step_pause.FromMilliseconds(300)
+    request.reaction.max.FromSeconds(5)  # within 5 s of the next step, whatever the load
+    sid = learner.client.start_task(request, timeout=60).session_id
+    assert wait_until(lambda: learner.client.get_session(session_id=sid).step >= 2, 30, 0.01)
+    assert learner.client.feedback(sid, value=-1.0, step=1).feedback_count == 1
+    for age, code, words in (
+        (30.0, grpc.StatusCode.FAILED_PRECONDITION, "before that step was shown"),
+        (61.0, grpc.StatusCode.INVALID_ARGUMENT, "age"),
+    ):
+        with pytest.raises(grpc.RpcError) as caught:
+            learner.client.feedback(sid, value=-1.0, step=1, age=age)
+        assert caught.value.code() == code and words in str(caught.value.details())
+    finished = learner_pb2.SESSION_STATUS_FINISHED
+    assert wait_until(lambda: learner.client.finish(sid, timeout=60).status == finished, 120)
+
+
 def test_a_watcher_of_a_session_that_finishes_gets_its_end(learner: Learner) -> None:
     session = start(learner, ROBOT)
     events: list[learner_pb2.WatchSessionResponse] = []

@@ -1,4 +1,5 @@
-"""The learner's messages: StartTask's step pause as a Duration, hypothesis sources as an enum."""
+"""The learner's messages: StartTask's step pause and reaction time as Durations, hypothesis
+sources as an enum."""
 
 from __future__ import annotations
 
@@ -7,8 +8,10 @@ from datetime import timedelta
 import pytest
 
 from learner.manager import Snapshot
+from learner.reaction import Reaction
 from learner.servicer import session_to_proto, task_of
 from learner.session import Status
+from ling.errors import InvalidArgument
 from ling.learner.v1 import learner_pb2
 
 SERVER_PAUSE = 1.0
@@ -43,6 +46,31 @@ def test_a_pause_at_the_ends_of_a_duration_is_refused_not_a_crash(seconds: int) 
     request.step_pause.seconds = seconds  # beyond what a timedelta holds (found by tests/fuzz)
     with pytest.raises(ValueError, match="step_pause"):
         task_of(request, "home", SERVER_PAUSE)
+
+
+def test_an_unset_reaction_time_is_the_seeds_and_either_bound_may_be_set_alone() -> None:
+    assert task_of(start(), "home", SERVER_PAUSE).reaction == Reaction(0.2, 0.8)
+    request = start()
+    request.reaction.max.FromMilliseconds(1500)  # a slower trainer
+    assert task_of(request, "home", SERVER_PAUSE).reaction == Reaction(0.2, 1.5)
+    request.reaction.min.FromMilliseconds(0)
+    assert task_of(request, "home", SERVER_PAUSE).reaction == Reaction(0.0, 1.5)
+
+
+@pytest.mark.parametrize(
+    ("low_ms", "high_ms", "field"),
+    [(900, None, "reaction"), (None, 10_001, "reaction.max"), (-1, None, "reaction.min")],
+)
+def test_a_reaction_time_out_of_order_or_range_is_refused_naming_its_field(
+    low_ms: int | None, high_ms: int | None, field: str
+) -> None:
+    request = start()
+    for bound, ms in ((request.reaction.min, low_ms), (request.reaction.max, high_ms)):
+        if ms is not None:
+            bound.FromMilliseconds(ms)
+    with pytest.raises(InvalidArgument) as caught:
+        task_of(request, "home", SERVER_PAUSE)
+    assert caught.value.field == field
 
 
 def test_every_source_of_a_session_has_its_enum_value() -> None:

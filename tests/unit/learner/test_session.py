@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import json
 from concurrent import futures
+from dataclasses import replace
 from typing import Any
 
 import grpc
+import numpy as np
 import pytest
 
 from learner.peers import Kind, Match, TranslatorClient, Understood, readable
 from learner.session import (
     KNOWLEDGE_PRIOR,
+    LateFeedback,
     OutOfNumbers,
     SessionError,
     Status,
@@ -108,13 +111,58 @@ def test_an_unconfirmed_match_is_a_hypothesis_without_a_head_start() -> None:
     assert confirmed.ranked(1)[0][0] == "F oven"  # once trusted, it leads alone
 
 
-def test_late_feedback_is_refused_not_credited_to_another_action() -> None:
-    session = make()
-    walk(session, 2)
-    session.feedback(1.0, about_step=2)
-    with pytest.raises(SessionError, match="step 1"):
-        session.feedback(-1.0, about_step=1)
+def shown_a_second_apart(steps: int) -> TeachingSession:
+    """A session whose ``steps`` steps were shown at 1, 2, ... s, with a pause of 1 s."""
+    session = TeachingSession.create(
+        replace(task(), step_seconds=1.0),
+        LIVING_ROOM,
+        (3, 0),
+        known=KNOWN,
+        translated=[parse("F window"), parse("F (window & F fridge)")],
+        matches=[],
+    )
+    for t in range(1, steps + 1):
+        pending = session.next_action()
+        session.arrived(LIVING_ROOM.move(session.cell, pending.action), 40, at=float(t))
+    return session
+
+
+def test_feedback_about_a_step_goes_to_that_step_while_it_was_on_screen_lately() -> None:
+    session = shown_a_second_apart(4)
+    assert not np.array_equal(session.learner.mask(0), session.learner.mask(1))
+    by_hand = TeachingSession.from_bytes(session.to_bytes())
+    session.feedback(-1.0, about_step=3, at=4.5)  # step 4 replaced it 0.5 s before
+    by_hand.learner.feedback(-1.0, {1: 1.0})
+    assert np.array_equal(session.learner.reward, by_hand.learner.reward)
     assert session.feedback_count == 1
+
+
+def test_feedback_about_a_step_gone_or_not_taken_is_refused_not_credited_to_another() -> None:
+    session = shown_a_second_apart(4)
+    before = session.learner.reward.copy()
+    with pytest.raises(LateFeedback, match=r"step 3 arrived 0\.9 s after step 4 replaced it"):
+        session.feedback(-1.0, about_step=3, at=4.9)
+    with pytest.raises(LateFeedback, match="remembers only steps 3 to 4"):
+        session.feedback(-1.0, about_step=2, at=4.1)
+    with pytest.raises(SessionError, match="step 5 has not been taken"):
+        session.feedback(-1.0, about_step=5, at=4.1)
+    with pytest.raises(SessionError, match=r"given 0\.5 s before that step was shown"):
+        session.feedback(-1.0, about_step=4, at=3.5)
+    assert np.array_equal(session.learner.reward, before) and session.feedback_count == 0
+    session.begin_episode((3, 0))
+    with pytest.raises(LateFeedback):  # of the episode before
+        session.feedback(-1.0, about_step=4, at=4.1)
+
+
+def test_feedback_that_names_no_step_goes_where_the_reaction_time_points() -> None:
+    session = shown_a_second_apart(4)
+    by_hand = TeachingSession.from_bytes(session.to_bytes())
+    session.feedback(1.0, at=5.1)  # 1.1 s after step 4, 0.1 s after a step 5 not yet shown
+    by_hand.learner.feedback(1.0, {0: 1.0})
+    assert np.array_equal(session.learner.reward, by_hand.learner.reward)
+    session.feedback(1.0, at=4.1)  # 0.1 s after step 4 was shown: about step 3
+    by_hand.learner.feedback(1.0, {1: 1.0})
+    assert np.array_equal(session.learner.reward, by_hand.learner.reward)
 
 
 def episode(session: TeachingSession, trainer: SimulatedTrainer, start: Cell) -> None:

@@ -179,6 +179,7 @@ def describe(session: learner_pb2.Session, hypotheses: int = 5) -> str:
 
 
 #: What stops `ling up`: Ctrl-C, a service manager's SIGTERM, the terminal closing (SIGHUP).
+LOADED = time.time()
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
@@ -261,16 +262,36 @@ def cmd_teach(args: argparse.Namespace) -> int:
     )
     if args.step_seconds is not None:
         request.step_pause.FromTimedelta(timedelta(seconds=args.step_seconds))
+    if args.reaction is not None:
+        low, high = args.reaction
+        request.reaction.min.FromTimedelta(timedelta(seconds=low))
+        request.reaction.max.FromTimedelta(timedelta(seconds=high))
     with learner() as client:
         print(describe(client.start_task(request)))
     return 0
 
 
 def feedback(robot: str, value: float | None = None, text: str | None = None) -> int:
+    """Feedback dated when the trainer pressed Enter: this command took most of a second to
+    start, long enough for the robot to show its next step (``learner.reaction``)."""
     with learner() as client:
         session = client.get_session(robot_id=robot)
-        print(describe(client.feedback(session.session_id, value=value, text=text)))
+        age = time.time() - started()
+        print(describe(client.feedback(session.session_id, value=value, text=text, age=age)))
     return 0
+
+
+def started() -> float:
+    """When this process started, on time.time()'s clock (from Linux's /proc; elsewhere, when
+    this module was loaded)."""
+    try:
+        # the fields after the command's name, the 22nd of all (starttime) among them
+        fields = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+        ticks_since_boot = int(fields[19])
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return LOADED
+    return time.time() - (uptime - ticks_since_boot / os.sysconf("SC_CLK_TCK"))
 
 
 def cmd_value(args: argparse.Namespace, value: float) -> int:
@@ -551,6 +572,14 @@ def parser(settings: OperatorSettings) -> argparse.ArgumentParser:
         "--step-seconds",
         type=float,
         help="pause after each action, your time to judge it (default: the learner's, 1 s)",
+    )
+    teach.add_argument(
+        "--reaction",
+        nargs=2,
+        type=float,
+        metavar=("MIN", "MAX"),
+        help="how many seconds after a step your feedback about it arrives: good, bad and say "
+        "count for the steps shown that long before (default 0.2 0.8, the seed's)",
     )
 
     say = command("say", lambda a: feedback(a.robot, text=a.text), "spoken feedback")

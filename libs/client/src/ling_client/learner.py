@@ -45,12 +45,16 @@ class LearnerClient(Client):
         value: float | None = None,
         text: str | None = None,
         step: int = 0,
+        age: float | None = None,
         timeout: float | None = None,
     ) -> learner_pb2.Session:
-        """Evaluative (``value``) or spoken (``text``) feedback, about ``step`` (0: the latest)."""
+        """Evaluative (``value``) or spoken (``text``) feedback, about ``step`` (0: the step the
+        trainer's reaction time points at), given ``age`` seconds before this call."""
         if (value is None) == (text is None):
             raise ValueError("feedback is either a value or a text")
         request = learner_pb2.FeedbackRequest(session_id=session_id, step=step)
+        if age is not None:
+            request.age.FromNanoseconds(round(age * 1e9))
         if value is not None:
             request.value = value
         else:

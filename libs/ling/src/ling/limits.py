@@ -42,6 +42,8 @@ MAX_STEP_SECONDS = 60.0
 #: The largest size of one numeric feedback signal: a trainer's +1 or -1, a little stronger at
 #: most, so that no one signal outweighs every later one.
 MAX_FEEDBACK = 10.0
+#: Seconds a client may say its feedback waited before it was sent (FeedbackRequest.age).
+MAX_FEEDBACK_AGE = 60.0
 #: Taught pairs a translator holds waiting to be learned (each fine-tuning takes seconds): a
 #: Learn beyond them is refused at once rather than queued without end.
 MAX_LEARN_PENDING = 1_000

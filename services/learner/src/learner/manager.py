@@ -898,8 +898,16 @@ class SessionManager:
         return Snapshot.of(TeachingSession.from_bytes(raw))
 
     def feedback(
-        self, session_id: str, value: float | None, text: str | None, step: int
+        self,
+        session_id: str,
+        value: float | None,
+        text: str | None,
+        step: int,
+        judged: float | None = None,
     ) -> Snapshot:
+        """Feedback about ``step`` (0: the one the trainer's reaction points at), given at
+        ``judged`` (time.time(); now when None, before any wait for translation or a turn)."""
+        judged = time.time() if judged is None else judged
         runner = self._runner(session_id)
         if text is not None:
             task = runner.session.task
@@ -917,7 +925,7 @@ class SessionManager:
                     "instruction",
                     lambda: runner.call(
                         lambda s: s.instruct(
-                            understood.formulas, step, understood.log_probabilities
+                            understood.formulas, step, understood.log_probabilities, judged
                         ),
                         self.teaching.robot_timeout,
                     ),
@@ -927,7 +935,9 @@ class SessionManager:
         signal = value
         _credited(
             metrics.feedback_kind(signal),
-            lambda: runner.call(lambda s: s.feedback(signal, step), self.teaching.robot_timeout),
+            lambda: runner.call(
+                lambda s: s.feedback(signal, step, judged), self.teaching.robot_timeout
+            ),
         )
         return runner.snapshot
 

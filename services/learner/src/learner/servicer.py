@@ -18,13 +18,16 @@ A call about a session that another learner drives is checked here and passed on
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Iterator
 
 import grpc
+from google.protobuf.duration_pb2 import Duration
 from google.protobuf.timestamp_pb2 import Timestamp
 
 from learner.forwarding import Forwarder
 from learner.manager import SessionManager, Snapshot, new_session_id
+from learner.reaction import MAX_REACTION_SECONDS, Reaction
 from learner.session import Status, StepRecord, Task
 from ling.bus import action_to_proto, cell_to_proto
 from ling.errors import InvalidArgument, PermissionDenied
@@ -32,6 +35,7 @@ from ling.learner.v1 import learner_pb2, learner_pb2_grpc
 from ling.limits import (
     MAX_EXAMPLES,
     MAX_FEEDBACK,
+    MAX_FEEDBACK_AGE,
     MAX_STEP_SECONDS,
     check_id,
     check_name,
@@ -71,9 +75,9 @@ def task_of(request: learner_pb2.StartTaskRequest, fleet: str, step_seconds: flo
         )
     trainer, _ = on_behalf(request.trainer, fleet, f"teach robot {request.robot_id}")
     if request.HasField("step_pause"):
-        # nanoseconds, an int of any size: a timedelta overflows on a Duration's far ends
-        pause = request.step_pause.ToNanoseconds() / 1e9
-        step_seconds = check_range("step_pause", pause, 0.0, MAX_STEP_SECONDS)
+        step_seconds = check_range(
+            "step_pause", _seconds(request.step_pause), 0.0, MAX_STEP_SECONDS
+        )
     return Task(
         session_id=new_session_id(request.robot_id),
         robot_id=request.robot_id,
@@ -85,7 +89,30 @@ def task_of(request: learner_pb2.StartTaskRequest, fleet: str, step_seconds: flo
         step_seconds=step_seconds,
         praise=check_texts("praise_examples", request.praise_examples, MAX_EXAMPLES),
         blame=check_texts("blame_examples", request.blame_examples, MAX_EXAMPLES),
+        reaction=reaction_of(request),
     )
+
+
+def reaction_of(request: learner_pb2.StartTaskRequest) -> Reaction:
+    """The trainer's reaction time a StartTask asks for: the seed's where a bound is unset."""
+    seed = Reaction()
+    if not request.HasField("reaction"):
+        return seed
+    given = request.reaction
+    low, high = (
+        check_range(f"reaction.{name}", _seconds(getattr(given, name)), 0.0, MAX_REACTION_SECONDS)
+        if given.HasField(name)
+        else default
+        for name, default in (("min", seed.min_seconds), ("max", seed.max_seconds))
+    )
+    if low > high:
+        raise InvalidArgument("reaction", f"min ({low:g} s) must not exceed max ({high:g} s)")
+    return Reaction(low, high)
+
+
+def _seconds(duration: Duration) -> float:
+    # nanoseconds, an int of any size: a timedelta overflows on a Duration's far ends
+    return duration.ToNanoseconds() / 1e9
 
 
 def session_to_proto(snapshot: Snapshot) -> learner_pb2.Session:
@@ -155,12 +182,21 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
             check_range("value", request.value, -MAX_FEEDBACK, MAX_FEEDBACK)  # NaN too
         text = check_text("text", request.text) if which == "text" else None
         value = request.value if which == "value" else None
+        age = check_range("age", _seconds(request.age), 0.0, MAX_FEEDBACK_AGE)
+        judged = time.time() - age  # on this learner's clock: a forwarded request says its age
         session_id = self._theirs(request.session_id, "give feedback in")
         session = self.forwarder.call(
             session_id,
-            lambda: session_to_proto(self.manager.feedback(session_id, value, text, request.step)),
+            lambda: session_to_proto(
+                self.manager.feedback(session_id, value, text, request.step, judged)
+            ),
             lambda learner: learner.feedback(
-                session_id, value, text, request.step, timeout=context.time_remaining()
+                session_id,
+                value,
+                text,
+                request.step,
+                age=time.time() - judged,
+                timeout=context.time_remaining(),
             ),
         )
         return learner_pb2.FeedbackResponse(session=session)

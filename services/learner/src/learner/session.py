@@ -27,6 +27,12 @@ it cannot have reached, ends the episode there and begins one where the robot is
 as a Replace would. While the robot is off the bus the session is paused (``pause``): it sends
 nothing, takes feedback, and shows PAUSED over its own status, which it keeps.
 
+Feedback comes late: a person judges an action hundreds of milliseconds after seeing it, by
+when the robot may show the next (``learner.reaction``). The session remembers when it showed
+each of the episode's latest steps (``shown``, as many as the trainer's slowest reaction can
+reach back at its pause) and credits feedback that names its step to that step, and feedback
+that does not to the steps the trainer's reaction time points at.
+
 No I/O here: ``manager`` drives the robot and the peers and calls these methods from one thread
 per session. Everything round-trips through ``to_bytes`` so that a session survives a restart.
 """
@@ -46,6 +52,7 @@ import numpy as np
 from learner.algorithms.base import cell_of
 from learner.algorithms.language import Language
 from learner.peers import Match
+from learner.reaction import Reaction
 from ling.env import Action, Cell, Environment
 from ling.errors import FailedPrecondition
 from ling.gltl.formula import Formula, normal_form, to_infix
@@ -70,7 +77,8 @@ class SessionError(FailedPrecondition):
 
 
 class LateFeedback(SessionError):
-    """Feedback about a step that is no longer the latest: it is not credited to another."""
+    """Feedback about a step that left the screen longer ago than the trainer's slowest
+    reaction: it is not credited to another."""
 
 
 class OutOfNumbers(SessionError):
@@ -93,6 +101,18 @@ class Task:
     blame: tuple[str, ...] = ()
     round: int = 0  # of the robot's curriculum: tasks it learned before this one
     started: float = field(default_factory=time.time)
+    reaction: Reaction = field(default_factory=Reaction)
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> Task:
+        return cls(
+            **{
+                **data,
+                "praise": tuple(data["praise"]),
+                "blame": tuple(data["blame"]),
+                "reaction": Reaction(**data.get("reaction", {})),  # none in older checkpoints
+            }
+        )
 
 
 @dataclass(frozen=True)
@@ -133,6 +153,9 @@ class TeachingSession:
     # Why the session is paused (its robot is off the bus), empty when not: a fact of the bus,
     # not of the session, so never checkpointed (a resumed session learns it anew).
     paused: str = ""
+    # When each of the episode's latest steps was shown (time.time(), oldest first): as many as
+    # the learner remembers, those late feedback may be about.
+    shown: list[float] = field(default_factory=list)
 
     @classmethod
     def create(
@@ -166,6 +189,7 @@ class TeachingSession:
             candidates=candidates,
             training=task.training,
             seed=zlib.crc32(task.session_id.encode()),
+            window=task.reaction.remembered_steps(task.step_seconds) - 1,
             **({} if task.training else {"max_restarts": 0}),  # executing, it asks for nothing
         )
         index = {f: i for i, f in enumerate(formulas)}
@@ -210,12 +234,14 @@ class TeachingSession:
         self.pending = Pending(self.sequence, action, self.cell, self._vote_share(action))
         return self.pending
 
-    def arrived(self, cell: Cell, episode_steps: int) -> StepRecord:
-        """The pending action was executed and the robot is in ``cell``."""
+    def arrived(self, cell: Cell, episode_steps: int, at: float | None = None) -> StepRecord:
+        """The pending action was executed and the robot is in ``cell``, shown to the trainer
+        ``at`` (time.time(), now when None)."""
         if self.pending is None:
             raise SessionError("no action is pending")
         sent, self.pending = self.pending, None
         self.learner.observe(sent.action, cell)
+        self.shown = [*self.shown, time.time() if at is None else at][-self.learner.memory :]
         self.step += 1
         self.episode_steps += 1
         if self._all_ended() or self.episode_steps >= episode_steps:
@@ -289,18 +315,42 @@ class TeachingSession:
 
     # --- the trainer ---------------------------------------------------------------------
 
-    def _check_feedback(self, about_step: int) -> None:
+    def _credits(self, about_step: int, at: float | None) -> dict[int, float]:
+        """Steps ago -> share of feedback that arrived ``at`` (time.time(), now when None)
+        about step ``about_step`` (0: the trainer did not say which)."""
         if self.status == Status.FINISHED:
             raise SessionError(f"session {self.task.session_id} is finished")
-        if about_step and about_step != self.step:
+        at = time.time() if at is None else at
+        reaction = self.task.reaction
+        if not about_step:
+            return reaction.credits(self.shown, at)
+        if about_step > self.step:
+            raise SessionError(f"step {about_step} has not been taken (the latest is {self.step})")
+        ago = self.step - about_step
+        if ago >= len(self.shown):
             raise LateFeedback(
-                f"feedback about step {about_step} arrived when step {self.step} was the "
-                "latest: it is not credited to another action"
+                f"feedback about step {about_step} arrived at step {self.step}, and the session "
+                f"remembers only steps {self.step - len(self.shown) + 1} to {self.step}: it is "
+                "not credited to another action"
             )
+        if at < self.shown[-1 - ago]:
+            raise SessionError(
+                f"feedback about step {about_step} was given "
+                f"{self.shown[-1 - ago] - at:.1f} s before that step was shown"
+            )
+        if not reaction.on_screen_within(self.shown, ago, at):
+            raise LateFeedback(
+                f"feedback about step {about_step} arrived "
+                f"{at - self.shown[len(self.shown) - ago]:.1f} s after step {about_step + 1} "
+                f"replaced it, later than the trainer's slowest reaction "
+                f"({reaction.max_seconds:g} s): it is not credited to another action"
+            )
+        return {ago: 1.0}
 
-    def feedback(self, value: float, about_step: int = 0) -> None:
-        self._check_feedback(about_step)
-        self.learner.feedback(value)
+    def feedback(self, value: float, about_step: int = 0, at: float | None = None) -> None:
+        """The trainer's judgement ``value`` of step ``about_step`` (0: whichever the trainer's
+        reaction time points at), arrived ``at`` (time.time(), now when None)."""
+        self.learner.feedback(value, self._credits(about_step, at))
         self.feedback_count += 1
 
     def instruct(
@@ -308,10 +358,12 @@ class TeachingSession:
         translations: Sequence[Formula],
         about_step: int = 0,
         log_probabilities: Sequence[float] | None = None,
+        at: float | None = None,
     ) -> list[Formula]:
         """An instruction's translations, best first, and their log-probabilities if known;
-        those that passed the sub-tree filter are returned."""
-        self._check_feedback(about_step)
+        those that passed the sub-tree filter are returned. It names formulas, not an action:
+        ``about_step`` and ``at`` only check that it is not late."""
+        self._credits(about_step, at)
         # in normal form, as in create
         named = self.learner.instruct([normal_form(f) for f in translations], log_probabilities)
         for formula in named:
@@ -341,6 +393,7 @@ class TeachingSession:
         self.learner.begin_episode(cell)
         self.episode += 1
         self.episode_steps = 0
+        self.shown = []
         if self.status == Status.WAITING:
             self.status = Status.RUNNING
 
@@ -371,6 +424,7 @@ class TeachingSession:
             "pending": None if self.pending is None else _pending_to_json(self.pending),
             "problem": self.problem,
             "boot_id": self.boot_id,
+            "shown": self.shown,
         }
         return json.dumps(data, separators=(",", ":")).encode()
 
@@ -400,11 +454,9 @@ class TeachingSession:
     @classmethod
     def from_bytes(cls, raw: bytes) -> TeachingSession:
         data = json.loads(raw)
-        task = data["task"]
-        task = Task(**{**task, "praise": tuple(task["praise"]), "blame": tuple(task["blame"])})
         pending = data["pending"]
         return cls(
-            task=task,
+            task=Task.from_json(data["task"]),
             learner=Language.from_json(data["learner"]),
             sources=data["sources"],
             status=Status(data["status"]),
@@ -417,6 +469,7 @@ class TeachingSession:
             pending=None if pending is None else _pending_of(pending),
             problem=data["problem"],
             boot_id=data.get("boot_id", ""),  # checkpoints of before boot ids have none
+            shown=data.get("shown", []),  # nor of before reaction times
         )
 
 
