@@ -127,6 +127,7 @@ bench: setup var/translator/model.pt
 	$(BIN)/python bench/session_latency.py
 	$(BIN)/python bench/learner_scale.py
 	$(BIN)/python bench/instructions.py
+	$(BIN)/python bench/human_timing.py
 	$(BIN)/python bench/translator_service.py
 	$(BIN)/python bench/observability.py
 	$(BIN)/python bench/soak.py --minutes 10  # the hour-long soak: bench/soak.py alone

@@ -30,6 +30,7 @@ BENCH = Path(__file__).resolve().parents[2] / "bench"
         ("ch4_grid5.py", ["--rounds", "1", "--skip-missions"], "to learn"),
         ("knowledge_lookup.py", ["--entries", "300", "--queries", "20"], "ratio"),
         ("session_latency.py", ["--steps", "20"], "vs bare"),
+        ("human_timing.py", ["--trainers", "1", "--pauses", "0.5"], "named, credited"),
     ],
 )
 def test_benchmark_runs(script: str, args: list[str], expect: str) -> None:
