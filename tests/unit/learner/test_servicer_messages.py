@@ -10,7 +10,7 @@ import pytest
 from learner.manager import Snapshot
 from learner.reaction import Reaction
 from learner.servicer import session_to_proto, task_of
-from learner.session import Status
+from learner.session import Status, Task
 from ling.errors import InvalidArgument
 from ling.learner.v1 import learner_pb2
 
@@ -55,6 +55,8 @@ def test_an_unset_reaction_time_is_the_seeds_and_either_bound_may_be_set_alone()
     assert task_of(request, "home", SERVER_PAUSE).reaction == Reaction(0.2, 1.5)
     request.reaction.min.FromMilliseconds(0)
     assert task_of(request, "home", SERVER_PAUSE).reaction == Reaction(0.0, 1.5)
+    shown = session_to_proto(snapshot(task_of(request, "home", SERVER_PAUSE))).reaction
+    assert (shown.min.ToMilliseconds(), shown.max.ToMilliseconds()) == (0, 1500)
 
 
 @pytest.mark.parametrize(
@@ -73,10 +75,9 @@ def test_a_reaction_time_out_of_order_or_range_is_refused_naming_its_field(
     assert caught.value.field == field
 
 
-def test_every_source_of_a_session_has_its_enum_value() -> None:
-    names = ("template", "translator", "knowledge", "instruction")
-    snapshot = Snapshot(
-        task=task_of(start(), "home", SERVER_PAUSE),
+def snapshot(task: Task, sources: tuple[str, ...] = ()) -> Snapshot:
+    return Snapshot(
+        task=task,
         status=Status.RUNNING,
         step=0,
         episode=1,
@@ -85,9 +86,18 @@ def test_every_source_of_a_session_has_its_enum_value() -> None:
         cell=(0, 0),
         environment="living_room",
         problem="",
-        hypotheses=tuple((f"F p{i}", 1.0, name) for i, name in enumerate(names)),
+        hypotheses=tuple((f"F p{i}", 1.0, name) for i, name in enumerate(sources)),
     )
-    sources = [h.source for h in session_to_proto(snapshot).hypotheses]
+
+
+def test_every_source_of_a_session_has_its_enum_value() -> None:
+    names = ("template", "translator", "knowledge", "instruction")
+    sources = [
+        h.source
+        for h in session_to_proto(
+            snapshot(task_of(start(), "home", SERVER_PAUSE), names)
+        ).hypotheses
+    ]
     assert [learner_pb2.HypothesisSource.Name(s) for s in sources] == [
         f"HYPOTHESIS_SOURCE_{name.upper()}" for name in names
     ]

@@ -119,6 +119,9 @@ def session_to_proto(snapshot: Snapshot) -> learner_pb2.Session:
     task = snapshot.task
     started = Timestamp()
     started.FromNanoseconds(int(task.started * 1e9))
+    reaction = learner_pb2.ReactionTime()
+    reaction.min.FromNanoseconds(round(task.reaction.min_seconds * 1e9))
+    reaction.max.FromNanoseconds(round(task.reaction.max_seconds * 1e9))
     return learner_pb2.Session(
         session_id=task.session_id,
         robot_id=task.robot_id,
@@ -139,6 +142,7 @@ def session_to_proto(snapshot: Snapshot) -> learner_pb2.Session:
         episode=snapshot.episode,
         fleet=task.fleet,
         problem=snapshot.problem,
+        reaction=reaction,
     )
 
 
