@@ -41,7 +41,8 @@ def main() -> None:
                 continue
             step = event.step
             print(f"step {step.step}: at ({step.arrived.x}, {step.arrived.y})")
-            # Feedback names the step it is about: praise that comes after the robot moved on
+            # Feedback names the step it is about: praise that comes longer after the robot
+            # moved on than the trainer's slowest reaction (StartTask's reaction, 0.8 s unset)
             # is refused (FAILED_PRECONDITION) rather than credited to the wrong action.
             try:
                 learner.feedback(session.session_id, text="good job!", step=step.step)

@@ -57,3 +57,17 @@ def test_a_bad_setting_stops_the_command_naming_it(
     fresh.setenv(name, value)
     assert cli.main(["status"]) == 2
     assert name in capsys.readouterr().err
+
+
+def test_feedback_from_the_command_line_says_how_long_ago_the_trainer_pressed_enter() -> None:
+    """``ling good`` dates its feedback by its own start: most of a second before it calls."""
+    started = cli.age()
+    assert 0 < started <= 60  # this test process started before it
+    assert cli.age() >= started
+
+
+@pytest.mark.parametrize("text", ["nan", "-1", "inf", "1e300"])
+def test_a_number_of_seconds_on_the_command_line_is_checked(text: str) -> None:
+    with pytest.raises(SystemExit) as caught:
+        cli.parser(cli.operator()).parse_args(["teach", "kuri-1", "go", "--reaction", "0", text])
+    assert caught.value.code == 2

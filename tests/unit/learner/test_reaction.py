@@ -39,9 +39,15 @@ def test_on_screen_within_the_slowest_reaction() -> None:
 
 
 def test_the_steps_remembered_follow_the_pause() -> None:
-    assert SEED.remembered_steps(1.0) == 2  # the latest, and the one before it
-    assert SEED.remembered_steps(0.25) == 5
-    assert SEED.remembered_steps(0.0) == MAX_REMEMBERED_STEPS
+    assert SEED.remembered_steps(1.0) == 4  # shown within 0.8 + 2 s, and the one before them
+    assert SEED.remembered_steps(0.25) == 13
+    assert SEED.remembered_steps(0.1) == SEED.remembered_steps(0.0) == MAX_REMEMBERED_STEPS
+
+
+def test_feedback_older_than_every_remembered_step() -> None:
+    assert SEED.before([10.0, 11.0], 10.1)  # 0.2 s before it: about a step before 10 s
+    assert not SEED.before([10.0, 11.0], 10.3)
+    assert SEED.before([], 10.3)
 
 
 @pytest.mark.parametrize(("low", "high"), [(-0.1, 0.8), (0.9, 0.8), (0.2, 10.5)])

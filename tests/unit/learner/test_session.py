@@ -20,6 +20,7 @@ from learner.session import (
     Status,
     Task,
     TeachingSession,
+    WrongStep,
 )
 from ling.env import LIVING_ROOM, Action, Cell
 from ling.errors import InvalidArgument
@@ -138,20 +139,37 @@ def test_feedback_about_a_step_goes_to_that_step_while_it_was_on_screen_lately()
 
 
 def test_feedback_about_a_step_gone_or_not_taken_is_refused_not_credited_to_another() -> None:
-    session = shown_a_second_apart(4)
+    session = shown_a_second_apart(6)  # a 1 s pause: it remembers the last 4 steps
     before = session.learner.reward.copy()
-    with pytest.raises(LateFeedback, match=r"step 3 arrived 0\.9 s after step 4 replaced it"):
-        session.feedback(-1.0, about_step=3, at=4.9)
-    with pytest.raises(LateFeedback, match="remembers only steps 3 to 4"):
-        session.feedback(-1.0, about_step=2, at=4.1)
-    with pytest.raises(SessionError, match="step 5 has not been taken"):
-        session.feedback(-1.0, about_step=5, at=4.1)
-    with pytest.raises(SessionError, match=r"given 0\.5 s before that step was shown"):
-        session.feedback(-1.0, about_step=4, at=3.5)
+    refused = [
+        (LateFeedback, 5, 6.9, r"step 5 was given 0\.9 s after step 6 replaced it"),
+        (LateFeedback, 2, 6.1, "remembers only steps 3 to 6"),
+        (LateFeedback, 0, 2.5, "about a step before step 3, the oldest the session remembers"),
+        (WrongStep, 7, 6.1, "step 7 has not been taken"),
+        (WrongStep, 6, 5.5, r"given 0\.5 s before that step was shown"),
+    ]
+    for error, step, at, words in refused:
+        with pytest.raises(error, match=words):
+            session.feedback(-1.0, about_step=step, at=at)
     assert np.array_equal(session.learner.reward, before) and session.feedback_count == 0
     session.begin_episode((3, 0))
-    with pytest.raises(LateFeedback):  # of the episode before
-        session.feedback(-1.0, about_step=4, at=4.1)
+    with pytest.raises(LateFeedback, match="step 6 is of an earlier episode"):
+        session.feedback(-1.0, about_step=6, at=6.1)
+
+
+def test_a_checkpoint_of_before_reaction_times_takes_feedback_about_its_latest_step() -> None:
+    session = shown_a_second_apart(3)
+    data = json.loads(session.to_bytes())
+    del data["shown"], data["task"]["reaction"], data["learner"]["config"]["window"]
+    data["learner"]["state"]["masks"] = data["learner"]["state"]["masks"][-1:]
+    old = TeachingSession.from_bytes(json.dumps(data).encode())
+    by_hand = TeachingSession.from_bytes(json.dumps(data).encode())
+    old.feedback(1.0, about_step=3)
+    old.feedback(-1.0)
+    by_hand.learner.feedback(1.0, {0: 1.0})
+    by_hand.learner.feedback(-1.0, {0: 1.0})
+    assert np.array_equal(old.learner.reward, by_hand.learner.reward)
+    assert old.feedback_count == 2
 
 
 def test_feedback_that_names_no_step_goes_where_the_reaction_time_points() -> None:

@@ -57,7 +57,7 @@ from ling.bus import PREFIX, BusConfig, action_from_proto, ask, metrics_key, ope
 from ling.healthcheck import Alive, grpc_problem
 from ling.knowledge.v1 import knowledge_pb2
 from ling.learner.v1 import learner_pb2
-from ling.limits import MAX_NAME
+from ling.limits import MAX_FEEDBACK_AGE, MAX_NAME
 from ling.settings import Address, Identifier, SecureSettings, SettingsError, load
 from ling_client import (
     ChannelSettings,
@@ -178,8 +178,9 @@ def describe(session: learner_pb2.Session, hypotheses: int = 5) -> str:
 # --- commands ------------------------------------------------------------------------------
 
 
+#: When this module was loaded (its imports take most of a second): what ``age`` falls back on.
+LOADED = time.monotonic()
 #: What stops `ling up`: Ctrl-C, a service manager's SIGTERM, the terminal closing (SIGHUP).
-LOADED = time.time()
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
@@ -276,22 +277,20 @@ def feedback(robot: str, value: float | None = None, text: str | None = None) ->
     start, long enough for the robot to show its next step (``learner.reaction``)."""
     with learner() as client:
         session = client.get_session(robot_id=robot)
-        age = time.time() - started()
-        print(describe(client.feedback(session.session_id, value=value, text=text, age=age)))
+        print(describe(client.feedback(session.session_id, value=value, text=text, age=age())))
     return 0
 
 
-def started() -> float:
-    """When this process started, on time.time()'s clock (from Linux's /proc; elsewhere, when
-    this module was loaded)."""
+def age() -> float:
+    """Seconds since this process started, by Linux's /proc on the boot clock; elsewhere, or
+    where that reads oddly (a container's virtualised clocks), since this module loaded."""
     try:
         # the fields after the command's name, the 22nd of all (starttime) among them
         fields = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
-        ticks_since_boot = int(fields[19])
-        uptime = float(Path("/proc/uptime").read_text().split()[0])
-    except (OSError, ValueError, IndexError):
-        return LOADED
-    return time.time() - (uptime - ticks_since_boot / os.sysconf("SC_CLK_TCK"))
+        since = time.clock_gettime(time.CLOCK_BOOTTIME) - int(fields[19]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, AttributeError):
+        since = -1.0
+    return since if 0 <= since <= MAX_FEEDBACK_AGE else time.monotonic() - LOADED
 
 
 def cmd_value(args: argparse.Namespace, value: float) -> int:
@@ -501,6 +500,14 @@ line between. The session on the bus is opened once, for every frame.
 N = TypeVar("N", int, float)
 
 
+def seconds(text: str) -> float:
+    """An argparse type: a number of seconds a Duration holds (the server checks its range)."""
+    value = float(text)
+    if not 0 <= value <= 1e6:  # NaN too
+        raise argparse.ArgumentTypeError(f"must be 0 to 1,000,000 seconds, not {text}")
+    return value
+
+
 def positive(kind: Callable[[str], N]) -> Callable[[str], N]:
     """An argparse type: a number above 0 (an interval of 0 would spin)."""
 
@@ -570,13 +577,13 @@ def parser(settings: OperatorSettings) -> argparse.ArgumentParser:
     teach.add_argument("--blame", action="append", default=[], help='your blame, e.g. "no!"')
     teach.add_argument(
         "--step-seconds",
-        type=float,
+        type=seconds,
         help="pause after each action, your time to judge it (default: the learner's, 1 s)",
     )
     teach.add_argument(
         "--reaction",
         nargs=2,
-        type=float,
+        type=seconds,
         metavar=("MIN", "MAX"),
         help="how many seconds after a step your feedback about it arrives: good, bad and say "
         "count for the steps shown that long before (default 0.2 0.8, the seed's)",

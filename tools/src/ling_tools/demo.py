@@ -79,7 +79,7 @@ class RoundResult:
     learned: list[str]
     episodes: int
     feedback: int
-    late: int  # feedback that arrived after the robot had moved on
+    late: int  # feedback refused: about a step past the trainer's slowest reaction
     instructions: int  # of the feedback, the task said again (Alg. 7)
     seconds: float
     shown: list[Cell] = field(default_factory=list)  # the last perfect episode, else the last
@@ -151,7 +151,7 @@ class Trainer:
             self.client.feedback(session_id, text=text, step=step, timeout=30)
         except grpc.RpcError as exc:
             if exc.code() == grpc.StatusCode.FAILED_PRECONDITION:
-                return False  # too late: the robot had moved on
+                return False  # too late: the step left the screen too long ago
             raise
         print(f"      step {step}: {text!r}")
         return True

@@ -72,6 +72,7 @@ from learner.session import (
     StepRecord,
     Task,
     TeachingSession,
+    WrongStep,
 )
 from learner.store import Lease, LeaseLost, Store, holder
 from learner.strands import Pool
@@ -1043,6 +1044,9 @@ def _credited(kind: str, apply: Callable[[], object]) -> None:
         apply()
     except LateFeedback:
         metrics.FEEDBACK_REFUSED.labels("late").inc()
+        raise
+    except WrongStep:
+        metrics.FEEDBACK_REFUSED.labels("wrong_step").inc()
         raise
     except SessionError:
         metrics.FEEDBACK_REFUSED.labels("not_running").inc()

@@ -28,7 +28,8 @@ FEEDBACK = Counter(
 )
 FEEDBACK_REFUSED = Counter(
     "learner_feedback_refused_total",
-    "Feedback not credited, by reason: late (about a step that is past), not_running.",
+    "Feedback not credited, by reason: late (about a step past the trainer's reaction or the "
+    "session's memory), wrong_step (not taken, or not shown yet), not_running.",
     ["reason"],
 )
 HYPOTHESES = Histogram(

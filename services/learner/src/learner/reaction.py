@@ -22,7 +22,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 MAX_REACTION_SECONDS = 10.0  # no judgement arrives later than this
-MAX_REMEMBERED_STEPS = 8  # the steps a session keeps for late feedback: none judges 10 a second
+# What a client adds before its feedback reaches the session, remembered for: a command line's
+# start (``ling good``, 1 to 1.5 s), a translation, a turn's wait.
+CLIENT_SECONDS = 2.0
+MAX_REMEMBERED_STEPS = 16  # the steps a session keeps for late feedback, at most
 
 
 @dataclass(frozen=True)
@@ -41,11 +44,16 @@ class Reaction:
 
     def remembered_steps(self, step_seconds: float) -> int:
         """How many of the latest steps feedback may be about, when steps come at least
-        ``step_seconds`` apart: those shown within ``max_seconds``, and the one before them
-        (still on screen then)."""
+        ``step_seconds`` apart: those shown within ``max_seconds`` and ``CLIENT_SECONDS`` of
+        its arrival, and the one before them (still on screen then)."""
         if step_seconds <= 0:
             return MAX_REMEMBERED_STEPS
-        return min(math.floor(self.max_seconds / step_seconds) + 2, MAX_REMEMBERED_STEPS)
+        reach = self.max_seconds + CLIENT_SECONDS
+        return min(math.floor(reach / step_seconds) + 2, MAX_REMEMBERED_STEPS)
+
+    def before(self, shown: Sequence[float], at: float) -> bool:
+        """Whether feedback given ``at`` may be about a step older than all of ``shown``."""
+        return not shown or at - self.min_seconds < shown[0]
 
     def credits(self, shown: Sequence[float], at: float) -> dict[int, float]:
         """Steps ago (0: the latest) -> share of feedback that arrived at ``at``, given when

@@ -106,7 +106,10 @@ def reaction_of(request: learner_pb2.StartTaskRequest) -> Reaction:
         for name, default in (("min", seed.min_seconds), ("max", seed.max_seconds))
     )
     if low > high:
-        raise InvalidArgument("reaction", f"min ({low:g} s) must not exceed max ({high:g} s)")
+        unset = ", the default" if not given.HasField("min") else ""
+        raise InvalidArgument(
+            "reaction", f"min ({low:g} s{unset}) must not exceed max ({high:g} s)"
+        )
     return Reaction(low, high)
 
 
@@ -199,7 +202,7 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
                 value,
                 text,
                 request.step,
-                age=time.time() - judged,
+                age=min(time.time() - judged, MAX_FEEDBACK_AGE),  # its wait is not its fault
                 timeout=context.time_remaining(),
             ),
         )

@@ -81,6 +81,11 @@ class LateFeedback(SessionError):
     reaction: it is not credited to another."""
 
 
+class WrongStep(SessionError):
+    """Feedback about a step that the trainer cannot have judged then: one not taken yet, or
+    not shown yet when the trainer acted."""
+
+
 class OutOfNumbers(SessionError):
     """The session's count of commands reached the end of the sequence numbers' range."""
 
@@ -316,31 +321,42 @@ class TeachingSession:
     # --- the trainer ---------------------------------------------------------------------
 
     def _credits(self, about_step: int, at: float | None) -> dict[int, float]:
-        """Steps ago -> share of feedback that arrived ``at`` (time.time(), now when None)
-        about step ``about_step`` (0: the trainer did not say which)."""
+        """Steps ago -> share of feedback given ``at`` (time.time(), now when None) about step
+        ``about_step`` (0: the trainer did not say which)."""
         if self.status == Status.FINISHED:
             raise SessionError(f"session {self.task.session_id} is finished")
         at = time.time() if at is None else at
-        reaction = self.task.reaction
+        reaction, first = self.task.reaction, self.step - self.episode_steps + 1
+        oldest = self.step - len(self.shown) + 1  # the oldest step remembered
         if not about_step:
-            return reaction.credits(self.shown, at)
+            if oldest > first and reaction.before(self.shown, at):
+                raise LateFeedback(
+                    f"feedback given {time.time() - at:.1f} s ago is about a step before step "
+                    f"{oldest}, the oldest the session remembers: it is not credited to another"
+                )
+            return reaction.credits(self.shown, at)  # none when about an earlier episode
         if about_step > self.step:
-            raise SessionError(f"step {about_step} has not been taken (the latest is {self.step})")
-        ago = self.step - about_step
-        if ago >= len(self.shown):
+            raise WrongStep(f"step {about_step} has not been taken (the latest is {self.step})")
+        if about_step < first:
             raise LateFeedback(
-                f"feedback about step {about_step} arrived at step {self.step}, and the session "
-                f"remembers only steps {self.step - len(self.shown) + 1} to {self.step}: it is "
-                "not credited to another action"
+                f"step {about_step} is of an earlier episode (this one began at step {first}): "
+                "feedback about it is not credited to another action"
+            )
+        ago = self.step - about_step
+        if about_step < oldest:
+            raise LateFeedback(
+                f"feedback about step {about_step} came at step {self.step}, and the session "
+                f"remembers only steps {oldest} to {self.step}: it is not credited to another "
+                "action"
             )
         if at < self.shown[-1 - ago]:
-            raise SessionError(
+            raise WrongStep(
                 f"feedback about step {about_step} was given "
                 f"{self.shown[-1 - ago] - at:.1f} s before that step was shown"
             )
         if not reaction.on_screen_within(self.shown, ago, at):
             raise LateFeedback(
-                f"feedback about step {about_step} arrived "
+                f"feedback about step {about_step} was given "
                 f"{at - self.shown[len(self.shown) - ago]:.1f} s after step {about_step + 1} "
                 f"replaced it, later than the trainer's slowest reaction "
                 f"({reaction.max_seconds:g} s): it is not credited to another action"
@@ -455,9 +471,10 @@ class TeachingSession:
     def from_bytes(cls, raw: bytes) -> TeachingSession:
         data = json.loads(raw)
         pending = data["pending"]
+        learner = Language.from_json(data["learner"])
         return cls(
             task=Task.from_json(data["task"]),
-            learner=Language.from_json(data["learner"]),
+            learner=learner,
             sources=data["sources"],
             status=Status(data["status"]),
             step=data["step"],
@@ -469,7 +486,8 @@ class TeachingSession:
             pending=None if pending is None else _pending_of(pending),
             problem=data["problem"],
             boot_id=data.get("boot_id", ""),  # checkpoints of before boot ids have none
-            shown=data.get("shown", []),  # nor of before reaction times
+            # nor of before reaction times: their latest step as if shown long ago
+            shown=data["shown"] if "shown" in data else [0.0] * learner.steps_in_memory,
         )
 
 

@@ -119,6 +119,11 @@ class HypothesisLearner(Learner):
         """How many of the latest actions feedback may be about."""
         return max(self.delay, self.window) + 1
 
+    @property
+    def steps_in_memory(self) -> int:
+        """How many of this episode's latest actions feedback may be about now."""
+        return len(self._masks)
+
     def mask(self, ago: int) -> np.ndarray:
         """Which hypotheses found optimal the action ``ago`` steps back."""
         return self._masks[-1 - ago]

@@ -36,8 +36,9 @@ class Strikes(HypothesisLearner):
         return np.flatnonzero(self.strikes == self.strikes.min())
 
     def credit(self, value: float, credits: Mapping[int, float]) -> None:
-        # a strike is whole: it goes to the likeliest action judged (of equals, the latest)
-        mask = self.mask(min(credits, key=lambda ago: (-credits[ago], ago)))
+        # a strike is whole: it goes to the likeliest action judged (of equals, one at random)
+        likeliest = max(credits.values())
+        mask = self.mask(self.rng.choice(sorted(a for a, s in credits.items() if s == likeliest)))
         if value > 0:
             self.strikes += ~mask
         elif value < 0:
