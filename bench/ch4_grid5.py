@@ -18,6 +18,7 @@ to the mission at thresholds 0.9 and 0.7. Prints tables, saves ``bench/out/ch4_*
 from __future__ import annotations
 
 import argparse
+import math
 import random
 import statistics
 import time
@@ -139,17 +140,21 @@ def basic_tasks(rounds: int, seed: int) -> list[tuple[str, str, float, list[Roun
     return rows
 
 
-def teach_mission(mission: str, seed: int, theta: float) -> float:
+def teach_mission(mission: str, seed: int, theta: float) -> tuple[float, float]:
+    """The learned formulas' similarity to the mission (the least similar), and the learner's
+    ambiguity once the last round finished."""
     formula, steps = MISSIONS[mission]
     curriculum = Curriculum(env=GRID5, kind="votes", seed=seed)
     rng = random.Random(seed)
-    for text in [*steps, formula]:
+    for text in steps:
         target = solve(parse(text), GRID5)
         run_round(curriculum, target, theta, rng, starts_for(target))
         curriculum.end_round()
     target = solve(parse(formula), GRID5)
+    run_round(curriculum, target, theta, rng, starts_for(target))
     learned = curriculum.learned[-1]
-    return min(similarity(solve(f, GRID5), target, runs=4, seed=seed) for f in learned)
+    alike = min(similarity(solve(f, GRID5), target, runs=4, seed=seed) for f in learned)
+    return alike, curriculum.current.ambiguity()
 
 
 def main() -> None:
@@ -184,12 +189,19 @@ def main() -> None:
     if args.skip_missions:
         return
     print(f"\nMissions through curricula, theta = 0.327, {args.trainers} simulated trainers each")
-    print(f"{'mission':<8} {'formula':<30} {'sim >= 0.9':>11} {'sim >= 0.7':>11} {'median':>7}")
+    print(
+        f"{'mission':<8} {'formula':<30} {'sim >= 0.9':>11} {'sim >= 0.7':>11} {'median':>7} "
+        f"{'ambiguity at the end, sim >= / < 0.9 (means)':>45}"
+    )
     for mission, (formula, _) in MISSIONS.items():
-        sims = [teach_mission(mission, args.seed * 1000 + i, 0.327) for i in range(args.trainers)]
+        ends = [teach_mission(mission, args.seed * 1000 + i, 0.327) for i in range(args.trainers)]
+        sims = [s for s, _ in ends]
+        right = [a for s, a in ends if s >= 0.9] or [math.nan]
+        wrong = [a for s, a in ends if s < 0.9] or [math.nan]
         print(
             f"{mission:<8} {formula:<30} {sum(s >= 0.9 for s in sims) / len(sims):>11.0%} "
-            f"{sum(s >= 0.7 for s in sims) / len(sims):>11.0%} {statistics.median(sims):>7.2f}"
+            f"{sum(s >= 0.7 for s in sims) / len(sims):>11.0%} {statistics.median(sims):>7.2f} "
+            f"{statistics.mean(right):>37.2f} / {statistics.mean(wrong):.2f}"
         )
     print(f"({time.perf_counter() - started:.0f} s)")
 

@@ -177,6 +177,24 @@ def test_feedback_shared_out_over_steps_credits_each_by_its_share() -> None:
         strikes.feedback(-1.0, {2: 1.0})
 
 
+def test_ambiguity_is_the_belief_on_readings_that_would_blame_the_best_somewhere() -> None:
+    """``!chair U charger`` walks over the table on some way to the charger; the mission
+    ``(!chair & !table) U charger`` blames that, and nothing blames the mission's own way."""
+    learner = Votes(
+        env=GRID5,
+        formulas=formulas("!chair U charger", "(!chair & !table) U charger", "F charger"),
+        seed=0,
+    )
+    otherwise = learner.hypotheses.acting_otherwise(0)
+    assert otherwise.tolist() == [False, True, False]
+    assert not learner.hypotheses.acting_otherwise(1).any()
+    assert learner.ambiguity() == pytest.approx(1 / 3)  # all alike: the first leads
+    learner.reward[:] = [2.0, 0.0, 0.0]
+    assert learner.ambiguity() == pytest.approx(1 / (math.exp(2) + 2))
+    learner.reward[:] = [0.0, 2.0, 0.0]  # the mission leads: its way is right for every reading
+    assert learner.ambiguity() == 0.0
+
+
 def test_zero_feedback_is_neutral_for_eliminating_learners() -> None:
     learner = Strikes(env=GRID5, formulas=formulas("F charger", "F fridge"), seed=0)
     learner.begin_episode((0, 0))

@@ -217,6 +217,23 @@ def test_a_simulated_trainer_teaches_the_command() -> None:
         session.feedback(1.0)
 
 
+def test_a_finish_it_is_not_sure_of_says_so_in_words() -> None:
+    session = make()
+    walk(session, 3)
+    restart = session.finish()  # nothing judged: every reading still leads
+    assert restart is not None and session.status == Status.RESTARTING
+    assert session.remark.startswith("I am not sure yet: ")
+    assert f"I start again from {restart}, where " in session.remark
+    assert 0 < session.ambiguity <= 1
+    resumed = TeachingSession.from_bytes(session.to_bytes())
+    assert resumed.remark == session.remark
+    executing = make(training=False)  # it asks for no restart: it owns up instead
+    walk(executing, 3)
+    assert executing.finish() is None and executing.status == Status.FINISHED
+    assert executing.remark.startswith(f"I learned {executing.learned[0]}")
+    assert "of what I believe would have me act otherwise somewhere" in executing.remark
+
+
 def test_one_formula_in_two_operand_orders_is_one_hypothesis() -> None:
     session = TeachingSession.create(
         task(True),

@@ -163,10 +163,12 @@ def describe(session: learner_pb2.Session, hypotheses: int = 5) -> str:
         f"session {session.session_id}: robot {session.robot_id} learning {session.command!r}",
         f"  {status.lower()}, round {session.round}, episode {session.episode}, step "
         f"{session.step}, at ({session.cell.x}, {session.cell.y}), "
-        f"{session.feedback_count} feedback signals",
+        f"{session.feedback_count} feedback signals, ambiguity {session.ambiguity:.0%}",
     ]
     if session.problem:
         lines.append(f"  problem: {session.problem}")
+    if session.remark:
+        lines.append(f"  robot: {session.remark}")
     if session.learned:
         lines.append("  learned: " + " | ".join(session.learned))
     for h in session.hypotheses[:hypotheses]:

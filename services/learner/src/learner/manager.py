@@ -132,6 +132,8 @@ class Snapshot:
     environment: str
     problem: str
     hypotheses: tuple[tuple[str, float, str], ...]  # the best, best first
+    ambiguity: float = 0.0
+    remark: str = ""
 
     @classmethod
     def of(cls, session: TeachingSession) -> Snapshot:
@@ -146,6 +148,8 @@ class Snapshot:
             session.env.name,
             session.paused or session.problem,
             tuple(session.ranked(32)),
+            session.ambiguity,
+            session.remark,
         )
 
 

@@ -146,6 +146,8 @@ def session_to_proto(snapshot: Snapshot) -> learner_pb2.Session:
         fleet=task.fleet,
         problem=snapshot.problem,
         reaction=reaction,
+        ambiguity=snapshot.ambiguity,
+        remark=snapshot.remark,
     )
 
 

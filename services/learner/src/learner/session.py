@@ -60,6 +60,7 @@ from ling.gltl.parser import parse
 from ling.gltl.templates import hypotheses
 from ling.limits import MAX_SEQUENCE
 
+NOT_SURE = 0.25  # ambiguity a robot owns up to when it learned anyway (reported, not acted on)
 KNOWLEDGE_PRIOR = 5.0  # one more than the leaders' margin: an exact match leads alone
 RECALL = 0.9  # a match this similar is the command itself: a head start (and its places known)
 
@@ -161,6 +162,13 @@ class TeachingSession:
     # When each of the episode's latest steps was shown (time.time(), oldest first): as many as
     # the learner remembers, those late feedback may be about.
     shown: list[float] = field(default_factory=list)
+    remark: str = ""  # what the robot said at the last finish signal
+
+    @property
+    def ambiguity(self) -> float:
+        """The share of belief on readings that would have the robot act otherwise than its best
+        one somewhere (``HypothesisLearner.ambiguity``)."""
+        return self.learner.ambiguity()
 
     @classmethod
     def create(
@@ -388,16 +396,30 @@ class TeachingSession:
         return named
 
     def finish(self) -> Cell | None:
-        """The finish signal: None when learned, else the cell to restart from."""
+        """The finish signal: None when learned, else the cell to restart from; the robot says
+        how sure it is (``remark``)."""
         if self.status == Status.FINISHED:
             raise SessionError(f"session {self.task.session_id} is finished")
         self.learner.end_episode()
         result = self.learner.finish()
+        doubt = self.learner.ambiguity()
         if result.done or result.restart is None:
             self.status = Status.FINISHED
             self.learned = [to_infix(f) for f in result.learned]
+            self.remark = (
+                f"I learned {' or '.join(self.learned)}, but {doubt:.0%} of what I believe "
+                "would have me act otherwise somewhere: teach me again if I get it wrong"
+                if doubt >= NOT_SURE
+                else ""
+            )
             return None
         self.status = Status.RESTARTING
+        best, rival = (to_infix(self.learner.formulas[i]) for i in self.learner.focus[:2])
+        self.remark = (
+            f"I am not sure yet: {doubt:.0%} of what I believe would have me act otherwise than "
+            f"{best} somewhere. I start again from {result.restart}, where {best} and {rival} "
+            "differ: judge me there"
+        )
         return result.restart
 
     def begin_episode(self, cell: Cell) -> None:
@@ -441,6 +463,7 @@ class TeachingSession:
             "problem": self.problem,
             "boot_id": self.boot_id,
             "shown": self.shown,
+            "remark": self.remark,
         }
         return json.dumps(data, separators=(",", ":")).encode()
 
@@ -488,6 +511,7 @@ class TeachingSession:
             boot_id=data.get("boot_id", ""),  # checkpoints of before boot ids have none
             # nor of before reaction times: their latest step as if shown long ago
             shown=data["shown"] if "shown" in data else [0.0] * learner.steps_in_memory,
+            remark=data.get("remark", ""),
         )
 
 

@@ -99,6 +99,31 @@ class HypothesisSet:
         self.cell = cell
         self.states = np.asarray(states, dtype=np.intp)
 
+    def acting_otherwise(self, anchor: int, horizon: int | None = None) -> np.ndarray:
+        """``(hypotheses,)`` bool: those under which the ``anchor``'s behaviour is wrong
+        somewhere. From every start cell the anchor acts (its first optimal action) for
+        ``horizon`` steps or until its task ends; a hypothesis whose task is still open and
+        that finds one of the anchor's optimal actions on the way suboptimal acts otherwise (a
+        trainer of it would blame that action). The anchor's own trajectories, because those
+        are what a robot that learned it would do (sec. 4.3.7 scores similarity on them too).
+        """
+        horizon = horizon or 2 * (self.env.width + self.env.height)
+        otherwise = np.zeros(len(self), dtype=bool)
+        for cell in self.env.cells:
+            c = self.env.index(cell)
+            states = self._starts[self.env.label_index[c]]
+            for _ in range(horizon):
+                if states[anchor] >= self.accepted:
+                    break
+                optimal = self._optimal[:, c, states]  # (actions, hypotheses)
+                mine = optimal[:, anchor]
+                if not mine.any():
+                    break
+                otherwise |= (states < self.accepted) & ~optimal[mine].all(axis=0)
+                c = int(self.env.successor[int(np.flatnonzero(mine)[0]), c])
+                states = self._nominal[self.env.label_index[c], states]
+        return otherwise
+
     def distinguishing_cell(
         self, members: Sequence[int] | np.ndarray, anchor: int, horizon: int | None = None
     ) -> tuple[Cell, int]:

@@ -55,6 +55,8 @@ class HypothesisLearner(Learner):
     asked: bool = field(init=False, default=False)  # the last action was a split
     hypotheses: HypothesisSet = field(init=False, repr=False)
     _masks: deque[np.ndarray] = field(init=False, repr=False)
+    # acting_otherwise of the best, for the (best, hypotheses) it was computed for
+    _otherwise: tuple[tuple[int, int], np.ndarray] | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -127,6 +129,20 @@ class HypothesisLearner(Learner):
     def mask(self, ago: int) -> np.ndarray:
         """Which hypotheses found optimal the action ``ago`` steps back."""
         return self._masks[-1 - ago]
+
+    def best(self) -> int:
+        """The leading hypothesis: of the best weighted, the one proposed first."""
+        weights = self.weights()
+        return int(np.flatnonzero(weights >= weights.max() - TIE)[0])
+
+    def ambiguity(self) -> float:
+        """The share of belief on readings under which the best one's behaviour is wrong
+        somewhere: how likely a round that ended now learned a look-alike."""
+        weights, best = self.weights(), self.best()
+        key = (best, len(self.formulas))
+        if self._otherwise is None or self._otherwise[0] != key:
+            self._otherwise = key, self.hypotheses.acting_otherwise(best)
+        return float(weights[self._otherwise[1]].sum() / weights.sum())
 
     def vote(self) -> np.ndarray:
         """Each hypothesis' say in the choice of an action."""
