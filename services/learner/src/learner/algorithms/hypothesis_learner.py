@@ -22,6 +22,7 @@ last ``window`` + 1 actions.
 
 from __future__ import annotations
 
+import base64
 from abc import abstractmethod
 from collections import deque
 from collections.abc import Mapping
@@ -270,7 +271,8 @@ class HypothesisLearner(Learner):
             "trajectory": [list(c) for c in self.trajectory],
             "states": self.hypotheses.states.tolist(),
             "hypothesis_cell": list(self.hypotheses.cell),
-            "masks": [m.tolist() for m in self._masks],
+            # packed: a session's checkpoint holds up to 16 masks of every hypothesis
+            "masks": [base64.b64encode(np.packbits(m)).decode() for m in self._masks],
         }
 
     def load_state(self, state: dict[str, Any]) -> None:
@@ -282,4 +284,11 @@ class HypothesisLearner(Learner):
         self.trajectory = [cell_of(c) for c in state["trajectory"]]
         self.hypotheses.set_states(cell_of(state["hypothesis_cell"]), state["states"])
         self._masks.clear()
-        self._masks.extend(np.asarray(m, dtype=bool) for m in state["masks"])
+        self._masks.extend(self._unpacked(m) for m in state["masks"])
+
+    def _unpacked(self, mask: str | list[bool]) -> np.ndarray:
+        """A mask as ``state`` writes it (checkpoints before packing hold lists of bools)."""
+        if isinstance(mask, list):
+            return np.asarray(mask, dtype=bool)
+        bits = np.unpackbits(np.frombuffer(base64.b64decode(mask), dtype=np.uint8))
+        return bits[: len(self.formulas)].astype(bool)

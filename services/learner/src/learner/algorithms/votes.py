@@ -117,7 +117,12 @@ class Votes(HypothesisLearner):
             **super().state(),
             "reward": self.reward.tolist(),
             "finished_for": self.finished_for.tolist(),
-            "traces": [[r.tolist(), w.tolist()] for r, w in self._traces],
+            # one list where the two traces agree (always when lambda_T = lambda_F, as in a
+            # session): a checkpoint holds up to 16 steps of them
+            "traces": [
+                [r.tolist()] if np.array_equal(r, w) else [r.tolist(), w.tolist()]
+                for r, w in self._traces
+            ],
         }
 
     def load_state(self, state: dict[str, Any]) -> None:
@@ -125,4 +130,6 @@ class Votes(HypothesisLearner):
         self.reward = np.asarray(state["reward"], dtype=float)
         self.finished_for = np.asarray(state["finished_for"], dtype=np.int64)
         self._traces.clear()
-        self._traces.extend((np.asarray(r), np.asarray(w)) for r, w in state["traces"])
+        for traces in state["traces"]:
+            right = np.asarray(traces[0], dtype=float)
+            self._traces.append((right, np.asarray(traces[-1], dtype=float)))
