@@ -161,7 +161,9 @@ def test_a_checkpoint_of_before_reaction_times_takes_feedback_about_its_latest_s
     session = shown_a_second_apart(3)
     data = json.loads(session.to_bytes())
     del data["shown"], data["task"]["reaction"], data["learner"]["config"]["window"]
-    data["learner"]["state"]["masks"] = data["learner"]["state"]["masks"][-1:]
+    state = data["learner"]["state"]  # as written then: one step, masks and traces in full
+    state["masks"] = [session.learner.mask(0).tolist()]
+    state["traces"] = [state["traces"][-1] * 2]
     old = TeachingSession.from_bytes(json.dumps(data).encode())
     by_hand = TeachingSession.from_bytes(json.dumps(data).encode())
     old.feedback(1.0, about_step=3)
