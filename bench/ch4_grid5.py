@@ -142,7 +142,7 @@ def basic_tasks(rounds: int, seed: int) -> list[tuple[str, str, float, list[Roun
 
 def teach_mission(mission: str, seed: int, theta: float) -> tuple[float, float]:
     """The learned formulas' similarity to the mission (the least similar), and the learner's
-    ambiguity once the last round finished."""
+    ambiguity about them once the last round finished."""
     formula, steps = MISSIONS[mission]
     curriculum = Curriculum(env=GRID5, kind="votes", seed=seed)
     rng = random.Random(seed)
@@ -154,7 +154,8 @@ def teach_mission(mission: str, seed: int, theta: float) -> tuple[float, float]:
     run_round(curriculum, target, theta, rng, starts_for(target))
     learned = curriculum.learned[-1]
     alike = min(similarity(solve(f, GRID5), target, runs=4, seed=seed) for f in learned)
-    return alike, curriculum.current.ambiguity()
+    last = curriculum.current
+    return alike, last.ambiguity([last.formulas.index(f) for f in learned])
 
 
 def main() -> None:

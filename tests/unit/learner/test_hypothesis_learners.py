@@ -195,6 +195,22 @@ def test_ambiguity_is_the_belief_on_readings_that_would_blame_the_best_somewhere
     assert learner.ambiguity() == 0.0
 
 
+def test_stopping_early_acts_otherwise_and_an_impossible_reading_blames_nothing() -> None:
+    """A robot that learned ``F charger`` stops at the charger: ``F (charger & F chair)``
+    blames that; ``chair U charger`` is possible from no cell of grid5, so it judges nothing."""
+    learner = Votes(
+        env=GRID5,
+        formulas=formulas("F charger", "F (charger & F chair)", "chair U charger", "F fridge"),
+        seed=0,
+    )
+    assert learner.hypotheses.acting_otherwise(0).tolist() == [False, True, False, True]
+    learner.reward[:] = [1.0, 0.0, 0.0, 0.0]
+    weights = learner.weights()
+    assert learner.ambiguity() == pytest.approx(weights[[1, 3]].sum())
+    # of two learned readings, the less sure: F fridge's way is blamed by both charger readings
+    assert learner.ambiguity([0, 3]) == pytest.approx(max(weights[[1, 3]].sum(), weights[:2].sum()))
+
+
 def test_zero_feedback_is_neutral_for_eliminating_learners() -> None:
     learner = Strikes(env=GRID5, formulas=formulas("F charger", "F fridge"), seed=0)
     learner.begin_episode((0, 0))

@@ -225,7 +225,7 @@ def test_a_finish_it_is_not_sure_of_says_so_in_words() -> None:
     restart = session.finish()  # nothing judged: every reading still leads
     assert restart is not None and session.status == Status.RESTARTING
     assert session.remark.startswith("I am not sure yet: ")
-    assert f"I start again from {restart}, where " in session.remark
+    assert session.remark.endswith(f"I start again from {restart}: judge me there")
     assert 0 < session.ambiguity <= 1
     resumed = TeachingSession.from_bytes(session.to_bytes())
     assert resumed.remark == session.remark

@@ -402,10 +402,11 @@ class TeachingSession:
             raise SessionError(f"session {self.task.session_id} is finished")
         self.learner.end_episode()
         result = self.learner.finish()
-        doubt = self.learner.ambiguity()
         if result.done or result.restart is None:
             self.status = Status.FINISHED
             self.learned = [to_infix(f) for f in result.learned]
+            learned = [self.learner.formulas.index(f) for f in result.learned]
+            doubt = self.learner.ambiguity(learned)
             self.remark = (
                 f"I learned {' or '.join(self.learned)}, but {doubt:.0%} of what I believe "
                 "would have me act otherwise somewhere: teach me again if I get it wrong"
@@ -416,9 +417,8 @@ class TeachingSession:
         self.status = Status.RESTARTING
         best, rival = (to_infix(self.learner.formulas[i]) for i in self.learner.focus[:2])
         self.remark = (
-            f"I am not sure yet: {doubt:.0%} of what I believe would have me act otherwise than "
-            f"{best} somewhere. I start again from {result.restart}, where {best} and {rival} "
-            "differ: judge me there"
+            f"I am not sure yet: {len(self.learner.leaders())} readings still fit your feedback, "
+            f"and {best} and {rival} differ. I start again from {result.restart}: judge me there"
         )
         return result.restart
 

@@ -102,24 +102,32 @@ class HypothesisSet:
     def acting_otherwise(self, anchor: int, horizon: int | None = None) -> np.ndarray:
         """``(hypotheses,)`` bool: those under which the ``anchor``'s behaviour is wrong
         somewhere. From every start cell the anchor acts (its first optimal action) for
-        ``horizon`` steps or until its task ends; a hypothesis whose task is still open and
-        that finds one of the anchor's optimal actions on the way suboptimal acts otherwise (a
-        trainer of it would blame that action). The anchor's own trajectories, because those
-        are what a robot that learned it would do (sec. 4.3.7 scores similarity on them too).
+        ``horizon`` steps or until its task ends, where it stops; a hypothesis whose task is
+        still open and possible, and that finds one of the anchor's optimal actions on the
+        way, or stopping where the anchor's task ended, suboptimal acts otherwise (a trainer of
+        it would blame that). The anchor's own trajectories, because those are what a robot
+        that learned it would do (sec. 4.3.7 scores similarity on them too). A (cell, states)
+        met before, from this start or another, goes on as it went then: its rollout stops.
         """
         horizon = horizon or 2 * (self.env.width + self.env.height)
         otherwise = np.zeros(len(self), dtype=bool)
+        seen: set[tuple[int, bytes]] = set()
         for cell in self.env.cells:
             c = self.env.index(cell)
             states = self._starts[self.env.label_index[c]]
             for _ in range(horizon):
-                if states[anchor] >= self.accepted:
+                if (c, states.tobytes()) in seen:
                     break
+                seen.add((c, states.tobytes()))
                 optimal = self._optimal[:, c, states]  # (actions, hypotheses)
-                mine = optimal[:, anchor]
-                if not mine.any():
+                judging = (states < self.accepted) & optimal.any(axis=0)  # open and possible
+                if states[anchor] == self.accepted:  # done: the robot stays
+                    otherwise |= judging & ~optimal[ACTIONS.index(Action.STAY)]
                     break
-                otherwise |= (states < self.accepted) & ~optimal[mine].all(axis=0)
+                mine = optimal[:, anchor]
+                if states[anchor] == self.rejected or not mine.any():
+                    break
+                otherwise |= judging & ~optimal[mine].all(axis=0)
                 c = int(self.env.successor[int(np.flatnonzero(mine)[0]), c])
                 states = self._nominal[self.env.label_index[c], states]
         return otherwise

@@ -25,7 +25,7 @@ from __future__ import annotations
 import base64
 from abc import abstractmethod
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Self
 
@@ -56,8 +56,10 @@ class HypothesisLearner(Learner):
     asked: bool = field(init=False, default=False)  # the last action was a split
     hypotheses: HypothesisSet = field(init=False, repr=False)
     _masks: deque[np.ndarray] = field(init=False, repr=False)
-    # acting_otherwise of the best, for the (best, hypotheses) it was computed for
-    _otherwise: tuple[tuple[int, int], np.ndarray] | None = field(init=False, default=None)
+    # acting_otherwise of each anchor asked about, for the hypothesis set it was computed on
+    _otherwise: tuple[HypothesisSet, dict[int, np.ndarray]] | None = field(
+        init=False, default=None, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -136,14 +138,20 @@ class HypothesisLearner(Learner):
         weights = self.weights()
         return int(np.flatnonzero(weights >= weights.max() - TIE)[0])
 
-    def ambiguity(self) -> float:
-        """The share of belief on readings under which the best one's behaviour is wrong
-        somewhere: how likely a round that ended now learned a look-alike."""
-        weights, best = self.weights(), self.best()
-        key = (best, len(self.formulas))
-        if self._otherwise is None or self._otherwise[0] != key:
-            self._otherwise = key, self.hypotheses.acting_otherwise(best)
-        return float(weights[self._otherwise[1]].sum() / weights.sum())
+    def ambiguity(self, readings: Sequence[int] = ()) -> float:
+        """The share of belief on readings under which the behaviour of ``readings`` (the best
+        one when none) is wrong somewhere, the largest of them: how likely a round that ends
+        with those learned a look-alike."""
+        if self._otherwise is None or self._otherwise[0] is not self.hypotheses:
+            self._otherwise = self.hypotheses, {}
+        known = self._otherwise[1]
+        weights = self.weights()
+        shares = []
+        for i in readings or [self.best()]:
+            if i not in known:
+                known[i] = self.hypotheses.acting_otherwise(i)
+            shares.append(float(weights[known[i]].sum() / weights.sum()))
+        return max(shares)
 
     def vote(self) -> np.ndarray:
         """Each hypothesis' say in the choice of an action."""
@@ -272,7 +280,7 @@ class HypothesisLearner(Learner):
             "states": self.hypotheses.states.tolist(),
             "hypothesis_cell": list(self.hypotheses.cell),
             # packed: a session's checkpoint holds up to 16 masks of every hypothesis
-            "masks": [base64.b64encode(np.packbits(m)).decode() for m in self._masks],
+            "masks": [base64.b64encode(np.packbits(m).tobytes()).decode() for m in self._masks],
         }
 
     def load_state(self, state: dict[str, Any]) -> None:
@@ -288,7 +296,13 @@ class HypothesisLearner(Learner):
 
     def _unpacked(self, mask: str | list[bool]) -> np.ndarray:
         """A mask as ``state`` writes it (checkpoints before packing hold lists of bools)."""
+        n = len(self.formulas)
         if isinstance(mask, list):
-            return np.asarray(mask, dtype=bool)
+            bits = np.asarray(mask, dtype=bool)
+            if len(bits) != n:
+                raise ValueError(f"a mask of {len(bits)} hypotheses for {n}")
+            return bits
         bits = np.unpackbits(np.frombuffer(base64.b64decode(mask), dtype=np.uint8))
-        return bits[: len(self.formulas)].astype(bool)
+        if not n <= len(bits) < n + 8 or bits[n:].any():
+            raise ValueError(f"a packed mask of {len(bits)} bits for {n} hypotheses")
+        return bits[:n].astype(bool)
