@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from collections.abc import Callable, Iterator
 
 import pytest
@@ -60,10 +62,13 @@ def test_a_bad_setting_stops_the_command_naming_it(
 
 
 def test_feedback_from_the_command_line_says_how_long_ago_the_trainer_pressed_enter() -> None:
-    """``ling good`` dates its feedback by its own start: most of a second before it calls."""
-    started = cli.age()
-    assert 0 < started <= 60  # this test process started before it
-    assert cli.age() >= started
+    """``ling good`` dates its feedback by its own start: its imports alone take a while."""
+    script = "from ling_tools import cli; print(cli.age())"
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, check=True
+    )
+    assert 0 < float(done.stdout) <= 60
+    assert 0 <= cli.age() <= 60  # this process is older than a minute by now, perhaps: capped
 
 
 @pytest.mark.parametrize("text", ["nan", "-1", "inf", "1e300"])

@@ -285,14 +285,17 @@ def feedback(robot: str, value: float | None = None, text: str | None = None) ->
 
 def age() -> float:
     """Seconds since this process started, by Linux's /proc on the boot clock; elsewhere, or
-    where that reads oddly (a container's virtualised clocks), since this module loaded."""
+    where that reads oddly (a container's virtualised clocks), since this module loaded; at
+    most MAX_FEEDBACK_AGE (a process that lived longer was not started by the judgement)."""
     try:
         # the fields after the command's name, the 22nd of all (starttime) among them
         fields = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
         since = time.clock_gettime(time.CLOCK_BOOTTIME) - int(fields[19]) / os.sysconf("SC_CLK_TCK")
     except (OSError, ValueError, IndexError, AttributeError):
         since = -1.0
-    return since if 0 <= since <= MAX_FEEDBACK_AGE else time.monotonic() - LOADED
+    if since < 0:
+        since = time.monotonic() - LOADED
+    return min(since, MAX_FEEDBACK_AGE)
 
 
 def cmd_value(args: argparse.Namespace, value: float) -> int:
