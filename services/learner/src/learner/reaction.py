@@ -6,13 +6,14 @@ credits each past step t-k with the probability that the delay fell in it,
 c_{t-k} = integral of f over that step. Steps there last a fraction of a second; ours last as
 long as the trainer's pause, and what a person reacts to is the change on screen, the moment a
 step is shown, not any moment it stays. So the delay is measured from each step's showing: a
-step shown between ``max_seconds`` and ``min_seconds`` before the feedback arrived is one it
-may be about, and the uniform delay makes each such step equally likely. When none is (the
-trainer was slower than ``max_seconds``, or quicker than ``min_seconds`` about a step that
-stayed long), the step on screen ``min_seconds`` before the feedback arrived takes it all.
+step shown between ``max_seconds`` and ``min_seconds`` before the feedback was given (its
+arrival less the age its client measured) is one it may be about, and the uniform delay makes
+each such step equally likely. When none is (the trainer was slower than ``max_seconds``, or
+quicker than ``min_seconds`` about a step that stayed long), the step on screen
+``min_seconds`` before it was given takes it all.
 
 Feedback that says which step it is about (a console sends the step it showed) is credited to
-that step alone, while the step was on screen within ``max_seconds`` of the feedback's arrival.
+that step alone, while the step was on screen within ``max_seconds`` of the feedback.
 """
 
 from __future__ import annotations
@@ -56,8 +57,8 @@ class Reaction:
         return not shown or at - self.min_seconds < shown[0]
 
     def credits(self, shown: Sequence[float], at: float) -> dict[int, float]:
-        """Steps ago (0: the latest) -> share of feedback that arrived at ``at``, given when
-        each remembered step was shown (oldest first; times in seconds on one clock)."""
+        """Steps ago (0: the latest) -> share of feedback given ``at``, given when each
+        remembered step was shown (oldest first; times in seconds on one clock)."""
         latest = len(shown) - 1
         judged = [
             latest - i

@@ -29,9 +29,9 @@ nothing, takes feedback, and shows PAUSED over its own status, which it keeps.
 
 Feedback comes late: a person judges an action hundreds of milliseconds after seeing it, by
 when the robot may show the next (``learner.reaction``). The session remembers when it showed
-each of the episode's latest steps (``shown``, as many as the trainer's slowest reaction can
-reach back at its pause) and credits feedback that names its step to that step, and feedback
-that does not to the steps the trainer's reaction time points at.
+each of the episode's latest steps (``shown``, as many as the trainer's slowest reaction and a
+client's own time can reach back at its pause) and credits feedback that names its step to
+that step, and feedback that does not to the steps the trainer's reaction time points at.
 
 No I/O here: ``manager`` drives the robot and the peers and calls these methods from one thread
 per session. Everything round-trips through ``to_bytes`` so that a session survives a restart.
@@ -373,7 +373,7 @@ class TeachingSession:
 
     def feedback(self, value: float, about_step: int = 0, at: float | None = None) -> None:
         """The trainer's judgement ``value`` of step ``about_step`` (0: whichever the trainer's
-        reaction time points at), arrived ``at`` (time.time(), now when None)."""
+        reaction time points at), given ``at`` (time.time(), now when None)."""
         self.learner.feedback(value, self._credits(about_step, at))
         self.feedback_count += 1
 
