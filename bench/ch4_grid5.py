@@ -37,7 +37,7 @@ from ling.gltl.parser import parse
 from ling.gltl.solve import Solution, solve
 from ling.gltl.templates import basic_knowledge, hypotheses
 from ling_tools.similarity import similarity
-from ling_tools.simulation import run_episode
+from ling_tools.simulation import conclude, run_episode
 from ling_tools.trainers import SimulatedTrainer
 
 OUT = Path(__file__).parent / "out"
@@ -65,6 +65,7 @@ class RoundResult:
     to_learn: int  # signals before the three closing perfect episodes began
     episodes: int
     finished: bool  # three perfect episodes in a row were reached
+    questions: int  # asked after the finish signal (issue 22), each answered by the trainer
 
 
 def run_round(
@@ -73,10 +74,13 @@ def run_round(
     theta: float,
     rng: random.Random,
     start_of: Callable[[random.Random], Cell],
+    answer_error: float = 0.0,
 ) -> RoundResult:
     """Episodes until three perfect ones in a row; then the finish signal, with the restarts
-    the learner asks for when its hypotheses are still ambiguous (sec. 4.3.7)."""
-    trainer = SimulatedTrainer(target, theta=theta, seed=rng.randrange(1 << 30))
+    and questions the learner asks for when its hypotheses are still ambiguous (sec. 4.3.7)."""
+    trainer = SimulatedTrainer(
+        target, theta=theta, seed=rng.randrange(1 << 30), answer_error=answer_error
+    )
     feedback = 0
 
     def episode(start: Cell) -> bool:
@@ -98,17 +102,20 @@ def run_round(
             streak += 1
         else:
             streak = 0
-    result = learner.finish()
-    while not result.done and result.restart is not None:
-        episode(result.restart)
+
+    def restart(cell: Cell) -> None:
+        nonlocal episodes
+        episode(cell)
         episodes += 1
-        result = learner.finish()
+
+    _, questions = conclude(learner, trainer, restart, MAX_EPISODES)
     return RoundResult(
         first_perfect if first_perfect is not None else MAX_EPISODES,
         feedback,
         to_learn if streak == 3 else feedback,
         episodes,
         streak == 3,
+        questions,
     )
 
 
@@ -140,22 +147,38 @@ def basic_tasks(rounds: int, seed: int) -> list[tuple[str, str, float, list[Roun
     return rows
 
 
-def teach_mission(mission: str, seed: int, theta: float) -> tuple[float, float]:
-    """The learned formulas' similarity to the mission (the least similar), and the learner's
-    ambiguity about them once the last round finished."""
+@dataclass(frozen=True)
+class MissionResult:
+    similarity: float  # of the learned formulas to the mission (the least similar)
+    ambiguity: float  # the learner's, about them, once the last round finished
+    questions: int  # asked over the curriculum
+    feedback: int  # signals given over the curriculum
+
+
+def teach_mission(
+    mission: str, seed: int, theta: float, ask: bool, answer_error: float
+) -> MissionResult:
+    """One simulated trainer teaches ``mission`` through its curriculum; ``ask``: whether the
+    learner may ask questions (else today's rule: restarts only)."""
     formula, steps = MISSIONS[mission]
-    curriculum = Curriculum(env=GRID5, kind="votes", seed=seed)
+    options = {} if ask else {"max_questions": 0}
+    curriculum = Curriculum(env=GRID5, kind="votes", seed=seed, options=options)
     rng = random.Random(seed)
-    for text in steps:
+    rounds = []
+    for i, text in enumerate([*steps, formula]):
         target = solve(parse(text), GRID5)
-        run_round(curriculum, target, theta, rng, starts_for(target))
-        curriculum.end_round()
-    target = solve(parse(formula), GRID5)
-    run_round(curriculum, target, theta, rng, starts_for(target))
+        rounds.append(run_round(curriculum, target, theta, rng, starts_for(target), answer_error))
+        if i < len(steps):
+            curriculum.end_round()
     learned = curriculum.learned[-1]
     alike = min(similarity(solve(f, GRID5), target, runs=4, seed=seed) for f in learned)
     last = curriculum.current
-    return alike, last.ambiguity([last.formulas.index(f) for f in learned])
+    return MissionResult(
+        alike,
+        last.ambiguity([last.formulas.index(f) for f in learned]),
+        sum(r.questions for r in rounds),
+        sum(r.feedback for r in rounds),
+    )
 
 
 def main() -> None:
@@ -163,11 +186,19 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=10, help="rounds per task and algorithm")
     parser.add_argument("--trainers", type=int, default=50, help="simulated trainers per mission")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--skip-basic", action="store_true")
     parser.add_argument("--skip-missions", action="store_true")
+    parser.add_argument(
+        "--answer-error",
+        type=float,
+        default=0.1,
+        help="share of questions a simulated trainer answers wrong, in the third rule",
+    )
+    parser.add_argument("--missions", nargs="*", default=list(MISSIONS), help="which missions")
     args = parser.parse_args()
     OUT.mkdir(exist_ok=True)
     started = time.perf_counter()
-    rows = basic_tasks(args.rounds, args.seed)
+    rows = [] if args.skip_basic else basic_tasks(args.rounds, args.seed)
     print(
         f"Basic tasks, {args.rounds} rounds each (medians; failed = no 3 perfect episodes in "
         f"{MAX_EPISODES})"
@@ -185,26 +216,43 @@ def main() -> None:
             f"{statistics.median(r.to_learn for r in results):>9.1f} "
             f"{sum(not r.finished for r in results):>7}"
         )
-    plot_feedback(rows)
+    if rows:
+        plot_feedback(rows)
     print(f"({time.perf_counter() - started:.0f} s)")
     if args.skip_missions:
         return
-    print(f"\nMissions through curricula, theta = 0.327, {args.trainers} simulated trainers each")
+    rules = {
+        "restarts only (before)": (False, 0.0),
+        "asks, right answers": (True, 0.0),
+        f"asks, {args.answer_error:.0%} answered wrong": (True, args.answer_error),
+    }
     print(
-        f"{'mission':<8} {'formula':<30} {'sim >= 0.9':>11} {'sim >= 0.7':>11} {'median':>7} "
-        f"{'ambiguity at the end, sim >= / < 0.9 (means)':>45}"
+        f"\nMissions through curricula, theta = 0.327, {args.trainers} simulated trainers each, "
+        "by how the round ends"
     )
-    for mission, (formula, _) in MISSIONS.items():
-        ends = [teach_mission(mission, args.seed * 1000 + i, 0.327) for i in range(args.trainers)]
-        sims = [s for s, _ in ends]
-        right = [a for s, a in ends if s >= 0.9] or [math.nan]
-        wrong = [a for s, a in ends if s < 0.9] or [math.nan]
-        print(
-            f"{mission:<8} {formula:<30} {sum(s >= 0.9 for s in sims) / len(sims):>11.0%} "
-            f"{sum(s >= 0.7 for s in sims) / len(sims):>11.0%} {statistics.median(sims):>7.2f} "
-            f"{statistics.mean(right):>37.2f} / {statistics.mean(wrong):.2f}"
-        )
-    print(f"({time.perf_counter() - started:.0f} s)")
+    print(
+        f"{'mission':<8} {'rule':<24} {'sim >= 0.9':>11} {'sim >= 0.7':>11} {'median':>7} "
+        f"{'questions':>10} {'feedback':>9} {'ambiguity at the end, sim >= / < 0.9':>38}"
+    )
+    for mission in args.missions:
+        formula = MISSIONS[mission][0]
+        for rule, (ask, error) in rules.items():
+            ends = [
+                teach_mission(mission, args.seed * 1000 + i, 0.327, ask, error)
+                for i in range(args.trainers)
+            ]
+            sims = [e.similarity for e in ends]
+            right = [e.ambiguity for e in ends if e.similarity >= 0.9] or [math.nan]
+            wrong = [e.ambiguity for e in ends if e.similarity < 0.9] or [math.nan]
+            print(
+                f"{mission:<8} {rule:<24} {sum(s >= 0.9 for s in sims) / len(sims):>11.0%} "
+                f"{sum(s >= 0.7 for s in sims) / len(sims):>11.0%} "
+                f"{statistics.median(sims):>7.2f} "
+                f"{statistics.mean(e.questions for e in ends):>10.1f} "
+                f"{statistics.mean(e.feedback for e in ends):>9.0f} "
+                f"{statistics.mean(right):>30.2f} / {statistics.mean(wrong):.2f}"
+            )
+        print(f"  ({formula}; {time.perf_counter() - started:.0f} s)")
 
 
 def plot_feedback(rows: list[tuple[str, str, float, list[RoundResult]]]) -> None:

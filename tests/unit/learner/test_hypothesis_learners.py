@@ -224,6 +224,7 @@ def test_learned_set_is_the_maximum_reward_and_at_most_two() -> None:
         env=GRID5,
         formulas=formulas("F charger", "F fridge", "F table", "F chair"),
         max_restarts=0,
+        max_questions=0,
         seed=0,
     )
     learner.begin_episode((0, 0))
@@ -238,6 +239,7 @@ def test_finish_restarts_where_the_leaders_disagree() -> None:
         env=GRID5,
         formulas=formulas("F table", "!fridge U table", "!chair U table"),
         finish_at=1,
+        max_questions=0,
         seed=0,
     )
     learner.begin_episode((0, 0))
@@ -287,7 +289,9 @@ def test_feedback_instead_of_finish_penalizes_tasks_that_just_ended() -> None:
 
 def test_the_best_scored_leader_is_learned_and_the_simplest_among_equals() -> None:
     texts = ("!chair U table", "F table", "!fridge U table")
-    learner = Votes(env=GRID5, formulas=formulas(*texts), max_restarts=0, finish_at=1, seed=0)
+    learner = Votes(
+        env=GRID5, formulas=formulas(*texts), max_restarts=0, max_questions=0, finish_at=1, seed=0
+    )
     learner.reward[:] = [3.0, 3.0, 3.0]  # agreed on everything judged: take the simplest
     assert learner.finish().learned == (parse("F table"),)
     learner.reward[:] = [3.5, 3.0, 3.2]  # within the margin, but one explains more

@@ -3,7 +3,7 @@
 An episode: the robot starts in a cell, the learner chooses, the grid moves it, the trainer
 watches and maybe speaks, until the trainer's task ends or ``max_steps``. A lesson repeats
 episodes until the learner's finish signal is final, starting each restart where the learner
-asks (sec. 4.3.7).
+asks (sec. 4.3.7), and answering the questions it asks (``conclude``).
 """
 
 from __future__ import annotations
@@ -58,12 +58,32 @@ def finish_lesson(
     max_episodes: int = 20,
     after_blame: Callable[[], None] | None = None,
 ) -> tuple[Finish, int]:
-    """The finish signal, then the restarts the learner asks for; (result, feedback given)."""
+    """The finish signal, then the restarts and questions the learner asks for; (result,
+    feedback given)."""
     feedback = 0
-    result = learner.finish()
-    for _ in range(max_episodes):
-        if result.done or result.restart is None:
-            break
-        feedback += run_episode(learner, trainer, result.restart, max_steps, after_blame).feedback
-        result = learner.finish()
+
+    def restart(cell: Cell) -> None:
+        nonlocal feedback
+        feedback += run_episode(learner, trainer, cell, max_steps, after_blame).feedback
+
+    result, _ = conclude(learner, trainer, restart, max_episodes)
     return result, feedback
+
+
+def conclude(
+    learner: Learner, trainer: SimulatedTrainer, restart: Callable[[Cell], None], max_episodes: int
+) -> tuple[Finish, int]:
+    """The finish signal, answered until final: each question the trainer answers, each
+    restart (at most ``max_episodes``) runs ``restart``; (result, questions asked)."""
+    result, asked, restarts = learner.finish(), 0, 0
+    while not result.done:
+        if result.question is not None:
+            learner.answer(trainer.answer(result.question))
+            asked += 1
+        elif result.restart is not None and restarts < max_episodes:
+            restart(result.restart)
+            restarts += 1
+        else:
+            break
+        result = learner.finish()
+    return result, asked

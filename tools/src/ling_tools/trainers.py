@@ -5,7 +5,9 @@ spec state: +1 if the action is optimal there, -1 otherwise. With probability ``
 judgement is flipped (0.327 was measured on people, sec. 4.3.9); with probability ``1 - rho`` it
 says nothing, which is silence, not 0; with ``delay`` d it speaks about the action d steps back.
 It asks to end an episode when the target task has ended, and signals *finish* after
-``perfect_to_finish`` perfect episodes in a row (sec. 4.3.5: three).
+``perfect_to_finish`` perfect episodes in a row (sec. 4.3.5: three). Asked a question about a
+place (``learner.algorithms.questions``), it answers as its target would, wrong with
+probability ``answer_error``.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import random
 from collections import deque
 from dataclasses import dataclass, field
 
+from learner.algorithms.questions import Question
 from ling.env import Action, Cell
 from ling.gltl.solve import Solution
 
@@ -32,6 +35,7 @@ class SimulatedTrainer:
     delay: int = 0
     perfect_to_finish: int = 3
     seed: int = 0
+    answer_error: float = 0.0
     _rng: random.Random = field(init=False, repr=False)
     _cell: Cell = field(init=False, default=(0, 0))
     _state: int = field(init=False, default=0)
@@ -41,8 +45,9 @@ class SimulatedTrainer:
     _pending: deque[Feedback] = field(init=False, default_factory=deque)
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.theta <= 1.0 or not 0.0 <= self.rho <= 1.0:
-            raise ValueError(f"theta {self.theta} and rho {self.rho} must lie in [0, 1]")
+        for name in ("theta", "rho", "answer_error"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} {getattr(self, name)} must lie in [0, 1]")
         if self.delay < 0 or self.perfect_to_finish < 1:
             raise ValueError("delay must be >= 0 and perfect_to_finish >= 1")
         self._rng = random.Random(self.seed)
@@ -68,6 +73,11 @@ class SimulatedTrainer:
         if self._pending and self._pending[0].step <= self._step - 1 - self.delay:
             return self._pending.popleft()
         return None
+
+    def answer(self, question: Question) -> bool:
+        """Yes or no to a question about a place, as the target task says."""
+        right = question.holds(self.target.automaton)
+        return right if self._rng.random() >= self.answer_error else not right
 
     @property
     def episode_ended(self) -> bool:

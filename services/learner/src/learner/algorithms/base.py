@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Self
 
+from learner.algorithms.questions import Question
 from ling.env import Action, Cell, Environment, from_dict, to_dict
 from ling.gltl.formula import Formula, to_infix
 
@@ -28,6 +29,7 @@ class Finish:
     done: bool  # the task is learned (or given up); ``learned`` holds the result
     learned: tuple[Formula, ...] = ()
     restart: Cell | None = None  # not done: start again here, where hypotheses disagree most
+    question: Question | None = None  # not done: answer this (``answer``), then finish again
 
 
 @dataclass
@@ -66,6 +68,10 @@ class Learner(ABC):
     def finish(self) -> Finish:
         """The trainer's finish signal."""
         return Finish(done=True)
+
+    def answer(self, yes: bool) -> None:
+        """The trainer's yes or no to the question the last finish signal asked."""
+        raise ValueError(f"{type(self).__name__} asks no questions")
 
     def end_round(self) -> None:
         """The next task of a curriculum begins."""

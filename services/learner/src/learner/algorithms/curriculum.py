@@ -80,6 +80,9 @@ class Curriculum(Learner):
             self.learned.append(list(result.learned))
         return result
 
+    def answer(self, yes: bool) -> None:
+        self.current.answer(yes)
+
     def config(self) -> dict[str, Any]:
         return {
             **super().config(),

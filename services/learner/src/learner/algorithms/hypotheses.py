@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from learner.algorithms.questions import Question
 from ling.env import ACTIONS, Action, Cell, Environment
 from ling.gltl.formula import Formula
 from ling.gltl.solve import Solution, solve
@@ -51,6 +52,7 @@ class HypothesisSet:
         self._starts = starts
         self.states = np.full(len(sizes), self.rejected, dtype=np.intp)
         self.cell: Cell = (0, 0)
+        self._answers: dict[Question, np.ndarray] = {}
 
     def _globalize(self, local: np.ndarray, offset: int, n: int) -> np.ndarray:
         out = local + offset
@@ -98,6 +100,14 @@ class HypothesisSet:
         """Restore a checkpointed position."""
         self.cell = cell
         self.states = np.asarray(states, dtype=np.intp)
+
+    def answers(self, question: Question) -> np.ndarray:
+        """``(hypotheses,)`` bool: which hypotheses answer ``question`` with yes."""
+        if question not in self._answers:
+            self._answers[question] = np.array(
+                [question.holds(s.automaton) for s in self.solutions]
+            )
+        return self._answers[question]
 
     def acting_otherwise(self, anchor: int, horizon: int | None = None) -> np.ndarray:
         """``(hypotheses,)`` bool: those under which the ``anchor``'s behaviour is wrong

@@ -13,7 +13,11 @@ than ``finish_at`` leaders remain, the learner asks to restart where the best of
 strongest rival that a trajectory can tell apart disagree (sec. 4.3.7), splitting the vote
 between those two until the next finish signal, at most ``max_restarts`` times; then it returns
 at most two leaders (Alg. 2 draws them at random; we take the best-scored, then the simplest,
-see ``pick``).
+see ``pick``). Before any of that, beyond the seed, while two leaders or more answer a question
+about a place differently (``questions``), the finish signal is answered with the question that
+splits their vote most evenly (the most a yes or no can tell), at most ``max_questions`` per
+round; a yes or no (``answer``) judges every reading at once, and a finish signal instead of one
+declines it.
 
 Feedback is about the action ``delay`` steps back (real-time COACH's d, sec. 3.3.1), or, when the
 caller knows better (``learner.reaction``: a person's late judgement), shared out over any of the
@@ -33,6 +37,7 @@ import numpy as np
 
 from learner.algorithms.base import Finish, Learner, cell_of
 from learner.algorithms.hypotheses import SPLIT_FLOOR, HypothesisSet
+from learner.algorithms.questions import Question, questions
 from ling.env import ACTIONS, Action, Cell, Environment
 from ling.gltl.formula import Formula, size
 from ling.gltl.parser import parse
@@ -48,7 +53,10 @@ class HypothesisLearner(Learner):
     window: int = 0  # feedback may also be about any of the last window + 1 actions
     finish_at: int = 2
     max_restarts: int = 10
+    max_questions: int = 3
     restarts: int = field(init=False, default=0)
+    question: Question | None = field(init=False, default=None)  # asked, not answered yet
+    questions_asked: list[Question] = field(init=False, default_factory=list)
     # After a restart, the vote is split among the leaders that asked for it only.
     focus: list[int] = field(init=False, default_factory=list)
     trajectory: list[Cell] = field(init=False, default_factory=list)
@@ -92,6 +100,10 @@ class HypothesisLearner(Learner):
 
     def before_finish(self) -> None:
         """Called on the finish signal before the leaders are read."""
+
+    @abstractmethod
+    def contradicted(self, readings: np.ndarray) -> None:
+        """The trainer's answer to a question contradicts the ``readings`` (bool mask)."""
 
     # --- the interface ----------------------------------------------------------------------
 
@@ -211,6 +223,10 @@ class HypothesisLearner(Learner):
     def finish(self) -> Finish:
         self.before_finish()
         leaders = self.leaders()
+        self.question = self._question(leaders)
+        if self.question is not None:
+            self.questions_asked.append(self.question)
+            return Finish(done=False, question=self.question)
         if len(leaders) > self.finish_at and self.restarts < self.max_restarts:
             duel = self._duel(leaders)
             if duel is not None:
@@ -219,6 +235,25 @@ class HypothesisLearner(Learner):
                 return Finish(done=False, restart=cell)
         self.focus = []
         return Finish(done=True, learned=tuple(self.formulas[i] for i in self.pick(leaders)))
+
+    def answer(self, yes: bool) -> None:
+        if self.question is None:
+            raise ValueError("no question is waiting for an answer")
+        self.contradicted(self.hypotheses.answers(self.question) != yes)
+        self.question = None
+
+    def _question(self, leaders: np.ndarray) -> Question | None:
+        """Of the questions not asked this round, the one whose yes and no split the leaders
+        most evenly (counted alike: each is plausible, as Alg. 2 counts over L); None when the
+        leaders answer every question alike."""
+        if len(leaders) < 2 or len(self.questions_asked) >= self.max_questions:
+            return None
+        best: tuple[int, Question | None] = (0, None)
+        for question in questions(self.env):
+            if question not in self.questions_asked:
+                yes = int(self.hypotheses.answers(question)[leaders].sum())
+                best = max(best, (min(yes, len(leaders) - yes), question), key=lambda b: b[0])
+        return best[1]
 
     def _duel(self, leaders: np.ndarray) -> tuple[list[int], Cell] | None:
         """The best leader and its strongest rival that a trajectory can tell apart, and the
@@ -262,6 +297,7 @@ class HypothesisLearner(Learner):
             "window": self.window,
             "finish_at": self.finish_at,
             "max_restarts": self.max_restarts,
+            "max_questions": self.max_questions,
         }
 
     @classmethod
@@ -276,6 +312,8 @@ class HypothesisLearner(Learner):
             "answered": self.answered,
             "asked": self.asked,
             "focus": self.focus,
+            "question": None if self.question is None else _question_to_json(self.question),
+            "questions_asked": [_question_to_json(q) for q in self.questions_asked],
             "trajectory": [list(c) for c in self.trajectory],
             "states": self.hypotheses.states.tolist(),
             "hypothesis_cell": list(self.hypotheses.cell),
@@ -289,6 +327,9 @@ class HypothesisLearner(Learner):
         self.answered = state.get("answered", True)  # checkpoints written before them
         self.asked = state.get("asked", False)
         self.focus = list(state["focus"])
+        question = state.get("question")  # none in checkpoints of before questions
+        self.question = None if question is None else Question(*question)
+        self.questions_asked = [Question(*q) for q in state.get("questions_asked", [])]
         self.trajectory = [cell_of(c) for c in state["trajectory"]]
         self.hypotheses.set_states(cell_of(state["hypothesis_cell"]), state["states"])
         self._masks.clear()
@@ -306,3 +347,7 @@ class HypothesisLearner(Learner):
         if not n <= len(bits) < n + 8 or bits[n:].any():
             raise ValueError(f"a packed mask of {len(bits)} bits for {n} hypotheses")
         return bits[:n].astype(bool)
+
+
+def _question_to_json(question: Question) -> list[str]:
+    return [question.kind, question.place]

@@ -44,6 +44,9 @@ class Strikes(HypothesisLearner):
         elif value < 0:
             self.strikes += mask
 
+    def contradicted(self, readings: np.ndarray) -> None:
+        self.strikes += readings
+
     def state(self) -> dict[str, Any]:
         return {**super().state(), "strikes": self.strikes.tolist()}
 

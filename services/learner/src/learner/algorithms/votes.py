@@ -10,7 +10,8 @@ plausible: with an erring trainer a few signals' worth is noise, and the finish 
 the robot where plausible hypotheses differ before the best is taken.
 Finish bookkeeping (Alg. 4-6): a hypothesis whose goal was achieved (its task accepted, not
 rejected) between d and d + fd steps before the finish signal earns +1; one whose goal was
-achieved that recently when the trainer gives feedback instead loses 1."""
+achieved that recently when the trainer gives feedback instead loses 1. Beyond the seed, an
+answer to a question (``questions``) costs every reading it contradicts ``answer_weight``."""
 
 from __future__ import annotations
 
@@ -37,6 +38,10 @@ class Votes(HypothesisLearner):
     trace_wrong: float = 0.0  # lambda_F
     finish_delay: int = 2  # fd
     margin: float = 4.0  # hypotheses within this of the best reward count as leaders
+    # What a contradicting answer costs a reading: less than the margin, so that one wrong
+    # answer does not end a reading that feedback backs, but any rival that agrees with the
+    # answer takes its lead (docs/experiments.md, Questions: 3.5 against 2 and 5).
+    answer_weight: float = 3.5
     reward: np.ndarray = field(init=False, repr=False)
     finished_for: np.ndarray = field(init=False, repr=False)  # steps since the task ended, or -1
     _traces: deque[tuple[np.ndarray, np.ndarray]] = field(init=False, repr=False)
@@ -97,6 +102,9 @@ class Votes(HypothesisLearner):
         self.reward -= penalty
         self.finished_for[finished] = 1
 
+    def contradicted(self, readings: np.ndarray) -> None:
+        self.reward[readings] -= self.answer_weight
+
     def before_finish(self) -> None:
         recent = self._recently_finished(self.delay, after=0)  # Alg. 5
         self.reward[recent] += 1.0
@@ -110,6 +118,7 @@ class Votes(HypothesisLearner):
             "trace_wrong": self.trace_wrong,
             "finish_delay": self.finish_delay,
             "margin": self.margin,
+            "answer_weight": self.answer_weight,
         }
 
     def state(self) -> dict[str, Any]:
