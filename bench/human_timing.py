@@ -41,7 +41,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from learner.reaction import Reaction
-from learner.session import LateFeedback, Task, TeachingSession
+from learner.session import LateFeedback, Status, Task, TeachingSession
 from ling.env import GRID5, Cell
 from ling.gltl.parser import parse
 from ling.gltl.solve import Solution, solve
@@ -162,10 +162,13 @@ class Lessons:
             self.episode(self.rng.choice(self.starts))
             episodes += 1
         restart = self.session.finish()
-        while restart is not None:
-            self.episode(restart)
-            episodes += 1
-            restart = self.session.finish()
+        while self.session.status != Status.FINISHED:
+            if self.session.question is not None:  # she answers as her task says
+                restart = self.session.answer(self.trainer.answer(self.session.question))
+            elif restart is not None:
+                self.episode(restart)
+                episodes += 1
+                restart = self.session.finish()
         return self.session.learned, episodes
 
 

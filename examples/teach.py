@@ -57,7 +57,10 @@ def main() -> None:
 
         # Finish may ask for more episodes (RESTARTING) before it settles on what was learned.
         finished = learner.finish(session.session_id)
-        while finished.status == learner_pb2.SESSION_STATUS_RESTARTING:
+        while finished.status in (
+            learner_pb2.SESSION_STATUS_RESTARTING,
+            learner_pb2.SESSION_STATUS_ASKING,
+        ):
             finished = learner.finish(session.session_id)
     print("learned:", " | ".join(finished.learned) or "nothing")
 

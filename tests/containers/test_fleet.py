@@ -142,7 +142,7 @@ def finish_and_wait(client: LearnerClient, sid: str) -> None:
 
     def finish(_: float) -> learner_pb2.Session | None:
         session = client.finish(sid, timeout=60)
-        return None if session.status == learner_pb2.SESSION_STATUS_RESTARTING else session
+        return None if session.status != learner_pb2.SESSION_STATUS_FINISHED else session
 
     finished = poll(finish, 180, interval=1)
     assert finished is not None, "the session kept restarting rounds for 3 minutes"

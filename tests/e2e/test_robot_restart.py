@@ -87,7 +87,10 @@ def test_a_robot_killed_mid_session_pauses_it_and_it_resumes_from_the_start_cell
     assert f"episode {resumed.episode} begins at {start}" in said  # resynchronised to the cell
     until(get, lambda s: s.step > resumed.step)  # and acts on
     finished = client.finish(sid, timeout=60)
-    while finished.status == learner_pb2.SESSION_STATUS_RESTARTING:
+    while finished.status in (
+        learner_pb2.SESSION_STATUS_RESTARTING,
+        learner_pb2.SESSION_STATUS_ASKING,
+    ):
         finished = client.finish(sid, timeout=60)
     assert finished.status == learner_pb2.SESSION_STATUS_FINISHED
     robot_log = (fleet.logs / f"robot-adapter-{ROBOT}.log").read_text()

@@ -89,6 +89,9 @@ def test_a_session_goes_on_when_its_robots_router_is_killed(mesh: Fleet) -> None
 def finish(fleet: Fleet, session_id: str) -> learner_pb2.Session:
     learner = fleet.learner("ann")
     finished = learner.finish(session_id, timeout=60)
-    while finished.status == learner_pb2.SESSION_STATUS_RESTARTING:
+    while finished.status in (
+        learner_pb2.SESSION_STATUS_RESTARTING,
+        learner_pb2.SESSION_STATUS_ASKING,
+    ):
         finished = learner.finish(session_id, timeout=60)
     return finished

@@ -185,7 +185,10 @@ def test_only_the_sessions_trainer_steers_it(fleet: Fleet) -> None:
     alice = fleet.learner("alice")
     assert alice.feedback(sid, value=1.0).feedback_count == 1  # alice is not disturbed
     finished = alice.finish(sid, timeout=60)
-    while finished.status == learner_pb2.SESSION_STATUS_RESTARTING:
+    while finished.status in (
+        learner_pb2.SESSION_STATUS_RESTARTING,
+        learner_pb2.SESSION_STATUS_ASKING,
+    ):
         finished = alice.finish(sid, timeout=60)
     assert finished.status == learner_pb2.SESSION_STATUS_FINISHED
 

@@ -130,7 +130,10 @@ def test_a_learner_killed_mid_session_resumes_without_losing_feedback(fleet: Fle
         fleet.learner("c").start_task(busy)
     assert code_of(caught.value) == grpc.StatusCode.FAILED_PRECONDITION
     finished = client.finish(sid, timeout=60)
-    while finished.status == learner_pb2.SESSION_STATUS_RESTARTING:
+    while finished.status in (
+        learner_pb2.SESSION_STATUS_RESTARTING,
+        learner_pb2.SESSION_STATUS_ASKING,
+    ):
         finished = client.finish(sid, timeout=60)
     assert finished.status == learner_pb2.SESSION_STATUS_FINISHED and finished.learned
 
@@ -157,6 +160,40 @@ def test_an_untaught_robot_heads_somewhere(fleet: Fleet) -> None:
 
     assert wait_until(moved, 30, interval=0.05), cells
     finished = client.finish(session.session_id, timeout=60)
-    while finished.status == learner_pb2.SESSION_STATUS_RESTARTING:
+    while finished.status in (
+        learner_pb2.SESSION_STATUS_RESTARTING,
+        learner_pb2.SESSION_STATUS_ASKING,
+    ):
         finished = client.finish(session.session_id, timeout=60)
     assert finished.status == learner_pb2.SESSION_STATUS_FINISHED
+
+
+def test_the_robot_asks_about_a_place_before_it_settles(fleet: Fleet) -> None:
+    """Issue 22: where its leading readings disagree about a place, the finish signal is
+    answered with a question; a yes said or sent judges the readings, a finish declines."""
+    client = fleet.learner("cy")
+    request = learner_pb2.StartTaskRequest(
+        robot_id="kuri-2", command="go to the charger", trainer="cy", training_mode=True
+    )
+    request.step_pause.FromMilliseconds(50)
+    session = client.start_task(request)
+    sid = session.session_id
+    assert wait_until(lambda: client.get_session(session_id=sid).step >= 3, 30, interval=0.05)
+    asking = client.finish(sid, timeout=60)
+    assert asking.status == learner_pb2.SESSION_STATUS_ASKING, asking
+    assert asking.question.place in {"fridge", "charger", "oven", "table", "window"}
+    assert asking.question.text == asking.remark and asking.question.place in asking.remark
+    said = client.feedback(sid, text="yes, please", timeout=60)  # spoken: the answer
+    assert said.feedback_count == asking.feedback_count + 1
+    assert said.question != asking.question
+    with pytest.raises(grpc.RpcError) as refused:
+        while True:  # answer until it asks no more; then an answer is out of place
+            client.answer(sid, False, timeout=60)
+    assert refused.value.code() == grpc.StatusCode.FAILED_PRECONDITION
+    finished = client.finish(sid, timeout=60)
+    while finished.status in (
+        learner_pb2.SESSION_STATUS_RESTARTING,
+        learner_pb2.SESSION_STATUS_ASKING,
+    ):
+        finished = client.finish(sid, timeout=60)
+    assert finished.status == learner_pb2.SESSION_STATUS_FINISHED and finished.learned

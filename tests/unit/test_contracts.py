@@ -43,7 +43,7 @@ DECLARATION = re.compile(r"^\s*(?:(?:repeated|optional)\s+)?[\w.]+\s+\w+\s*=\s*\
         (
             learner_pb2,
             "LearnerService",
-            {"StartTask", "Feedback", "Finish", "Replace", "GetSession", "WatchSession"},
+            {"StartTask", "Feedback", "Finish", "Answer", "Replace", "GetSession", "WatchSession"},
         ),
     ],
 )

@@ -209,11 +209,13 @@ def test_a_simulated_trainer_teaches_the_command() -> None:
         if trainer.wants_finish:
             break
     restart = session.finish()
-    while restart is not None:  # ambiguous: restart where the leaders disagree
-        assert session.status == Status.RESTARTING
-        episode(session, trainer, restart)
-        restart = session.finish()
-    assert session.status == Status.FINISHED
+    while session.status != Status.FINISHED:  # ambiguous: it asks, or restarts where it may
+        if session.question is not None:
+            restart = session.answer(trainer.answer(session.question))
+        else:
+            assert restart is not None and session.status == Status.RESTARTING
+            episode(session, trainer, restart)
+            restart = session.finish()
     assert session.learned and session.learned[0] == "F (window & F fridge)"
     with pytest.raises(SessionError, match="finished"):
         session.feedback(1.0)
@@ -222,7 +224,9 @@ def test_a_simulated_trainer_teaches_the_command() -> None:
 def test_a_finish_it_is_not_sure_of_says_so_in_words() -> None:
     session = make()
     walk(session, 3)
-    restart = session.finish()  # nothing judged: every reading still leads
+    restart = session.finish()  # nothing judged: every reading still leads, and it asks first
+    while session.status == Status.ASKING:
+        restart = session.finish()  # declined
     assert restart is not None and session.status == Status.RESTARTING
     assert session.remark.startswith("I am not sure yet: ")
     assert session.remark.endswith(f"I start again from {restart}: judge me there")
@@ -447,3 +451,34 @@ def test_an_unknown_place_is_said_to_the_trainer_in_the_field_that_named_it() ->
         refused.value
     )
     Understood(Kind.INSTRUCTION, [parse("F fridge")], [-0.1]).check_places("text", "k", LIVING_ROOM)
+
+
+def test_a_finish_is_answered_with_a_question_the_trainer_answers() -> None:
+    session = make()
+    walk(session, 3)
+    assert session.finish() is None and session.status == Status.ASKING
+    question = session.question
+    assert question is not None and session.remark == question.text and not session.acting
+    with pytest.raises(SessionError):
+        session.next_action()  # it waits for the answer
+    resumed = TeachingSession.from_bytes(session.to_bytes())
+    assert resumed.status == Status.ASKING and resumed.question == question
+    before = session.learner.reward.copy()
+    session.answer(True)
+    yes = session.learner.hypotheses.answers(question)
+    assert np.all(session.learner.reward[~yes] < before[~yes])
+    assert np.array_equal(session.learner.reward[yes], before[yes])
+    assert session.feedback_count == 1 and session.question != question
+    while session.status == Status.ASKING:
+        session.answer(False)
+    with pytest.raises(SessionError, match="asked no question"):
+        session.answer(True)
+
+
+def test_replacing_the_robot_instead_of_answering_goes_on_teaching() -> None:
+    session = make()
+    walk(session, 3)
+    session.finish()
+    assert session.status == Status.ASKING
+    session.begin_episode((0, 4))
+    assert (session.status, session.question, session.acting) == (Status.RUNNING, None, True)

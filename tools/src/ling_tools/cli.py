@@ -6,6 +6,7 @@
     ling say ROBOT "TEXT"           spoken feedback: praise, blame or an instruction
     ling good ROBOT / ling bad ROBOT    +1 / -1
     ling finish ROBOT               the finish signal
+    ling yes ROBOT / ling no ROBOT  answer the question the robot asked at the finish signal
     ling replace ROBOT X Y          pick the robot up and put it in cell (X, Y)
     ling watch ROBOT                the robot's session live: grid, steps, hypotheses
     ling knowledge list|share|revoke|confirm    the Learned Knowledge a trainer can see,
@@ -167,7 +168,9 @@ def describe(session: learner_pb2.Session, hypotheses: int = 5) -> str:
     ]
     if session.problem:
         lines.append(f"  problem: {session.problem}")
-    if session.remark:
+    if session.HasField("question"):
+        lines.append(f"  robot asks: {session.question.text} (ling yes|no {session.robot_id})")
+    elif session.remark:
         lines.append(f"  robot: {session.remark}")
     if session.learned:
         lines.append("  learned: " + " | ".join(session.learned))
@@ -305,6 +308,13 @@ def cmd_value(args: argparse.Namespace, value: float) -> int:
 def cmd_finish(args: argparse.Namespace) -> int:
     with learner() as client:
         print(describe(client.finish(client.get_session(robot_id=args.robot).session_id)))
+    return 0
+
+
+def cmd_answer(args: argparse.Namespace, yes: bool) -> int:
+    with learner() as client:
+        session = client.get_session(robot_id=args.robot)
+        print(describe(client.answer(session.session_id, yes)))
     return 0
 
 
@@ -602,6 +612,13 @@ def parser(settings: OperatorSettings) -> argparse.ArgumentParser:
         p.add_argument("robot")
     finish = command("finish", cmd_finish, "the finish signal")
     finish.add_argument("robot")
+    for name, yes in (("yes", True), ("no", False)):
+        p = command(
+            name,
+            functools.partial(cmd_answer, yes=yes),
+            f"answer {name} to the question the robot asked (another finish declines it)",
+        )
+        p.add_argument("robot")
     replace = command("replace", cmd_replace, "pick the robot up and put it in a cell")
     replace.add_argument("robot")
     replace.add_argument("x", type=int)

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import grpc
 
+from learner.algorithms.questions import Kind, Question
 from ling.bus import action_from_proto
 from ling.env import LIVING_ROOM, Cell
 from ling.gltl.parser import parse
@@ -70,6 +71,8 @@ MAX_EPISODES = 30
 STEP_SECONDS = 0.3
 INSTRUCT = 0.15  # after a blame, how often she says the task again (Alg. 7 feedback)
 WAITING = learner_pb2.SESSION_STATUS_WAITING
+RESTARTING = learner_pb2.SESSION_STATUS_RESTARTING
+ASKING = learner_pb2.SESSION_STATUS_ASKING
 
 
 @dataclass
@@ -83,6 +86,13 @@ class RoundResult:
     instructions: int  # of the feedback, the task said again (Alg. 7)
     seconds: float
     shown: list[Cell] = field(default_factory=list)  # the last perfect episode, else the last
+    questions: int = 0  # the robot asked, and she answered
+
+
+def question_of(message: learner_pb2.Question) -> Question:
+    """The question a Session carries, as the trainer's model of her task answers it."""
+    kind: Kind = "avoid" if message.kind == learner_pb2.QUESTION_KIND_AVOID else "visit"
+    return Question(kind, message.place)
 
 
 class Watch:
@@ -166,7 +176,7 @@ class Trainer:
     ) -> bool:
         """The episode that ``session`` (as it began) starts; whether it was perfect."""
         start = (session.cell.x, session.cell.y)
-        restart = session.status == learner_pb2.SESSION_STATUS_RESTARTING
+        restart = session.status == RESTARTING
         print(f"    episode {session.episode} from {start}{' (restart)' if restart else ''}")
         trajectory, perfect = [start], True
         if trainer is not None:
@@ -237,7 +247,13 @@ class Trainer:
                 if self.episode(sid, watch, simulated, begun, stats):
                     break
             session = self.client.finish(sid)
-            while session.status == learner_pb2.SESSION_STATUS_RESTARTING:
+            while session.status in (RESTARTING, ASKING):
+                if session.status == ASKING and simulated is not None:
+                    yes = simulated.answer(question_of(session.question))
+                    print(f"    robot asks: {session.question.text}  {'yes' if yes else 'no'}")
+                    stats.questions += 1
+                    session = self.client.answer(sid, yes)
+                    continue
                 stats.episodes += 1
                 self.episode(sid, watch, simulated, session, stats)
                 session = self.client.finish(sid)
@@ -342,13 +358,13 @@ def _rounds(
     print("\n== summary ==")
     print(
         f"{'robot':7} {'command':54} {'episodes':>8} {'feedback':>8} {'instr':>5} {'late':>4} "
-        f"{'seconds':>7}  {'similarity':>10}  learned"
+        f"{'asked':>5} {'seconds':>7}  {'similarity':>10}  learned"
     )
     rows = [("kuri-1", r) for _, r in results] + [("kuri-2", shared)]
     for robot, r in rows:
         print(
             f"{robot:7} {r.command:54} {r.episodes:8d} {r.feedback:8d} {r.instructions:5d} "
-            f"{r.late:4d} "
+            f"{r.late:4d} {r.questions:5d} "
             f"{r.seconds:7.1f}  {score(r.learned, r.target):10.2f}  {' | '.join(r.learned)}"
         )
     picture = state / "trajectories.png"

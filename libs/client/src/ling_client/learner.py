@@ -66,6 +66,13 @@ class LearnerClient(Client):
         request = learner_pb2.FinishRequest(session_id=session_id)
         return self.stub.Finish(request, timeout=self._robot_deadline(timeout)).session
 
+    def answer(
+        self, session_id: str, yes: bool, timeout: float | None = None
+    ) -> learner_pb2.Session:
+        """Yes or no to the question the robot asked (``Session.question``, while ASKING)."""
+        request = learner_pb2.AnswerRequest(session_id=session_id, yes=yes)
+        return self.stub.Answer(request, timeout=self._robot_deadline(timeout)).session
+
     def replace(
         self, session_id: str, cell: tuple[int, int], timeout: float | None = None
     ) -> learner_pb2.Session:

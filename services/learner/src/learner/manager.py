@@ -50,6 +50,7 @@ from dataclasses import dataclass, replace
 from typing import Any, TypeVar
 
 from learner import metrics
+from learner.algorithms.questions import Question, reply
 from learner.config import Leasing, Teaching
 from learner.outbox import Outbox, Pair
 from learner.peers import (
@@ -134,6 +135,7 @@ class Snapshot:
     hypotheses: tuple[tuple[str, float, str], ...]  # the best, best first
     ambiguity: float = 0.0
     remark: str = ""
+    question: Question | None = None
 
     @classmethod
     def of(cls, session: TeachingSession) -> Snapshot:
@@ -150,6 +152,7 @@ class Snapshot:
             tuple(session.ranked(32)),
             session.ambiguity,
             session.remark,
+            session.question,
         )
 
 
@@ -914,6 +917,10 @@ class SessionManager:
         ``judged`` (time.time(); now when None, before any wait for translation or a turn)."""
         judged = time.time() if judged is None else judged
         runner = self._runner(session_id)
+        if text is not None and runner.session.status == Status.ASKING:
+            yes = reply(text)
+            if yes is not None:  # said in answer to the robot's question
+                return self.answer(session_id, yes)
         if text is not None:
             task = runner.session.task
             names = sorted(runner.session.env.propositions)
@@ -952,11 +959,20 @@ class SessionManager:
         return runner.snapshot
 
     def _finish(self, session: TeachingSession) -> None:
-        restart = session.finish()
+        self._conclude(session, session.finish())
+
+    def answer(self, session_id: str, yes: bool) -> Snapshot:
+        runner = self._runner(session_id)
+        runner.call(lambda s: self._conclude(s, s.answer(yes)), self.teaching.robot_timeout * 2)
+        return runner.snapshot
+
+    def _conclude(self, session: TeachingSession, restart: Cell | None) -> None:
+        """After a finish signal or an answer: restart where the session asks, remember what it
+        learned, or (asking) wait for the answer."""
         if restart is not None:
             self._place(session, restart)
-            return
-        self._remember(session)
+        elif session.status == Status.FINISHED:
+            self._remember(session)
 
     def replace(self, session_id: str, cell: Cell) -> Snapshot:
         runner = self._runner(session_id)

@@ -25,6 +25,7 @@ import grpc
 from google.protobuf.duration_pb2 import Duration
 from google.protobuf.timestamp_pb2 import Timestamp
 
+from learner.algorithms.questions import Question
 from learner.forwarding import Forwarder
 from learner.manager import SessionManager, Snapshot, new_session_id
 from learner.reaction import MAX_REACTION_SECONDS, Reaction
@@ -45,12 +46,17 @@ from ling.limits import (
 )
 from ling.security.principal import authorize, current, on_behalf
 
+_QUESTION_KINDS = {
+    "avoid": learner_pb2.QUESTION_KIND_AVOID,
+    "visit": learner_pb2.QUESTION_KIND_VISIT,
+}
 _STATUS = {
     Status.RUNNING: learner_pb2.SESSION_STATUS_RUNNING,
     Status.RESTARTING: learner_pb2.SESSION_STATUS_RESTARTING,
     Status.WAITING: learner_pb2.SESSION_STATUS_WAITING,
     Status.FINISHED: learner_pb2.SESSION_STATUS_FINISHED,
     Status.PAUSED: learner_pb2.SESSION_STATUS_PAUSED,
+    Status.ASKING: learner_pb2.SESSION_STATUS_ASKING,
 }
 # The session's names for where a hypothesis came from (learner.session), as the enum says them.
 _SOURCES = {
@@ -148,6 +154,13 @@ def session_to_proto(snapshot: Snapshot) -> learner_pb2.Session:
         reaction=reaction,
         ambiguity=snapshot.ambiguity,
         remark=snapshot.remark,
+        question=None if snapshot.question is None else question_to_proto(snapshot.question),
+    )
+
+
+def question_to_proto(question: Question) -> learner_pb2.Question:
+    return learner_pb2.Question(
+        text=question.text, kind=_QUESTION_KINDS[question.kind], place=question.place
     )
 
 
@@ -220,6 +233,19 @@ class LearnerServicer(learner_pb2_grpc.LearnerServiceServicer):
             lambda learner: learner.finish(session_id, timeout=context.time_remaining()),
         )
         return learner_pb2.FinishResponse(session=session)
+
+    def Answer(
+        self, request: learner_pb2.AnswerRequest, context: grpc.ServicerContext
+    ) -> learner_pb2.AnswerResponse:
+        session_id = self._theirs(request.session_id, "answer in")
+        session = self.forwarder.call(
+            session_id,
+            lambda: session_to_proto(self.manager.answer(session_id, request.yes)),
+            lambda learner: learner.answer(
+                session_id, request.yes, timeout=context.time_remaining()
+            ),
+        )
+        return learner_pb2.AnswerResponse(session=session)
 
     def Replace(
         self, request: learner_pb2.ReplaceRequest, context: grpc.ServicerContext

@@ -33,6 +33,9 @@ each of the episode's latest steps (``shown``, as many as the trainer's slowest 
 client's own time can reach back at its pause) and credits feedback that names its step to
 that step, and feedback that does not to the steps the trainer's reaction time points at.
 
+The finish signal may be answered with a question about a place (ASKING, ``answer``): the
+trainer's yes or no judges every reading at once, then the finish goes on as if signalled anew.
+
 No I/O here: ``manager`` drives the robot and the peers and calls these methods from one thread
 per session. Everything round-trips through ``to_bytes`` so that a session survives a restart.
 """
@@ -49,8 +52,9 @@ from typing import Any
 
 import numpy as np
 
-from learner.algorithms.base import cell_of
+from learner.algorithms.base import Finish, cell_of
 from learner.algorithms.language import Language
+from learner.algorithms.questions import Question
 from learner.peers import Match
 from learner.reaction import Reaction
 from ling.env import Action, Cell, Environment
@@ -69,6 +73,7 @@ class Status(enum.Enum):
     RUNNING = "running"
     RESTARTING = "restarting"  # acting in an episode the learner asked for (sec. 4.3.7)
     WAITING = "waiting"  # every plausible task ended, or the episode hit its step limit
+    ASKING = "asking"  # the finish signal was answered with a question: waits for yes or no
     FINISHED = "finished"
     PAUSED = "paused"  # only shown (``shown_status``): the robot is away, the session keeps its own
 
@@ -165,6 +170,11 @@ class TeachingSession:
     remark: str = ""  # what the robot said at the last finish signal
 
     @property
+    def question(self) -> Question | None:
+        """The question the robot waits to have answered."""
+        return self.learner.question if self.status == Status.ASKING else None
+
+    @property
     def ambiguity(self) -> float:
         """The share of belief on readings that would have the robot act otherwise than its best
         one somewhere (``HypothesisLearner.ambiguity``)."""
@@ -203,7 +213,9 @@ class TeachingSession:
             training=task.training,
             seed=zlib.crc32(task.session_id.encode()),
             window=task.reaction.remembered_steps(task.step_seconds) - 1,
-            **({} if task.training else {"max_restarts": 0}),  # executing, it asks for nothing
+            **(
+                {} if task.training else {"max_restarts": 0, "max_questions": 0}
+            ),  # executing, it asks for nothing
         )
         index = {f: i for i, f in enumerate(formulas)}
         for match in matches:
@@ -396,12 +408,27 @@ class TeachingSession:
         return named
 
     def finish(self) -> Cell | None:
-        """The finish signal: None when learned, else the cell to restart from; the robot says
-        how sure it is (``remark``)."""
+        """The finish signal: None when learned or when the robot asks a question (ASKING),
+        else the cell to restart from; the robot says how sure it is (``remark``). Asking, a
+        finish signal declines the question."""
         if self.status == Status.FINISHED:
             raise SessionError(f"session {self.task.session_id} is finished")
         self.learner.end_episode()
-        result = self.learner.finish()
+        return self._settle(self.learner.finish())
+
+    def answer(self, yes: bool) -> Cell | None:
+        """The trainer's yes or no to the robot's question; then as ``finish``."""
+        if self.status != Status.ASKING:
+            raise SessionError(f"session {self.task.session_id} asked no question")
+        self.learner.answer(yes)
+        self.feedback_count += 1
+        return self._settle(self.learner.finish())
+
+    def _settle(self, result: Finish) -> Cell | None:
+        if result.question is not None:
+            self.status = Status.ASKING
+            self.remark = result.question.text
+            return None
         if result.done or result.restart is None:
             self.status = Status.FINISHED
             self.learned = [to_infix(f) for f in result.learned]
@@ -432,7 +459,7 @@ class TeachingSession:
         self.episode += 1
         self.episode_steps = 0
         self.shown = []
-        if self.status == Status.WAITING:
+        if self.status in (Status.WAITING, Status.ASKING):  # asking: the trainer shows instead
             self.status = Status.RUNNING
 
     def ranked(self, limit: int) -> list[tuple[str, float, str]]:
