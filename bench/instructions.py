@@ -7,9 +7,11 @@ rounds, the bootstrap translator's top 5 translations of the command, in process
 earlier rounds' formulas as what knowledge proposes), and taught by the demo's simulated
 trainer (theta 0.327; after a blame, with probability 0.15, the command said again, its top 3
 translations an instruction, Alg. 7). The demo caps a round at 30 episodes before the finish
-signal. Two rules side by side, with the same trainers' seeds: the seed's (every named
-translation raised alike) and the service's (each raised by its probability relative to the
-likeliest named one, ``learner.algorithms.language``).
+signal. Three rules side by side, with the same trainers' seeds: the seed's (every named
+translation raised alike), the weighted one (each raised by its probability relative to the
+likeliest named one, ``learner.algorithms.language``) with restarts only at the finish signal,
+and the service's: weighted, and asking about places before it restarts (issue 22,
+``learner.algorithms.questions``; the trainer answers as her formula says).
 """
 
 from __future__ import annotations
@@ -35,7 +37,18 @@ from ling_tools.trainers import SimulatedTrainer
 from translator.bootstrap import DEFAULT_CHECKPOINT
 from translator.engine import Translator
 
-RULES = ("the seed's: all alike", "weighted by probability")
+
+@dataclass(frozen=True)
+class Rule:
+    weighted: bool  # instructions raised by their probability
+    asks: bool  # questions about places at the finish signal
+
+
+RULES = {
+    "the seed's: all alike": Rule(weighted=False, asks=False),
+    "weighted, restarts only": Rule(weighted=True, asks=False),
+    "weighted, asks (the service's)": Rule(weighted=True, asks=True),
+}
 TOP_P, TOP_Q, TOP_K = 5, 3, 3  # the learner service's defaults (learner.config)
 
 
@@ -57,6 +70,7 @@ class Lesson:
     exact: bool
     episodes: int
     feedback: int  # evaluative signals and instructions
+    questions: int  # asked, and answered
 
 
 def teach(
@@ -65,7 +79,7 @@ def teach(
     learned: Sequence[Formula],
     translated: Translated,
     instruction: Translated,
-    weighted: bool,
+    rule: Rule,
     seed: int,
 ) -> Lesson:
     """One round, as the demo teaches it: ``translated`` makes hypotheses, ``instruction`` is
@@ -81,6 +95,8 @@ def teach(
         [Match(f, 0.0, trusted=True) for f in learned[-TOP_K:]],
     )
     learner = session.learner
+    if not rule.asks:
+        learner.max_questions = 0
     solution = solve(target, LIVING_ROOM)
     rng = random.Random(seed)
     trainer = SimulatedTrainer(solution, theta=THETA, seed=rng.randrange(1 << 30))
@@ -90,7 +106,7 @@ def teach(
         nonlocal said
         if rng.random() < INSTRUCT:
             said += 1
-            probabilities = instruction.log_probabilities if weighted else None
+            probabilities = instruction.log_probabilities if rule.weighted else None
             session.instruct(instruction.formulas, 0, probabilities)
 
     starts = undecided_starts(solution)
@@ -102,7 +118,8 @@ def teach(
         trainer.end_episode()
     result, more = finish_lesson(learner, trainer, EPISODE_STEPS, after_blame=after_blame)
     exact = list(result.learned) == [normal_form(target)]
-    return Lesson(exact, episodes + learner.restarts, feedback + more + said)
+    asked = len(learner.questions_asked)
+    return Lesson(exact, episodes + learner.restarts, feedback + more + said, asked)
 
 
 def main() -> None:
@@ -113,18 +130,21 @@ def main() -> None:
     translator = Translator.load(args.checkpoint)
     rounds = [(command, parse(target)) for _, steps in MISSIONS for command, target in steps]
     print(f"{len(rounds)} rounds of the demo, {args.trainers} simulated trainers each")
-    print("| round | rule | exact | episodes (mean) | feedback (mean) | seconds so far |")
-    print("|---|---|---:|---:|---:|---:|")
+    print(
+        "| round | rule | exact | episodes (mean) | feedback (mean) | questions (mean) "
+        "| seconds so far |"
+    )
+    print("|---|---|---:|---:|---:|---:|---:|")
     taught: dict[str, list[Lesson]] = {rule: [] for rule in RULES}
     seconds = dict.fromkeys(RULES, 0.0)
     learned: list[Formula] = []
     for command, target in rounds:
         translated = Translated.of(translator, command, TOP_P)
         instruction = Translated.of(translator, command, TOP_Q)
-        for rule in RULES:
+        for rule, how in RULES.items():
             started = time.perf_counter()
             lessons = [
-                teach(command, target, learned, translated, instruction, rule != RULES[0], seed)
+                teach(command, target, learned, translated, instruction, how, seed)
                 for seed in range(args.trainers)
             ]
             seconds[rule] += time.perf_counter() - started
@@ -133,8 +153,9 @@ def main() -> None:
         learned.append(normal_form(target))
     for rule, lessons in taught.items():
         print(f"| all rounds | {rule} | {summary(lessons)} | {seconds[rule]:.1f} |")
-    ratio = sum(x.episodes for x in taught[RULES[0]]) / sum(x.episodes for x in taught[RULES[1]])
-    print(f"episodes, the seed's rule / the weighted one: {ratio:.2f}x")
+    seeds, weighted, asks = (sum(x.episodes for x in taught[rule]) for rule in RULES)
+    print(f"episodes, the seed's rule / the weighted one: {seeds / weighted:.2f}x")
+    print(f"episodes, restarts only / asking too: {weighted / asks:.2f}x")
 
 
 def summary(lessons: list[Lesson]) -> str:
@@ -142,7 +163,8 @@ def summary(lessons: list[Lesson]) -> str:
     exact = sum(lesson.exact for lesson in lessons)
     episodes = statistics.mean(lesson.episodes for lesson in lessons)
     feedback = statistics.mean(lesson.feedback for lesson in lessons)
-    return f"{exact}/{len(lessons)} | {episodes:.1f} | {feedback:.1f}"
+    questions = statistics.mean(lesson.questions for lesson in lessons)
+    return f"{exact}/{len(lessons)} | {episodes:.1f} | {feedback:.1f} | {questions:.1f}"
 
 
 if __name__ == "__main__":

@@ -28,6 +28,11 @@ BENCH = Path(__file__).resolve().parents[2] / "bench"
         ("step_cost.py", ["--steps", "40"], "decision us"),
         ("robot_sim.py", ["--actions", "5"], "real-time factor"),
         ("ch4_grid5.py", ["--rounds", "1", "--skip-missions"], "to learn"),
+        (
+            "ch4_grid5.py",
+            ["--skip-basic", "--trainers", "1", "--missions", "2B"],
+            "asks, right answers",
+        ),
         ("knowledge_lookup.py", ["--entries", "300", "--queries", "20"], "ratio"),
         ("session_latency.py", ["--steps", "20"], "vs bare"),
         ("human_timing.py", ["--trainers", "1", "--pauses", "0.5"], "named, credited"),
@@ -115,3 +120,9 @@ def test_the_natural_commands_are_scored_by_kind(tiny_model: Path) -> None:
     for kind in ("visit", "avoid_two", "stay_end", "every kind"):
         assert re.search(rf"^\| \**{kind}\** \| \d+ \| [\d.]+% ", table, re.MULTILINE), table
     assert re.search(r"^\| unknown_place \| \d+ \| ", table, re.MULTILINE), table
+
+
+def test_the_demo_replay_compares_asking_with_restarts_only(tiny_model: Path) -> None:
+    table = bench("instructions.py", ["--trainers", "1", "--checkpoint", str(tiny_model)], 600)
+    assert re.search(r"^\| all rounds \| weighted, asks \(the service's\) \| \d/6 ", table, re.M)
+    assert "restarts only / asking too" in table, table

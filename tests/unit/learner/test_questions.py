@@ -14,37 +14,59 @@ from learner.algorithms.strikes import Strikes
 from learner.algorithms.votes import Votes
 from ling.env import GRID5, LIVING_ROOM
 from ling.gltl.parser import parse
-from ling.gltl.solve import solve
 
 A: Kind = "avoid"
 V: Kind = "visit"
 
 
+B: Kind = "before"
+
+
 @pytest.mark.parametrize(
     ("formula", "yes"),
     [
-        ("F charger", {(V, "charger")}),
-        ("G !chair", {(A, "chair")}),
-        ("!chair U charger", {(A, "chair"), (V, "charger")}),
-        ("G !chair & F charger", {(A, "chair"), (V, "charger")}),
-        ("!(chair | table) U charger", {(A, "chair"), (A, "table"), (V, "charger")}),
-        ("F (table & F G charger)", {(V, "table"), (V, "charger")}),
-        ("!table U (charger & F chair)", {(A, "table"), (V, "charger"), (V, "chair")}),
-        ("G F (table & F fridge)", {(V, "table"), (V, "fridge")}),  # untimed: a patrol visits
+        ("F charger", {(V, "charger", "")}),
+        ("G !chair", {(A, "chair", "")}),
+        ("!chair U charger", {(A, "chair", ""), (V, "charger", "")}),
+        ("G !chair & F charger", {(A, "chair", ""), (V, "charger", "")}),
+        (
+            "!(chair | table) U charger",
+            {(A, "chair", ""), (A, "table", ""), (V, "charger", "")},
+        ),
+        ("!table U G !chair", set()),  # a run that never meets the chair may touch the table
+        (
+            "F (table & F G charger)",
+            {(V, "table", ""), (V, "charger", ""), (B, "table", "charger")},
+        ),
+        (
+            "!table U (charger & F chair)",
+            {(A, "table", ""), (V, "charger", ""), (V, "chair", ""), (B, "charger", "chair")},
+        ),
+        (  # a patrol visits both (untimed: G's deadline is no way out), each before the other
+            "G F (table & F fridge)",
+            {(V, "table", ""), (V, "fridge", ""), (B, "table", "fridge"), (B, "fridge", "table")},
+        ),
+        ("F table & F fridge", {(V, "table", ""), (V, "fridge", "")}),  # any order
         ("F table | F chair", set()),  # either will do: neither is needed
-        ("G fridge", {(V, "fridge"), (A, "chair"), (A, "charger"), (A, "table")}),
+        ("G fridge", {(V, "fridge", ""), (A, "chair", ""), (A, "charger", ""), (A, "table", "")}),
     ],
 )
-def test_each_reading_answers_as_its_formula_says(formula: str, yes: set[tuple[str, str]]) -> None:
-    automaton = solve(parse(formula), GRID5).automaton
-    assert {(q.kind, q.place) for q in questions(GRID5) if q.holds(automaton)} == yes
+def test_each_reading_answers_as_its_formula_says(
+    formula: str, yes: set[tuple[str, str, str]]
+) -> None:
+    answered = {(q.kind, q.place, q.other) for q in questions(GRID5) if q.holds(parse(formula))}
+    assert answered == yes
 
 
 def test_questions_are_in_words_and_of_every_place() -> None:
     asked = questions(LIVING_ROOM)
-    assert len(asked) == 2 * len(LIVING_ROOM.propositions)
+    n = len(LIVING_ROOM.propositions)
+    assert len(asked) == 2 * n + n * (n - 1)
     assert Question(A, "oven").text == "Should I stay away from the oven on the way?"
     assert Question(V, "window").text == "Do I have to go to the window?"
+    assert Question(B, "window", "fridge").text == (
+        "Do I have to go to the window before the fridge?"
+    )
 
 
 @pytest.mark.parametrize(

@@ -91,8 +91,12 @@ class RoundResult:
 
 def question_of(message: learner_pb2.Question) -> Question:
     """The question a Session carries, as the trainer's model of her task answers it."""
-    kind: Kind = "avoid" if message.kind == learner_pb2.QUESTION_KIND_AVOID else "visit"
-    return Question(kind, message.place)
+    kinds: dict[int, Kind] = {
+        learner_pb2.QUESTION_KIND_AVOID: "avoid",
+        learner_pb2.QUESTION_KIND_VISIT: "visit",
+        learner_pb2.QUESTION_KIND_BEFORE: "before",
+    }
+    return Question(kinds[message.kind], message.place, message.other)
 
 
 class Watch:

@@ -76,7 +76,7 @@ class SimulatedTrainer:
 
     def answer(self, question: Question) -> bool:
         """Yes or no to a question about a place, as the target task says."""
-        right = question.holds(self.target.automaton)
+        right = question.holds(self.target.formula)
         return right if self._rng.random() >= self.answer_error else not right
 
     @property

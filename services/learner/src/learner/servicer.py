@@ -49,6 +49,7 @@ from ling.security.principal import authorize, current, on_behalf
 _QUESTION_KINDS = {
     "avoid": learner_pb2.QUESTION_KIND_AVOID,
     "visit": learner_pb2.QUESTION_KIND_VISIT,
+    "before": learner_pb2.QUESTION_KIND_BEFORE,
 }
 _STATUS = {
     Status.RUNNING: learner_pb2.SESSION_STATUS_RUNNING,
@@ -160,7 +161,10 @@ def session_to_proto(snapshot: Snapshot) -> learner_pb2.Session:
 
 def question_to_proto(question: Question) -> learner_pb2.Question:
     return learner_pb2.Question(
-        text=question.text, kind=_QUESTION_KINDS[question.kind], place=question.place
+        text=question.text,
+        kind=_QUESTION_KINDS[question.kind],
+        place=question.place,
+        other=question.other,
     )
 
 

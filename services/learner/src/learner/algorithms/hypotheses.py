@@ -52,7 +52,7 @@ class HypothesisSet:
         self._starts = starts
         self.states = np.full(len(sizes), self.rejected, dtype=np.intp)
         self.cell: Cell = (0, 0)
-        self._answers: dict[Question, np.ndarray] = {}
+        self._answers: dict[Question, np.ndarray] = {}  # -1: not read yet, else 0 or 1
 
     def _globalize(self, local: np.ndarray, offset: int, n: int) -> np.ndarray:
         out = local + offset
@@ -101,13 +101,16 @@ class HypothesisSet:
         self.cell = cell
         self.states = np.asarray(states, dtype=np.intp)
 
-    def answers(self, question: Question) -> np.ndarray:
-        """``(hypotheses,)`` bool: which hypotheses answer ``question`` with yes."""
-        if question not in self._answers:
-            self._answers[question] = np.array(
-                [question.holds(s.automaton) for s in self.solutions]
-            )
-        return self._answers[question]
+    def answers(self, question: Question, among: np.ndarray | None = None) -> np.ndarray:
+        """``(hypotheses,)`` bool, or of those ``among`` only: which answer ``question`` with
+        yes. Read from the formulas once each, when first asked (a finish over 250 readings
+        asks 30 questions of its leaders only)."""
+        known = self._answers.setdefault(question, np.full(len(self), -1, dtype=np.int8))
+        among = np.arange(len(self)) if among is None else among
+        for i in among[known[among] < 0]:
+            known[i] = question.holds(self.formulas[i])
+        yes: np.ndarray = known[among] == 1
+        return yes
 
     def acting_otherwise(self, anchor: int, horizon: int | None = None) -> np.ndarray:
         """``(hypotheses,)`` bool: those under which the ``anchor``'s behaviour is wrong

@@ -251,7 +251,7 @@ class HypothesisLearner(Learner):
         best: tuple[int, Question | None] = (0, None)
         for question in questions(self.env):
             if question not in self.questions_asked:
-                yes = int(self.hypotheses.answers(question)[leaders].sum())
+                yes = int(self.hypotheses.answers(question, leaders).sum())
                 best = max(best, (min(yes, len(leaders) - yes), question), key=lambda b: b[0])
         return best[1]
 
@@ -350,4 +350,4 @@ class HypothesisLearner(Learner):
 
 
 def _question_to_json(question: Question) -> list[str]:
-    return [question.kind, question.place]
+    return [question.kind, question.place, question.other]

@@ -1,15 +1,20 @@
-"""Questions in words about a place (issue 22, beyond the seed): "Should I stay away from the
-fridge on the way?", "Do I have to go to the window?".
+"""Questions in words about places (issue 22, beyond the seed): "Should I stay away from the
+fridge on the way?", "Do I have to go to the window?", "Do I have to go to the window before
+the fridge?".
 
 Two readings that differ only on rare trajectories are hard to tell apart by feedback on
 actions (a round ends after three perfect episodes that never met the difference), but often
-easy to tell apart by asking: what they say of one place. Each question is a property of a
-reading's specification automaton (``ling.gltl.spec``), so every hypothesis answers it alike:
+easy to tell apart by asking what they say of a place. Each question is a property of a
+reading's formula read as plain LTL, without GLTL's deadlines (a deadline that may run out
+before the robot gets somewhere is no way of doing without going there), so every hypothesis
+answers it alike:
 
-* *avoid p*: reading the label {p} first rejects the task (``!p U q``, ``G !p & F q``);
-* *visit p*: the formula with p false folds to ``false`` (``F p``, ``!q U p``, ``G F (p & F q)``;
-  ``G !q`` needs no place at all). Untimed: a deadline that may expire before the robot
-  reaches p (``G F p`` is accepted if G's runs out first) is no way to do without p.
+* *avoid p*: the task fails if the robot's first position shows p, alone (``!p U q``,
+  ``G !p & F q``; not ``!p U G !q``, which a run that never meets q satisfies anyway);
+* *visit p*: no run without p satisfies the task (``F p``, ``!q U p``, ``G F (p & F q)``;
+  ``G !q`` needs no place at all, ``F p | F q`` neither of the two);
+* *before p q*: the task needs p, and q visited first does not count (``F (p & F q)``, not
+  ``F p & F q``; nor ``!q U p``, which forbids q first rather than not counting it).
 
 The trainer's yes or no (a button, or said: ``reply``) is taken as feedback on every reading at
 once: those it contradicts lose some of their lead (``HypothesisLearner.answer``).
@@ -17,6 +22,8 @@ once: those it contradicts lose some of their lead (``HypothesisLearner.answer``
 
 from __future__ import annotations
 
+import functools
+import re
 from dataclasses import dataclass
 from typing import Literal
 
@@ -37,28 +44,32 @@ from ling.gltl.formula import (
     Until,
     map_children,
 )
-from ling.gltl.spec import SpecAutomaton
 
-Kind = Literal["avoid", "visit"]
+Kind = Literal["avoid", "visit", "before"]
 
 
 @dataclass(frozen=True)
 class Question:
     kind: Kind
     place: str
+    other: str = ""  # before: the place that must come second
 
     @property
     def text(self) -> str:
         if self.kind == "avoid":
             return f"Should I stay away from the {self.place} on the way?"
+        if self.kind == "before":
+            return f"Do I have to go to the {self.place} before the {self.other}?"
         return f"Do I have to go to the {self.place}?"
 
-    def holds(self, automaton: SpecAutomaton) -> bool:
-        """This question's answer under the reading ``automaton`` specifies."""
+    def holds(self, formula: Formula) -> bool:
+        """This question's answer under the reading ``formula``."""
         if self.kind == "avoid":
-            alone = automaton.label_id(frozenset({self.place}))
-            return bool(automaton.nominal[alone, 0] == automaton.reject)
-        return _without(automaton.formula, self.place) == FALSE
+            return _after(formula, frozenset({self.place})) == FALSE
+        if self.kind == "before":
+            first = _after(formula, frozenset({self.other}))  # false: not that way round either
+            return _needs(formula, self.place) and first != FALSE and _needs(first, self.other)
+        return _needs(formula, self.place)
 
 
 YES = frozenset({"yes", "yeah", "yep", "yup", "sure", "right", "correct", "exactly", "indeed"})
@@ -68,36 +79,63 @@ NO = frozenset({"no", "nope", "nah", "not", "don't", "dont", "never", "wrong"})
 def reply(text: str) -> bool | None:
     """A typed or spoken answer's yes (True) or no (False), by its first word; None when it
     starts with neither ("yes, stay away" is yes, "go to the fridge" is no answer)."""
-    words = text.lower().replace(",", " ").replace(".", " ").replace("!", " ").split()
+    words = re.findall(r"[a-z']+", text.lower())
     if not words:
         return None
     return True if words[0] in YES else False if words[0] in NO else None
 
 
 def questions(env: Environment) -> list[Question]:
-    """What can be asked in ``env``: of each place, whether to visit it, and (where some cell
-    shows it alone) whether to avoid it."""
-    alone = {next(iter(label)) for label in env.labels if len(label) == 1}
+    """What can be asked in ``env``: of each place, whether to visit it and whether to avoid
+    it; of each two, whether one comes before the other."""
+    places = sorted(env.propositions)
     return [
-        Question(kind, place)
-        for place in sorted(env.propositions)
-        for kind in ("visit", "avoid")
-        if kind == "visit" or place in alone
+        *(Question("visit", p) for p in places),
+        *(Question("avoid", p) for p in places),
+        *(Question("before", p, q) for p in places for q in places if p != q),
     ]
 
 
+def _needs(formula: Formula, place: str) -> bool:
+    return _without(formula, place) == FALSE
+
+
+@functools.lru_cache(maxsize=1 << 16)  # readings share their sub-formulas: each read once
 def _without(formula: Formula, place: str) -> Formula:
     """``formula`` with ``place`` false everywhere, its constants folded."""
     if isinstance(formula, Prop):
         return FALSE if formula.name == place else formula
-    node = map_children(formula, lambda child: _without(child, place))
+    return _fold(map_children(formula, lambda child: _without(child, place)))
+
+
+@functools.lru_cache(maxsize=1 << 16)
+def _after(formula: Formula, label: frozenset[str]) -> Formula:
+    """What is left of ``formula`` after a position showing ``label`` (LTL progression)."""
+    match formula:
+        case Prop(name):
+            return Const(name in label)
+        case Next(arg):
+            return arg
+        case Eventually(arg):
+            return _fold(Or(_after(arg, label), formula))
+        case Always(arg):
+            return _fold(And(_after(arg, label), formula))
+        case Until(left, right):
+            return _fold(Or(_after(right, label), _fold(And(_after(left, label), formula))))
+    return _fold(map_children(formula, lambda child: _after(child, label)))
+
+
+def _fold(node: Formula) -> Formula:
+    """``node``, whose operands are folded, with its constants folded."""
     match node:
         case Not(Const(value)):
             return Const(not value)
         case Next(Const() as c) | Eventually(Const() as c) | Always(Const() as c):
             return c
-        case And(Const(False), _) | And(_, Const(False)) | Or(Const(True), _) | Or(_, Const(True)):
-            return node.left if isinstance(node.left, Const) else node.right
+        case And(Const(False), _) | And(_, Const(False)):
+            return FALSE
+        case Or(Const(True), _) | Or(_, Const(True)):
+            return TRUE
         case And(Const(True), other) | And(other, Const(True)):
             return other
         case Or(Const(False), other) | Or(other, Const(False)):
