@@ -67,6 +67,7 @@ from learner.robots import Robots
 from learner.session import (
     RECALL,
     LateFeedback,
+    NotAsked,
     OutOfNumbers,
     SessionError,
     Status,
@@ -963,7 +964,12 @@ class SessionManager:
 
     def answer(self, session_id: str, yes: bool) -> Snapshot:
         runner = self._runner(session_id)
-        runner.call(lambda s: self._conclude(s, s.answer(yes)), self.teaching.robot_timeout * 2)
+        _credited(
+            "answer",
+            lambda: runner.call(
+                lambda s: self._conclude(s, s.answer(yes)), self.teaching.robot_timeout * 2
+            ),
+        )
         return runner.snapshot
 
     def _conclude(self, session: TeachingSession, restart: Cell | None) -> None:
@@ -1067,6 +1073,9 @@ def _credited(kind: str, apply: Callable[[], object]) -> None:
         raise
     except WrongStep:
         metrics.FEEDBACK_REFUSED.labels("wrong_step").inc()
+        raise
+    except NotAsked:
+        metrics.FEEDBACK_REFUSED.labels("not_asked").inc()
         raise
     except SessionError:
         metrics.FEEDBACK_REFUSED.labels("not_running").inc()

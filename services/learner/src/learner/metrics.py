@@ -23,13 +23,14 @@ STEP_SECONDS = Histogram(
 )
 FEEDBACK = Counter(
     "learner_feedback_total",
-    "Feedback credited, by kind: praise, blame, neutral, instruction.",
+    "Feedback credited, by kind: praise, blame, neutral, instruction, answer (to a question).",
     ["kind"],
 )
 FEEDBACK_REFUSED = Counter(
     "learner_feedback_refused_total",
     "Feedback not credited, by reason: late (about a step past the trainer's reaction or the "
-    "session's memory), wrong_step (not taken, or not shown yet), not_running.",
+    "session's memory), wrong_step (not taken, or not shown yet), not_asked (an answer while "
+    "the robot asks nothing), not_running.",
     ["reason"],
 )
 HYPOTHESES = Histogram(

@@ -92,6 +92,10 @@ class WrongStep(SessionError):
     not shown yet when the trainer acted."""
 
 
+class NotAsked(SessionError):
+    """An answer while the robot asks no question."""
+
+
 class OutOfNumbers(SessionError):
     """The session's count of commands reached the end of the sequence numbers' range."""
 
@@ -419,7 +423,7 @@ class TeachingSession:
     def answer(self, yes: bool) -> Cell | None:
         """The trainer's yes or no to the robot's question; then as ``finish``."""
         if self.status != Status.ASKING:
-            raise SessionError(f"session {self.task.session_id} asked no question")
+            raise NotAsked(f"session {self.task.session_id} asked no question")
         self.learner.answer(yes)
         self.feedback_count += 1
         return self._settle(self.learner.finish())
