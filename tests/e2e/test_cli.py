@@ -106,9 +106,14 @@ def test_every_command_against_a_running_fleet(up: dict[str, str]) -> None:
     watch.communicate(timeout=30)
     assert "robot kuri-5 learning 'go to the fridge'" in "".join(seen)
     finished = ling(up, "finish", "kuri-5")
-    while "restarting" in finished:
+    if "robot asks: " in finished:  # where its readings disagree about a place: answer once
+        signals = int(re.findall(r"(\d+) feedback signals", finished)[0])
+        finished = ling(up, "yes", "kuri-5")
+        assert f"{signals + 1} feedback signals" in finished, finished
+    while "restarting" in finished or "asking" in finished:  # a finish declines a question
         finished = ling(up, "finish", "kuri-5")
     assert "finished" in finished and "learned:" in finished
+    assert "FAILED_PRECONDITION" in ling(up, "no", "kuri-5", code=1)  # nothing to answer
     assert "'go to the fridge' ->" in ling(up, "knowledge", "list")
     assert "NOT_FOUND" in ling(up, "teach", "kuri-9", "go to the oven", code=1)
     unknown = ling(up, "teach", "kuri-5", "go to the bathroom", code=1)
