@@ -41,12 +41,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from learner.reaction import Reaction
-from learner.session import LateFeedback, Status, Task, TeachingSession
+from learner.session import LateFeedback, Task, TeachingSession
 from ling.env import GRID5, Cell
 from ling.gltl.parser import parse
 from ling.gltl.solve import Solution, solve
 from ling.gltl.templates import basic_knowledge
 from ling_tools.similarity import similarity
+from ling_tools.simulation import settle
 from ling_tools.trainers import SimulatedTrainer
 
 TASKS = {"1A": "G !chair", "1B": "F table", "1C": "!table U charger", "1D": "G fridge"}
@@ -161,14 +162,13 @@ class Lessons:
         while not self.trainer.wants_finish and episodes < MAX_EPISODES:
             self.episode(self.rng.choice(self.starts))
             episodes += 1
-        restart = self.session.finish()
-        while self.session.status != Status.FINISHED:
-            if self.session.question is not None:  # she answers as her task says
-                restart = self.session.answer(self.trainer.answer(self.session.question))
-            elif restart is not None:
-                self.episode(restart)
-                episodes += 1
-                restart = self.session.finish()
+
+        def restart(cell: Cell) -> None:
+            nonlocal episodes
+            self.episode(cell)
+            episodes += 1
+
+        settle(self.session, self.trainer, restart)  # she answers as her task says
         return self.session.learned, episodes
 
 

@@ -55,7 +55,8 @@ def main() -> None:
                 break
         events.cancel()  # type: ignore[no-untyped-call]  # grpc-stubs leave it untyped
 
-        # Finish may ask for more episodes (RESTARTING) before it settles on what was learned.
+        # Finish may ask for more episodes (RESTARTING), or ask a question about a place
+        # (ASKING: learner.answer(session_id, yes) answers it); another Finish declines it.
         finished = learner.finish(session.session_id)
         while finished.status in (
             learner_pb2.SESSION_STATUS_RESTARTING,

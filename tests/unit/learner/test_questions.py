@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from typing import Any, TypeVar
 
 import numpy as np
@@ -42,10 +43,11 @@ B: Kind = "before"
             "!table U (charger & F chair)",
             {(A, "table", ""), (V, "charger", ""), (V, "chair", ""), (B, "charger", "chair")},
         ),
-        (  # a patrol visits both (untimed: G's deadline is no way out), each before the other
+        (  # a patrol visits both (untimed: G's deadline is no way out), and neither is first
             "G F (table & F fridge)",
-            {(V, "table", ""), (V, "fridge", ""), (B, "table", "fridge"), (B, "fridge", "table")},
+            {(V, "table", ""), (V, "fridge", "")},
         ),
+        ("F (table & F fridge)", {(V, "table", ""), (V, "fridge", ""), (B, "table", "fridge")}),
         ("F table & F fridge", {(V, "table", ""), (V, "fridge", "")}),  # any order
         ("F table | F chair", set()),  # either will do: neither is needed
         ("G fridge", {(V, "fridge", ""), (A, "chair", ""), (A, "charger", ""), (A, "table", "")}),
@@ -77,7 +79,9 @@ def test_a_said_answer_is_read_by_its_first_word(said: str, yes: bool) -> None:
     assert reply(said) is yes
 
 
-@pytest.mark.parametrize("said", ["go to the fridge", "", "   ", "maybe"])
+@pytest.mark.parametrize(
+    "said", ["go to the fridge", "", "   ", "maybe", "never touch the fridge", "right, then left"]
+)
 def test_what_starts_with_neither_is_no_answer(said: str) -> None:
     assert reply(said) is None
 
@@ -146,3 +150,20 @@ def test_a_curriculum_passes_the_answer_to_its_round() -> None:
     assert result.question is not None
     curriculum.answer(True)
     assert curriculum.current.question is None
+
+
+def test_an_executing_robot_of_before_questions_asks_none() -> None:
+    votes = learner(Votes, training=False)
+    raw = json.loads(votes.to_bytes())
+    del raw["config"]["max_questions"]  # as checkpoints written before questions
+    resumed = Votes.from_bytes(json.dumps(raw).encode())
+    assert resumed.max_questions == 0 and resumed.finish().question is None
+
+
+def test_a_new_episode_declines_the_open_question() -> None:
+    votes = learner(Votes)
+    assert votes.finish().question is not None
+    votes.begin_episode((0, 0))
+    assert votes.question is None
+    with pytest.raises(ValueError, match="no question"):
+        votes.answer(True)

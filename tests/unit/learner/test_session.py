@@ -30,6 +30,7 @@ from ling.gltl.solve import solve
 from ling.gltl.templates import basic_knowledge
 from ling.limits import MAX_SEQUENCE
 from ling.translator.v1 import translator_pb2
+from ling_tools.simulation import settle
 from ling_tools.trainers import SimulatedTrainer
 
 KNOWN = basic_knowledge(LIVING_ROOM.propositions)
@@ -208,14 +209,7 @@ def test_a_simulated_trainer_teaches_the_command() -> None:
         episode(session, trainer, start)
         if trainer.wants_finish:
             break
-    restart = session.finish()
-    while session.status != Status.FINISHED:  # ambiguous: it asks, or restarts where it may
-        if session.question is not None:
-            restart = session.answer(trainer.answer(session.question))
-        else:
-            assert restart is not None and session.status == Status.RESTARTING
-            episode(session, trainer, restart)
-            restart = session.finish()
+    settle(session, trainer, lambda cell: episode(session, trainer, cell))
     assert session.learned and session.learned[0] == "F (window & F fridge)"
     with pytest.raises(SessionError, match="finished"):
         session.feedback(1.0)
@@ -482,3 +476,4 @@ def test_replacing_the_robot_instead_of_answering_goes_on_teaching() -> None:
     assert session.status == Status.ASKING
     session.begin_episode((0, 4))
     assert (session.status, session.question, session.acting) == (Status.RUNNING, None, True)
+    assert session.learner.question is None and session.remark == ""

@@ -26,6 +26,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from datetime import timedelta
 from pathlib import Path
+from typing import cast
 
 import grpc
 
@@ -91,12 +92,8 @@ class RoundResult:
 
 def question_of(message: learner_pb2.Question) -> Question:
     """The question a Session carries, as the trainer's model of her task answers it."""
-    kinds: dict[int, Kind] = {
-        learner_pb2.QUESTION_KIND_AVOID: "avoid",
-        learner_pb2.QUESTION_KIND_VISIT: "visit",
-        learner_pb2.QUESTION_KIND_BEFORE: "before",
-    }
-    return Question(kinds[message.kind], message.place, message.other)
+    name = learner_pb2.QuestionKind.Name(message.kind).removeprefix("QUESTION_KIND_").lower()
+    return Question(cast(Kind, name), message.place, message.other)
 
 
 class Watch:
@@ -252,7 +249,8 @@ class Trainer:
                     break
             session = self.client.finish(sid)
             while session.status in (RESTARTING, ASKING):
-                if session.status == ASKING and simulated is not None:
+                if session.status == ASKING:
+                    assert simulated is not None  # only a robot in training mode asks
                     yes = simulated.answer(question_of(session.question))
                     print(f"    robot asks: {session.question.text}  {'yes' if yes else 'no'}")
                     stats.questions += 1

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from learner.algorithms.base import Finish, Learner
+from learner.session import Status, TeachingSession
 from ling.env import Cell
 from ling_tools.trainers import SimulatedTrainer
 
@@ -87,3 +88,18 @@ def conclude(
             break
         result = learner.finish()
     return result, asked
+
+
+def settle(
+    session: TeachingSession, trainer: SimulatedTrainer, restart: Callable[[Cell], None]
+) -> None:
+    """The finish signal to a teaching session, answered until it finished: each question by
+    the trainer, each restart by ``restart`` (an episode from that cell)."""
+    cell = session.finish()
+    while session.status != Status.FINISHED:
+        if session.question is not None:
+            cell = session.answer(trainer.answer(session.question))
+        else:
+            assert cell is not None, f"session {session.task.session_id} is {session.status}"
+            restart(cell)
+            cell = session.finish()

@@ -37,6 +37,9 @@ class SimulatedTrainer:
     seed: int = 0
     answer_error: float = 0.0
     _rng: random.Random = field(init=False, repr=False)
+    # answers draw apart, so that a learner that asks meets the same feedback noise as one
+    # that does not
+    _answer_rng: random.Random = field(init=False, repr=False)
     _cell: Cell = field(init=False, default=(0, 0))
     _state: int = field(init=False, default=0)
     _step: int = field(init=False, default=0)
@@ -51,6 +54,7 @@ class SimulatedTrainer:
         if self.delay < 0 or self.perfect_to_finish < 1:
             raise ValueError("delay must be >= 0 and perfect_to_finish >= 1")
         self._rng = random.Random(self.seed)
+        self._answer_rng = random.Random(f"answers {self.seed}")
 
     def start_episode(self, cell: Cell) -> None:
         self._cell, self._state = cell, self.target.start(cell)
@@ -77,7 +81,7 @@ class SimulatedTrainer:
     def answer(self, question: Question) -> bool:
         """Yes or no to a question about a place, as the target task says."""
         right = question.holds(self.target.formula)
-        return right if self._rng.random() >= self.answer_error else not right
+        return right if self._answer_rng.random() >= self.answer_error else not right
 
     @property
     def episode_ended(self) -> bool:

@@ -8,8 +8,8 @@ from ling.learner.v1 import learner_pb2, learner_pb2_grpc
 from ling.robot.v1 import robot_pb2
 from ling_client.channel import ChannelSettings, Client
 
-# StartTask, Replace and Finish wait for the robot (each question up to the learner's
-# LING_ROBOT_TIMEOUT, 30 s by default), and Finish for the episodes it may restart.
+# StartTask, Replace, Finish and Answer wait for the robot (each question up to the learner's
+# LING_ROBOT_TIMEOUT, 30 s by default), and Finish and Answer for the episode they may restart.
 ROBOT_TIMEOUT = 120.0
 
 

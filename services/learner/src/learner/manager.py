@@ -918,10 +918,12 @@ class SessionManager:
         ``judged`` (time.time(); now when None, before any wait for translation or a turn)."""
         judged = time.time() if judged is None else judged
         runner = self._runner(session_id)
-        if text is not None and runner.session.status == Status.ASKING:
-            yes = reply(text)
-            if yes is not None:  # said in answer to the robot's question
-                return self.answer(session_id, yes)
+        said = None if text is None else reply(text)
+        if said is not None and runner.call(
+            lambda s: self._answer_if_asked(s, said), self.teaching.robot_timeout * 2
+        ):
+            metrics.FEEDBACK.labels("answer").inc()
+            return runner.snapshot
         if text is not None:
             task = runner.session.task
             names = sorted(runner.session.env.propositions)
@@ -971,6 +973,14 @@ class SessionManager:
             ),
         )
         return runner.snapshot
+
+    def _answer_if_asked(self, session: TeachingSession, yes: bool) -> bool:
+        """A yes or no said: the answer to the robot's question if it asks one (decided in
+        the session's turn, so a Finish meanwhile is seen), else False: words to translate."""
+        if session.status != Status.ASKING:
+            return False
+        self._conclude(session, session.answer(yes))
+        return True
 
     def _conclude(self, session: TeachingSession, restart: Cell | None) -> None:
         """After a finish signal or an answer: restart where the session asks, remember what it

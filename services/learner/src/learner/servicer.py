@@ -20,6 +20,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Iterator
+from typing import cast
 
 import grpc
 from google.protobuf.duration_pb2 import Duration
@@ -46,11 +47,6 @@ from ling.limits import (
 )
 from ling.security.principal import authorize, current, on_behalf
 
-_QUESTION_KINDS = {
-    "avoid": learner_pb2.QUESTION_KIND_AVOID,
-    "visit": learner_pb2.QUESTION_KIND_VISIT,
-    "before": learner_pb2.QUESTION_KIND_BEFORE,
-}
 _STATUS = {
     Status.RUNNING: learner_pb2.SESSION_STATUS_RUNNING,
     Status.RESTARTING: learner_pb2.SESSION_STATUS_RESTARTING,
@@ -162,7 +158,10 @@ def session_to_proto(snapshot: Snapshot) -> learner_pb2.Session:
 def question_to_proto(question: Question) -> learner_pb2.Question:
     return learner_pb2.Question(
         text=question.text,
-        kind=_QUESTION_KINDS[question.kind],
+        kind=cast(
+            learner_pb2.QuestionKind,
+            learner_pb2.QuestionKind.Value(f"QUESTION_KIND_{question.kind.upper()}"),
+        ),
         place=question.place,
         other=question.other,
     )

@@ -217,9 +217,8 @@ class TeachingSession:
             training=task.training,
             seed=zlib.crc32(task.session_id.encode()),
             window=task.reaction.remembered_steps(task.step_seconds) - 1,
-            **(
-                {} if task.training else {"max_restarts": 0, "max_questions": 0}
-            ),  # executing, it asks for nothing
+            # executing, it asks for nothing
+            **({} if task.training else {"max_restarts": 0, "max_questions": 0}),
         )
         index = {f: i for i, f in enumerate(formulas)}
         for match in matches:
@@ -463,7 +462,9 @@ class TeachingSession:
         self.episode += 1
         self.episode_steps = 0
         self.shown = []
-        if self.status in (Status.WAITING, Status.ASKING):  # asking: the trainer shows instead
+        if self.status == Status.ASKING:  # the trainer shows instead of answering
+            self.remark = ""
+        if self.status in (Status.WAITING, Status.ASKING):
             self.status = Status.RUNNING
 
     def ranked(self, limit: int) -> list[tuple[str, float, str]]:

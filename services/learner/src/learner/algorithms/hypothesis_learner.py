@@ -16,8 +16,8 @@ at most two leaders (Alg. 2 draws them at random; we take the best-scored, then 
 see ``pick``). Before any of that, beyond the seed, while two leaders or more answer a question
 about a place differently (``questions``), the finish signal is answered with the question that
 splits their vote most evenly (the most a yes or no can tell), at most ``max_questions`` per
-round; a yes or no (``answer``) judges every reading at once, and a finish signal instead of one
-declines it.
+round; a yes or no (``answer``) judges every reading at once, and a
+finish signal or a new episode instead of one declines it.
 
 Feedback is about the action ``delay`` steps back (real-time COACH's d, sec. 3.3.1), or, when the
 caller knows better (``learner.reaction``: a person's late judgement), shared out over any of the
@@ -114,6 +114,7 @@ class HypothesisLearner(Learner):
         self.hypotheses.begin(cell)
         self._masks.clear()
         self.asked = False  # the restart or replacement is the trainer's answer
+        self.question = None  # and so is it to an open question: teaching goes on
 
     def choose(self) -> Action:
         optimal = self.hypotheses.optimal()  # (actions, hypotheses)
@@ -303,6 +304,8 @@ class HypothesisLearner(Learner):
     @classmethod
     def from_config(cls, env: Environment, config: dict[str, Any]) -> Self:
         config = {**config, "formulas": [parse(t) for t in config["formulas"]]}
+        if "max_questions" not in config and not config["training"]:
+            config["max_questions"] = 0  # checkpoints of before questions: executing, none
         return cls(env=env, **config)
 
     def state(self) -> dict[str, Any]:

@@ -14,7 +14,12 @@ answers it alike:
 * *visit p*: no run without p satisfies the task (``F p``, ``!q U p``, ``G F (p & F q)``;
   ``G !q`` needs no place at all, ``F p | F q`` neither of the two);
 * *before p q*: the task needs p, and q visited first does not count (``F (p & F q)``, not
-  ``F p & F q``; nor ``!q U p``, which forbids q first rather than not counting it).
+  ``F p & F q``; nor ``!q U p``, which forbids q first rather than not counting it), and not
+  the other way round as well (a patrol, ``G F (p & F q)``, has no first).
+
+Folding decides only what it reduces to a constant: a residual such as ``G !p & F p``, which
+no run satisfies, counts as satisfiable, so such a reading answers "no" where a solver would
+say it cannot be done at all (the templates rarely make one).
 
 The trainer's yes or no (a button, or said: ``reply``) is taken as feedback on every reading at
 once: those it contradicts lose some of their lead (``HypothesisLearner.answer``).
@@ -67,13 +72,16 @@ class Question:
         if self.kind == "avoid":
             return _after(formula, frozenset({self.place})) == FALSE
         if self.kind == "before":
-            first = _after(formula, frozenset({self.other}))  # false: not that way round either
-            return _needs(formula, self.place) and first != FALSE and _needs(first, self.other)
+            return _order(formula, self.place, self.other) and not _order(
+                formula, self.other, self.place
+            )
         return _needs(formula, self.place)
 
 
-YES = frozenset({"yes", "yeah", "yep", "yup", "sure", "right", "correct", "exactly", "indeed"})
-NO = frozenset({"no", "nope", "nah", "not", "don't", "dont", "never", "wrong"})
+# Only words that answer and instruct nothing: "never touch the fridge" and "right" (a way to
+# turn) are left to the translator.
+YES = frozenset({"yes", "yeah", "yep", "yup", "sure", "correct", "exactly", "indeed"})
+NO = frozenset({"no", "nope", "nah"})
 
 
 def reply(text: str) -> bool | None:
@@ -97,7 +105,16 @@ def questions(env: Environment) -> list[Question]:
 
 
 def _needs(formula: Formula, place: str) -> bool:
+    """Whether no run without ``place`` satisfies ``formula`` (as far as folding tells: a
+    residual it cannot fold, ``G !p & F p``, counts as satisfiable)."""
     return _without(formula, place) == FALSE
+
+
+def _order(formula: Formula, first: str, then: str) -> bool:
+    """Whether ``formula`` needs ``first``, and ``then`` visited first does not count (nor is
+    it forbidden: that is not the same question)."""
+    after = _after(formula, frozenset({then}))
+    return _needs(formula, first) and after != FALSE and _needs(after, then)
 
 
 @functools.lru_cache(maxsize=1 << 16)  # readings share their sub-formulas: each read once
