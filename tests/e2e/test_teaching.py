@@ -190,10 +190,7 @@ def test_the_robot_asks_about_a_place_before_it_settles(fleet: Fleet) -> None:
         while True:  # answer until it asks no more; then an answer is out of place
             client.answer(sid, False, timeout=60)
     assert refused.value.code() == grpc.StatusCode.FAILED_PRECONDITION
-    finished = client.finish(sid, timeout=60)
-    while finished.status in (
-        learner_pb2.SESSION_STATUS_RESTARTING,
-        learner_pb2.SESSION_STATUS_ASKING,
-    ):
+    finished = client.get_session(session_id=sid)  # the answers may have finished it
+    while finished.status != learner_pb2.SESSION_STATUS_FINISHED:
         finished = client.finish(sid, timeout=60)
-    assert finished.status == learner_pb2.SESSION_STATUS_FINISHED and finished.learned
+    assert finished.learned
